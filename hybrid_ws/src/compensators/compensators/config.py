@@ -1,0 +1,296 @@
+"""Validated description of one hybrid loop: plant, sample period, delay, compensator.
+
+The same object is used by the analysis, the reference simulation and (serialised
+with :meth:`LoopConfig.to_dict`) the ROS nodes and the MCAP recordings, so that what
+is simulated is exactly what is analysed.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .design import PRESETS, munroe
+
+__all__ = ['ConfigError', 'Compensator', 'LoopConfig', 'parse_compensator',
+           'COMPENSATOR_HELP', 'KINDS']
+
+
+class ConfigError(ValueError):
+    """A configuration value is out of range; the message names it and what is allowed."""
+
+
+COMPENSATOR_HELP = ('ideal, delay, linear, quadratic, munroe:taps=N,degree=Q[,advance=A], '
+                    'coeffs:C0,C1,..., miura-iwata, foh, input, corrected:mq=X,ma=Y')
+
+#: compensator kinds: where the compensation acts
+KINDS = ('filter', 'miura-iwata', 'foh', 'input', 'corrected')
+
+
+def _finite(name, value):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f'{name} must be a number, got {value!r}') from None
+    if not math.isfinite(v):
+        raise ConfigError(f'{name} must be finite, got {value!r}')
+    return v
+
+
+@dataclass(frozen=True)
+class Compensator:
+    """A compensator choice, as parsed from its name.
+
+    Attributes
+    ----------
+    spec : str
+        Canonical name (``linear``, ``munroe:taps=3,degree=1``, ...).
+    kind : str
+        One of :data:`KINDS`.
+    preset : str or None
+        ``ideal``, ``delay``, ``linear``, ``quadratic`` or ``munroe`` for Munroe designs
+        whose coefficients follow tau/T; None for explicit ``coeffs``.
+    taps, degree : int
+        Munroe design size (when ``preset`` is a Munroe design).
+    advance : float or None
+        Munroe advance in steps; None means tau/T + 1/2.
+    coeffs : tuple of float or None
+        Explicit filter taps for ``coeffs:``.
+    mq_hat, ma_hat : float or None
+        Analog model of ``corrected`` (None: the plant's own value).
+    """
+
+    spec: str
+    kind: str = 'filter'
+    preset: str = None
+    taps: int = 1
+    degree: int = 0
+    advance: float = None
+    coeffs: tuple = None
+    mq_hat: float = None
+    ma_hat: float = None
+
+    def filter_coeffs(self, tau_over_t):
+        """Filter taps for a given tau/T (the output filter of the digital side)."""
+        if self.kind != 'filter':
+            return np.array([1.0])
+        if self.coeffs is not None:
+            return np.array(self.coeffs, dtype=float)
+        adv = self.advance if self.advance is not None else tau_over_t + 0.5
+        if self.preset == 'ideal':
+            return np.array([1.0])
+        return munroe(self.taps, self.degree, adv)
+
+
+def _kv(body, allowed, spec):
+    out = {}
+    for part in body.split(','):
+        if '=' not in part:
+            raise ConfigError(f'compensator {spec!r}: expected key=value, got {part!r}')
+        k, v = part.split('=', 1)
+        k = k.strip()
+        if k not in allowed:
+            raise ConfigError(f'compensator {spec!r}: unknown key {k!r} (allowed: {", ".join(allowed)})')
+        out[k] = v.strip()
+    return out
+
+
+def parse_compensator(spec):
+    """Parse a compensator name into a :class:`Compensator`.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name or a bad parameter.
+    """
+    if isinstance(spec, Compensator):
+        return spec
+    if not isinstance(spec, str) or not spec.strip():
+        raise ConfigError(f'compensator must be one of: {COMPENSATOR_HELP}; got {spec!r}')
+    s = spec.strip()
+    name, _, body = s.partition(':')
+    name = name.strip().lower()
+    if name in ('ideal', 'delay', 'linear', 'quadratic') and not body:
+        taps, degree = PRESETS.get(name, (1, 0))
+        return Compensator(spec=name, preset=name, taps=taps, degree=degree)
+    if name == 'munroe':
+        kv = _kv(body, ('taps', 'degree', 'advance'), s) if body else {}
+        if 'taps' not in kv or 'degree' not in kv:
+            raise ConfigError(f'compensator {s!r}: munroe needs taps=N,degree=Q[,advance=A]')
+        try:
+            taps, degree = int(kv['taps']), int(kv['degree'])
+        except ValueError:
+            raise ConfigError(f'compensator {s!r}: taps and degree must be integers') from None
+        if taps < 1 or taps > 12:
+            raise ConfigError(f'compensator {s!r}: taps must be 1..12, got {taps}')
+        if not 0 <= degree <= taps - 1:
+            raise ConfigError(f'compensator {s!r}: degree must be 0..taps-1 = {taps - 1}, got {degree}')
+        adv = None
+        canon = f'munroe:taps={taps},degree={degree}'
+        if 'advance' in kv:
+            adv = _finite('munroe advance', kv['advance'])
+            canon += f',advance={adv!r}'
+        return Compensator(spec=canon, preset='munroe', taps=taps, degree=degree, advance=adv)
+    if name == 'coeffs':
+        parts = [p for p in body.split(',') if p.strip()]
+        if not parts:
+            raise ConfigError(f'compensator {s!r}: coeffs needs at least one number, e.g. coeffs:2.5,-1.5')
+        if len(parts) > 12:
+            raise ConfigError(f'compensator {s!r}: at most 12 coefficients, got {len(parts)}')
+        c = [_finite(f'coefficient {i}', p) for i, p in enumerate(parts)]
+        while len(c) > 1 and c[-1] == 0.0:
+            c.pop()
+        if all(v == 0.0 for v in c):
+            raise ConfigError(f'compensator {s!r}: coefficients must not all be zero')
+        return Compensator(spec='coeffs:' + ','.join(repr(v) for v in c), coeffs=tuple(c))
+    if name in ('miura-iwata', 'foh', 'input') and not body:
+        return Compensator(spec=name, kind=name)
+    if name == 'corrected':
+        kv = _kv(body, ('mq', 'ma'), s) if body else {}
+        mqh = _finite('corrected mq', kv['mq']) if 'mq' in kv else None
+        mah = _finite('corrected ma', kv['ma']) if 'ma' in kv else None
+        canon = 'corrected'
+        if kv:
+            canon += ':' + ','.join(f'{k}={v!r}' for k, v in (('mq', mqh), ('ma', mah)) if v is not None)
+        return Compensator(spec=canon, kind='corrected', mq_hat=mqh, ma_hat=mah)
+    raise ConfigError(f'unknown compensator {spec!r}; allowed: {COMPENSATOR_HELP}')
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """One hybrid loop.
+
+    Parameters
+    ----------
+    mq : float
+        Damping derivative M_Q (1/s), ``<= 0``.
+    ma : float
+        Stiffness derivative M_alpha (1/s^2), ``< 0``.
+    period : float
+        Sample period T (problem seconds), ``> 0``.
+    tau_over_t : float
+        Computation delay as a multiple of T, ``>= 0`` (fractional and several samples allowed).
+    compensator : Compensator or str
+    q0, alpha0 : float
+        Initial state (defaults Q = 0, alpha = 1, as in the paper-style runs).
+    """
+
+    mq: float
+    ma: float = -1.0
+    period: float = None
+    tau_over_t: float = 1.0
+    compensator: Compensator = field(default_factory=lambda: parse_compensator('delay'))
+    q0: float = 0.0
+    alpha0: float = 1.0
+
+    def __post_init__(self):
+        comp = parse_compensator(self.compensator)
+        object.__setattr__(self, 'compensator', comp)
+        mq = _finite('mq', self.mq)
+        ma = _finite('ma', self.ma)
+        if ma >= 0:
+            raise ConfigError(f'ma (M_alpha) must be < 0 for an oscillatory plant, got {ma!r}')
+        if mq > 0:
+            raise ConfigError(f'mq (M_Q) must be <= 0 (a stable or undamped plant), got {mq!r}')
+        if self.period is None:
+            raise ConfigError('period T (or samples per cycle) must be given')
+        t = _finite('period', self.period)
+        if t <= 0:
+            raise ConfigError(f'period T must be > 0, got {t!r}')
+        r = _finite('tau/T', self.tau_over_t)
+        if r < 0:
+            raise ConfigError(f'tau/T must be >= 0, got {r!r}')
+        if r > 50:
+            raise ConfigError(f'tau/T must be <= 50, got {r!r}')
+        if comp.preset == 'ideal' and r != 0:
+            raise ConfigError(f'compensator ideal means no computation delay; tau/T must be 0, got {r!r}')
+        object.__setattr__(self, 'mq', mq)
+        object.__setattr__(self, 'ma', ma)
+        object.__setattr__(self, 'period', t)
+        object.__setattr__(self, 'tau_over_t', r)
+        object.__setattr__(self, 'q0', _finite('q0', self.q0))
+        object.__setattr__(self, 'alpha0', _finite('alpha0', self.alpha0))
+        if comp.kind == 'corrected':
+            mqh = mq if comp.mq_hat is None else comp.mq_hat
+            mah = ma if comp.ma_hat is None else comp.ma_hat
+            object.__setattr__(self, 'compensator', Compensator(
+                spec=f'corrected:mq={mqh!r},ma={mah!r}', kind='corrected', mq_hat=mqh, ma_hat=mah))
+
+    # ---- derived quantities -------------------------------------------------------------
+    @property
+    def wn(self):
+        """Continuous natural frequency sqrt(-M_alpha) (rad/s)."""
+        return math.sqrt(-self.ma)
+
+    @property
+    def zeta(self):
+        """Continuous damping ratio -M_Q / (2 wn)."""
+        return -self.mq / (2.0 * self.wn)
+
+    @property
+    def samples_per_cycle(self):
+        """N = 2 pi / (wn T)."""
+        return 2.0 * math.pi / (self.wn * self.period)
+
+    @property
+    def tau(self):
+        """Computation delay in problem seconds."""
+        return self.tau_over_t * self.period
+
+    @property
+    def k_comp(self):
+        """Compensation lead k = tau + T/2 used by Miura-Iwata and input compensation."""
+        return self.tau + 0.5 * self.period
+
+    @property
+    def coeffs(self):
+        """Output filter taps c_0..c_{n-1} of the digital side."""
+        return self.compensator.filter_coeffs(self.tau_over_t)
+
+    def continuous_roots(self):
+        """Continuous roots M_Q/2 +- sqrt(M_alpha + M_Q^2/4) (complex array of 2)."""
+        disc = complex(self.ma + self.mq * self.mq / 4.0)
+        r = np.sqrt(disc)
+        return np.array([self.mq / 2.0 + r, self.mq / 2.0 - r])
+
+    def with_samples_per_cycle(self, n):
+        """Copy at another sample rate (same tau/T)."""
+        return LoopConfig.make(self.mq, self.ma, samples_per_cycle=n, tau_over_t=self.tau_over_t,
+                               compensator=self.compensator, q0=self.q0, alpha0=self.alpha0)
+
+    @classmethod
+    def make(cls, mq, ma=-1.0, samples_per_cycle=None, period=None, tau_over_t=None,
+             compensator='delay', q0=0.0, alpha0=1.0):
+        """Build from either a period or samples per cycle; tau/T defaults to 1 (0 for ideal)."""
+        comp = parse_compensator(compensator)
+        if (samples_per_cycle is None) == (period is None):
+            raise ConfigError('give exactly one of period T or samples per cycle')
+        ma_f = _finite('ma', ma)
+        if samples_per_cycle is not None:
+            n = _finite('samples per cycle', samples_per_cycle)
+            if n < 2:
+                raise ConfigError(f'samples per cycle must be >= 2, got {n!r}')
+            if ma_f >= 0:
+                raise ConfigError(f'ma (M_alpha) must be < 0 for an oscillatory plant, got {ma_f!r}')
+            period = 2.0 * math.pi / (math.sqrt(-ma_f) * n)
+        if tau_over_t is None:
+            tau_over_t = 0.0 if comp.preset == 'ideal' else 1.0
+        return cls(mq=mq, ma=ma_f, period=period, tau_over_t=tau_over_t, compensator=comp,
+                   q0=q0, alpha0=alpha0)
+
+    def to_dict(self):
+        """Plain-JSON form (what recordings and node parameters carry)."""
+        return {'mq': self.mq, 'ma': self.ma, 'period': self.period,
+                'tau_over_t': self.tau_over_t, 'compensator': self.compensator.spec,
+                'q0': self.q0, 'alpha0': self.alpha0}
+
+    @classmethod
+    def from_dict(cls, d):
+        """Inverse of :meth:`to_dict`; raises :class:`ConfigError` on a missing or bad field."""
+        try:
+            return cls(mq=d['mq'], ma=d['ma'], period=d['period'], tau_over_t=d['tau_over_t'],
+                       compensator=d['compensator'], q0=d.get('q0', 0.0), alpha0=d.get('alpha0', 1.0))
+        except KeyError as e:
+            raise ConfigError(f'loop configuration lacks field {e.args[0]!r}') from None
+        except TypeError as e:
+            raise ConfigError(f'loop configuration is malformed: {e}') from None

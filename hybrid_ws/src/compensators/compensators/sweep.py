@@ -1,0 +1,203 @@
+"""Vectorised sweeps over samples per cycle: root loci, stability limit, accuracy bound.
+
+Samples per cycle N = 2 pi / (wn T); tau/T is held fixed along a sweep (as in the paper,
+where tau = T at every rate).
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .loop import eigenvalues, loop_model, z_to_s
+
+__all__ = ['Locus', 'locus', 'stability_limit', 'accuracy_bound', 'principal_measures',
+           'N_MIN', 'N_MAX']
+
+N_MIN, N_MAX = 2.0, 1000.0
+_TRACK_TOP = 4000.0
+_TRACK_RATIO = 1.01
+
+
+def _periods(cfg, n):
+    return 2.0 * math.pi / (cfg.wn * np.asarray(n, dtype=float))
+
+
+@dataclass
+class Locus:
+    """Root locus over samples per cycle.
+
+    Attributes
+    ----------
+    n : ndarray (P,)
+        Samples per cycle, as requested.
+    periods : ndarray (P,)
+    z, s : ndarray (P, S) complex
+        Roots (NaN where a structural zero root was dropped).
+    principal : ndarray (P, S) bool
+    """
+
+    n: np.ndarray
+    periods: np.ndarray
+    z: np.ndarray
+    s: np.ndarray
+    principal: np.ndarray
+
+    @property
+    def spectral_radius(self):
+        return np.nanmax(np.abs(self.z), axis=1)
+
+
+def _track(z, z_start):
+    """Principal mask (P, S) following the two roots that start nearest ``z_start``.
+
+    ``z`` is ordered from the highest rate to the lowest; each step keeps the pair of
+    distinct roots closest to the previous principal pair.
+    """
+    p, s = z.shape
+    mask = np.zeros((p, s), dtype=bool)
+    zz = np.where(np.isnan(z), 1e9, z)
+    prev = None
+    off = ~np.eye(s, dtype=bool)
+    for i in range(p):
+        ref = z_start[i] if prev is None else prev
+        d0 = np.abs(zz[i] - ref[0])
+        d1 = np.abs(zz[i] - ref[1])
+        cost = np.where(off, d0[:, None] + d1[None, :], np.inf)
+        a, b = np.unravel_index(np.argmin(cost), cost.shape)
+        mask[i, a] = mask[i, b] = True
+        prev = (z[i, a], z[i, b])
+    return mask
+
+
+def locus(cfg, samples_per_cycle):
+    """Roots at each requested samples-per-cycle value, principal roots identified.
+
+    The principal pair is followed by continuation along a dense geometric grid from
+    4000 samples/cycle (where it sits next to exp(s_c T)) down to the lowest rate asked.
+    """
+    n_req = np.atleast_1d(np.asarray(samples_per_cycle, dtype=float))
+    if np.any(~np.isfinite(n_req)) or np.any(n_req <= 0):
+        raise ValueError('samples per cycle must be positive and finite')
+    lo = float(n_req.min())
+    top = max(_TRACK_TOP, float(n_req.max()))
+    steps = int(math.ceil(math.log(top / lo) / math.log(_TRACK_RATIO))) + 1
+    grid = np.geomspace(top, lo, steps)
+    all_n = np.concatenate([grid, n_req])
+    order = np.argsort(-all_n, kind='stable')
+    n_sorted = all_n[order]
+    periods = _periods(cfg, n_sorted)
+    z = eigenvalues(cfg, periods)
+    sc = cfg.continuous_roots()
+    z_start = np.exp(np.outer(periods, sc))
+    mask = _track(z, z_start)
+    # positions of the requested points in the sorted arrays
+    inv = np.empty_like(order)
+    inv[order] = np.arange(order.size)
+    sel = inv[grid.size:]
+    zr, mr, pr = z[sel], mask[sel], periods[sel]
+    return Locus(n=n_req, periods=pr, z=zr, s=z_to_s(zr, pr[:, None]), principal=mr)
+
+
+def principal_measures(loc):
+    """Natural frequency and damping ratio of the principal pair at each locus point.
+
+    For the pair s1, s2: wn^2 = s1 s2 and 2 zeta wn = -(s1 + s2), which covers a
+    complex pair and two real roots alike.  Returns (wn, zeta) arrays (NaN where
+    the pair is not a valid second-order pair).
+    """
+    s = np.where(loc.principal, loc.s, np.nan)
+    pairs = np.array([row[m] for row, m in zip(s, loc.principal)])
+    prod = (pairs[:, 0] * pairs[:, 1]).real
+    ssum = (pairs[:, 0] + pairs[:, 1]).real
+    with np.errstate(invalid='ignore', divide='ignore'):
+        wn = np.where(prod > 0, np.sqrt(np.abs(prod)), np.nan)
+        zeta = -ssum / (2.0 * wn)
+    return wn, zeta
+
+
+def _radius(cfg, n):
+    z = eigenvalues(cfg, _periods(cfg, np.atleast_1d(n)))
+    return np.nanmax(np.abs(z), axis=1)
+
+
+def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005):
+    """Samples per cycle below which the loop is unstable, and the crossing frequency.
+
+    Scans from ``n_max`` down to ``n_min`` for the highest rate at which the largest
+    nonzero root has |z| >= 1, then bisects the crossing to ``tol`` samples/cycle.
+
+    Returns
+    -------
+    dict
+        ``samples_per_cycle`` (None if stable at every rate in range),
+        ``frequency`` (rad/s of the crossing root, None likewise),
+        ``unstable_everywhere`` (True if already unstable at ``n_max``).
+    """
+    grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.002)) + 2)
+    rad = _radius(cfg, grid)
+    unstable = rad >= 1.0
+    if not unstable.any():
+        return {'samples_per_cycle': None, 'frequency': None, 'unstable_everywhere': False}
+    i = int(np.argmax(unstable))
+    if i == 0:
+        return {'samples_per_cycle': None, 'frequency': None, 'unstable_everywhere': True}
+    lo, hi = grid[i], grid[i - 1]            # unstable at lo, stable at hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if _radius(cfg, mid)[0] >= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    n_cross = 0.5 * (lo + hi)
+    t = _periods(cfg, [n_cross])
+    z = eigenvalues(cfg, t)[0]
+    zc = z[np.nanargmax(np.abs(z))]
+    freq = abs(np.angle(zc)) / t[0]
+    return {'samples_per_cycle': float(n_cross), 'frequency': float(freq),
+            'unstable_everywhere': False}
+
+
+def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX):
+    """Smallest samples per cycle from which on the principal roots stay accurate.
+
+    Accurate means: the principal pair's natural frequency and damping ratio are each
+    within ``tolerance`` (relative) of the continuous ones and no root is unstable.
+    (For an undamped plant the damping ratio must stay within ``tolerance/10`` absolute.)
+
+    Returns
+    -------
+    dict
+        ``samples_per_cycle`` (None if inaccurate already at ``n_max``), the errors at
+        that rate, and ``accurate_everywhere`` (True if accurate down to ``n_min``).
+    """
+    grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.001)) + 2)
+    loc = locus(cfg, grid)
+    wn, zeta = principal_measures(loc)
+    wn_err = np.abs(wn / cfg.wn - 1.0)
+    if cfg.zeta > 0:
+        z_err = np.abs(zeta / cfg.zeta - 1.0)
+        z_tol = tolerance
+    else:
+        z_err = np.abs(zeta - cfg.zeta)
+        z_tol = tolerance / 10.0
+    rad = loc.spectral_radius
+    # worst normalised violation: <= 1 is accurate
+    score = np.fmax(np.fmax(wn_err / tolerance, z_err / z_tol), np.where(rad >= 1.0, np.inf, 0.0))
+    score = np.where(np.isnan(score), np.inf, score)
+    bad = score > 1.0
+    if not bad.any():
+        return {'samples_per_cycle': None, 'accurate_everywhere': True, 'inaccurate_at_max': False}
+    i = int(np.argmax(bad))
+    if i == 0:
+        return {'samples_per_cycle': None, 'accurate_everywhere': False, 'inaccurate_at_max': True}
+    # interpolate the crossing of score = 1 between grid[i] (bad) and grid[i-1] (good)
+    s_lo, s_hi = score[i], score[i - 1]
+    if np.isfinite(s_lo) and s_lo != s_hi:
+        frac = (1.0 - s_hi) / (s_lo - s_hi)
+        n_b = grid[i - 1] + frac * (grid[i] - grid[i - 1])
+    else:
+        n_b = grid[i - 1]
+    return {'samples_per_cycle': float(n_b), 'accurate_everywhere': False,
+            'inaccurate_at_max': False,
+            'wn_error': float(wn_err[i - 1]), 'zeta_error': float(z_err[i - 1])}

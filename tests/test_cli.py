@@ -1,0 +1,84 @@
+"""The hybrid command line: JSON shapes and every bad-input class (exit 2, one line, no traceback)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def hybrid(*args, timeout=60):
+    return subprocess.run([sys.executable, '-m', 'hybrid_tools.cli', *args], capture_output=True,
+                          text=True, timeout=timeout, cwd=REPO)
+
+
+def test_roots_json_shape():
+    p = hybrid('roots', '--mq', '-1', '--samples-per-cycle', '10', '--compensator', 'linear', '--json')
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert len(d['z']) == len(d['s']) == len(d['principal']) == 4
+    assert sum(d['principal']) == 2
+    assert all(len(v) == 2 for v in d['z'] + d['s'])
+    assert d['stable'] is False          # 10 < 13.9 samples/cycle: unstable (model.md)
+
+
+def test_limit_json_and_null_when_stable():
+    d = json.loads(hybrid('limit', '--mq', '-1', '-c', 'linear', '--json').stdout)
+    assert 13.0 < d['samples_per_cycle'] < 14.5 and 2.5 < d['frequency'] < 2.9
+    d = json.loads(hybrid('limit', '--mq', '-1', '-c', 'corrected', '--json').stdout)
+    assert d['samples_per_cycle'] is None and d['frequency'] is None
+
+
+def test_bound_and_text_outputs():
+    p = hybrid('bound', '--mq', '-1', '-c', 'ideal', '--json')
+    assert p.returncode == 0
+    assert 15 < json.loads(p.stdout)['samples_per_cycle'] < 25
+    p = hybrid('roots', '--mq', '-0.2', '-T', '0.1', '-c', 'munroe:taps=3,degree=1')
+    assert p.returncode == 0 and 'principal' in p.stdout and 'extra' in p.stdout
+
+
+def test_locus_writes_png(tmp_path):
+    out = tmp_path / 'l.png'
+    p = hybrid('locus', '-c', 'linear', '--out', str(out))
+    assert p.returncode == 0, p.stderr
+    assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+BAD = [
+    (['roots', '--mq', '-1', '-N', '10', '-c', 'bogus'], 'bogus'),
+    (['roots', '--mq', '-1', '-T', '0'], 'period'),
+    (['roots', '--mq', '-1', '-T', '-0.5'], 'period'),
+    (['roots', '--mq', 'nan', '-N', '10'], 'mq'),
+    (['roots', '--mq', '-1', '-N', 'inf'], 'samples-per-cycle'),
+    (['roots', '--mq', '-1', '-N', '10', '--tau-over-t', '-1'], 'tau'),
+    (['roots', '--mq', '-1', '-N', '10', '-c', 'munroe:taps=2,degree=2'], 'degree'),
+    (['roots', '--mq', '-1', '-N', '10', '-c', 'munroe:taps=2'], 'munroe'),
+    (['roots', '--mq', '-1', '-N', '10', '--ma', '0'], 'ma'),
+    (['roots', '--mq', '-1', '-N', '10', '--ma', '1'], 'ma'),
+    (['roots', '--mq', '0.5', '-N', '10'], 'mq'),
+    (['roots', '--mq', '-1', '-N', '1'], 'samples per cycle'),
+    (['roots', '--mq', '-1'], 'samples-per-cycle'),
+    (['roots', '--mq', '-1', '-N', '10', '-c', 'coeffs:'], 'coeffs'),
+    (['roots', '--mq', '-1', '-N', '10', '-c', 'coeffs:1,x'], 'coefficient'),
+    (['roots', '--mq', '-1', '-N', '10', '-c', 'corrected:mq=abc'], 'corrected'),
+    (['roots', '--mq', '-1', '-N', '10', '-c', 'ideal', '--tau-over-t', '1'], 'ideal'),
+    (['limit', '--mq', '-1', '-c', 'linear', '-N', '10', '-T', '1'], 'not allowed'),
+    (['locus', '--out', '/nonexistent/dir/x.png'], 'directory'),
+    (['locus', '--out', 'x.jpg'], 'png'),
+    (['bound', '--mq', '-1', '--tolerance', '2'], 'tolerance'),
+    (['nosuchcommand'], 'invalid choice'),
+]
+
+
+@pytest.mark.parametrize('args,needle', BAD)
+def test_bad_input(args, needle):
+    p = hybrid(*args)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    err = p.stderr.strip()
+    assert 'Traceback' not in p.stderr
+    assert len(err.splitlines()) == 1, err
+    assert needle.lower() in err.lower()
+    assert p.stdout == ''
