@@ -12,7 +12,7 @@ import numpy as np
 
 from .design import PRESETS, munroe
 
-__all__ = ['ConfigError', 'Compensator', 'LoopConfig', 'parse_compensator',
+__all__ = ['ConfigError', 'Compensator', 'LoopConfig', 'RunConfig', 'CLOCKS', 'parse_compensator',
            'COMPENSATOR_HELP', 'KINDS']
 
 
@@ -294,3 +294,84 @@ class LoopConfig:
             raise ConfigError(f'loop configuration lacks field {e.args[0]!r}') from None
         except TypeError as e:
             raise ConfigError(f'loop configuration is malformed: {e}') from None
+
+
+CLOCKS = ('lockstep', 'wall')
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One distributed run: the loop plus how it is run and for how long.
+
+    Parameters
+    ----------
+    loop : LoopConfig
+    clock : {'lockstep', 'wall'}
+        ``lockstep``: simulated time, the plant advances only when every output due has
+        arrived (deterministic); ``wall``: real timers, time-scaled.
+    time_scale : float
+        Problem seconds per wall second (wall clock only), > 0.
+    cycles : float
+        Run length in cycles of the continuous natural frequency, > 0.
+    fine_steps : int
+        Plant state publications per sample period (the plant's problem-time step is T/fine_steps).
+    overload : float
+        Overload limit on |Q| and |alpha|; the plant stops when it is exceeded.
+    """
+
+    loop: LoopConfig
+    clock: str = 'lockstep'
+    time_scale: float = 1.0
+    cycles: float = 12.0
+    fine_steps: int = 50
+    overload: float = 1.0e4
+
+    def __post_init__(self):
+        if not isinstance(self.loop, LoopConfig):
+            raise ConfigError('run configuration needs a loop configuration')
+        if self.clock not in CLOCKS:
+            raise ConfigError(f'clock must be one of {", ".join(CLOCKS)}, got {self.clock!r}')
+        ts = _finite('time scale', self.time_scale)
+        if not 1e-3 <= ts <= 1e3:
+            raise ConfigError(f'time scale must be between 0.001 and 1000, got {ts!r}')
+        cy = _finite('cycles', self.cycles)
+        if not 0 < cy <= 1e5:
+            raise ConfigError(f'cycles must be > 0 and <= 100000, got {cy!r}')
+        try:
+            fs = int(self.fine_steps)
+        except (TypeError, ValueError):
+            raise ConfigError(f'fine steps must be an integer, got {self.fine_steps!r}') from None
+        if fs != self.fine_steps or not 1 <= fs <= 1000:
+            raise ConfigError(f'fine steps must be an integer 1..1000, got {self.fine_steps!r}')
+        ov = _finite('overload limit', self.overload)
+        if ov <= 0:
+            raise ConfigError(f'overload limit must be > 0, got {ov!r}')
+        object.__setattr__(self, 'time_scale', ts)
+        object.__setattr__(self, 'cycles', cy)
+        object.__setattr__(self, 'fine_steps', fs)
+        object.__setattr__(self, 'overload', ov)
+
+    @property
+    def t_end(self):
+        """Problem time at which the run ends."""
+        return self.cycles * 2.0 * math.pi / self.loop.wn
+
+    @property
+    def n_samples(self):
+        """Samples taken in [0, t_end]."""
+        return int(math.floor(self.t_end / self.loop.period + 1e-9)) + 1
+
+    def to_dict(self):
+        d = dict(self.loop.to_dict())
+        d.update(clock=self.clock, time_scale=self.time_scale, cycles=self.cycles,
+                 fine_steps=self.fine_steps, overload=self.overload)
+        return d
+
+    @classmethod
+    def from_dict(cls, d):
+        loop = LoopConfig.from_dict(d)
+        try:
+            return cls(loop=loop, clock=d['clock'], time_scale=d['time_scale'], cycles=d['cycles'],
+                       fine_steps=d['fine_steps'], overload=d['overload'])
+        except KeyError as e:
+            raise ConfigError(f'run configuration lacks field {e.args[0]!r}') from None

@@ -218,6 +218,12 @@ def main(argv=None):
     except UsageError as e:
         print(f'hybrid: error: {e}', file=sys.stderr)
         return 2
+    except Exception as e:  # noqa: BLE001  (one line, never a traceback)
+        name = type(e).__name__
+        if name in ('RunError', 'RecordingError', 'AnalysisError'):
+            print(f'hybrid: error: {e}', file=sys.stderr)
+            return 1
+        raise
     except KeyboardInterrupt:
         print('hybrid: interrupted', file=sys.stderr)
         return 130

@@ -1,0 +1,281 @@
+"""Analog-plant node: exact integration for the held input, fine-step state publication.
+
+Exit status: 0 run complete, 3 overload, 2 bad parameter, 4 peer not responding, 1 other.
+"""
+
+import math
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, String
+
+from compensators import ConfigError
+from compensators.sim import AnalogPlant
+from hybrid_common import topics as tp
+from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config, pack,
+                               status_json, unpack)
+
+EXIT_DONE, EXIT_BAD_PARAM, EXIT_OVERLOAD, EXIT_PEER = 0, 2, 3, 4
+
+
+class PeerTimeout(RuntimeError):
+    pass
+
+
+class AnalogPlantNode(Node):
+    """The plant: holds the last output, integrates exactly, publishes its state."""
+
+    def __init__(self):
+        super().__init__('analog_plant')
+        self.run, self.run_id = declare_run_config(self)
+        self.wait_for_recorder = self.declare_parameter(
+            'wait_for_recorder', True,
+            ParameterDescriptor(description='start only when the recorder is ready')).value
+        self.startup_timeout = self.declare_parameter(
+            'startup_timeout', 60.0,
+            ParameterDescriptor(description='wall seconds to wait for peers at start')).value
+        self.max_state_rate = self.declare_parameter(
+            'max_state_rate', 2000.0,
+            ParameterDescriptor(description='wall clock: cap on state messages per wall second')).value
+        cfg = self.run.loop
+        self.cfg = cfg
+        self.plant = AnalogPlant(cfg)
+        self.pub_state = self.create_publisher(JointState, tp.STATE, LOOP_QOS)
+        self.pub_applied = self.create_publisher(JointState, tp.APPLIED, LOOP_QOS)
+        self.pub_status = self.create_publisher(String, tp.STATUS, LATCHED_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
+        self.pub_clock = (self.create_publisher(Clock, tp.CLOCK, LOOP_QOS)
+                          if self.run.clock == 'lockstep' else None)
+        self.sub_out = self.create_subscription(JointState, tp.OUTPUT, self.on_output, LOOP_QOS)
+        self.recorder_ready = not self.wait_for_recorder
+        self.sub_ready = self.create_subscription(Bool, tp.READY, self.on_ready, LATCHED_QOS)
+        self.received = {}
+        self.seq = 0
+        self.applied_seq = 0
+        self.outputs_received = 0
+        self.held_j = -1
+        self.overloaded = False
+        self.finished = False
+        self.state_rate_cap = None
+
+    # ---- messages ----------------------------------------------------------------------
+    def on_ready(self, msg):
+        self.recorder_ready = self.recorder_ready or bool(msg.data)
+
+    def on_output(self, msg):
+        d = unpack(msg)
+        self.outputs_received += 1
+        j = int(d['j'])
+        if self.run.clock == 'lockstep':
+            self.received[j] = d['y']
+        elif not self.finished:
+            t = self._wall_problem_time()
+            self._advance(t)
+            self._apply(j, d['y'], t)
+
+    def publish_state(self, sample_j):
+        q, al = self.plant.measured()
+        over = (not (abs(q) <= self.run.overload and abs(al) <= self.run.overload))
+        t = self.plant.t
+        self.pub_state.publish(pack(tp.STATE_FIELDS, (
+            t, q, al, self.plant.input_at(), self.plant.applied_moment(), self.seq, sample_j,
+            1.0 if over else 0.0, self.held_j), t))
+        self.seq += 1
+        if self.pub_clock is not None:
+            c = Clock()
+            c.clock.sec = int(math.floor(t))
+            c.clock.nanosec = min(int(round((t - math.floor(t)) * 1e9)), 999_999_999)
+            self.pub_clock.publish(c)
+        if over:
+            self.overloaded = True
+        return over
+
+    def _apply(self, j, y, t):
+        self.plant.release(y)
+        self.held_j = j
+        self.pub_applied.publish(pack(tp.APPLIED_FIELDS, (j, y, t, self.applied_seq), t))
+        self.applied_seq += 1
+
+    def _advance(self, t):
+        if t > self.plant.t:
+            self.plant.advance_to(t)
+
+    def publish_status(self, state, **extra):
+        msg = String()
+        msg.data = status_json(state=state, run_id=self.run_id, t=self.plant.t,
+                               last_state_seq=self.seq - 1, last_applied_seq=self.applied_seq - 1,
+                               outputs_received=self.outputs_received, **extra)
+        self.pub_status.publish(msg)
+
+    def publish_diag(self):
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        st = DiagnosticStatus()
+        st.name = 'analog_plant'
+        st.hardware_id = 'analog'
+        st.level = DiagnosticStatus.ERROR if self.overloaded else DiagnosticStatus.OK
+        st.message = 'OVERLOAD' if self.overloaded else 'running'
+        vals = {'problem_time': self.plant.t, 'states_published': self.seq,
+                'outputs_applied': self.applied_seq, 'overload': int(self.overloaded)}
+        if self.state_rate_cap is not None:
+            vals['state_rate_cap_per_wall_s'] = self.state_rate_cap
+        st.values = [KeyValue(key=k, value=repr(v)) for k, v in vals.items()]
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    # ---- start-up ----------------------------------------------------------------------
+    def wait_for_peers(self, ex):
+        need = 2 if self.wait_for_recorder else 1
+        deadline = time.monotonic() + self.startup_timeout
+        while True:
+            ok = (self.pub_state.get_subscription_count() >= need
+                  and self.sub_out.get_publisher_count() >= 1 and self.recorder_ready)
+            if self.wait_for_recorder:
+                ok = ok and all(p.get_subscription_count() >= 1 for p in
+                                (self.pub_applied, self.pub_status, self.pub_diag)
+                                + ((self.pub_clock,) if self.pub_clock else ()))
+            if ok:
+                return
+            if time.monotonic() > deadline:
+                raise PeerTimeout('digital computer or recorder not found within '
+                                  f'{self.startup_timeout:g} s')
+            ex.spin_once(timeout_sec=0.02)
+
+    # ---- lockstep ----------------------------------------------------------------------
+    def run_lockstep(self, ex):
+        """Advance problem time only when every output due by then has arrived."""
+        run, cfg = self.run, self.cfg
+        fs, period, r = run.fine_steps, cfg.period, cfg.tau_over_t
+        i_end = int(math.floor(run.t_end / period * fs + 1e-9))
+        fine_t = lambda i: (i / fs) * period
+        rel_t = lambda j: (j + r) * period
+        self.publish_status('started', clock='lockstep')
+        i, next_rel, sampled = 0, 0, 0
+        while True:
+            t = self.plant.t
+            if t == fine_t(i):
+                is_sample = i % fs == 0
+                if self.publish_state(i // fs if is_sample else -1):
+                    return self.stop_overload()
+                if is_sample:
+                    sampled += 1
+            while next_rel < sampled and rel_t(next_rel) <= t:
+                self._apply(next_rel, self.wait_output(ex, next_rel), t)
+                next_rel += 1
+            if t == fine_t(i) and i >= i_end:
+                break
+            t_next = fine_t(i + 1)
+            if next_rel < sampled and rel_t(next_rel) < t_next:
+                t_next = rel_t(next_rel)
+            self.plant.advance_to(t_next)
+            if t_next == fine_t(i + 1):
+                i += 1
+            if self.seq % 64 == 0:
+                ex.spin_once(timeout_sec=0)
+        # outputs of samples whose release falls after the end: wait for them (not applied),
+        # so the recording of a lockstep run is the same every time
+        for j in range(next_rel, sampled):
+            self.wait_output(ex, j)
+        self.finished = True
+        self.publish_diag()
+        self.publish_status('done', clock='lockstep')
+        return EXIT_DONE
+
+    def wait_output(self, ex, j, timeout=30.0):
+        deadline = time.monotonic() + timeout
+        while j not in self.received:
+            if time.monotonic() > deadline:
+                raise PeerTimeout(f'no output for sample {j} from the digital computer within {timeout:g} s')
+            ex.spin_once(timeout_sec=0.05)
+        return self.received.pop(j)
+
+    def stop_overload(self):
+        self.finished = True
+        q, al = self.plant.measured()
+        self.get_logger().error(f'OVERLOAD at t = {self.plant.t:.6g}: Q = {q:.4g}, alpha = {al:.4g} '
+                                f'(limit {self.run.overload:g}); stopping')
+        self.publish_diag()
+        self.publish_status('overload', q=q, alpha=al)
+        return EXIT_OVERLOAD
+
+    # ---- wall clock --------------------------------------------------------------------
+    def _wall_problem_time(self):
+        return (time.monotonic() - self.t0_wall) * self.run.time_scale
+
+    def run_wall(self, ex):
+        run, cfg = self.run, self.cfg
+        h_wall = cfg.period / run.fine_steps / run.time_scale
+        if 1.0 / h_wall > self.max_state_rate:
+            h_wall = 1.0 / self.max_state_rate
+            self.state_rate_cap = self.max_state_rate
+            self.get_logger().warning(
+                f'state rate capped at {self.max_state_rate:g} per wall second '
+                f'(asked {run.fine_steps / (cfg.period / run.time_scale):.0f})')
+        self.t0_wall = time.monotonic()
+        self.publish_state(0)
+        self.publish_status('started', clock='wall', time_scale=run.time_scale)
+        self.result = None
+        last_diag = [time.monotonic()]
+
+        def tick():
+            if self.result is not None:
+                return
+            t = min(self._wall_problem_time(), run.t_end)
+            self._advance(t)
+            if self.publish_state(-1):
+                self.result = self.stop_overload()
+                return
+            if time.monotonic() - last_diag[0] > 1.0:
+                last_diag[0] = time.monotonic()
+                self.publish_diag()
+            if t >= run.t_end:
+                self.finished = True
+                self.publish_diag()
+                self.publish_status('done', clock='wall')
+                self.result = EXIT_DONE
+
+        timer = self.create_timer(h_wall, tick)
+        while self.result is None:
+            ex.spin_once(timeout_sec=0.1)
+        timer.cancel()
+        return self.result
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    code = 1
+    try:
+        node = AnalogPlantNode()
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        node.wait_for_peers(ex)
+        code = node.run_lockstep(ex) if node.run.clock == 'lockstep' else node.run_wall(ex)
+        # let the last messages leave before the process exits
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+    except ConfigError as e:
+        print(f'analog_node: error: {e}', file=sys.stderr)
+        code = EXIT_BAD_PARAM
+    except PeerTimeout as e:
+        print(f'analog_node: error: {e}', file=sys.stderr)
+        code = EXIT_PEER
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 130
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

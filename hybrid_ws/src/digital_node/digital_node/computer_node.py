@@ -1,0 +1,197 @@
+"""Digital-computer node: timer sampling, compensated output, timer-driven release delay.
+
+In ``lockstep`` the sample instants and the delay are problem time: each sample state the
+plant flags is computed and its output is published stamped with its release instant
+jT + tau, which the plant applies exactly then.  In ``wall`` a real timer samples the latest
+state every T (wall T / time scale) and a one-shot timer releases the output tau later; the
+node measures what it realised (period, delay, overruns, missed and stale samples) and
+publishes it on /diagnostics.
+"""
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from compensators import ConfigError
+from compensators.sim import DigitalComputer
+from hybrid_common import topics as tp
+from hybrid_common.ros import DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config, pack, unpack
+
+
+class DigitalComputerNode(Node):
+    """The computer: m_j from the latest state, filter, delayed release."""
+
+    def __init__(self):
+        super().__init__('digital_computer')
+        self.run, self.run_id = declare_run_config(self)
+        self.cfg = self.run.loop
+        self.computer = DigitalComputer(self.cfg)
+        self.pub_out = self.create_publisher(JointState, tp.OUTPUT, LOOP_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
+        self.sub_state = self.create_subscription(JointState, tp.STATE, self.on_state, LOOP_QOS)
+        self.sub_status = self.create_subscription(String, tp.STATUS, self.on_status, LATCHED_QOS)
+        self.latest = None
+        self.latest_seq = -1
+        self.used_seq = -1
+        self.out_seq = 0
+        self.stopped = False
+        self.timer = None
+        self.t0_wall = None
+        # realised timing (problem seconds)
+        self.sample_wall = []
+        self.delays = []
+        self.overruns = 0
+        self.missed = 0
+        self.stale = 0
+        self.late_releases = 0
+        self.pending = {}
+        self.last_diag = time.monotonic()
+
+    def on_status(self, msg):
+        if '"state": "done"' in msg.data or '"state": "overload"' in msg.data:
+            self.stopped = True
+            if self.timer is not None:
+                self.timer.cancel()
+            self.publish_diag()
+
+    def _wait_outputs_matched(self):
+        deadline = time.monotonic() + 10.0
+        while self.pub_out.get_subscription_count() < 2 and time.monotonic() < deadline:
+            time.sleep(0.005)
+
+    def on_state(self, msg):
+        d = unpack(msg)
+        if self.run.clock == 'lockstep':
+            j = int(d['sample'])
+            if j < 0 or self.stopped:
+                return
+            if self.out_seq == 0:
+                self._wait_outputs_matched()
+            m, y = self.computer.compute(d['Q'], d['alpha'], d['u'])
+            t_rel = (j + self.cfg.tau_over_t) * self.cfg.period
+            self._publish(j, y, m, d, d['t'], t_rel)
+            return
+        self.latest = d
+        self.latest_seq = int(d['seq'])
+        if self.timer is None and not self.stopped:
+            self._wait_outputs_matched()
+            self.t0_wall = time.monotonic()
+            self.next_j = 0
+            self.timer = self.create_timer(self.cfg.period / self.run.time_scale, self.on_timer)
+            self.on_timer()
+
+    def _publish(self, j, y, m, d, t_sample, t_rel):
+        self.pub_out.publish(pack(tp.OUTPUT_FIELDS, (j, y, m, d['Q'], d['alpha'], d['u'], t_sample,
+                                                     self.out_seq), t_rel))
+        self.out_seq += 1
+
+    def on_timer(self):
+        if self.stopped or self.latest is None:
+            return
+        now = time.monotonic()
+        scale, period = self.run.time_scale, self.cfg.period
+        if self.sample_wall:
+            dt = (now - self.sample_wall[-1]) * scale
+            if dt > 1.5 * period:
+                self.overruns += 1
+                self.missed += int(round(dt / period)) - 1
+        self.sample_wall.append(now)
+        d = self.latest
+        if self.latest_seq == self.used_seq:
+            self.stale += 1
+        self.used_seq = self.latest_seq
+        j = self.next_j
+        self.next_j += 1
+        m, y = self.computer.compute(d['Q'], d['alpha'], d['u'])
+        t_sample = d['t']
+        tau_wall = self.cfg.tau / scale
+        if tau_wall <= 0:
+            self._release(j, y, m, d, t_sample, now)
+        else:
+            holder = {}
+
+            def fire():
+                holder['timer'].cancel()
+                self.destroy_timer(holder['timer'])
+                self._release(j, y, m, d, t_sample, now)
+            holder['timer'] = self.create_timer(tau_wall, fire)
+        if now - self.last_diag > 1.0:
+            self.last_diag = now
+            self.publish_diag()
+
+    def _release(self, j, y, m, d, t_sample, sample_wall):
+        now = time.monotonic()
+        delay = (now - sample_wall) * self.run.time_scale
+        self.delays.append(delay)
+        if delay > self.cfg.tau + 0.5 * self.cfg.period:
+            self.late_releases += 1
+        self._publish(j, y, m, d, t_sample, t_sample + delay)
+
+    def timing(self):
+        """Realised timing in problem seconds (wall clock) as a dict."""
+        out = {'samples': self.computer.samples, 'outputs': self.out_seq}
+        if self.run.clock != 'wall':
+            return out
+        sw = np.asarray(self.sample_wall) * self.run.time_scale
+        per = np.diff(sw)
+        dl = np.asarray(self.delays)
+        for name, v in (('period', per), ('delay', dl)):
+            if v.size:
+                out[f'{name}_mean'] = float(v.mean())
+                out[f'{name}_p50'] = float(np.percentile(v, 50))
+                out[f'{name}_p99'] = float(np.percentile(v, 99))
+                out[f'{name}_max'] = float(v.max())
+        out.update(overruns=self.overruns, missed=self.missed, stale=self.stale,
+                   late_releases=self.late_releases, nominal_period=self.cfg.period,
+                   nominal_delay=self.cfg.tau)
+        return out
+
+    def publish_diag(self):
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        st = DiagnosticStatus()
+        st.name = 'digital_computer'
+        st.hardware_id = 'digital'
+        tm = self.timing()
+        bad = tm.get('overruns', 0) or tm.get('missed', 0)
+        st.level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
+        st.message = 'overruns' if bad else ('stopped' if self.stopped else 'running')
+        st.values = [KeyValue(key=k, value=repr(v)) for k, v in tm.items()]
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = DigitalComputerNode()
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        ex.spin()
+    except ConfigError as e:
+        print(f'digital_node: error: {e}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.publish_diag()
+            except Exception:  # noqa: BLE001  (context may already be shut down)
+                pass
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

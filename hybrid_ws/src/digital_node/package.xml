@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>digital_node</name>
+  <version>0.1.0</version>
+  <description>
+    The digital computer: samples every T on a timer, computes M = M_Q Q + M_alpha alpha,
+    releases it after a timer-driven delay tau through the configured compensator.
+  </description>
+  <maintainer email="maintainers@users.noreply.hybriddelay.example">Hybrid loop maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>compensators</exec_depend>
+  <exec_depend>hybrid_common</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,1 @@
+"""Shared by the hybrid-loop nodes: topics and field layouts (ROS-free), QoS and parameters."""
