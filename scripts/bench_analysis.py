@@ -42,7 +42,7 @@ def main():
         print(f'{comp:>14} {a.shape[1]:6d} {n.size / vec:17.0f} {n.size / plain:17.0f} {plain / vec:7.1f}')
     with tempfile.TemporaryDirectory() as d:
         env = dict(os.environ)
-        cmd = [sys.executable, '-m', 'hybrid_tools.cli', 'paper', '--out', d]
+        cmd = [sys.executable, '-m', 'hybrid_tools', 'paper', '--out', d]
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True, env=env)
         full = time.perf_counter() - t0

@@ -11,7 +11,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def hybrid(*args, timeout=60):
-    return subprocess.run([sys.executable, '-m', 'hybrid_tools.cli', *args], capture_output=True,
+    return subprocess.run([sys.executable, '-m', 'hybrid_tools', *args], capture_output=True,
                           text=True, timeout=timeout, cwd=REPO)
 
 

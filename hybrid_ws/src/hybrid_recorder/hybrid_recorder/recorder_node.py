@@ -151,7 +151,7 @@ def main(args=None):
     except SystemExit as e:
         code = int(e.code or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        code = 130          # stopped by a signal before the run ended (the file is complete)
     finally:
         if node is not None:
             node.close()

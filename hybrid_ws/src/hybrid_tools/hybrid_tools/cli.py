@@ -12,8 +12,7 @@ import sys
 __all__ = ['main', 'UsageError', 'add_loop_options', 'loop_config_from_args']
 
 
-class UsageError(Exception):
-    """Bad command-line input; the message is printed as one line and the exit status is 2."""
+from .errors import ToolError, UsageError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -218,12 +217,9 @@ def main(argv=None):
     except UsageError as e:
         print(f'hybrid: error: {e}', file=sys.stderr)
         return 2
-    except Exception as e:  # noqa: BLE001  (one line, never a traceback)
-        name = type(e).__name__
-        if name in ('RunError', 'RecordingError', 'AnalysisError'):
-            print(f'hybrid: error: {e}', file=sys.stderr)
-            return 1
-        raise
+    except ToolError as e:
+        print(f'hybrid: error: {e}', file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print('hybrid: interrupted', file=sys.stderr)
         return 130

@@ -4,7 +4,8 @@ import json
 import math
 import os
 
-from .cli import UsageError, _float, loop_config_from_args
+from .cli import _float, loop_config_from_args
+from .errors import ToolError, UsageError
 
 __all__ = ['register', 'run_config_from_args']
 
@@ -77,7 +78,7 @@ def cmd_run(args):
     return 0
 
 
-class RunError(Exception):
+class RunError(ToolError):
     """A run that started but failed (exit status 1)."""
 
 

@@ -9,7 +9,7 @@ import sys
 import tempfile
 import time
 
-__all__ = ['ros_env', 'DomainLock', 'node_command', 'stop_process', 'describe_exit']
+__all__ = ['ros_env', 'DomainLock', 'node_command', 'start_node', 'stop_process', 'describe_exit']
 
 _LOCK_DIR = os.path.join(tempfile.gettempdir(), 'hybrid-ros-domains')
 
@@ -63,6 +63,21 @@ def ros_env(domain):
     return env
 
 
+def _die_with_parent():
+    """preexec_fn: the child gets SIGTERM if the supervising process dies (Linux)."""
+    try:
+        import ctypes
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def start_node(cmd, env, log):
+    """Popen a node process that dies with its parent, output to ``log``."""
+    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+
+
 def node_command(module, params_file, extra=()):
     """Command line that runs a node module with a parameters file."""
     return [sys.executable, '-m', module, '--ros-args', '--params-file', params_file,
@@ -93,4 +108,6 @@ def describe_exit(code):
             return f'killed by {signal.Signals(-code).name}'
         except ValueError:
             return f'killed by signal {-code}'
+    if code == 130:
+        return 'exit status 130 (stopped by a signal)'
     return f'exit status {code}'

@@ -12,13 +12,15 @@ import numpy as np
 
 from compensators import ConfigError, RunConfig
 
+from .errors import ToolError
+
 __all__ = ['Recording', 'RecordingError', 'read_recording', 'decode_joint_state']
 
 STATE, APPLIED, OUTPUT = '/plant/state', '/plant/applied', '/computer/output'
 DIAG, STATUS, CLOCK = '/diagnostics', '/run/status', '/clock'
 
 
-class RecordingError(Exception):
+class RecordingError(ToolError):
     """The file is missing, empty, not MCAP, or not a recording made by this project."""
 
 

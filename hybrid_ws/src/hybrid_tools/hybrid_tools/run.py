@@ -2,12 +2,14 @@
 
 import json
 import os
+import signal
 import tempfile
+import threading
 import time
 
 from compensators import RunConfig
 
-from .procs import DomainLock, describe_exit, node_command, ros_env, stop_process
+from .procs import DomainLock, describe_exit, node_command, ros_env, start_node, stop_process
 
 __all__ = ['run_loop', 'RunFailed', 'write_params']
 
@@ -62,16 +64,28 @@ def run_loop(run: RunConfig, out, timeout=None, log_dir=None, quiet=True, domain
     params = os.path.join(tmp, 'params.yaml')
     write_params(params, run, run_id, out)
     t_start = time.monotonic()
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        old_term = signal.signal(signal.SIGTERM, _term_as_interrupt)
+    try:
+        return _run(run, out, timeout, log_dir, tmp, run_id, params, t_start, domain, on_start)
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+
+
+def _term_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _run(run, out, timeout, log_dir, tmp, run_id, params, t_start, domain, on_start):
     with DomainLock(domain) as lock:
         env = ros_env(lock.domain)
         procs, logs = {}, {}
         try:
             for name, module in NODES:
                 logs[name] = open(os.path.join(log_dir, f'{name}.log'), 'w+')
-                import subprocess
-                procs[name] = subprocess.Popen(node_command(module, params), env=env,
-                                               stdout=logs[name], stderr=subprocess.STDOUT,
-                                               stdin=subprocess.DEVNULL)
+                procs[name] = start_node(node_command(module, params), env, logs[name])
             if on_start is not None:
                 on_start(procs)
             outcome = _supervise(procs, logs, timeout)
@@ -129,7 +143,7 @@ def _supervise(procs, logs, timeout):
                 continue
             if name == 'analog_node' and code in (0, 3):
                 continue
-            if name == 'recorder' and code == 0 and plant.poll() in (0, 3):
+            if name == 'recorder' and code == 0:      # it closes itself at the end of the run
                 continue
             why = _last_error(logs[name])
             return {'outcome': 'failed',
