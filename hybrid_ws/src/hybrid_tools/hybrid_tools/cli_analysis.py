@@ -1,0 +1,126 @@
+"""``hybrid analyze``, ``replay`` and ``sweep``."""
+
+import json
+import math
+import os
+
+from .errors import ToolError, UsageError
+
+__all__ = ['register']
+
+
+def cmd_analyze(args):
+    from .analysis import analyze, plot
+    from .recording import read_recording
+    rec = read_recording(args.file)
+    res = analyze(rec)
+    if args.plot:
+        if not args.plot.lower().endswith('.png'):
+            raise UsageError(f'--plot must name a .png file, got {args.plot!r}')
+        d = os.path.dirname(os.path.abspath(args.plot))
+        if not os.path.isdir(d):
+            raise UsageError(f'--plot directory does not exist: {d}')
+        plot(rec, res, args.plot)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    cfg = rec.config
+    lp = cfg.loop
+    print(f'{args.file}: {lp.compensator.spec}, M_Q={lp.mq:g} M_alpha={lp.ma:g}, '
+          f'{lp.samples_per_cycle:.4g} samples/cycle, tau/T={lp.tau_over_t:g}, clock {cfg.clock}')
+    if rec.truncated:
+        print(f'TRUNCATED recording: analysed the {rec.messages_used} messages recovered')
+    tm = res['timing']
+    for name in ('period', 'delay'):
+        s = tm[name]
+        if s:
+            nom = tm[f'nominal_{name}']
+            print(f'realised {name}: mean {s["mean"]:.6g} s (nominal {nom:.6g}), p50 {s["p50"]:.6g}, '
+                  f'p99 {s["p99"]:.6g}, max {s["max"]:.6g}')
+    print(f'messages lost {tm["lost"]}, reordered {tm["reordered"]}, overruns {tm.get("overruns", 0)}, '
+          f'missed {tm.get("missed", 0)}, stale {tm.get("stale", 0)}')
+    print(f'identified roots (order {res["identified"]["order"]}, from {res["samples"]} samples):')
+    for r in res['identified']['roots']:
+        print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
+              f'{r["frequency"]:.4f} rad/s   damping {r["damping"] if r["damping"] is None else round(r["damping"], 4)}')
+    print('analytic roots:')
+    for r in res['analytic']['roots']:
+        print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
+              f'{"principal" if r["principal"] else "extra"}')
+    if res.get('dominant'):
+        print(f'dominant root: identified vs analytic relative distance {res["dominant"]["relative"]:.2e}')
+    e = res['error']
+    if e:
+        print(f'error vs ideal continuous solution: alpha RMS {e["rms_alpha"]:.4g} max {e["max_alpha"]:.4g}; '
+              f'Q RMS {e["rms_Q"]:.4g} max {e["max_Q"]:.4g}')
+    print('verdict: ' + ('stable' if res['stable'] else 'UNSTABLE') + (' (overload)' if res['overload'] else ''))
+    return 0
+
+
+def cmd_sweep(args):
+    from .cli import loop_config_from_args
+    from .cli_run import run_config_from_args
+    from .sweep import parse_grid, run_sweep, sweep_figure, sweep_table
+    try:
+        grid = parse_grid(args.grid)
+    except ValueError as e:
+        raise UsageError(f'--samples-per-cycle: {e}') from None
+    args.samples_per_cycle, args.period = grid[0], None
+    base = run_config_from_args(args)
+    loop_config_from_args(args)
+    if args.jobs is not None and not 1 <= args.jobs <= 16:
+        raise UsageError(f'--jobs must be 1..16, got {args.jobs}')
+    out = args.out
+    results, secs = run_sweep(base, grid, os.path.join(out, 'runs'), jobs=args.jobs,
+                              progress=not args.json)
+    md, meas, al = sweep_table(base, results)
+    with open(os.path.join(out, 'sweep.md'), 'w') as fh:
+        fh.write(md + '\n')
+    with open(os.path.join(out, 'sweep.json'), 'w') as fh:
+        json.dump({'results': results, 'measured_limit': meas, 'analytic_limit': al,
+                   'seconds': secs, 'config': base.to_dict()}, fh)
+    sweep_figure(base, results, os.path.join(out, 'sweep.png'))
+    if args.json:
+        print(json.dumps({'measured_limit': meas, 'analytic_limit': al, 'seconds': secs,
+                          'points': len(results), 'out': out}))
+    else:
+        print(md)
+        print(f'\n{len(results)} runs in {secs:.1f} s; table, figure and recordings in {out}')
+    if any(r.get('error') for r in results):
+        raise ToolError(f'{sum(1 for r in results if r.get("error"))} run(s) of the sweep failed')
+    return 0
+
+
+def cmd_replay(args):
+    from .replay import replay
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise UsageError(f'--rate must be > 0, got {args.rate!r}')
+    n = replay(args.file, rate=args.rate, domain=args.domain)
+    print(f'replayed {n} messages from {args.file}')
+    return 0
+
+
+def register(sub, add_loop_options, add_run_options):
+    p = sub.add_parser('analyze', help='root and error analysis of a recording (no ROS needed)')
+    p.add_argument('file', help='RUN.mcap')
+    p.add_argument('--json', action='store_true')
+    p.add_argument('--plot', help='write time histories and the s-plane to this PNG')
+    p.set_defaults(func=cmd_analyze)
+    p = sub.add_parser('sweep', help='distributed runs over a grid of samples per cycle')
+    add_loop_options(p)
+    add_run_options(p)
+    # the grid replaces the single rate of the loop options
+    for a in p._actions:
+        if a.dest == 'samples_per_cycle':
+            a.type = str
+            a.dest = 'grid'
+            a.required = True
+            a.help = 'grid START:STOP[:STEP] or a list, e.g. 8:30:1'
+    p.add_argument('--out', default='out/sweep', help='output directory (default out/sweep)')
+    p.add_argument('--jobs', type=int, default=None, help='runs at once (default: cores)')
+    p.set_defaults(func=cmd_sweep, period=None)
+    p = sub.add_parser('replay', help='republish a recording onto ROS (with /clock)')
+    p.add_argument('file')
+    p.add_argument('--rate', type=float, default=1.0, help='speed factor against the recording (default 1)')
+    p.add_argument('--domain', type=int, default=None, help='ROS domain (default: ROS_DOMAIN_ID)')
+    p.set_defaults(func=cmd_replay)

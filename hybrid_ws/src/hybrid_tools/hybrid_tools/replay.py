@@ -1,0 +1,65 @@
+"""Republish a recording onto ROS so that live tools can watch a past run."""
+
+import os
+import time
+
+from .errors import ToolError
+from .recording import read_recording
+
+__all__ = ['replay']
+
+
+def replay(path, rate=1.0, domain=None, wait_subscribers=0.0):
+    """Publish every recorded message, paced by the recorded receipt times / ``rate``.
+
+    /clock is republished as recorded (lockstep runs) so that ``use_sim_time`` tools follow
+    the problem time.  Returns the number of messages published.
+    """
+    read_recording(path)                      # validates the file (clear error if not ours)
+    if domain is not None:
+        os.environ['ROS_DOMAIN_ID'] = str(domain)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from mcap.stream_reader import StreamReader
+    from mcap.records import Channel, Message, Schema
+    from rosidl_runtime_py.utilities import get_message
+    qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                     depth=5000, durability=DurabilityPolicy.VOLATILE)
+    rclpy.init()
+    node = rclpy.create_node('hybrid_replay')
+    pubs, schemas, channels = {}, {}, {}
+    n = 0
+    try:
+        with open(path, 'rb') as fh:
+            t_first = None
+            w_first = time.monotonic()
+            for rec in StreamReader(fh, emit_chunks=False).records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                    typ = get_message(schemas[rec.schema_id].name)
+                    pubs[rec.id] = node.create_publisher(typ, rec.topic, qos)
+                    if wait_subscribers:
+                        end = time.monotonic() + wait_subscribers
+                        while pubs[rec.id].get_subscription_count() < 1 and time.monotonic() < end:
+                            time.sleep(0.01)
+                elif isinstance(rec, Message) and rec.channel_id in pubs:
+                    if t_first is None:
+                        t_first = rec.log_time
+                    due = w_first + (rec.log_time - t_first) * 1e-9 / rate
+                    delay = due - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                    pubs[rec.channel_id].publish(bytes(rec.data))
+                    n += 1
+    except Exception as e:  # noqa: BLE001
+        if type(e).__name__ in ('McapError', 'EndOfFile', 'InvalidMagic', 'EOFError'):
+            pass              # a truncated file: what was read has been replayed
+        else:
+            raise ToolError(f'replay failed: {e}') from None
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return n
