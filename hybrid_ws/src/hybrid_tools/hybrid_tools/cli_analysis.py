@@ -95,7 +95,9 @@ def cmd_replay(args):
     from .replay import replay
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise UsageError(f'--rate must be > 0, got {args.rate!r}')
-    n = replay(args.file, rate=args.rate, domain=args.domain)
+    if not (math.isfinite(args.wait) and args.wait >= 0):
+        raise UsageError(f'--wait must be >= 0, got {args.wait!r}')
+    n = replay(args.file, rate=args.rate, domain=args.domain, wait_subscribers=args.wait)
     print(f'replayed {n} messages from {args.file}')
     return 0
 
@@ -123,4 +125,6 @@ def register(sub, add_loop_options, add_run_options):
     p.add_argument('file')
     p.add_argument('--rate', type=float, default=1.0, help='speed factor against the recording (default 1)')
     p.add_argument('--domain', type=int, default=None, help='ROS domain (default: ROS_DOMAIN_ID)')
+    p.add_argument('--wait', type=float, default=2.0,
+                   help='seconds to wait for a subscriber before the first message (default 2)')
     p.set_defaults(func=cmd_replay)

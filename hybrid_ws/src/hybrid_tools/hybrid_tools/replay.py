@@ -23,7 +23,11 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from mcap.stream_reader import StreamReader
     from mcap.records import Channel, Message, Schema
-    from rosidl_runtime_py.utilities import get_message
+
+    def get_message(name):
+        pkg, kind, cls = name.split('/')
+        import importlib
+        return getattr(importlib.import_module(f'{pkg}.{kind}'), cls)
     qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                      depth=5000, durability=DurabilityPolicy.VOLATILE)
     rclpy.init()
@@ -41,11 +45,15 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0):
                     channels[rec.id] = rec
                     typ = get_message(schemas[rec.schema_id].name)
                     pubs[rec.id] = node.create_publisher(typ, rec.topic, qos)
-                    if wait_subscribers:
-                        end = time.monotonic() + wait_subscribers
-                        while pubs[rec.id].get_subscription_count() < 1 and time.monotonic() < end:
-                            time.sleep(0.01)
                 elif isinstance(rec, Message) and rec.channel_id in pubs:
+                    if t_first is None and wait_subscribers:
+                        # give live tools a moment to discover the replay's publishers
+                        end = time.monotonic() + wait_subscribers
+                        while (not any(p.get_subscription_count() for p in pubs.values())
+                               and time.monotonic() < end):
+                            time.sleep(0.01)
+                        time.sleep(0.2)
+                        w_first = time.monotonic()
                     if t_first is None:
                         t_first = rec.log_time
                     due = w_first + (rec.log_time - t_first) * 1e-9 / rate

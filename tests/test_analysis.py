@@ -1,0 +1,219 @@
+"""Replay of recordings into root and error analysis (integration: real processes over DDS).
+
+Analytic reference values: compensators' exact loop model (tested against the paper's
+polynomial and an independent simulation in test_loop_model.py).
+"""
+
+import json
+import math
+import os
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from compensators import LoopConfig, RunConfig, roots, stability_limit
+from hybrid_tools.analysis import analyze, identify_modes
+from hybrid_tools.recording import read_recording
+from hybrid_tools.run import run_loop
+from hybrid_tools.sweep import measured_limit, run_sweep
+
+pytestmark = pytest.mark.integration
+
+
+def lockstep(tmp_path, comp, mq, n, tau=None, cycles=12.0, fine=10, name='r'):
+    loop = LoopConfig.make(mq, -1.0, samples_per_cycle=n, compensator=comp, tau_over_t=tau)
+    run = RunConfig(loop=loop, clock='lockstep', cycles=cycles, fine_steps=fine)
+    path = str(tmp_path / f'{name}.mcap')
+    run_loop(run, path)
+    return analyze(read_recording(path)), loop
+
+
+def dominant_analytic(loop):
+    r = roots(loop)
+    return r.s[np.argmax(np.abs(r.z))]
+
+
+def test_identify_modes_on_synthetic_signal():
+    # two known modes in two channels, no noise: recovered to 1e-10
+    z = np.array([0.9 * np.exp(0.3j), 0.9 * np.exp(-0.3j), 0.5])
+    j = np.arange(60)
+    sig = np.c_[np.real(2 * z[0] ** j) + 0.3 * z[2] ** j, np.imag(z[0] ** j) - z[2] ** j]
+    zi, _ = identify_modes(sig, rel_tol=1e-9)
+    assert zi.size == 3
+    np.testing.assert_allclose(np.sort_complex(zi), np.sort_complex(z), atol=1e-10)
+
+
+@pytest.mark.parametrize('comp,mq,n_unstable,n_stable', [('linear', -1.0, 10.0, 20.0),
+                                                         ('quadratic', -1.0, 20.0, 40.0)])
+def test_low_rate_instability_is_found(tmp_path, comp, mq, n_unstable, n_stable):
+    a, loop = lockstep(tmp_path, comp, mq, n_unstable, name='u')
+    assert a['stable'] is False
+    s_an = dominant_analytic(loop)
+    s_id = complex(*a['dominant']['identified'])
+    assert s_an.real > 0 and abs(s_an.imag) > 0                   # a growing oscillation
+    assert abs(s_id - s_an) <= 0.05 * abs(s_an)
+    b, _ = lockstep(tmp_path, comp, mq, n_stable, name='s')
+    assert b['stable'] is True and b['overload'] is False
+
+
+def test_lockstep_sweep_locates_case3_boundary(tmp_path):
+    base = RunConfig(loop=LoopConfig.make(-1.0, -1.0, samples_per_cycle=13, compensator='linear'),
+                     clock='lockstep', cycles=8.0, fine_steps=10)
+    results, _ = run_sweep(base, [11.0, 12.0, 13.0, 14.0, 15.0, 16.0], str(tmp_path), progress=False)
+    meas = measured_limit(results)
+    ana = stability_limit(base.loop)['samples_per_cycle']
+    assert meas is not None and abs(meas - ana) <= 1.0
+
+
+ALL = [('ideal', None, 12.0), ('delay', 1.0, 40.0), ('linear', 1.0, 20.0),
+       ('quadratic', 0.4, 30.0), ('munroe:taps=4,degree=2', 1.0, 60.0),
+       ('coeffs:1.8,-0.8', 1.0, 20.0), ('miura-iwata', 1.0, 20.0), ('foh', 0.5, 20.0),
+       ('input', 1.0, 20.0), ('corrected:mq=-0.6,ma=-0.7', 1.5, 10.0)]
+
+
+@pytest.mark.parametrize('comp,tau,n', ALL)
+def test_every_compensator_identified_roots_match(tmp_path, comp, tau, n):
+    # lockstep data are exact to rounding: each identified root within 1e-6 of an analytic one
+    a, loop = lockstep(tmp_path, comp, -1.0, n, tau=tau, cycles=4.0)
+    assert a['identified']['order'] >= 2
+    for d in a['distance']:
+        assert d['distance'] <= 1e-6 * max(1.0, abs(complex(*d['analytic'])))
+    # and the two principal roots are among those identified
+    an = np.array([complex(*v) for v in a['analytic']['s']])
+    pr = an[[r['principal'] for r in a['analytic']['roots']]]
+    ident = np.array([complex(*v) for v in a['identified']['s']])
+    for p in pr:
+        assert np.min(np.abs(ident - p)) <= 1e-6 * max(1.0, abs(p))
+
+
+def test_wall_run_roots_agree_within_jitter_tolerance(tmp_path):
+    # time-scaled wall run of case III, stable side (N = 20). Tolerance from the measured
+    # jitter: |ds/dtau| * 3 sigma_tau + |ds/dT| * 3 sigma_T (finite differences of the
+    # exact model) plus 2 % for the matrix-pencil fit of a non-ideal (jittered) signal.
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=12.0, compensator='linear')
+    run = RunConfig(loop=loop, clock='wall', cycles=3.0, fine_steps=20, time_scale=4.0)
+    path = str(tmp_path / 'w.mcap')
+    run_loop(run, path)
+    a = analyze(read_recording(path))
+    tm = a['timing']
+    t_r, d_r = tm['period']['mean'], tm['delay']['mean']
+
+    def dom(period, tau):
+        c = LoopConfig(mq=-1.0, ma=-1.0, period=period, tau_over_t=tau / period, compensator='linear')
+        return dominant_analytic(c)
+    s0 = dom(t_r, d_r)
+    h = 1e-4
+    ds_dtau = abs(dom(t_r, d_r + h) - s0) / h
+    ds_dt = abs(dom(t_r + h, d_r) - s0) / h
+    tol = ds_dtau * 3 * tm['delay']['std'] + ds_dt * 3 * tm['period']['std'] + 0.02 * abs(s0)
+    s_id = complex(*a['dominant']['identified'])
+    assert abs(s_id - s0) <= tol, (s_id, s0, tol)
+
+
+def hybrid(*args):
+    return subprocess.run([sys.executable, '-m', 'hybrid_tools', *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+@pytest.fixture(scope='module')
+def good_recording(tmp_path_factory):
+    d = tmp_path_factory.mktemp('rec')
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
+    path = str(d / 'good.mcap')
+    run_loop(RunConfig(loop=loop, cycles=6.0, fine_steps=20), path)
+    return path
+
+
+def test_analyze_cli_json(good_recording, tmp_path):
+    png = tmp_path / 'a.png'
+    p = hybrid('analyze', good_recording, '--json', '--plot', str(png))
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    for k in ('identified', 'analytic', 'stable', 'timing', 'error'):
+        assert k in d
+    assert all(len(v) == 2 for v in d['identified']['s'] + d['analytic']['s'])
+    assert d['stable'] is True and d['timing']['lost'] == 0
+    assert png.read_bytes()[:4] == b'\x89PNG'
+
+
+def test_analyze_truncated_recovers_and_counts(good_recording, tmp_path):
+    data = open(good_recording, 'rb').read()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:int(len(data) * 0.6)])
+    p = hybrid('analyze', str(cut))
+    assert p.returncode == 0, p.stderr
+    assert 'TRUNCATED' in p.stdout and 'messages recovered' in p.stdout
+
+
+@pytest.mark.parametrize('kind', ['missing', 'empty', 'text', 'dir', 'foreign', 'header_only',
+                                  'corrupt'])
+def test_analyze_bad_files(good_recording, tmp_path, kind):
+    path = tmp_path / 'bad.mcap'
+    if kind == 'empty':
+        path.write_bytes(b'')
+    elif kind == 'text':
+        path.write_text('hello, not mcap\n')
+    elif kind == 'dir':
+        path.mkdir()
+    elif kind == 'foreign':
+        from mcap.writer import Writer
+        with open(path, 'wb') as fh:
+            w = Writer(fh)
+            w.start(profile='ros2', library='someone-else')
+            sid = w.register_schema('std_msgs/msg/String', 'ros2msg', b'string data')
+            cid = w.register_channel('/chatter', 'cdr', sid)
+            w.add_message(cid, log_time=1, publish_time=1, data=b'\0\1\0\0\3\0\0\0hi\0')
+            w.finish()
+    elif kind == 'header_only':
+        path.write_bytes(open(good_recording, 'rb').read()[:200])
+    elif kind == 'corrupt':
+        data = bytearray(open(good_recording, 'rb').read())
+        mid = len(data) // 3
+        data[mid:mid + 4000] = os.urandom(4000)
+        path.write_bytes(bytes(data))
+    p = hybrid('analyze', str(path))
+    assert 'Traceback' not in p.stderr
+    if kind == 'corrupt' and p.returncode == 0:
+        assert 'TRUNCATED' in p.stdout               # analysed what could be recovered, said so
+        return
+    assert p.returncode != 0
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+def test_replay_republishes(good_recording):
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from hybrid_common.ros import LOOP_QOS
+    from hybrid_tools.procs import DomainLock
+    with DomainLock() as lock:
+        os.environ['ROS_DOMAIN_ID'] = str(lock.domain)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        rclpy.init()
+        try:
+            node = rclpy.create_node('replay_listener')
+            got = []
+            node.create_subscription(JointState, '/plant/state', lambda m: got.append(m), LOOP_QOS)
+            env = dict(os.environ)
+            p = subprocess.Popen([sys.executable, '-c',
+                                  'import sys; from hybrid_tools.replay import replay; '
+                                  f'print(replay({good_recording!r}, rate=5.0, domain={lock.domain}, '
+                                  'wait_subscribers=10.0))'],
+                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            deadline = time.monotonic() + 60
+            while p.poll() is None and time.monotonic() < deadline:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            out, err = p.communicate(timeout=10)
+            assert p.returncode == 0, err
+            rec = read_recording(good_recording)
+            assert len(got) == rec.counts['/plant/state']
+            assert list(got[0].name)[:2] == ['t', 'Q']
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
