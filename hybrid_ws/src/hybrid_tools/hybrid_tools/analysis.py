@@ -2,8 +2,8 @@
 
 The closed-loop roots are identified from the recorded sampled signals alone with a
 multi-channel matrix-pencil (Ho-Kalman) fit: after its initial disturbance the loop runs
-free, so its sampled signals are sums of modes z_i^j.  The model order is the number of
-Hankel singular values above a noise floor set by the clock (rounding for lockstep, timing
+free, so its sampled signals are sums of modes z_i^j.  The model order is where the
+Hankel singular values drop most above a noise floor set by the clock (rounding for lockstep, timing
 jitter for wall runs); the fit is never given the analytic roots.
 """
 
@@ -32,8 +32,9 @@ def identify_modes(signals, rel_tol=1e-8, max_order=16):
     signals : ndarray (K, C)
         Equally spaced samples of C channels.
     rel_tol : float
-        Singular values below ``rel_tol`` times the largest are noise; the count above it
-        is the model order.
+        Noise floor: singular values below ``rel_tol`` times the largest are noise.  The
+        model order is where the singular values drop most (largest ratio of neighbours)
+        above that floor.
     max_order : int
 
     Returns
@@ -61,8 +62,14 @@ def identify_modes(signals, rel_tol=1e-8, max_order=16):
     h1 = x[idx + 1].transpose(0, 2, 1).reshape(rows * c, cols - 1)
     u, s, vt = np.linalg.svd(h0, full_matrices=False)
     sv = s / s[0]
-    r = int(np.sum(sv > rel_tol))
-    r = max(1, min(r, max_order, rows * c, cols - 1))
+    # order: the largest gap in the singular values, looking only down to the noise floor
+    top = min(max_order, sv.size - 1)
+    floor_n = int(np.sum(sv > rel_tol))
+    span = max(1, min(top, floor_n))
+    with np.errstate(divide='ignore'):
+        gaps = sv[:span] / np.maximum(sv[1:span + 1], 1e-300)
+    r = int(np.argmax(gaps)) + 1
+    r = max(1, min(r, rows * c, cols - 1))
     a = (u[:, :r].T @ h1 @ vt[:r].T) / s[:r][None, :]
     z = np.linalg.eigvals(a)
     return z[np.argsort(-np.abs(z), kind='stable')], sv

@@ -125,7 +125,7 @@ def read_recording(path):
     truncated, problems = False, []
     fields = {}
     with open(path, 'rb') as fh:
-        reader = StreamReader(fh, skip_magic=False, emit_chunks=False)
+        reader = StreamReader(fh, skip_magic=False, emit_chunks=False, validate_crcs=True)
         try:
             for rec in reader.records:
                 if isinstance(rec, Schema):
