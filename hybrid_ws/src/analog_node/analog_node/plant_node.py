@@ -5,6 +5,7 @@ Exit status: 0 run complete, 3 overload, 2 bad parameter, 4 peer not responding,
 
 import math
 import sys
+import threading
 import time
 
 import rclpy
@@ -64,6 +65,7 @@ class AnalogPlantNode(Node):
         self.overloaded = False
         self.finished = False
         self.state_rate_cap = None
+        self.lock = threading.Lock()
 
     # ---- messages ----------------------------------------------------------------------
     def on_ready(self, msg):
@@ -75,10 +77,13 @@ class AnalogPlantNode(Node):
         j = int(d['j'])
         if self.run.clock == 'lockstep':
             self.received[j] = d['y']
-        elif not self.finished:
-            t = self._wall_problem_time()
-            self._advance(t)
-            self._apply(j, d['y'], t)
+        else:
+            with self.lock:
+                if self.finished:
+                    return
+                t = self._wall_problem_time()
+                self._advance(t)
+                self._apply(j, d['y'], t)
 
     def publish_state(self, sample_j):
         q, al = self.plant.measured()
@@ -224,31 +229,45 @@ class AnalogPlantNode(Node):
         self.result = None
         last_diag = [time.monotonic()]
 
-        def tick():
-            if self.result is not None:
-                return
-            t = min(self._wall_problem_time(), run.t_end)
-            self._advance(t)
-            if self.publish_state(-1):
-                self.result = self.stop_overload()
-                return
-            if time.monotonic() - last_diag[0] > 1.0:
-                last_diag[0] = time.monotonic()
-                self.publish_diag()
-            if t >= run.t_end:
-                self.finished = True
-                self.publish_diag()
-                self.publish_status('done', clock='wall')
-                self.result = EXIT_DONE
+        def ticker():
+            # fine-step publication on absolute deadlines (the integration itself is exact
+            # to the instant of each publication or input arrival)
+            k = 0
+            while self.result is None and rclpy.ok():
+                k += 1
+                deadline = self.t0_wall + k * h_wall
+                delay = deadline - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                with self.lock:
+                    if self.result is not None:
+                        return
+                    t = min(self._wall_problem_time(), run.t_end)
+                    self._advance(t)
+                    if self.publish_state(-1):
+                        self.result = self.stop_overload()
+                        return
+                    if time.monotonic() - last_diag[0] > 1.0:
+                        last_diag[0] = time.monotonic()
+                        self.publish_diag()
+                    if t >= run.t_end:
+                        self.finished = True
+                        self.publish_diag()
+                        self.publish_status('done', clock='wall')
+                        self.result = EXIT_DONE
+                        return
 
-        timer = self.create_timer(h_wall, tick)
-        while self.result is None:
+        th = threading.Thread(target=ticker, name='analog-ticker', daemon=True)
+        th.start()
+        while self.result is None and th.is_alive():
             ex.spin_once(timeout_sec=0.1)
-        timer.cancel()
-        return self.result
+        th.join(timeout=5.0)
+        return self.result if self.result is not None else 1
 
 
 def main(args=None):
+    # real-time frame threads must get the interpreter promptly when their deadline comes
+    sys.setswitchinterval(2e-4)
     rclpy.init(args=args)
     node = None
     code = 1

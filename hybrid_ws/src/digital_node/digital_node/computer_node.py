@@ -2,13 +2,16 @@
 
 In ``lockstep`` the sample instants and the delay are problem time: each sample state the
 plant flags is computed and its output is published stamped with its release instant
-jT + tau, which the plant applies exactly then.  In ``wall`` a real timer samples the latest
-state every T (wall T / time scale) and a one-shot timer releases the output tau later; the
+jT + tau, which the plant applies exactly then.  In ``wall`` a real-time frame thread samples the
+latest state every T (wall T / time scale, absolute deadlines) and releases each output tau
+later; the
 node measures what it realised (period, delay, overruns, missed and stale samples) and
 publishes it on /diagnostics.
 """
 
+import heapq
 import sys
+import threading
 import time
 
 import numpy as np
@@ -42,7 +45,9 @@ class DigitalComputerNode(Node):
         self.used_seq = -1
         self.out_seq = 0
         self.stopped = False
-        self.timer = None
+        self.thread = None
+        self.lock = threading.Lock()
+        self.period_err = []
         self.t0_wall = None
         # realised timing (problem seconds)
         self.sample_wall = []
@@ -57,8 +62,6 @@ class DigitalComputerNode(Node):
     def on_status(self, msg):
         if '"state": "done"' in msg.data or '"state": "overload"' in msg.data:
             self.stopped = True
-            if self.timer is not None:
-                self.timer.cancel()
             self.publish_diag()
 
     def _wait_outputs_matched(self):
@@ -78,56 +81,79 @@ class DigitalComputerNode(Node):
             t_rel = (j + self.cfg.tau_over_t) * self.cfg.period
             self._publish(j, y, m, d, d['t'], t_rel)
             return
-        self.latest = d
-        self.latest_seq = int(d['seq'])
-        if self.timer is None and not self.stopped:
-            self._wait_outputs_matched()
-            self.t0_wall = time.monotonic()
-            self.next_j = 0
-            self.timer = self.create_timer(self.cfg.period / self.run.time_scale, self.on_timer)
-            self.on_timer()
+        with self.lock:
+            self.latest = d
+            self.latest_seq = int(d['seq'])
+        if self.thread is None and not self.stopped:
+            self.thread = threading.Thread(target=self._wall_loop, name='sampler', daemon=True)
+            self.thread.start()
 
     def _publish(self, j, y, m, d, t_sample, t_rel):
         self.pub_out.publish(pack(tp.OUTPUT_FIELDS, (j, y, m, d['Q'], d['alpha'], d['u'], t_sample,
                                                      self.out_seq), t_rel))
         self.out_seq += 1
 
-    def on_timer(self):
-        if self.stopped or self.latest is None:
-            return
-        now = time.monotonic()
-        scale, period = self.run.time_scale, self.cfg.period
+    def _wall_loop(self):
+        """The computer's real-time frame: sample every T and release tau after each sample.
+
+        Deadlines are absolute (start + j T and start + j T + tau in wall seconds), so the
+        schedule never drifts; a frame that starts late is counted as an overrun.
+        """
+        self._wait_outputs_matched()
+        scale, period, tau = self.run.time_scale, self.cfg.period, self.cfg.tau
+        t_wall, tau_wall = period / scale, tau / scale
+        start = time.monotonic()
+        self.t0_wall = start
+        events = [(start, 0, 'sample', 0)]         # (deadline, order, kind, payload)
+        order = 1
+        while not self.stopped and rclpy.ok():
+            deadline, _, kind, payload = heapq.heappop(events)
+            delay = deadline - time.monotonic()
+            while delay > 0 and not self.stopped:
+                time.sleep(min(delay, 0.05) if delay > 0.002 else max(delay - 0.0002, 0.0))
+                delay = deadline - time.monotonic()
+            if self.stopped:
+                break
+            now = time.monotonic()
+            if kind == 'sample':
+                j = payload
+                res = self._sample(j, now, deadline)
+                heapq.heappush(events, (start + (j + 1) * t_wall, order, 'sample', j + 1))
+                order += 1
+                if res is not None:
+                    if tau_wall <= 0:
+                        self._release(*res, now)
+                    else:
+                        heapq.heappush(events, (deadline + tau_wall, order, 'release', res))
+                        order += 1
+            else:
+                self._release(*payload, now)
+            if now - self.last_diag > 1.0:
+                self.last_diag = now
+                self.publish_diag()
+
+    def _sample(self, j, now, deadline):
+        period = self.cfg.period
+        scale = self.run.time_scale
+        if now - deadline > 0.5 * period / scale:
+            self.overruns += 1
+            self.missed += int((now - deadline) * scale / period)
         if self.sample_wall:
-            dt = (now - self.sample_wall[-1]) * scale
-            if dt > 1.5 * period:
-                self.overruns += 1
-                self.missed += int(round(dt / period)) - 1
+            self.period_err.append(abs((now - self.sample_wall[-1]) * scale - period))
         self.sample_wall.append(now)
-        d = self.latest
-        if self.latest_seq == self.used_seq:
+        with self.lock:
+            d = self.latest
+            seq = self.latest_seq
+        if d is None:
+            return None
+        if seq == self.used_seq:
             self.stale += 1
-        self.used_seq = self.latest_seq
-        j = self.next_j
-        self.next_j += 1
+        self.used_seq = seq
         m, y = self.computer.compute(d['Q'], d['alpha'], d['u'])
-        t_sample = d['t']
-        tau_wall = self.cfg.tau / scale
-        if tau_wall <= 0:
-            self._release(j, y, m, d, t_sample, now)
-        else:
-            holder = {}
+        return (j, y, m, d, d['t'], now)
 
-            def fire():
-                holder['timer'].cancel()
-                self.destroy_timer(holder['timer'])
-                self._release(j, y, m, d, t_sample, now)
-            holder['timer'] = self.create_timer(tau_wall, fire)
-        if now - self.last_diag > 1.0:
-            self.last_diag = now
-            self.publish_diag()
-
-    def _release(self, j, y, m, d, t_sample, sample_wall):
-        now = time.monotonic()
+    def _release(self, j, y, m, d, t_sample, sample_wall, now=None):
+        now = time.monotonic() if now is None else now
         delay = (now - sample_wall) * self.run.time_scale
         self.delays.append(delay)
         if delay > self.cfg.tau + 0.5 * self.cfg.period:
@@ -148,6 +174,9 @@ class DigitalComputerNode(Node):
                 out[f'{name}_p50'] = float(np.percentile(v, 50))
                 out[f'{name}_p99'] = float(np.percentile(v, 99))
                 out[f'{name}_max'] = float(v.max())
+        if self.period_err:
+            out['period_error_p99'] = float(np.percentile(self.period_err, 99))
+            out['period_error_max'] = float(np.max(self.period_err))
         out.update(overruns=self.overruns, missed=self.missed, stale=self.stale,
                    late_releases=self.late_releases, nominal_period=self.cfg.period,
                    nominal_delay=self.cfg.tau)
@@ -169,6 +198,8 @@ class DigitalComputerNode(Node):
 
 
 def main(args=None):
+    # real-time frame threads must get the interpreter promptly when their deadline comes
+    sys.setswitchinterval(2e-4)
     rclpy.init(args=args)
     node = None
     code = 0

@@ -167,7 +167,7 @@ def cmd_locus(args):
 
 def cmd_paper(args):
     from .paper import write_paper
-    md, rows, secs = write_paper(args.out, figures=not args.no_figures)
+    md, rows, secs = write_paper(args.out, figures=not args.no_figures, measured=args.measured)
     if args.json:
         print(json.dumps({'rows': rows, 'seconds': secs, 'out': args.out}))
     else:
@@ -200,6 +200,8 @@ def build_parser():
     s = sub.add_parser('paper', help="regenerate the paper's claims and figures")
     s.add_argument('--out', default='out/paper', help='output directory (default out/paper)')
     s.add_argument('--no-figures', action='store_true')
+    s.add_argument('--measured', action='store_true',
+                   help='also locate the stability limits with distributed lockstep runs')
     s.add_argument('--json', action='store_true')
     s.set_defaults(func=cmd_paper)
     try:
