@@ -71,7 +71,9 @@ def short_run(tmp):
 def wall_run(tmp, t_wall, hold, fine):
     # time scale 1; the sample period is t_wall problem seconds
     ma = -(2 * math.pi / (20 * t_wall)) ** 2          # 20 samples per cycle of wn
-    loop = LoopConfig(mq=-0.2 * math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=1.0,
+    # zeta = 0.5 with a one-sample delay: stable at 20 samples/cycle (limit 13.05), so the
+    # run lasts the whole hold time
+    loop = LoopConfig(mq=-1.0 * math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=1.0,
                       compensator='delay')
     cycles = hold / (20 * t_wall)
     run = RunConfig(loop=loop, clock='wall', cycles=cycles, fine_steps=fine, time_scale=1.0)

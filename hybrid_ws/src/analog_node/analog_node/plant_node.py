@@ -20,8 +20,8 @@ from std_msgs.msg import Bool, String
 from compensators import ConfigError
 from compensators.sim import AnalogPlant
 from hybrid_common import topics as tp
-from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config, pack,
-                               status_json, unpack)
+from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config,
+                               make_thread_realtime, pack, status_json, unpack)
 
 EXIT_DONE, EXIT_BAD_PARAM, EXIT_OVERLOAD, EXIT_PEER = 0, 2, 3, 4
 
@@ -232,6 +232,7 @@ class AnalogPlantNode(Node):
         def ticker():
             # fine-step publication on absolute deadlines (the integration itself is exact
             # to the instant of each publication or input arrival)
+            make_thread_realtime()
             k = 0
             while self.result is None and rclpy.ok():
                 k += 1

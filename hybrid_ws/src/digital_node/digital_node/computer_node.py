@@ -25,7 +25,8 @@ from std_msgs.msg import String
 from compensators import ConfigError
 from compensators.sim import DigitalComputer
 from hybrid_common import topics as tp
-from hybrid_common.ros import DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config, pack, unpack
+from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LATEST_QOS, LOOP_QOS, declare_run_config,
+                               make_thread_realtime, pack, unpack)
 
 
 class DigitalComputerNode(Node):
@@ -38,7 +39,17 @@ class DigitalComputerNode(Node):
         self.computer = DigitalComputer(self.cfg)
         self.pub_out = self.create_publisher(JointState, tp.OUTPUT, LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
-        self.sub_state = self.create_subscription(JointState, tp.STATE, self.on_state, LOOP_QOS)
+        if self.run.clock == 'lockstep':
+            self.sub_state = self.create_subscription(JointState, tp.STATE, self.on_state, LOOP_QOS)
+            self.io_node = None
+        else:
+            # wall clock: the frame thread takes the newest state itself at each sample
+            # instant from a depth-1 reader on a node no executor spins, so the stream of
+            # fine-step states never wakes this process between samples
+            self.io_node = rclpy.create_node('digital_computer_io',
+                                             context=self.context)
+            self.sub_state = self.io_node.create_subscription(
+                JointState, tp.STATE, lambda m: None, LATEST_QOS)
         self.sub_status = self.create_subscription(String, tp.STATUS, self.on_status, LATCHED_QOS)
         self.latest = None
         self.latest_seq = -1
@@ -48,6 +59,7 @@ class DigitalComputerNode(Node):
         self.thread = None
         self.lock = threading.Lock()
         self.period_err = []
+        self.realtime = False
         self.t0_wall = None
         # realised timing (problem seconds)
         self.sample_wall = []
@@ -81,12 +93,29 @@ class DigitalComputerNode(Node):
             t_rel = (j + self.cfg.tau_over_t) * self.cfg.period
             self._publish(j, y, m, d, d['t'], t_rel)
             return
-        with self.lock:
+
+    def start_wall(self):
+        """Start the frame thread (wall clock)."""
+        self.thread = threading.Thread(target=self._wall_loop, name='sampler', daemon=True)
+        self.thread.start()
+
+    def _take_latest(self):
+        """Newest state from the depth-1 reader (None if nothing new)."""
+        got = None
+        try:
+            with self.sub_state.handle:
+                while True:
+                    info = self.sub_state.handle.take_message(self.sub_state.msg_type, False)
+                    if info is None:
+                        break
+                    got = info[0]
+        except Exception:  # noqa: BLE001  (handle destroyed at shutdown)
+            return None
+        if got is not None:
+            d = unpack(got)
             self.latest = d
             self.latest_seq = int(d['seq'])
-        if self.thread is None and not self.stopped:
-            self.thread = threading.Thread(target=self._wall_loop, name='sampler', daemon=True)
-            self.thread.start()
+        return got
 
     def _publish(self, j, y, m, d, t_sample, t_rel):
         self.pub_out.publish(pack(tp.OUTPUT_FIELDS, (j, y, m, d['Q'], d['alpha'], d['u'], t_sample,
@@ -100,6 +129,10 @@ class DigitalComputerNode(Node):
         schedule never drifts; a frame that starts late is counted as an overrun.
         """
         self._wait_outputs_matched()
+        while self.latest is None and not self.stopped and rclpy.ok():
+            self._take_latest()            # the plant's first state starts the frame
+            time.sleep(0.001)
+        self.realtime = make_thread_realtime()
         scale, period, tau = self.run.time_scale, self.cfg.period, self.cfg.tau
         t_wall, tau_wall = period / scale, tau / scale
         start = time.monotonic()
@@ -110,7 +143,7 @@ class DigitalComputerNode(Node):
             deadline, _, kind, payload = heapq.heappop(events)
             delay = deadline - time.monotonic()
             while delay > 0 and not self.stopped:
-                time.sleep(min(delay, 0.05) if delay > 0.002 else max(delay - 0.0002, 0.0))
+                time.sleep(min(delay, 0.05))
                 delay = deadline - time.monotonic()
             if self.stopped:
                 break
@@ -141,9 +174,9 @@ class DigitalComputerNode(Node):
         if self.sample_wall:
             self.period_err.append(abs((now - self.sample_wall[-1]) * scale - period))
         self.sample_wall.append(now)
-        with self.lock:
-            d = self.latest
-            seq = self.latest_seq
+        self._take_latest()
+        d = self.latest
+        seq = self.latest_seq
         if d is None:
             return None
         if seq == self.used_seq:
@@ -178,6 +211,7 @@ class DigitalComputerNode(Node):
             out['period_error_p99'] = float(np.percentile(self.period_err, 99))
             out['period_error_max'] = float(np.max(self.period_err))
         out.update(overruns=self.overruns, missed=self.missed, stale=self.stale,
+                   realtime_thread=int(self.realtime),
                    late_releases=self.late_releases, nominal_period=self.cfg.period,
                    nominal_delay=self.cfg.tau)
         return out
@@ -207,6 +241,8 @@ def main(args=None):
         node = DigitalComputerNode()
         ex = SingleThreadedExecutor()
         ex.add_node(node)
+        if node.run.clock == 'wall':
+            node.start_wall()
         ex.spin()
     except ConfigError as e:
         print(f'digital_node: error: {e}', file=sys.stderr)
@@ -219,6 +255,9 @@ def main(args=None):
                 node.publish_diag()
             except Exception:  # noqa: BLE001  (context may already be shut down)
                 pass
+            node.stopped = True
+            if node.io_node is not None:
+                node.io_node.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -99,3 +99,22 @@ def unpack(msg):
 
 def status_json(**kw):
     return json.dumps(kw, sort_keys=True)
+
+
+#: wall clock, digital side: only the newest state matters (older ones are dropped unread)
+LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                        depth=1, durability=DurabilityPolicy.VOLATILE)
+
+
+def make_thread_realtime(priority=20):
+    """Give the calling thread SCHED_FIFO priority where the OS allows it; True if it did.
+
+    The frame threads sleep until absolute deadlines; real-time scheduling makes them wake
+    on time even when the other loop processes keep both cores busy.
+    """
+    import os
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return True
+    except (AttributeError, OSError):
+        return False
