@@ -62,10 +62,6 @@ def locus_figure(base, mqs, out, n_min=3.0, n_max=1000.0, title=None, plane='bot
                     ax.plot(r.real, r.imag, 'o', ms=3, mfc='none', color=col)
                     ax.annotate(str(mk), (r.real, r.imag), fontsize=6, color=col,
                                 xytext=(3, 2), textcoords='offset points')
-            if ci == 0:
-                sc = cfg.continuous_roots()
-                if pl == 's':
-                    pass
             if pl == 's':
                 sc = cfg.continuous_roots()
                 ax.plot(sc.real, sc.imag, 'x', ms=8, color=col)
