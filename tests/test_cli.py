@@ -82,3 +82,29 @@ def test_bad_input(args, needle):
     assert len(err.splitlines()) == 1, err
     assert needle.lower() in err.lower()
     assert p.stdout == ''
+
+
+RUN_BAD = [
+    (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--fine-steps', '0'], 'fine steps'),
+    (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--cycles', '-2'], 'cycles'),
+    (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--time-scale', '0'], 'time scale'),
+    (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--overload', '-1'], 'overload'),
+    (['run', '--mq', '-1', '-N', '10', '--out', 'x.txt'], '.mcap'),
+    (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--clock', 'sundial'], 'invalid choice'),
+    (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '-c', 'nope'], 'nope'),
+    (['run', '--mq', '-1', '--out', 'x.mcap'], 'samples-per-cycle'),
+    (['sweep', '--mq', '-1', '--samples-per-cycle', '30:8'], 'start'),
+    (['sweep', '--mq', '-1', '--samples-per-cycle', '1:5:1'], '>= 2'),
+    (['sweep', '--mq', '-1', '--samples-per-cycle', 'a:b'], 'samples-per-cycle'),
+    (['replay', 'x.mcap', '--rate', '0'], 'rate'),
+    (['analyze', 'no_such_file.mcap'], 'no such file'),
+]
+
+
+@pytest.mark.parametrize('args,needle', RUN_BAD)
+def test_bad_run_sweep_replay_input(args, needle):
+    p = hybrid(*args)
+    assert p.returncode in (1, 2), (p.stdout, p.stderr)
+    err = p.stderr.strip()
+    assert 'Traceback' not in p.stderr and len(err.splitlines()) == 1, err
+    assert needle.lower() in err.lower()

@@ -66,6 +66,8 @@ class AnalogPlantNode(Node):
         self.finished = False
         self.state_rate_cap = None
         self.lock = threading.Lock()
+        self.t0_wall = None
+        self.late_ticks = 0
 
     # ---- messages ----------------------------------------------------------------------
     def on_ready(self, msg):
@@ -131,6 +133,11 @@ class AnalogPlantNode(Node):
                 'outputs_applied': self.applied_seq, 'overload': int(self.overloaded)}
         if self.state_rate_cap is not None:
             vals['state_rate_cap_per_wall_s'] = self.state_rate_cap
+        if self.t0_wall is not None:
+            el = time.monotonic() - self.t0_wall
+            if el > 0:
+                vals['state_rate_per_wall_s'] = self.seq / el
+            vals['late_ticks'] = self.late_ticks
         st.values = [KeyValue(key=k, value=repr(v)) for k, v in vals.items()]
         arr.status = [st]
         self.pub_diag.publish(arr)
@@ -240,6 +247,11 @@ class AnalogPlantNode(Node):
                 delay = deadline - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
+                elif -delay > h_wall:
+                    # the machine did not sustain this step: skip the missed ticks rather
+                    # than publish a burst (the realised rate is reported on /diagnostics)
+                    self.late_ticks += 1
+                    k = int((time.monotonic() - self.t0_wall) / h_wall)
                 with self.lock:
                     if self.result is not None:
                         return

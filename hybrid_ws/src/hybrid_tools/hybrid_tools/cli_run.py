@@ -52,12 +52,15 @@ def print_summary(s, rec=None):
     if s.get('messages'):
         print('messages: ' + ', '.join(f'{k} {v}' for k, v in sorted(s['messages'].items())))
     t = s.get('timing') or {}
-    if t.get('period_mean') is not None:
-        T = s['config']['period']
-        print(f'realised period: mean {t["period_mean"]:.6g} s (nominal {T:.6g}), p99 {t["period_p99"]:.6g}, '
-              f'max {t["period_max"]:.6g}; delay mean {t["delay_mean"]:.6g} s (nominal '
-              f'{t["nominal_delay"]:.6g}), p99 {t["delay_p99"]:.6g}; overruns {t.get("overruns", 0)}, '
-              f'missed {t.get("missed", 0)}, stale {t.get("stale", 0)}')
+    T, tau = s['config']['period'], s['config']['period'] * s['config']['tau_over_t']
+    for name, nom in (('period', T), ('delay', tau)):
+        st = t.get(name)
+        if st:
+            print(f'realised {name}: mean {st["mean"]:.6g} s (nominal {nom:.6g}), p99 {st["p99"]:.6g}, '
+                  f'max {st["max"]:.6g}')
+    if t:
+        print(f'overruns {t.get("overruns", 0)}, missed {t.get("missed", 0)}, stale {t.get("stale", 0)}, '
+              f'messages lost {t.get("lost", 0)}, reordered {t.get("reordered", 0)}')
     if s.get('overload_at') is not None:
         print(f'OVERLOAD at problem time {s["overload_at"]:.6g} s')
 
@@ -89,16 +92,8 @@ def _enrich(s):
         rec = read_recording(s['file'])
     except RecordingError:
         return
-    for d in reversed(rec.diagnostics):
-        if d['name'] == 'digital_computer':
-            vals = {}
-            for k, v in d['values'].items():
-                try:
-                    vals[k] = float(v)
-                except ValueError:
-                    vals[k] = v
-            s['timing'] = vals
-            break
+    from .analysis import timing
+    s['timing'] = timing(rec)
     for st in rec.status:
         if st.get('state') == 'overload':
             s['overload_at'] = st.get('t')
