@@ -248,7 +248,7 @@ def main(args=None):
         print(f'digital_node: error: {e}', file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        code = 130          # stopped by a signal (the normal end of a run)
     finally:
         if node is not None:
             try:

@@ -165,6 +165,35 @@ def cmd_locus(args):
     return 0
 
 
+def cmd_filter(args):
+    import numpy as np
+    from compensators import frequency_response, noise_gain, nyquist_gain
+    args.mq = -1.0 if args.mq is None else args.mq
+    cfg = loop_config_from_args(args, need_rate=False)
+    if cfg.compensator.kind != 'filter':
+        raise UsageError(f'compensator {cfg.compensator.spec!r} is not an output filter; '
+                         'use delay, linear, quadratic, munroe:... or coeffs:...')
+    if not 2 <= args.points <= 10000:
+        raise UsageError(f'--points must be 2..10000, got {args.points}')
+    c = cfg.coeffs
+    adv = cfg.tau_over_t + 0.5
+    w = np.array([float(v) for v in np.linspace(0, np.pi, args.points)])
+    fr = frequency_response(c, w, advance=adv)
+    res = {'coeffs': [float(v) for v in c], 'advance': adv, 'noise_gain': noise_gain(c),
+           'nyquist_gain': nyquist_gain(c), 'omega_t': w.tolist(), 'gain': fr['gain'].tolist(),
+           'phase': fr['phase'].tolist(), 'phase_error': fr['phase_error'].tolist()}
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print(f'{cfg.compensator.spec}: c = [{", ".join(f"{v:.6g}" for v in c)}], ideal advance '
+          f'{adv:g} steps (tau/T + 1/2)')
+    print(f'noise gain sum c^2 = {res["noise_gain"]:.6g}; gain at Nyquist = {res["nyquist_gain"]:.6g}')
+    print(f'{"omega T":>9} {"gain":>10} {"phase (deg)":>12} {"phase error vs advance (deg)":>29}')
+    for wi, g, ph, pe in zip(w, fr['gain'], fr['phase'], fr['phase_error']):
+        print(f'{wi:9.4f} {g:10.5f} {np.degrees(ph):12.3f} {np.degrees(pe):29.3f}')
+    return 0
+
+
 def cmd_paper(args):
     from .paper import write_paper
     md, rows, secs = write_paper(args.out, figures=not args.no_figures, measured=args.measured)
@@ -197,6 +226,10 @@ def build_parser():
     s.add_argument('--plane', choices=('both', 's', 'z'), default='both')
     s.add_argument('--out', required=True, help='output PNG file')
     s.set_defaults(func=cmd_locus)
+    s = sub.add_parser('filter', help='frequency response of an output filter (gain, phase, noise gain)')
+    add_loop_options(s, mq_default=-1.0)
+    s.add_argument('--points', type=int, default=9, help='frequencies from 0 to Nyquist (default 9)')
+    s.set_defaults(func=cmd_filter)
     s = sub.add_parser('paper', help="regenerate the paper's claims and figures")
     s.add_argument('--out', default='out/paper', help='output directory (default out/paper)')
     s.add_argument('--no-figures', action='store_true')

@@ -146,8 +146,9 @@ def _supervise(procs, logs, timeout):
             if name == 'recorder' and code == 0:      # it closes itself at the end of the run
                 continue
             why = _last_error(logs[name])
+            how = describe_exit(code) + (' before the run finished' if code in (0, 130) else '')
             return {'outcome': 'failed',
-                    'reason': f'{name} {describe_exit(code)}' + (f': {why}' if why else '')}
+                    'reason': f'{name} {how}' + (f': {why}' if why else '')}
         if plant.poll() in (0, 3):
             break
         if time.monotonic() > deadline:
