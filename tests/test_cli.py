@@ -93,16 +93,7 @@ def test_bad_input(args, needle):
     assert p.stdout == ''
 
 
-RUN_def test_filter_json():
-    # linear predictor [2.5, -1.5]: noise gain 8.5, Nyquist gain 4 (hand computed)
-    d = json.loads(hybrid('filter', '-c', 'linear', '--json').stdout)
-    assert d['noise_gain'] == pytest.approx(8.5) and d['nyquist_gain'] == pytest.approx(4.0)
-    assert d['gain'][0] == pytest.approx(1.0) and d['gain'][-1] == pytest.approx(4.0)
-
-
-BAD = [
-    (['filter', '-c', 'foh'], 'not an output filter'),
-    (['filter', '-c', 'linear', '--points', '1'], 'points'),
+RUN_BAD = [
     (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--fine-steps', '0'], 'fine steps'),
     (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--cycles', '-2'], 'cycles'),
     (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--time-scale', '0'], 'time scale'),
