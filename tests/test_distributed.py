@@ -133,12 +133,13 @@ def test_recording_is_a_ros2_mcap(tmp_path):
         assert meta and meta[0].name == 'hybrid_run' and '"compensator": "linear"' in meta[0].metadata['config']
 
 
-def _kill_after(procs_holder, name, sig, delay):
+def _kill_after(holder, name, sig, delay):
     def go(procs):
         def later():
             time.sleep(delay)
             p = procs[name]
             if p.poll() is None:
+                holder['killed_at'] = time.time()
                 p.send_signal(sig)
         threading.Thread(target=later, daemon=True).start()
     return go
@@ -151,13 +152,16 @@ def test_kill_a_node(tmp_path, name, sig):
     # a wall-clock run of ~12 s, one process signalled 4 s in
     run = make_run('delay', n=20.0, cycles=2.0, clock='wall', fine=20, time_scale=1.0)
     path = str(tmp_path / 'k.mcap')
+    holder = {}
     with pytest.raises(RunFailed) as ei:
-        run_loop(run, path, on_start=_kill_after(None, name, sig, 4.0))
+        run_loop(run, path, on_start=_kill_after(holder, name, sig, 4.0))
     assert name in str(ei.value)
     rec = read_recording(path)                     # still readable
     assert rec.counts.get('/plant/state', 0) > 20
     if name == 'recorder' and sig == signal.SIGKILL:
         assert rec.truncated                        # no summary, recovered what was flushed
+        # at most the last second is lost (chunks are flushed every 0.5 s)
+        assert rec.state['log_time'].max() >= holder['killed_at'] - 1.0
     elif name == 'recorder':
         assert not rec.truncated
     else:
@@ -203,3 +207,19 @@ def test_params_file_is_honoured(tmp_path):
     write_params(str(pf), run, 'x', str(tmp_path / 'unused.mcap'))
     text = pf.read_text()
     assert 'compensator: "foh"' in text and 'tau_over_t: 0.5' in text
+
+
+def test_lockstep_is_independent_of_machine_load(tmp_path):
+    # two busy-looping processes compete for both cores; the lockstep run still equals the
+    # reference simulation to rounding
+    hogs = [subprocess.Popen([sys.executable, '-c', 'import time\nt=time.time()+120\nwhile time.time()<t: pass'])
+            for _ in range(2)]
+    try:
+        run = make_run('quadratic', n=30.0, tau=1.0, cycles=2.0)
+        s = run_loop(run, str(tmp_path / 'load.mcap'))
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    assert s['outcome'] == 'done'
+    check_matches_reference(read_recording(s['file']), run.loop)
