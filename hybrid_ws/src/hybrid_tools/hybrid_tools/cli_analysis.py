@@ -60,7 +60,7 @@ def cmd_analyze(args):
 def cmd_sweep(args):
     from .cli import loop_config_from_args
     from .cli_run import run_config_from_args
-    from .sweep import parse_grid, run_sweep, sweep_figure, sweep_table
+    from .sweep import interpolated_limit, parse_grid, run_sweep, sweep_figure, sweep_table
     try:
         grid = parse_grid(args.grid)
     except ValueError as e:
@@ -78,10 +78,12 @@ def cmd_sweep(args):
         fh.write(md + '\n')
     with open(os.path.join(out, 'sweep.json'), 'w') as fh:
         json.dump({'results': results, 'measured_limit': meas, 'analytic_limit': al,
+                   'measured_limit_interpolated': interpolated_limit(results),
                    'seconds': secs, 'config': base.to_dict()}, fh)
     sweep_figure(base, results, os.path.join(out, 'sweep.png'))
     if args.json:
         print(json.dumps({'measured_limit': meas, 'analytic_limit': al, 'seconds': secs,
+                          'measured_limit_interpolated': interpolated_limit(results),
                           'points': len(results), 'out': out}))
     else:
         print(md)

@@ -14,7 +14,8 @@ from .analysis import analyze
 from .recording import read_recording
 from .run import RunFailed, run_loop
 
-__all__ = ['parse_grid', 'run_sweep', 'measured_limit', 'sweep_table', 'sweep_figure']
+__all__ = ['parse_grid', 'run_sweep', 'measured_limit', 'interpolated_limit', 'sweep_table',
+           'sweep_figure']
 
 
 def parse_grid(text):
@@ -103,6 +104,21 @@ def measured_limit(results):
     return 0.5 * (top + min(above))
 
 
+def interpolated_limit(results):
+    """Where the identified largest |z| crosses 1 between the two bracketing runs (linear)."""
+    mid = measured_limit(results)
+    if mid is None:
+        return None
+    ok = sorted((r for r in results if r.get('stable') is not None), key=lambda r: r['n'])
+    top = max(r['n'] for r in ok if not r['stable'])
+    lo = next(r for r in ok if r['n'] == top)
+    hi = min((r for r in ok if r['n'] > top and r['stable']), key=lambda r: r['n'])
+    a, b = lo['identified_radius'], hi['identified_radius']
+    if not (a >= 1.0 > b):
+        return mid
+    return lo['n'] + (a - 1.0) / (a - b) * (hi['n'] - lo['n'])
+
+
 def sweep_table(base, results):
     lim = stability_limit(base.loop)
     meas = measured_limit(results)
@@ -121,7 +137,8 @@ def sweep_table(base, results):
     al = lim['samples_per_cycle']
     lines += ['', f"analytic stability limit: {al:.2f} samples/cycle" if al else
               'analytic: no stability limit in 2..1000',
-              f'measured stability limit: {meas:.2f} samples/cycle (midpoint of the bracketing runs)'
+              f'measured stability limit: {meas:.2f} samples/cycle (midpoint of the bracketing runs), '
+              f'{interpolated_limit(results):.2f} (identified |z| = 1, interpolated between them)'
               if meas else 'measured: no boundary inside the grid']
     return '\n'.join(lines), meas, al
 
@@ -145,9 +162,10 @@ def sweep_figure(base, results, path):
     lim = stability_limit(base.loop)['samples_per_cycle']
     if lim:
         a1.axvline(lim, color='tab:blue', ls='--', lw=0.8, label=f'analytic limit {lim:.2f}')
-    meas = measured_limit(results)
+    meas = interpolated_limit(results)
     if meas:
-        a1.axvline(meas, color='tab:red', ls=':', lw=1, label=f'measured limit {meas:.2f}')
+        a1.axvline(meas, color='tab:red', ls=':', lw=1,
+                   label=f'measured limit {meas:.2f} (identified |z| = 1)')
     a1.set_xlabel('samples per cycle')
     a1.set_ylabel('largest |z|')
     a1.legend(fontsize=8)
