@@ -184,7 +184,18 @@ def test_analyze_bad_files(good_recording, tmp_path, kind):
     assert len(p.stderr.strip().splitlines()) == 1, p.stderr
 
 
-def test_replay_republishes(good_recording):
+@pytest.fixture(scope='module')
+def wall_recording(tmp_path_factory):
+    d = tmp_path_factory.mktemp('wrec')
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='delay')
+    path = str(d / 'wall.mcap')
+    run_loop(RunConfig(loop=loop, clock='wall', cycles=1.0, fine_steps=10, time_scale=4.0), path)
+    return path
+
+
+@pytest.mark.parametrize('which', ['lockstep', 'wall'])
+def test_replay_republishes(good_recording, wall_recording, which):
+    rec_path = good_recording if which == 'lockstep' else wall_recording
     import rclpy
     from sensor_msgs.msg import JointState
     from hybrid_common.ros import LOOP_QOS
@@ -195,12 +206,14 @@ def test_replay_republishes(good_recording):
         rclpy.init()
         try:
             node = rclpy.create_node('replay_listener')
-            got = []
+            from rosgraph_msgs.msg import Clock
+            got, clocks = [], []
             node.create_subscription(JointState, '/plant/state', lambda m: got.append(m), LOOP_QOS)
+            node.create_subscription(Clock, '/clock', lambda m: clocks.append(m), LOOP_QOS)
             env = dict(os.environ)
             p = subprocess.Popen([sys.executable, '-c',
                                   'import sys; from hybrid_tools.replay import replay; '
-                                  f'print(replay({good_recording!r}, rate=5.0, domain={lock.domain}, '
+                                  f'print(replay({rec_path!r}, rate=5.0, domain={lock.domain}, '
                                   'wait_subscribers=10.0))'],
                                  env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             deadline = time.monotonic() + 60
@@ -211,9 +224,13 @@ def test_replay_republishes(good_recording):
                 rclpy.spin_once(node, timeout_sec=0.05)
             out, err = p.communicate(timeout=10)
             assert p.returncode == 0, err
-            rec = read_recording(good_recording)
+            rec = read_recording(rec_path)
             assert len(got) == rec.counts['/plant/state']
             assert list(got[0].name)[:2] == ['t', 'Q']
+            # /clock follows the problem time (recorded in lockstep, derived for wall runs)
+            assert len(clocks) == rec.counts['/plant/state']
+            last = clocks[-1].clock.sec + clocks[-1].clock.nanosec * 1e-9
+            assert last == pytest.approx(rec.state['t'].max(), abs=1e-6)
         finally:
             node.destroy_node()
             rclpy.try_shutdown()

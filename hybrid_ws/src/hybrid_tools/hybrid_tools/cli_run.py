@@ -12,8 +12,11 @@ __all__ = ['register', 'run_config_from_args']
 
 def add_run_options(p):
     g = p.add_argument_group('run')
-    g.add_argument('--cycles', type=_float('--cycles'), default=12.0,
-                   help='run length in cycles of wn (default 12)')
+    length = g.add_mutually_exclusive_group()
+    length.add_argument('--cycles', type=_float('--cycles'), default=None,
+                        help='run length in cycles of wn (default 12)')
+    length.add_argument('--problem-time', type=_float('--problem-time'), default=None,
+                        help='run length in problem seconds (instead of --cycles)')
     g.add_argument('--clock', choices=('lockstep', 'wall'), default='lockstep')
     g.add_argument('--time-scale', type=_float('--time-scale'), default=1.0,
                    help='problem seconds per wall second (wall clock)')
@@ -26,9 +29,14 @@ def add_run_options(p):
 def run_config_from_args(args):
     from compensators import ConfigError, RunConfig
     loop = loop_config_from_args(args)
+    cycles = 12.0 if args.cycles is None else args.cycles
+    if args.problem_time is not None:
+        if args.problem_time <= 0:
+            raise UsageError(f'--problem-time must be > 0, got {args.problem_time!r}')
+        cycles = args.problem_time * loop.wn / (2.0 * math.pi)
     try:
         return RunConfig(loop=loop, clock=args.clock, time_scale=args.time_scale,
-                         cycles=args.cycles, fine_steps=args.fine_steps, overload=args.overload)
+                         cycles=cycles, fine_steps=args.fine_steps, overload=args.overload)
     except ConfigError as e:
         raise UsageError(str(e)) from None
 

@@ -32,7 +32,10 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0):
                      depth=5000, durability=DurabilityPolicy.VOLATILE)
     rclpy.init()
     node = rclpy.create_node('hybrid_replay')
+    from rosgraph_msgs.msg import Clock
+    from .recording import decode_joint_state
     pubs, schemas, channels = {}, {}, {}
+    clock_pub, state_ch, has_clock = None, None, False
     n = 0
     try:
         with open(path, 'rb') as fh:
@@ -45,6 +48,9 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0):
                     channels[rec.id] = rec
                     typ = get_message(schemas[rec.schema_id].name)
                     pubs[rec.id] = node.create_publisher(typ, rec.topic, qos)
+                    has_clock = has_clock or rec.topic == '/clock'
+                    if rec.topic == '/plant/state':
+                        state_ch = rec.id
                 elif isinstance(rec, Message) and rec.channel_id in pubs:
                     if t_first is None and wait_subscribers:
                         # give live tools a moment to discover the replay's publishers
@@ -62,6 +68,15 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0):
                         time.sleep(delay)
                     pubs[rec.channel_id].publish(bytes(rec.data))
                     n += 1
+                    if not has_clock and rec.channel_id == state_ch:
+                        # a wall-clock recording has no /clock: derive it from problem time
+                        if clock_pub is None:
+                            clock_pub = node.create_publisher(Clock, '/clock', qos)
+                        stamp, _, _ = decode_joint_state(rec.data)
+                        c = Clock()
+                        c.clock.sec = int(stamp)
+                        c.clock.nanosec = int(round((stamp - int(stamp)) * 1e9)) % 1_000_000_000
+                        clock_pub.publish(c)
     except Exception as e:  # noqa: BLE001
         if type(e).__name__ in ('McapError', 'EndOfFile', 'InvalidMagic', 'EOFError'):
             pass              # a truncated file: what was read has been replayed
