@@ -30,6 +30,9 @@ def write_params(path, run, run_id, output):
         lines.append(f'    {k}: {json.dumps(v)}')
     lines.append(f'    run_id: {json.dumps(run_id)}')
     lines.append(f'    output: {json.dumps(output)}')
+    if run.clock == 'lockstep':
+        # the computer lives in problem time: its ROS clock follows the plant's /clock
+        lines += ['/digital_computer:', '  ros__parameters:', '    use_sim_time: true']
     with open(path, 'w') as fh:
         fh.write('\n'.join(lines) + '\n')
 
