@@ -191,7 +191,8 @@ def test_sigint_to_hybrid_run_leaves_complete_file_and_no_orphans(tmp_path):
 def test_bad_node_parameter_exits_before_running(tmp_path):
     env = dict(os.environ, ROS_DOMAIN_ID='101', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     for args in (['-p', 'mq:=1.0'], ['-p', 'compensator:=bogus'], ['-p', 'period:=-1.0'],
-                 ['-p', 'fine_steps:=0'], ['-p', 'clock:=sundial']):
+                 ['-p', 'fine_steps:=0'], ['-p', 'clock:=sundial'], ['-p', 'mq:=abc'],
+                 ['-p', 'fine_steps:=2.5']):
         p = subprocess.run([sys.executable, '-m', 'analog_node.plant_node', '--ros-args', *args],
                            capture_output=True, text=True, timeout=60, env=env)
         assert p.returncode == 2, (args, p.stderr)

@@ -80,7 +80,9 @@ def _growth_per_sample(x, a, b, w):
 @pytest.mark.parametrize('comp,mq,n', [('linear', -1.0, 10.0), ('quadratic', -1.0, 20.0),
                                        ('delay', -0.2, 30.0), ('miura-iwata', -1.0, 12.0),
                                        ('input', -2.0, 20.0), ('foh', -1.0, 9.0),
-                                       ('corrected:mq=-0.3,ma=-0.6', -1.0, 6.0)])
+                                       ('corrected:mq=-0.3,ma=-0.6', -1.0, 6.0),
+                                       ('ideal', -1.0, 3.0), ('coeffs:1.8,-0.8', -1.0, 8.0),
+                                       ('munroe:taps=4,degree=2', -1.0, 40.0)])
 def test_growth_rate_matches_largest_root(comp, mq, n):
     # growth of the independent trajectory over many samples vs ln(max |z|) per sample;
     # windows of one oscillation period average out the phase (tolerance 3 %).

@@ -281,7 +281,11 @@ class AnalogPlantNode(Node):
 def main(args=None):
     # real-time frame threads must get the interpreter promptly when their deadline comes
     sys.setswitchinterval(2e-4)
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as e:  # noqa: BLE001  (bad --ros-args: one line, no traceback)
+        print(f'analog_node: error: ' + ' '.join(str(e).split())[:300], file=sys.stderr)
+        return 2
     node = None
     code = 1
     try:

@@ -234,7 +234,11 @@ class DigitalComputerNode(Node):
 def main(args=None):
     # real-time frame threads must get the interpreter promptly when their deadline comes
     sys.setswitchinterval(2e-4)
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as e:  # noqa: BLE001  (bad --ros-args: one line, no traceback)
+        print(f'digital_node: error: ' + ' '.join(str(e).split())[:300], file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:

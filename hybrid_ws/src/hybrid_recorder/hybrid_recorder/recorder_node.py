@@ -137,7 +137,11 @@ class RecorderNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as e:  # noqa: BLE001  (bad --ros-args: one line, no traceback)
+        print(f'recorder: error: ' + ' '.join(str(e).split())[:300], file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:

@@ -260,6 +260,12 @@ def main(argv=None):
         return 130
     except BrokenPipeError:
         return 0
+    except Exception as e:  # noqa: BLE001  (never a traceback; HYBRID_DEBUG=1 shows it)
+        if os.environ.get('HYBRID_DEBUG'):
+            raise
+        print(f'hybrid: internal error: {type(e).__name__}: {" ".join(str(e).split())[:300]} '
+              '(set HYBRID_DEBUG=1 for the traceback)', file=sys.stderr)
+        return 1
 
 
 if __name__ == '__main__':
