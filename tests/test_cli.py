@@ -54,7 +54,20 @@ def test_filter_json():
     assert d['gain'][0] == pytest.approx(1.0) and d['gain'][-1] == pytest.approx(4.0)
 
 
+def test_compare_json():
+    d = json.loads(hybrid('compare', '--mqs', '-1.0', '--json').stdout)
+    by = {r['name']: r for r in d}
+    # case III limit as in test_paper; the exact corrected-inputs model is stable everywhere
+    assert 13.0 < by['linear']['limit'] < 14.5
+    assert by['corrected']['limit'] is None and not by['corrected']['unstable_everywhere']
+    assert by['corrected']['accurate_everywhere']
+    # Miura-Iwata and input compensation are the same loop under the sampling convention
+    assert by['miura-iwata']['limit'] == pytest.approx(by['input']['limit'], abs=1e-6)
+
+
 BAD = [
+    (['compare', '--compensators', 'bogus'], 'bogus'),
+    (['compare', '--mqs', 'x'], 'mqs'),
     (['filter', '-c', 'foh'], 'not an output filter'),
     (['filter', '-c', 'linear', '--points', '1'], 'points'),
     (['roots', '--mq', '-1', '-N', '10', '-c', 'bogus'], 'bogus'),

@@ -194,6 +194,59 @@ def cmd_filter(args):
     return 0
 
 
+COMPARE = ('ideal', 'delay', 'linear', 'quadratic', 'miura-iwata', 'foh', 'input', 'corrected',
+           'corrected:mq=0,ma=-0.5')
+
+
+def cmd_compare(args):
+    """Every compensator side by side: stability limit and accuracy bound per damping."""
+    from compensators import ConfigError, LoopConfig, accuracy_bound, stability_limit
+    try:
+        mqs = [float(v) for v in args.mqs.split(',') if v.strip()]
+    except ValueError:
+        raise UsageError(f'--mqs must be a comma-separated list of numbers, got {args.mqs!r}') from None
+    comps = [c.strip() for c in args.compensators.split(',') if c.strip()] if args.compensators else COMPARE
+    if not mqs or not comps:
+        raise UsageError('--mqs and --compensators must not be empty')
+    rows = []
+    for comp in comps:
+        for mq in mqs:
+            try:
+                cfg = LoopConfig.make(mq, args.ma, samples_per_cycle=20, compensator=comp,
+                                      tau_over_t=0.0 if comp == 'ideal' else args.tau_over_t)
+            except ConfigError as e:
+                raise UsageError(str(e)) from None
+            lim = stability_limit(cfg)
+            bnd = accuracy_bound(cfg)
+            rows.append({'name': comp, 'compensator': cfg.compensator.spec, 'mq': mq,
+                         'limit': lim['samples_per_cycle'], 'frequency': lim['frequency'],
+                         'unstable_everywhere': lim['unstable_everywhere'],
+                         'bound': bnd['samples_per_cycle'],
+                         'accurate_everywhere': bnd['accurate_everywhere']})
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    print(f'tau/T = {args.tau_over_t:g} (ideal: 0), M_alpha = {args.ma:g}; samples/cycle below which the loop is '
+          'unstable (crossing frequency) / from which the principal roots stay within 10 %')
+    print('| compensator | ' + ' | '.join(f'M_Q = {m:g}: limit | bound' for m in mqs) + ' |')
+    print('|---|' + '---:|---:|' * len(mqs))
+    for comp in dict.fromkeys(r['name'] for r in rows):
+        cells = []
+        for m in mqs:
+            r = next(x for x in rows if x['name'] == comp and x['mq'] == m)
+            if r['limit'] is None:
+                lim = 'unstable > 1000' if r['unstable_everywhere'] else 'stable 2..1000'
+            else:
+                lim = f'{r["limit"]:.1f} ({r["frequency"]:.2f} rad/s)'
+            if r['bound'] is None:
+                bnd = 'all 2..1000' if r['accurate_everywhere'] else '> 1000'
+            else:
+                bnd = f'{r["bound"]:.1f}'
+            cells.append(f'{lim} | {bnd}')
+        print(f'| {comp} | ' + ' | '.join(cells) + ' |')
+    return 0
+
+
 def cmd_paper(args):
     from .paper import write_paper
     md, rows, secs = write_paper(args.out, figures=not args.no_figures, measured=args.measured)
@@ -230,6 +283,13 @@ def build_parser():
     add_loop_options(s, mq_default=-1.0)
     s.add_argument('--points', type=int, default=9, help='frequencies from 0 to Nyquist (default 9)')
     s.set_defaults(func=cmd_filter)
+    s = sub.add_parser('compare', help='every compensator side by side: stability limit and accuracy bound')
+    s.add_argument('--mqs', default='-0.2,-1.0,-2.0', help='damping derivatives (default -0.2,-1.0,-2.0)')
+    s.add_argument('--compensators', default=None, help='comma-separated names (default: all kinds)')
+    s.add_argument('--ma', type=_float('--ma'), default=-1.0)
+    s.add_argument('--tau-over-t', type=_float('--tau-over-t'), default=1.0)
+    s.add_argument('--json', action='store_true')
+    s.set_defaults(func=cmd_compare)
     s = sub.add_parser('paper', help="regenerate the paper's claims and figures")
     s.add_argument('--out', default='out/paper', help='output directory (default out/paper)')
     s.add_argument('--no-figures', action='store_true')
