@@ -20,7 +20,7 @@ from std_msgs.msg import Bool, String
 from compensators import ConfigError
 from compensators.sim import AnalogPlant
 from hybrid_common import topics as tp
-from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config,
+from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config, init_or_report,
                                make_thread_realtime, pack, status_json, unpack)
 
 EXIT_DONE, EXIT_BAD_PARAM, EXIT_OVERLOAD, EXIT_PEER = 0, 2, 3, 4
@@ -164,10 +164,9 @@ class AnalogPlantNode(Node):
     def run_lockstep(self, ex):
         """Advance problem time only when every output due by then has arrived."""
         run, cfg = self.run, self.cfg
-        fs, period, r = run.fine_steps, cfg.period, cfg.tau_over_t
-        i_end = int(math.floor(run.t_end / period * fs + 1e-9))
-        fine_t = lambda i: (i / fs) * period
-        rel_t = lambda j: (j + r) * period
+        fs = run.fine_steps
+        i_end = int(math.floor(run.t_end / cfg.period * fs + 1e-9))
+        fine_t, rel_t = run.fine_time, cfg.release_time
         self.publish_status('started', clock='lockstep')
         i, next_rel, sampled = 0, 0, 0
         while True:
@@ -279,12 +278,7 @@ class AnalogPlantNode(Node):
 
 
 def main(args=None):
-    # real-time frame threads must get the interpreter promptly when their deadline comes
-    sys.setswitchinterval(2e-4)
-    try:
-        rclpy.init(args=args)
-    except Exception as e:  # noqa: BLE001  (bad --ros-args: one line, no traceback)
-        print(f'analog_node: error: ' + ' '.join(str(e).split())[:300], file=sys.stderr)
+    if not init_or_report('analog_node', args):
         return 2
     node = None
     code = 1

@@ -242,6 +242,18 @@ class LoopConfig:
         """Compensation lead k = tau + T/2 used by Miura-Iwata and input compensation."""
         return self.tau + 0.5 * self.period
 
+    def sample_time(self, j):
+        """Problem time of sample j, j T."""
+        return j * self.period
+
+    def release_time(self, j):
+        """Problem time at which output j takes effect, (j + tau/T) T.
+
+        Computed this one way everywhere, so that a release and a sample that fall on the
+        same instant (tau a multiple of T) compare equal and the tie rule applies.
+        """
+        return (j + self.tau_over_t) * self.period
+
     @property
     def coeffs(self):
         """Output filter taps c_0..c_{n-1} of the digital side."""
@@ -355,6 +367,10 @@ class RunConfig:
     def t_end(self):
         """Problem time at which the run ends."""
         return self.cycles * 2.0 * math.pi / self.loop.wn
+
+    def fine_time(self, i):
+        """Problem time of the plant's i-th fine step; i = j * fine_steps is exactly j T."""
+        return (i / self.fine_steps) * self.loop.period
 
     @property
     def n_samples(self):

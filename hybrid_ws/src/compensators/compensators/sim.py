@@ -200,7 +200,7 @@ def simulate(cfg, n_samples, fine_steps=0, overload=None):
         plant.advance_to(t_target)
 
     for j in range(n_samples):
-        t_s = j * period
+        t_s = cfg.sample_time(j)
         while pending and pending[0][0] < t_s:
             tr, y = pending.pop(0)
             go(tr)
@@ -215,7 +215,7 @@ def simulate(cfg, n_samples, fine_steps=0, overload=None):
             break
         m, y = comp.compute(q, al, plant.input_at())
         ts.append(t_s), qs.append(q), als.append(al), ms.append(m), ys.append(y)
-        pending.append(((j + r) * period, y))
+        pending.append((cfg.release_time(j), y))
         if r == 0:
             tr, yv = pending.pop(0)
             plant.release(yv)

@@ -26,7 +26,9 @@ from compensators import ConfigError
 from compensators.sim import DigitalComputer
 from hybrid_common import topics as tp
 from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LATEST_QOS, LOOP_QOS, declare_run_config,
-                               make_thread_realtime, pack, unpack)
+                               init_or_report, make_thread_realtime, pack, unpack)
+
+_SAMPLE = tp.STATE_FIELDS.index('sample')
 
 
 class DigitalComputerNode(Node):
@@ -57,7 +59,6 @@ class DigitalComputerNode(Node):
         self.out_seq = 0
         self.stopped = False
         self.thread = None
-        self.lock = threading.Lock()
         self.period_err = []
         self.realtime = False
         self.t0_wall = None
@@ -68,7 +69,6 @@ class DigitalComputerNode(Node):
         self.missed = 0
         self.stale = 0
         self.late_releases = 0
-        self.pending = {}
         self.last_diag = time.monotonic()
 
     def on_status(self, msg):
@@ -82,17 +82,15 @@ class DigitalComputerNode(Node):
             time.sleep(0.005)
 
     def on_state(self, msg):
-        d = unpack(msg)
-        if self.run.clock == 'lockstep':
-            j = int(d['sample'])
-            if j < 0 or self.stopped:
-                return
-            if self.out_seq == 0:
-                self._wait_outputs_matched()
-            m, y = self.computer.compute(d['Q'], d['alpha'], d['u'])
-            t_rel = (j + self.cfg.tau_over_t) * self.cfg.period
-            self._publish(j, y, m, d, d['t'], t_rel)
+        """Lockstep: compute the sample states the plant flags; skip the fine steps between."""
+        if self.stopped or msg.position[_SAMPLE] < 0:
             return
+        d = unpack(msg)
+        j = int(d['sample'])
+        if self.out_seq == 0:
+            self._wait_outputs_matched()
+        m, y = self.computer.compute(d['Q'], d['alpha'], d['u'])
+        self._publish(j, y, m, d, d['t'], self.cfg.release_time(j))
 
     def start_wall(self):
         """Start the frame thread (wall clock)."""
@@ -232,12 +230,7 @@ class DigitalComputerNode(Node):
 
 
 def main(args=None):
-    # real-time frame threads must get the interpreter promptly when their deadline comes
-    sys.setswitchinterval(2e-4)
-    try:
-        rclpy.init(args=args)
-    except Exception as e:  # noqa: BLE001  (bad --ros-args: one line, no traceback)
-        print(f'digital_node: error: ' + ' '.join(str(e).split())[:300], file=sys.stderr)
+    if not init_or_report('digital_node', args):
         return 2
     node = None
     code = 0

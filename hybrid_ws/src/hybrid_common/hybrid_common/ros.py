@@ -106,6 +106,23 @@ LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryP
                         depth=1, durability=DurabilityPolicy.VOLATILE)
 
 
+def init_or_report(name, args=None):
+    """rclpy.init for a node process; a bad --ros-args is one error line (False), no traceback.
+
+    Also shortens the interpreter's thread switch interval so that the real-time frame
+    threads get the interpreter promptly when their deadline comes.
+    """
+    import sys
+    import rclpy
+    sys.setswitchinterval(2e-4)
+    try:
+        rclpy.init(args=args)
+        return True
+    except Exception as e:  # noqa: BLE001
+        print(f'{name}: error: ' + ' '.join(str(e).split())[:300], file=sys.stderr)
+        return False
+
+
 def make_thread_realtime(priority=20):
     """Give the calling thread SCHED_FIFO priority where the OS allows it; True if it did.
 

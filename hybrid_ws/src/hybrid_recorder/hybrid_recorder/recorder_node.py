@@ -24,7 +24,7 @@ from std_msgs.msg import Bool, String
 
 from compensators import ConfigError
 from hybrid_common import topics as tp
-from hybrid_common.ros import DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config
+from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config, init_or_report)
 
 from .schema import full_definition, qos_yaml
 
@@ -137,10 +137,7 @@ class RecorderNode(Node):
 
 
 def main(args=None):
-    try:
-        rclpy.init(args=args)
-    except Exception as e:  # noqa: BLE001  (bad --ros-args: one line, no traceback)
-        print(f'recorder: error: ' + ' '.join(str(e).split())[:300], file=sys.stderr)
+    if not init_or_report('recorder', args):
         return 2
     node = None
     code = 0

@@ -152,7 +152,7 @@ def _match(ident_s, anal_s):
     return out
 
 
-def analyze(rec, rel_tol=None, max_roots=None):
+def analyze(rec, rel_tol=None):
     """Full analysis of a :class:`~hybrid_tools.recording.Recording` as a JSON-ready dict."""
     from compensators import roots as analytic_roots
     run = rec.config

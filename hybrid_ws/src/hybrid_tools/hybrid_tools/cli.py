@@ -67,6 +67,20 @@ def loop_config_from_args(args, need_rate=True, default_n=20.0):
         raise UsageError(str(e)) from None
 
 
+def _mq_list(text):
+    """Comma-separated M_Q values; each finite and <= 0."""
+    try:
+        mqs = [float(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        raise UsageError(f'--mqs must be a comma-separated list of numbers, got {text!r}') from None
+    if not mqs:
+        raise UsageError('--mqs must name at least one M_Q')
+    for mq in mqs:
+        if not math.isfinite(mq) or mq > 0:
+            raise UsageError(f'--mqs values must be finite and <= 0, got {mq!r}')
+    return mqs
+
+
 def _pairs(arr):
     return [[float(v.real), float(v.imag)] for v in arr]
 
@@ -141,17 +155,9 @@ def cmd_bound(args):
 def cmd_locus(args):
     from compensators import ConfigError
     from .figures import locus_figure
-    try:
-        mqs = [float(v) for v in args.mqs.split(',') if v.strip()]
-    except ValueError:
-        raise UsageError(f'--mqs must be a comma-separated list of numbers, got {args.mqs!r}') from None
-    if not mqs:
-        raise UsageError('--mqs must name at least one M_Q')
+    mqs = _mq_list(args.mqs)
     args.mq = mqs[0]
     cfg = loop_config_from_args(args, need_rate=False)
-    for mq in mqs:
-        if not math.isfinite(mq) or mq > 0:
-            raise UsageError(f'--mqs values must be finite and <= 0, got {mq!r}')
     if not args.out.lower().endswith('.png'):
         raise UsageError(f'--out must name a .png file, got {args.out!r}')
     d = os.path.dirname(os.path.abspath(args.out))
@@ -201,13 +207,10 @@ COMPARE = ('ideal', 'delay', 'linear', 'quadratic', 'miura-iwata', 'foh', 'input
 def cmd_compare(args):
     """Every compensator side by side: stability limit and accuracy bound per damping."""
     from compensators import ConfigError, LoopConfig, accuracy_bound, stability_limit
-    try:
-        mqs = [float(v) for v in args.mqs.split(',') if v.strip()]
-    except ValueError:
-        raise UsageError(f'--mqs must be a comma-separated list of numbers, got {args.mqs!r}') from None
+    mqs = _mq_list(args.mqs)
     comps = [c.strip() for c in args.compensators.split(',') if c.strip()] if args.compensators else COMPARE
-    if not mqs or not comps:
-        raise UsageError('--mqs and --compensators must not be empty')
+    if not comps:
+        raise UsageError('--compensators must not be empty')
     rows = []
     for comp in comps:
         for mq in mqs:

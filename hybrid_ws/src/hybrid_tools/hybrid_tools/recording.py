@@ -101,7 +101,6 @@ def read_recording(path):
         Missing, empty, not an MCAP file, or not made by this project.
     """
     import os
-    from mcap.exceptions import McapError
     from mcap.reader import make_reader
     from mcap.stream_reader import StreamReader
     from mcap.records import Channel, Message, Metadata, Schema
@@ -152,7 +151,7 @@ def read_recording(path):
                         rows[topic].append((rec.log_time, pos))
                     elif topic in other:
                         other[topic].append((rec, schemas.get(ch.schema_id)))
-        except (McapError, struct.error, EOFError, ValueError, Exception) as e:  # noqa: BLE001
+        except Exception as e:  # noqa: BLE001  (any damage: keep what was read before it)
             truncated = True
             problems.append(f'file ends early or is damaged ({type(e).__name__}): read what '
                             f'could be recovered')
