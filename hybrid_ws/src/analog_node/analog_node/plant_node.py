@@ -1,6 +1,7 @@
 """Analog-plant node: exact integration for the held input, fine-step state publication.
 
-Exit status: 0 run complete, 3 overload, 2 bad parameter, 4 peer not responding, 1 other.
+Exit status (``hybrid_common.topics``): 0 run complete, 3 overload, 2 bad parameter,
+4 peer not found at start, 130 stopped by a signal, 1 other.
 """
 
 import math
@@ -10,7 +11,6 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -20,10 +20,14 @@ from std_msgs.msg import Bool, String
 from compensators import ConfigError
 from compensators.sim import AnalogPlant
 from hybrid_common import topics as tp
-from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config, init_or_report,
-                               make_thread_realtime, pack, status_json, unpack)
+from hybrid_common.progress import ProgressReporter
+from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_node_parameters,
+                               declare_run_config, init_or_report, make_thread_realtime, pack,
+                               status_json, unpack)
+from hybrid_common.topics import EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER, EXIT_SIGNAL, EXIT_BAD_PARAM
 
-EXIT_DONE, EXIT_BAD_PARAM, EXIT_OVERLOAD, EXIT_PEER = 0, 2, 3, 4
+_ACK_STATE = tp.ACK_FIELDS.index('state')
+_ACK_CLOCK = tp.ACK_FIELDS.index('clock')
 
 
 class PeerTimeout(RuntimeError):
@@ -35,16 +39,9 @@ class AnalogPlantNode(Node):
 
     def __init__(self):
         super().__init__('analog_plant')
-        self.run, self.run_id = declare_run_config(self)
-        self.wait_for_recorder = self.declare_parameter(
-            'wait_for_recorder', True,
-            ParameterDescriptor(description='start only when the recorder is ready')).value
-        self.startup_timeout = self.declare_parameter(
-            'startup_timeout', 60.0,
-            ParameterDescriptor(description='wall seconds to wait for peers at start')).value
-        self.max_state_rate = self.declare_parameter(
-            'max_state_rate', 2000.0,
-            ParameterDescriptor(description='wall clock: cap on state messages per wall second')).value
+        self.run, self.run_id, progress = declare_run_config(self)
+        self.wait_for_recorder, self.startup_timeout, self.max_state_rate = declare_node_parameters(
+            self, 'wait_for_recorder', 'startup_timeout', 'max_state_rate')
         cfg = self.run.loop
         self.cfg = cfg
         self.plant = AnalogPlant(cfg)
@@ -57,6 +54,11 @@ class AnalogPlantNode(Node):
         self.sub_out = self.create_subscription(JointState, tp.OUTPUT, self.on_output, LOOP_QOS)
         self.recorder_ready = not self.wait_for_recorder
         self.sub_ready = self.create_subscription(Bool, tp.READY, self.on_ready, LATCHED_QOS)
+        self.sub_ack = self.create_subscription(JointState, tp.ACK, self.on_ack, LATCHED_QOS)
+        # lockstep window: states the recorder has taken, last sample state the computer answered
+        self.recorder_taken = -1
+        self.answered_seq = -1
+        self.waiting = None
         self.received = {}
         self.seq = 0
         self.applied_seq = 0
@@ -68,41 +70,74 @@ class AnalogPlantNode(Node):
         self.lock = threading.Lock()
         self.t0_wall = None
         self.late_ticks = 0
+        self.samples_flagged = 0
+        self.duplicates = 0
+        self.nonfinite = False
+        self.progress = ProgressReporter(progress, lambda: (self.seq, self.waiting))
 
     # ---- messages ----------------------------------------------------------------------
     def on_ready(self, msg):
         self.recorder_ready = self.recorder_ready or bool(msg.data)
 
+    def on_ack(self, msg):
+        if len(msg.position) == len(tp.ACK_FIELDS):
+            taken = min(msg.position[_ACK_STATE], msg.position[_ACK_CLOCK] if self.pub_clock
+                        else msg.position[_ACK_STATE])
+            self.recorder_taken = max(self.recorder_taken, int(taken) - 1)
+
     def on_output(self, msg):
         d = unpack(msg)
-        self.outputs_received += 1
         j = int(d['j'])
         if self.run.clock == 'lockstep':
+            # a peer that rematched gets the history again: keep each output once
+            if j in self.received or j < self.next_release:
+                self.duplicates += 1
+                return
+            self.outputs_received += 1
             self.received[j] = d['y']
+            self.answered_seq = max(self.answered_seq, int(d.get('state_seq', -1)))
         else:
             with self.lock:
                 if self.finished:
                     return
+                if j <= self.held_j:
+                    self.duplicates += 1
+                    return
+                self.outputs_received += 1
                 t = self._wall_problem_time()
                 self._advance(t)
                 self._apply(j, d['y'], t)
 
+    next_release = 0
+
     def publish_state(self, sample_j):
         q, al = self.plant.measured()
-        over = (not (abs(q) <= self.run.overload and abs(al) <= self.run.overload))
+        finite = math.isfinite(q) and math.isfinite(al)
+        if not finite:
+            # never publish a non-finite value: it is an overload at the last finite state
+            self.nonfinite = True
+            q, al = self._last_finite
+        else:
+            self._last_finite = (q, al)
+        over = (not finite or not (abs(q) <= self.run.overload and abs(al) <= self.run.overload))
         t = self.plant.t
+        u, mom = self.plant.input_at(), self.plant.applied_moment()
+        if not (math.isfinite(u) and math.isfinite(mom)):
+            self.nonfinite, over, u, mom = True, True, 0.0, 0.0
         self.pub_state.publish(pack(tp.STATE_FIELDS, (
-            t, q, al, self.plant.input_at(), self.plant.applied_moment(), self.seq, sample_j,
-            1.0 if over else 0.0, self.held_j), t))
+            t, q, al, u, mom, self.seq, sample_j, 1.0 if over else 0.0, self.held_j), t))
         self.seq += 1
+        if sample_j >= 0:
+            self.samples_flagged += 1
         if self.pub_clock is not None:
             c = Clock()
-            c.clock.sec = int(math.floor(t))
-            c.clock.nanosec = min(int(round((t - math.floor(t)) * 1e9)), 999_999_999)
+            c.clock.sec, c.clock.nanosec = tp.to_stamp(t)
             self.pub_clock.publish(c)
         if over:
             self.overloaded = True
         return over
+
+    _last_finite = (0.0, 0.0)
 
     def _apply(self, j, y, t):
         self.plant.release(y)
@@ -116,9 +151,10 @@ class AnalogPlantNode(Node):
 
     def publish_status(self, state, **extra):
         msg = String()
-        msg.data = status_json(state=state, run_id=self.run_id, t=self.plant.t,
+        msg.data = status_json(state=state, node='analog_plant', run_id=self.run_id, t=self.plant.t,
                                last_state_seq=self.seq - 1, last_applied_seq=self.applied_seq - 1,
-                               outputs_received=self.outputs_received, **extra)
+                               outputs_received=self.outputs_received,
+                               samples=self.samples_flagged, **extra)
         self.pub_status.publish(msg)
 
     def publish_diag(self):
@@ -130,7 +166,8 @@ class AnalogPlantNode(Node):
         st.level = DiagnosticStatus.ERROR if self.overloaded else DiagnosticStatus.OK
         st.message = 'OVERLOAD' if self.overloaded else 'running'
         vals = {'problem_time': self.plant.t, 'states_published': self.seq,
-                'outputs_applied': self.applied_seq, 'overload': int(self.overloaded)}
+                'outputs_applied': self.applied_seq, 'overload': int(self.overloaded),
+                'duplicates_dropped': self.duplicates, 'nonfinite': int(self.nonfinite)}
         if self.state_rate_cap is not None:
             vals['state_rate_cap_per_wall_s'] = self.state_rate_cap
         if self.t0_wall is not None:
@@ -142,10 +179,21 @@ class AnalogPlantNode(Node):
         arr.status = [st]
         self.pub_diag.publish(arr)
 
+    def flush_publishers(self, timeout=5.0):
+        """Let the last messages reach every matched reader before the process exits."""
+        from rclpy.duration import Duration
+        end = time.monotonic() + timeout
+        for pub in (self.pub_state, self.pub_applied, self.pub_status, self.pub_diag,
+                    self.pub_clock):
+            left = end - time.monotonic()
+            if pub is not None and left > 0:
+                pub.wait_for_all_acked(Duration(seconds=left))
+
     # ---- start-up ----------------------------------------------------------------------
     def wait_for_peers(self, ex):
         need = 2 if self.wait_for_recorder else 1
         deadline = time.monotonic() + self.startup_timeout
+        self.waiting = 'peers at start (digital_computer, recorder)'
         while True:
             ok = (self.pub_state.get_subscription_count() >= need
                   and self.sub_out.get_publisher_count() >= 1 and self.recorder_ready)
@@ -154,6 +202,7 @@ class AnalogPlantNode(Node):
                                 (self.pub_applied, self.pub_status, self.pub_diag)
                                 + ((self.pub_clock,) if self.pub_clock else ()))
             if ok:
+                self.waiting = None
                 return
             if time.monotonic() > deadline:
                 raise PeerTimeout('digital computer or recorder not found within '
@@ -173,6 +222,7 @@ class AnalogPlantNode(Node):
             t = self.plant.t
             if t == fine_t(i):
                 is_sample = i % fs == 0
+                self.wait_window(ex)
                 if self.publish_state(i // fs if is_sample else -1):
                     return self.stop_overload()
                 if is_sample:
@@ -180,6 +230,7 @@ class AnalogPlantNode(Node):
             while next_rel < sampled and rel_t(next_rel) <= t:
                 self._apply(next_rel, self.wait_output(ex, next_rel), t)
                 next_rel += 1
+                self.next_release = next_rel
             if t == fine_t(i) and i >= i_end:
                 break
             t_next = fine_t(i + 1)
@@ -194,17 +245,41 @@ class AnalogPlantNode(Node):
         # so the recording of a lockstep run is the same every time
         for j in range(next_rel, sampled):
             self.wait_output(ex, j)
+            self.next_release = j + 1
+        self.waiting = None
         self.finished = True
         self.publish_diag()
         self.publish_status('done', clock='lockstep')
         return EXIT_DONE
 
-    def wait_output(self, ex, j, timeout=30.0):
-        deadline = time.monotonic() + timeout
-        while j not in self.received:
-            if time.monotonic() > deadline:
-                raise PeerTimeout(f'no output for sample {j} from the digital computer within {timeout:g} s')
+    def wait_window(self, ex):
+        """Lockstep: publish state ``seq`` only within the window of what the peers have taken.
+
+        The recorder must have taken every state up to ``seq - LOCKSTEP_WINDOW`` and the
+        computer must have answered a sample state at most ``LOCKSTEP_WINDOW`` states back,
+        so no queue of the run ever holds more than the window: nothing can be dropped,
+        whatever the load.  Waits as long as it takes (the supervisor's watchdog decides
+        when a peer has stopped making progress).
+        """
+        w = tp.LOCKSTEP_WINDOW
+        while True:
+            if self.wait_for_recorder and self.seq - self.recorder_taken > w:
+                self.waiting = f'recorder (took state {self.recorder_taken}, plant at {self.seq})'
+            elif self.seq - self.answered_seq > w:
+                self.waiting = (f'digital_computer (answered state {self.answered_seq}, plant at '
+                                f'{self.seq})')
+            else:
+                self.waiting = None
+                return
             ex.spin_once(timeout_sec=0.05)
+
+    def wait_output(self, ex, j):
+        """Lockstep: the output of sample ``j`` (waits as long as it takes, see wait_window)."""
+        if j not in self.received:
+            self.waiting = f'digital_computer (output of sample {j})'
+            while j not in self.received:
+                ex.spin_once(timeout_sec=0.05)
+            self.waiting = None
         return self.received.pop(j)
 
     def stop_overload(self):
@@ -279,7 +354,7 @@ class AnalogPlantNode(Node):
 
 def main(args=None):
     if not init_or_report('analog_node', args):
-        return 2
+        return EXIT_BAD_PARAM
     node = None
     code = 1
     try:
@@ -288,10 +363,7 @@ def main(args=None):
         ex.add_node(node)
         node.wait_for_peers(ex)
         code = node.run_lockstep(ex) if node.run.clock == 'lockstep' else node.run_wall(ex)
-        # let the last messages leave before the process exits
-        end = time.monotonic() + 0.3
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
+        node.flush_publishers()
     except ConfigError as e:
         print(f'analog_node: error: {e}', file=sys.stderr)
         code = EXIT_BAD_PARAM
@@ -299,9 +371,10 @@ def main(args=None):
         print(f'analog_node: error: {e}', file=sys.stderr)
         code = EXIT_PEER
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
+        code = EXIT_SIGNAL
     finally:
         if node is not None:
+            node.progress.stop()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .design import PRESETS, munroe
+from .params import CLOCKS, MAX_STATES, MAX_WALL_SECONDS, STATE_MESSAGE_BYTES, check_value, param
 
 __all__ = ['ConfigError', 'Compensator', 'LoopConfig', 'RunConfig', 'CLOCKS', 'parse_compensator',
            'COMPENSATOR_HELP', 'KINDS']
@@ -27,14 +28,28 @@ COMPENSATOR_HELP = ('ideal, delay, linear, quadratic, munroe:taps=N,degree=Q[,ad
 KINDS = ('filter', 'miura-iwata', 'foh', 'input', 'corrected')
 
 
-def _finite(name, value):
+def _finite(name, value, lo=None, hi=None):
+    if isinstance(value, bool):
+        raise ConfigError(f'{name} must be a number, got {value!r}')
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise ConfigError(f'{name} must be a number, got {value!r}') from None
     if not math.isfinite(v):
         raise ConfigError(f'{name} must be finite, got {value!r}')
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise ConfigError(f'{name} must be in {lo:g} .. {hi:g}, got {value!r}')
     return v
+
+
+def _check(name, value, label=None):
+    return check_value(name, value, label=label, error=ConfigError)
+
+
+#: a Munroe advance is in steps; coefficients and analog-model values are bounded so that a
+#: loop's values stay finite up to the overload limit
+ADVANCE_RANGE = (-10.0, 100.0)
+COEFF_LIMIT = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -128,7 +143,7 @@ def parse_compensator(spec):
         adv = None
         canon = f'munroe:taps={taps},degree={degree}'
         if 'advance' in kv:
-            adv = _finite('munroe advance', kv['advance'])
+            adv = _finite('munroe advance', kv['advance'], *ADVANCE_RANGE)
             canon += f',advance={adv!r}'
         return Compensator(spec=canon, preset='munroe', taps=taps, degree=degree, advance=adv)
     if name == 'coeffs':
@@ -137,7 +152,7 @@ def parse_compensator(spec):
             raise ConfigError(f'compensator {s!r}: coeffs needs at least one number, e.g. coeffs:2.5,-1.5')
         if len(parts) > 12:
             raise ConfigError(f'compensator {s!r}: at most 12 coefficients, got {len(parts)}')
-        c = [_finite(f'coefficient {i}', p) for i, p in enumerate(parts)]
+        c = [_finite(f'coefficient {i}', p, -COEFF_LIMIT, COEFF_LIMIT) for i, p in enumerate(parts)]
         while len(c) > 1 and c[-1] == 0.0:
             c.pop()
         if all(v == 0.0 for v in c):
@@ -147,8 +162,9 @@ def parse_compensator(spec):
         return Compensator(spec=name, kind=name)
     if name == 'corrected':
         kv = _kv(body, ('mq', 'ma'), s) if body else {}
-        mqh = _finite('corrected mq', kv['mq']) if 'mq' in kv else None
-        mah = _finite('corrected ma', kv['ma']) if 'ma' in kv else None
+        mq_p, ma_p = param('mq'), param('ma')
+        mqh = _finite('corrected mq', kv['mq'], mq_p.lo, mq_p.hi) if 'mq' in kv else None
+        mah = _finite('corrected ma', kv['ma'], ma_p.lo, 0.0) if 'ma' in kv else None
         canon = 'corrected'
         if kv:
             canon += ':' + ','.join(f'{k}={v!r}' for k, v in (('mq', mqh), ('ma', mah)) if v is not None)
@@ -186,30 +202,32 @@ class LoopConfig:
     def __post_init__(self):
         comp = parse_compensator(self.compensator)
         object.__setattr__(self, 'compensator', comp)
-        mq = _finite('mq', self.mq)
         ma = _finite('ma', self.ma)
         if ma >= 0:
             raise ConfigError(f'ma (M_alpha) must be < 0 for an oscillatory plant, got {ma!r}')
+        ma = _check('ma', ma, 'ma (M_alpha)')
+        mq = _finite('mq', self.mq)
         if mq > 0:
             raise ConfigError(f'mq (M_Q) must be <= 0 (a stable or undamped plant), got {mq!r}')
+        mq = _check('mq', mq, 'mq (M_Q)')
         if self.period is None:
             raise ConfigError('period T (or samples per cycle) must be given')
         t = _finite('period', self.period)
         if t <= 0:
             raise ConfigError(f'period T must be > 0, got {t!r}')
+        t = _check('period', t, 'period T')
         r = _finite('tau/T', self.tau_over_t)
         if r < 0:
             raise ConfigError(f'tau/T must be >= 0, got {r!r}')
-        if r > 50:
-            raise ConfigError(f'tau/T must be <= 50, got {r!r}')
+        r = _check('tau_over_t', r, 'tau/T')
         if comp.preset == 'ideal' and r != 0:
             raise ConfigError(f'compensator ideal means no computation delay; tau/T must be 0, got {r!r}')
         object.__setattr__(self, 'mq', mq)
         object.__setattr__(self, 'ma', ma)
         object.__setattr__(self, 'period', t)
         object.__setattr__(self, 'tau_over_t', r)
-        object.__setattr__(self, 'q0', _finite('q0', self.q0))
-        object.__setattr__(self, 'alpha0', _finite('alpha0', self.alpha0))
+        object.__setattr__(self, 'q0', float(_check('q0', self.q0)))
+        object.__setattr__(self, 'alpha0', float(_check('alpha0', self.alpha0)))
         if comp.kind == 'corrected':
             mqh = mq if comp.mq_hat is None else comp.mq_hat
             mah = ma if comp.ma_hat is None else comp.ma_hat
@@ -285,6 +303,10 @@ class LoopConfig:
             if ma_f >= 0:
                 raise ConfigError(f'ma (M_alpha) must be < 0 for an oscillatory plant, got {ma_f!r}')
             period = 2.0 * math.pi / (math.sqrt(-ma_f) * n)
+            p = param('period')
+            if not p.lo <= period <= p.hi:
+                raise ConfigError(f'samples per cycle {n:g} gives T = {period:.3g} s, outside the '
+                                  f'allowed period {p.describe_range()} s')
         if tau_over_t is None:
             tau_over_t = 0.0 if comp.preset == 'ideal' else 1.0
         return cls(mq=mq, ma=ma_f, period=period, tau_over_t=tau_over_t, compensator=comp,
@@ -306,9 +328,6 @@ class LoopConfig:
             raise ConfigError(f'loop configuration lacks field {e.args[0]!r}') from None
         except TypeError as e:
             raise ConfigError(f'loop configuration is malformed: {e}') from None
-
-
-CLOCKS = ('lockstep', 'wall')
 
 
 @dataclass(frozen=True)
@@ -343,25 +362,35 @@ class RunConfig:
             raise ConfigError('run configuration needs a loop configuration')
         if self.clock not in CLOCKS:
             raise ConfigError(f'clock must be one of {", ".join(CLOCKS)}, got {self.clock!r}')
-        ts = _finite('time scale', self.time_scale)
-        if not 1e-3 <= ts <= 1e3:
-            raise ConfigError(f'time scale must be between 0.001 and 1000, got {ts!r}')
-        cy = _finite('cycles', self.cycles)
-        if not 0 < cy <= 1e5:
-            raise ConfigError(f'cycles must be > 0 and <= 100000, got {cy!r}')
-        try:
-            fs = int(self.fine_steps)
-        except (TypeError, ValueError):
-            raise ConfigError(f'fine steps must be an integer, got {self.fine_steps!r}') from None
-        if fs != self.fine_steps or not 1 <= fs <= 1000:
+        ts = _check('time_scale', self.time_scale, 'time scale')
+        cy = _check('cycles', self.cycles)
+        if isinstance(self.fine_steps, float) and not self.fine_steps.is_integer():
             raise ConfigError(f'fine steps must be an integer 1..1000, got {self.fine_steps!r}')
-        ov = _finite('overload limit', self.overload)
-        if ov <= 0:
-            raise ConfigError(f'overload limit must be > 0, got {ov!r}')
-        object.__setattr__(self, 'time_scale', ts)
-        object.__setattr__(self, 'cycles', cy)
+        fs = _check('fine_steps', self.fine_steps, 'fine steps')
+        ov = _check('overload', self.overload, 'overload limit')
+        object.__setattr__(self, 'time_scale', float(ts))
+        object.__setattr__(self, 'cycles', float(cy))
         object.__setattr__(self, 'fine_steps', fs)
-        object.__setattr__(self, 'overload', ov)
+        object.__setattr__(self, 'overload', float(ov))
+        states = self.n_states
+        if states > MAX_STATES:
+            raise ConfigError(
+                f'run too large: {states:.3g} plant states (about '
+                f'{states * STATE_MESSAGE_BYTES / 1e9:.3g} GB of recording) is beyond the limit of '
+                f'{MAX_STATES:.0e}; use fewer cycles or fine steps')
+        if self.clock == 'wall' and self.wall_seconds > MAX_WALL_SECONDS:
+            raise ConfigError(f'run too long: {self.wall_seconds:.3g} wall seconds is beyond the '
+                              f'limit of {MAX_WALL_SECONDS:.0f}; use fewer cycles or a larger time scale')
+
+    @property
+    def n_states(self):
+        """Plant state messages the run publishes (about; lockstep exactly)."""
+        return (self.n_samples - 1) * self.fine_steps + 1
+
+    @property
+    def wall_seconds(self):
+        """Wall duration of a wall-clock run (problem time / time scale)."""
+        return self.t_end / self.time_scale
 
     @property
     def t_end(self):

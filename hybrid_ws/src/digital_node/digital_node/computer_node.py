@@ -10,6 +10,7 @@ publishes it on /diagnostics.
 """
 
 import heapq
+import json
 import sys
 import threading
 import time
@@ -25,8 +26,10 @@ from std_msgs.msg import String
 from compensators import ConfigError
 from compensators.sim import DigitalComputer
 from hybrid_common import topics as tp
+from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LATEST_QOS, LOOP_QOS, declare_run_config,
-                               init_or_report, make_thread_realtime, pack, unpack)
+                               init_or_report, make_thread_realtime, pack, status_json, unpack)
+from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
 
 _SAMPLE = tp.STATE_FIELDS.index('sample')
 
@@ -36,7 +39,7 @@ class DigitalComputerNode(Node):
 
     def __init__(self):
         super().__init__('digital_computer')
-        self.run, self.run_id = declare_run_config(self)
+        self.run, self.run_id, progress = declare_run_config(self)
         self.cfg = self.run.loop
         self.computer = DigitalComputer(self.cfg)
         self.pub_out = self.create_publisher(JointState, tp.OUTPUT, LOOP_QOS)
@@ -53,6 +56,7 @@ class DigitalComputerNode(Node):
             self.sub_state = self.io_node.create_subscription(
                 JointState, tp.STATE, lambda m: None, LATEST_QOS)
         self.sub_status = self.create_subscription(String, tp.STATUS, self.on_status, LATCHED_QOS)
+        self.pub_status = self.create_publisher(String, tp.STATUS, LATCHED_QOS)
         self.latest = None
         self.latest_seq = -1
         self.used_seq = -1
@@ -69,12 +73,36 @@ class DigitalComputerNode(Node):
         self.missed = 0
         self.stale = 0
         self.late_releases = 0
+        self.duplicates = 0
+        self.sample_gaps = 0
+        self.finished = False
         self.last_diag = time.monotonic()
+        self.progress = ProgressReporter(
+            progress, lambda: (self.computer.samples + self.out_seq,
+                               None if self.stopped else 'plant states'))
 
     def on_status(self, msg):
-        if '"state": "done"' in msg.data or '"state": "overload"' in msg.data:
-            self.stopped = True
-            self.publish_diag()
+        try:
+            st = json.loads(msg.data)
+        except ValueError:
+            return
+        if st.get('node') == 'analog_plant' and st.get('state') in ('done', 'overload'):
+            self.finish()
+
+    def finish(self):
+        """The run is over: stop the frame thread, then report the final counters once."""
+        if self.finished:
+            return
+        self.stopped = True
+        if self.thread is not None:
+            self.thread.join(timeout=5.0)
+        self.finished = True
+        self.publish_diag()
+        out = String()
+        out.data = status_json(state='final', node='digital_computer', run_id=self.run_id,
+                               outputs=self.out_seq, last_output_seq=self.out_seq - 1,
+                               samples=self.computer.samples)
+        self.pub_status.publish(out)
 
     def _wait_outputs_matched(self):
         deadline = time.monotonic() + 10.0
@@ -87,6 +115,13 @@ class DigitalComputerNode(Node):
             return
         d = unpack(msg)
         j = int(d['sample'])
+        nxt = self.computer.samples
+        if j < nxt:
+            self.duplicates += 1          # history sent again after a rematch
+            return
+        if j > nxt:
+            self.sample_gaps += j - nxt   # cannot happen within the lockstep window; reported
+            self.get_logger().error(f'sample states {nxt}..{j - 1} never arrived')
         if self.out_seq == 0:
             self._wait_outputs_matched()
         m, y = self.computer.compute(d['Q'], d['alpha'], d['u'])
@@ -117,7 +152,7 @@ class DigitalComputerNode(Node):
 
     def _publish(self, j, y, m, d, t_sample, t_rel):
         self.pub_out.publish(pack(tp.OUTPUT_FIELDS, (j, y, m, d['Q'], d['alpha'], d['u'], t_sample,
-                                                     self.out_seq), t_rel))
+                                                     self.out_seq, d['seq']), t_rel))
         self.out_seq += 1
 
     def _wall_loop(self):
@@ -149,7 +184,12 @@ class DigitalComputerNode(Node):
             if kind == 'sample':
                 j = payload
                 res = self._sample(j, now, deadline)
-                heapq.heappush(events, (start + (j + 1) * t_wall, order, 'sample', j + 1))
+                # next frame: the next one whose deadline has not passed; frames whose whole
+                # period went by unsampled are skipped (counted once each as missed), never run
+                # back to back from one stale state
+                nxt = max(j + 1, int((now - start) / t_wall) + 1)
+                self.missed += nxt - (j + 1)
+                heapq.heappush(events, (start + nxt * t_wall, order, 'sample', nxt))
                 order += 1
                 if res is not None:
                     if tau_wall <= 0:
@@ -168,7 +208,6 @@ class DigitalComputerNode(Node):
         scale = self.run.time_scale
         if now - deadline > 0.5 * period / scale:
             self.overruns += 1
-            self.missed += int((now - deadline) * scale / period)
         if self.sample_wall:
             self.period_err.append(abs((now - self.sample_wall[-1]) * scale - period))
         self.sample_wall.append(now)
@@ -193,7 +232,8 @@ class DigitalComputerNode(Node):
 
     def timing(self):
         """Realised timing in problem seconds (wall clock) as a dict."""
-        out = {'samples': self.computer.samples, 'outputs': self.out_seq}
+        out = {'samples': self.computer.samples, 'outputs': self.out_seq,
+               'duplicates_dropped': self.duplicates, 'sample_gaps': self.sample_gaps}
         if self.run.clock != 'wall':
             return out
         sw = np.asarray(self.sample_wall) * self.run.time_scale
@@ -209,6 +249,7 @@ class DigitalComputerNode(Node):
             out['period_error_p99'] = float(np.percentile(self.period_err, 99))
             out['period_error_max'] = float(np.max(self.period_err))
         out.update(overruns=self.overruns, missed=self.missed, stale=self.stale,
+                   duplicates_dropped=self.duplicates, sample_gaps=self.sample_gaps,
                    realtime_thread=int(self.realtime),
                    late_releases=self.late_releases, nominal_period=self.cfg.period,
                    nominal_delay=self.cfg.tau)
@@ -231,9 +272,9 @@ class DigitalComputerNode(Node):
 
 def main(args=None):
     if not init_or_report('digital_node', args):
-        return 2
+        return EXIT_BAD_PARAM
     node = None
-    code = 0
+    code = EXIT_DONE
     try:
         node = DigitalComputerNode()
         ex = SingleThreadedExecutor()
@@ -243,16 +284,20 @@ def main(args=None):
         ex.spin()
     except ConfigError as e:
         print(f'digital_node: error: {e}', file=sys.stderr)
-        code = 2
+        code = EXIT_BAD_PARAM
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130          # stopped by a signal (the normal end of a run)
+        code = EXIT_SIGNAL          # stopped by a signal (the normal end of a run)
     finally:
         if node is not None:
+            # stop and join the frame thread before the last report and the destruction
+            node.stopped = True
+            if node.thread is not None:
+                node.thread.join(timeout=5.0)
+            node.progress.stop()
             try:
                 node.publish_diag()
-            except Exception:  # noqa: BLE001  (context may already be shut down)
+            except Exception:  # noqa: BLE001  (the context may already be shut down)
                 pass
-            node.stopped = True
             if node.io_node is not None:
                 node.io_node.destroy_node()
             node.destroy_node()

@@ -1,79 +1,102 @@
 """rclpy helpers shared by the nodes: QoS profiles, declared parameters, message packing."""
 
 import json
-import math
+import os
+import sys
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from compensators import ConfigError, LoopConfig, RunConfig
+from compensators.params import RUN_PARAMETERS, Param
 
-#: loop topics: reliable, deep queue, so a burst never drops a message
+from . import topics as tp
+
+#: loop topics: reliable, deep queue; transient local, so that a peer that lost its match
+#: (a process stopped past the DDS lease) gets the recent history again when it rematches
+#: (receivers drop what they already have by sequence number)
 LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                      depth=5000, durability=DurabilityPolicy.VOLATILE)
-#: run status and recorder readiness: latched for late joiners
+                      depth=tp.LOOP_DEPTH, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: run status, recorder readiness and acknowledgements: latched for late joiners
 LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAG_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       depth=100, durability=DurabilityPolicy.VOLATILE)
+#: wall clock, digital side: only the newest state matters (older ones are dropped unread)
+LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                        depth=1, durability=DurabilityPolicy.VOLATILE)
+
+#: QoS of every recorded topic (the recorder subscribes with it, replay publishes with it)
+TOPIC_QOS = {tp.STATE: LOOP_QOS, tp.APPLIED: LOOP_QOS, tp.OUTPUT: LOOP_QOS, tp.CLOCK: LOOP_QOS,
+             tp.DIAGNOSTICS: DIAG_QOS, tp.STATUS: LATCHED_QOS}
+
+#: node-specific parameters (not part of the run configuration)
+NODE_PARAMETERS = {
+    'run_id': Param('run_id', 'str', '', text='identifier of the run (free text)'),
+    'progress_file': Param('progress_file', 'str', '',
+                           text='file the node rewrites twice a second with its progress (watchdog)'),
+    'wait_for_recorder': Param('wait_for_recorder', 'bool', True,
+                               text='plant: start only when the recorder is ready; lockstep: pace '
+                                    'to the recorder'),
+    'startup_timeout': Param('startup_timeout', 'float', 60.0, 1.0, 3600.0,
+                             text='plant: wall seconds to wait for peers at start'),
+    'max_state_rate': Param('max_state_rate', 'float', 2000.0, 1.0, 1.0e5,
+                            text='plant, wall clock: cap on state messages per wall second'),
+    'output': Param('output', 'str', '', text='recorder: MCAP file to write'),
+    'force': Param('force', 'bool', False, text='recorder: replace an existing output file'),
+    'flush_period': Param('flush_period', 'float', 0.5, 0.01, 60.0,
+                          text='recorder: seconds between chunk flushes'),
+}
 
 
-def _fr(lo, hi):
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-
-
-def _desc(text, fr=None, ir=None, read_only=True):
-    d = ParameterDescriptor(description=text, read_only=read_only)
-    if fr is not None:
-        d.floating_point_range = _fr(*fr)
-    if ir is not None:
-        d.integer_range = [IntegerRange(from_value=int(ir[0]), to_value=int(ir[1]), step=1)]
+def descriptor(p):
+    """A read-only ParameterDescriptor with the table's range and text."""
+    d = ParameterDescriptor(description=p.text + (f' ({p.describe_range()})'
+                                                  if p.kind in ('float', 'int') else ''),
+                            read_only=True)
+    if p.kind == 'float' and p.lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(p.lo), to_value=float(p.hi),
+                                                     step=0.0)]
+    elif p.kind == 'int' and p.lo is not None:
+        d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=int(p.hi), step=1)]
     return d
 
 
-#: name -> (default, descriptor): every process of a run declares the same set
-RUN_PARAMETERS = {
-    'mq': (-1.0, _desc('damping derivative M_Q (1/s), <= 0', fr=(-1000.0, 0.0))),
-    'ma': (-1.0, _desc('stiffness derivative M_alpha (1/s^2), < 0', fr=(-1.0e6, -1.0e-12))),
-    'period': (0.31415926535897931, _desc('sample period T (problem s)', fr=(1.0e-6, 1.0e3))),
-    'tau_over_t': (1.0, _desc('computation delay tau as a multiple of T', fr=(0.0, 50.0))),
-    'compensator': ('delay', _desc('compensator name (see hybrid --help)')),
-    'q0': (0.0, _desc('initial Q (rad/s)', fr=(-1.0e6, 1.0e6))),
-    'alpha0': (1.0, _desc('initial alpha (rad)', fr=(-1.0e6, 1.0e6))),
-    'clock': ('lockstep', _desc('lockstep (simulated /clock, deterministic) or wall (real timers)')),
-    'time_scale': (1.0, _desc('problem seconds per wall second (wall clock)', fr=(1.0e-3, 1.0e3))),
-    'cycles': (12.0, _desc('run length in cycles of wn', fr=(1.0e-3, 1.0e5))),
-    'fine_steps': (50, _desc('plant steps (state messages) per sample period', ir=(1, 1000))),
-    'overload': (1.0e4, _desc('overload limit on |Q| and |alpha|', fr=(1.0e-6, 1.0e300))),
-    'run_id': ('', _desc('identifier of the run (free text)')),
-}
+def _declare(node, p):
+    from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                                  ParameterException)
+    try:
+        return node.declare_parameter(p.name, p.default, descriptor(p)).value
+    except InvalidParameterValueException as e:
+        raise ConfigError(f'parameter {p.name}: {_one_line(e)}') from None
+    except (InvalidParameterTypeException, ParameterException, TypeError, ValueError) as e:
+        raise ConfigError(f'parameter {p.name} has the wrong type: {_one_line(e)}') from None
+
+
+def declare_node_parameters(node, *names):
+    """Declare node-specific parameters (from :data:`NODE_PARAMETERS`); returns their values."""
+    return [_declare(node, NODE_PARAMETERS[n]) for n in names]
 
 
 def declare_run_config(node):
     """Declare the run parameters on ``node`` and build the validated RunConfig.
+
+    Returns ``(run, run_id, progress_file)``.
 
     Raises
     ------
     ConfigError
         With a one-line message naming the bad parameter.
     """
-    from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                                  ParameterException)
-    values = {}
-    for name, (default, desc) in RUN_PARAMETERS.items():
-        try:
-            values[name] = node.declare_parameter(name, default, desc).value
-        except InvalidParameterValueException as e:
-            raise ConfigError(f'parameter {name}: {_one_line(e)}') from None
-        except (InvalidParameterTypeException, ParameterException, TypeError) as e:
-            raise ConfigError(f'parameter {name} has the wrong type: {_one_line(e)}') from None
-    loop = LoopConfig(mq=values['mq'], ma=values['ma'], period=values['period'],
-                      tau_over_t=values['tau_over_t'], compensator=values['compensator'],
-                      q0=values['q0'], alpha0=values['alpha0'])
-    return RunConfig(loop=loop, clock=values['clock'], time_scale=values['time_scale'],
-                     cycles=values['cycles'], fine_steps=values['fine_steps'],
-                     overload=values['overload']), values['run_id']
+    values = {p.name: _declare(node, p) for p in RUN_PARAMETERS}
+    run_id, progress = declare_node_parameters(node, 'run_id', 'progress_file')
+    loop = LoopConfig(**{k: values[k] for k in ('mq', 'ma', 'period', 'tau_over_t', 'compensator',
+                                                'q0', 'alpha0')})
+    run = RunConfig(loop=loop, clock=values['clock'], time_scale=values['time_scale'],
+                    cycles=values['cycles'], fine_steps=values['fine_steps'],
+                    overload=values['overload'])
+    return run, run_id, progress
 
 
 def _one_line(e):
@@ -83,9 +106,7 @@ def _one_line(e):
 def pack(msg_fields, values, stamp_s):
     """A JointState whose ``name`` labels ``position`` (stamp in problem seconds)."""
     m = JointState()
-    sec = math.floor(stamp_s)
-    m.header.stamp.sec = int(sec)
-    m.header.stamp.nanosec = min(int(round((stamp_s - sec) * 1e9)), 999_999_999)
+    m.header.stamp.sec, m.header.stamp.nanosec = tp.to_stamp(stamp_s)
     m.header.frame_id = 'problem_time'
     m.name = list(msg_fields)
     m.position = [float(v) for v in values]
@@ -101,26 +122,41 @@ def status_json(**kw):
     return json.dumps(kw, sort_keys=True)
 
 
-#: wall clock, digital side: only the newest state matters (older ones are dropped unread)
-LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                        depth=1, durability=DurabilityPolicy.VOLATILE)
-
-
 def init_or_report(name, args=None):
     """rclpy.init for a node process; a bad --ros-args is one error line (False), no traceback.
 
-    Also shortens the interpreter's thread switch interval so that the real-time frame
+    Also ties the process to the run that started it (it gets SIGTERM when that process
+    dies) and shortens the interpreter's thread switch interval so that the real-time frame
     threads get the interpreter promptly when their deadline comes.
     """
-    import sys
     import rclpy
+    die_with_parent()
     sys.setswitchinterval(2e-4)
     try:
         rclpy.init(args=args)
         return True
-    except Exception as e:  # noqa: BLE001
+    except Exception as e:  # noqa: BLE001  (rclpy raises plain RuntimeError/RCLError here)
         print(f'{name}: error: ' + ' '.join(str(e).split())[:300], file=sys.stderr)
         return False
+
+
+def die_with_parent():
+    """If started by a supervisor, get SIGTERM when it dies (Linux PR_SET_PDEATHSIG).
+
+    Done in the child itself after exec (not in a pre-exec hook, which is unsafe in a
+    process with threads); if the supervisor is already gone, exit at once.
+    """
+    parent = os.environ.get(tp.PARENT_ENV)
+    if not parent:
+        return
+    try:
+        import ctypes
+        import signal
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if str(os.getppid()) != parent:
+        sys.exit(tp.EXIT_SIGNAL)
 
 
 def make_thread_realtime(priority=20):
@@ -129,7 +165,6 @@ def make_thread_realtime(priority=20):
     The frame threads sleep until absolute deadlines; real-time scheduling makes them wake
     on time even when the other loop processes keep both cores busy.
     """
-    import os
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         return True

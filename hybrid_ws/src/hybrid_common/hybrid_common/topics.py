@@ -12,6 +12,8 @@ DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 STATUS = '/run/status'
 READY = '/recorder/ready'
+#: the recorder's running count of messages taken per topic (lockstep barrier; not recorded)
+ACK = '/recorder/ack'
 
 TYPES = {
     STATE: 'sensor_msgs/msg/JointState',
@@ -24,16 +26,48 @@ TYPES = {
 
 #: plant state: sampled-as-reported Q, alpha; held input u; applied moment; flags
 STATE_FIELDS = ('t', 'Q', 'alpha', 'u', 'moment', 'seq', 'sample', 'overload', 'held_j')
-#: one digital sample and its output: index j, output y, computed m, the sampled values used
-OUTPUT_FIELDS = ('j', 'y', 'm', 'Q', 'alpha', 'u_now', 't_sample', 'seq')
+#: one digital sample and its output: index j, output y, computed m, the sampled values used,
+#: and the seq of the plant state it sampled (the plant's lockstep window counts from it)
+OUTPUT_FIELDS = ('j', 'y', 'm', 'Q', 'alpha', 'u_now', 't_sample', 'seq', 'state_seq')
 #: the plant's acknowledgement of an output taking effect
 APPLIED_FIELDS = ('j', 'y', 't_applied', 'seq')
+#: the recorder's acknowledgement: messages taken per loop topic
+ACK_FIELDS = ('state', 'clock', 'output', 'applied')
 
-DESCRIPTIONS = {
-    STATE: 'plant state at a fine problem-time step (stamp = problem time)',
-    APPLIED: 'the instant an output took effect in the plant (stamp = problem time)',
-    OUTPUT: 'digital sample j and its output y (stamp = release problem time)',
-    DIAGNOSTICS: 'realised timing (period, delay, overruns, stale samples), overload',
-    CLOCK: 'simulated problem time (lockstep clock)',
-    STATUS: 'run status JSON: started / done / overload, with final counters',
-}
+#: JointState topics and their field layouts
+LAYOUTS = {STATE: STATE_FIELDS, OUTPUT: OUTPUT_FIELDS, APPLIED: APPLIED_FIELDS}
+
+#: lockstep: the plant publishes at most this many states beyond the last one the recorder has
+#: taken and beyond the last sample the computer has answered (below every loop queue depth,
+#: so no queue can overflow whatever the load; at least 2 fine_steps + 1)
+LOCKSTEP_WINDOW = 2500
+#: history depth of the loop topics (must exceed LOCKSTEP_WINDOW)
+LOOP_DEPTH = 5000
+
+#: environment variable by which a supervisor tells its node processes its pid
+PARENT_ENV = 'HYBRID_PARENT_PID'
+
+# exit statuses of the node processes
+EXIT_DONE = 0
+EXIT_FAILED = 1
+EXIT_BAD_PARAM = 2
+EXIT_OVERLOAD = 3
+EXIT_PEER = 4
+EXIT_SIGNAL = 130
+EXIT_MEANING = {EXIT_DONE: 'run complete', EXIT_FAILED: 'failed', EXIT_BAD_PARAM: 'bad parameter',
+                EXIT_OVERLOAD: 'overload', EXIT_PEER: 'peer not responding',
+                EXIT_SIGNAL: 'stopped by a signal'}
+
+
+def to_stamp(t):
+    """(sec, nanosec) of a problem time in seconds (nanosec rounded, never 1e9)."""
+    sec = int(t // 1)
+    nsec = int(round((t - sec) * 1e9))
+    if nsec >= 1_000_000_000:
+        sec, nsec = sec + 1, nsec - 1_000_000_000
+    return sec, nsec
+
+
+def from_stamp(sec, nanosec):
+    """Seconds of a (sec, nanosec) stamp."""
+    return sec + nanosec * 1e-9

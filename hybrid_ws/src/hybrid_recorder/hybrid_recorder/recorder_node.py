@@ -1,10 +1,17 @@
 """MCAP recorder: every loop topic of a run, serialized messages written as received.
 
 The file is a ROS 2 bag in MCAP form (profile ``ros2``, ``cdr`` messages, ``ros2msg``
-schemas with their dependent definitions, ``offered_qos_profiles`` per channel) with a
-``hybrid_run`` metadata record holding the whole run configuration.  Chunks are flushed
-every ``flush_period`` seconds, so a SIGKILL loses at most that much; SIGINT/SIGTERM or the
-end of the run give a complete, indexed file.
+schemas with their dependent definitions, ``offered_qos_profiles`` per channel, chunk and
+data-section CRCs) with a ``hybrid_run`` metadata record holding the whole run configuration.
+It is written to ``<output>.partial`` under an exclusive lock and put in place at the end
+(``hybrid_common.files``); an existing output is never replaced unless ``force`` is set.
+Chunks are flushed every ``flush_period`` seconds, so a SIGKILL loses at most that much;
+SIGINT/SIGTERM or the end of the run give a complete, indexed file.
+
+Messages a publisher sends again after a rematch (the loop topics are transient local) are
+written once: each JointState topic by its ``seq`` counter, /clock by its time.  In lockstep
+the recorder is part of the barrier: it publishes how many messages it has taken on
+``/recorder/ack`` and the plant never runs more than ``LOCKSTEP_WINDOW`` states ahead of it.
 """
 
 import json
@@ -15,7 +22,6 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from mcap.writer import CompressionType, Writer
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -24,14 +30,24 @@ from std_msgs.msg import Bool, String
 
 from compensators import ConfigError
 from hybrid_common import topics as tp
-from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_run_config, init_or_report)
+from hybrid_common.cdr import CdrError, decode_clock, decode_joint_state, decode_string
+from hybrid_common.files import OutputError, finalize, open_partial, partial_path
+from hybrid_common.progress import ProgressReporter
+from hybrid_common.ros import (LATCHED_QOS, TOPIC_QOS, declare_node_parameters,
+                               declare_run_config, init_or_report, pack)
+from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_FAILED, EXIT_SIGNAL
 
 from .schema import full_definition, qos_yaml
 
 _MSG = {'sensor_msgs/msg/JointState': JointState, 'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray,
         'rosgraph_msgs/msg/Clock': Clock, 'std_msgs/msg/String': String}
-_QOS = {tp.STATE: LOOP_QOS, tp.APPLIED: LOOP_QOS, tp.OUTPUT: LOOP_QOS, tp.CLOCK: LOOP_QOS,
-        tp.DIAGNOSTICS: DIAG_QOS, tp.STATUS: LATCHED_QOS}
+_SEQ = {topic: fields.index('seq') for topic, fields in tp.LAYOUTS.items()}
+#: acknowledge at least every this many state messages (and on a timer)
+_ACK_EVERY = 200
+
+
+class WriteFailed(RuntimeError):
+    """The recording could not be written (disk full, I/O error)."""
 
 
 class RecorderNode(Node):
@@ -39,72 +55,123 @@ class RecorderNode(Node):
 
     def __init__(self):
         super().__init__('hybrid_recorder')
-        self.run, self.run_id = declare_run_config(self)
-        self.path = self.declare_parameter(
-            'output', '', ParameterDescriptor(description='MCAP file to write', read_only=True)).value
-        self.flush_period = self.declare_parameter(
-            'flush_period', 0.5, ParameterDescriptor(description='seconds between chunk flushes')).value
+        self.run, self.run_id, progress = declare_run_config(self)
+        self.path, self.force, self.flush_period = declare_node_parameters(
+            self, 'output', 'force', 'flush_period')
         if not self.path:
             raise ConfigError('parameter output (the MCAP file) must be given')
-        d = os.path.dirname(os.path.abspath(self.path))
-        if not os.path.isdir(d):
-            raise ConfigError(f'parameter output: directory does not exist: {d}')
-        self.fh = open(self.path, 'wb')
-        self.writer = Writer(self.fh, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+        if not self.path.endswith('.mcap'):
+            raise ConfigError(f'parameter output must name a .mcap file, got {self.path!r}')
+        try:
+            self.fh = open_partial(self.path, self.force)
+        except OutputError as e:
+            raise ConfigError(f'parameter output: {e}') from None
+        self.closed = False
+        self.failed = None
+        self.writer = Writer(self.fh, chunk_size=1 << 20, compression=CompressionType.ZSTD,
+                             enable_crcs=True, enable_data_crcs=True)
         self.writer.start(profile='ros2', library='hybrid_recorder')
         self.writer.add_metadata('hybrid_run', {
             'config': json.dumps(self.run.to_dict(), sort_keys=True), 'run_id': self.run_id,
-            'format': 'hybrid-loop/1', 'topics': json.dumps(tp.TYPES, sort_keys=True)})
+            'format': 'hybrid-loop/2', 'topics': json.dumps(tp.TYPES, sort_keys=True)})
         self.topics = [t for t in tp.TYPES if t != tp.CLOCK or self.run.clock == 'lockstep']
         self.channels, self.counts, self.subs = {}, {}, {}
+        self.next_seq = {t: 0 for t in _SEQ}
+        self.gaps = {t: 0 for t in _SEQ}
+        self.duplicates = {t: 0 for t in self.topics}
+        self.last_clock = None
+        self.status_seen = set()
         for topic in self.topics:
             typ = tp.TYPES[topic]
             sid = self.writer.register_schema(name=typ, encoding='ros2msg',
                                               data=full_definition(typ).encode())
             self.channels[topic] = self.writer.register_channel(
                 topic=topic, message_encoding='cdr', schema_id=sid,
-                metadata={'offered_qos_profiles': qos_yaml(_QOS[topic])})
+                metadata={'offered_qos_profiles': qos_yaml(TOPIC_QOS[topic])})
             self.counts[topic] = 0
             self.subs[topic] = self.create_subscription(
-                _MSG[typ], topic, self._make_cb(topic), _QOS[topic], raw=True)
+                _MSG[typ], topic, self._make_cb(topic), TOPIC_QOS[topic], raw=True)
         self.pub_ready = self.create_publisher(Bool, tp.READY, LATCHED_QOS)
+        self.pub_ack = self.create_publisher(JointState, tp.ACK, LATCHED_QOS)
+        self.acked = None
         self.ready = False
         self.final = None
+        self.final_digital = None
         self.final_at = None
-        self.closed = False
         self.create_timer(0.02, self._check_ready)
+        self.create_timer(0.02, self._ack)
         self.create_timer(self.flush_period, self._flush)
         self.create_timer(0.05, self._check_done)
+        self.progress = ProgressReporter(progress, lambda: (sum(self.counts.values()), None))
 
     def _make_cb(self, topic):
         cid = self.channels[topic]
+        seq_i = _SEQ.get(topic)
 
         def cb(data):
-            if self.closed:
+            if self.closed or self.failed:
+                return
+            if not self._is_new(topic, seq_i, data):
+                self.duplicates[topic] += 1
                 return
             now = time.time_ns()
-            self.writer.add_message(channel_id=cid, log_time=now, publish_time=now, data=data,
-                                    sequence=self.counts[topic])
+            try:
+                self.writer.add_message(channel_id=cid, log_time=now, publish_time=now, data=data,
+                                        sequence=self.counts[topic])
+            except OSError as e:
+                self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
+                raise WriteFailed(self.failed) from None
             self.counts[topic] += 1
-            if topic == tp.STATUS:
+            if topic == tp.STATE and self.counts[topic] % _ACK_EVERY == 0:
+                self._ack()
+            elif topic == tp.STATUS:
                 self._on_status(data)
         return cb
 
-    def _on_status(self, data):
-        # data is the CDR of std_msgs/String: 4-byte header, uint32 length, text
+    def _is_new(self, topic, seq_i, data):
+        """False for a message already written (sent again after a rematch)."""
         try:
-            n = int.from_bytes(data[4:8], 'little')
-            st = json.loads(data[8:8 + n].rstrip(b'\0').decode())
-        except (ValueError, UnicodeDecodeError):
+            if seq_i is not None:
+                _, _, pos = decode_joint_state(data)
+                seq = int(pos[seq_i])
+                if seq < self.next_seq[topic]:
+                    return False
+                self.gaps[topic] += seq - self.next_seq[topic]
+                self.next_seq[topic] = seq + 1
+            elif topic == tp.CLOCK:
+                t = decode_clock(data)
+                if self.last_clock is not None and t <= self.last_clock:
+                    return False
+                self.last_clock = t
+            elif topic == tp.STATUS:
+                if data in self.status_seen:
+                    return False
+                self.status_seen.add(bytes(data))
+        except (CdrError, IndexError, ValueError, OverflowError):
+            return True            # not ours to judge: record it, the analysis will say
+        return True
+
+    def _ack(self):
+        counts = tuple(self.counts.get(k, 0) for k in (tp.STATE, tp.CLOCK, tp.OUTPUT, tp.APPLIED))
+        if counts != self.acked and not self.closed:
+            self.acked = counts
+            self.pub_ack.publish(pack(tp.ACK_FIELDS, counts, 0.0))
+
+    def _on_status(self, data):
+        try:
+            st = json.loads(decode_string(data))
+        except (CdrError, ValueError):
             return
-        if st.get('state') in ('done', 'overload'):
+        if st.get('node', 'analog_plant') == 'analog_plant' and st.get('state') in ('done', 'overload'):
             self.final = st
             self.final_at = time.monotonic()
+        elif st.get('node') == 'digital_computer' and st.get('state') == 'final':
+            self.final_digital = st
 
     def _check_ready(self):
         if self.ready:
             return
-        need = {tp.STATE: 1, tp.APPLIED: 1, tp.OUTPUT: 1, tp.STATUS: 1, tp.DIAGNOSTICS: 2}
+        need = {tp.STATE: 1, tp.APPLIED: 1, tp.OUTPUT: 1, tp.STATUS: 2, tp.DIAGNOSTICS: 2}
         if self.run.clock == 'lockstep':
             need[tp.CLOCK] = 1
         if all(self.subs[t].get_publisher_count() >= n for t, n in need.items()):
@@ -112,35 +179,77 @@ class RecorderNode(Node):
             self.pub_ready.publish(Bool(data=True))
 
     def _flush(self):
-        if not self.closed:
-            self.writer.flush()
+        if not self.closed and not self.failed:
+            try:
+                self.writer.flush()
+            except OSError as e:
+                self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
+                raise WriteFailed(self.failed) from None
+
+    def missing(self):
+        """What the recording still lacks of what the publishers said they sent (dict)."""
+        f, miss = self.final or {}, {}
+        want = {tp.STATE: f.get('last_state_seq', -1) + 1,
+                tp.APPLIED: f.get('last_applied_seq', -1) + 1}
+        if self.run.clock == 'lockstep':
+            want[tp.CLOCK] = want[tp.STATE]
+        if self.final_digital is not None:
+            want[tp.OUTPUT] = self.final_digital.get('outputs', 0)
+        for topic, n in want.items():
+            if self.counts.get(topic, 0) < n:
+                miss[topic] = n - self.counts.get(topic, 0)
+        return miss
 
     def _check_done(self):
         if self.final is None or self.closed:
             return
-        have_all = (self.counts[tp.STATE] >= self.final.get('last_state_seq', -1) + 1
-                    and self.counts[tp.APPLIED] >= self.final.get('last_applied_seq', -1) + 1
-                    and self.counts[tp.OUTPUT] >= self.final.get('outputs_received', 0))
         waited = time.monotonic() - self.final_at
-        if (have_all and waited > 0.3) or waited > 5.0:
-            if not have_all:
-                self.get_logger().warning('run ended but not every message arrived; closing anyway')
-            raise SystemExit(0)
+        complete = not self.missing() and self.final_digital is not None
+        if (complete and waited > 0.2) or waited > 10.0:
+            if not complete:
+                self.get_logger().warning(f'run ended but the recording lacks {self.missing()} '
+                                          '(digital final report '
+                                          f'{"received" if self.final_digital else "missing"}); '
+                                          'closing anyway')
+            raise SystemExit(EXIT_DONE)
 
     def close(self):
+        """Finish the file and put it in place; returns an exit status."""
         if self.closed:
-            return
+            return EXIT_DONE
         self.closed = True
-        self.writer.finish()
-        self.fh.close()
-        print(json.dumps({'output': self.path, 'messages': self.counts}), flush=True)
+        code = EXIT_DONE
+        try:
+            self.writer.finish()
+            self.fh.flush()
+            os.fsync(self.fh.fileno())
+        except OSError as e:
+            self.failed = self.failed or f'cannot write {partial_path(self.path)}: {e.strerror or e}'
+        finally:
+            try:
+                self.fh.close()
+            except OSError as e:
+                self.failed = self.failed or f'cannot write {partial_path(self.path)}: {e.strerror}'
+        where = self.path
+        try:
+            where = finalize(self.path, self.force)
+        except (OutputError, OSError) as e:
+            print(f'recorder: error: {e}', file=sys.stderr)
+            where = partial_path(self.path)
+            code = EXIT_FAILED
+        if self.failed:
+            print(f'recorder: error: {self.failed} (what was written is in {where})', file=sys.stderr)
+            code = EXIT_FAILED
+        print(json.dumps({'output': where, 'messages': self.counts, 'duplicates': self.duplicates,
+                          'gaps': self.gaps}), flush=True)
+        return code
 
 
 def main(args=None):
     if not init_or_report('recorder', args):
-        return 2
+        return EXIT_BAD_PARAM
     node = None
-    code = 0
+    code = EXIT_DONE
     try:
         node = RecorderNode()
         ex = SingleThreadedExecutor()
@@ -148,14 +257,18 @@ def main(args=None):
         ex.spin()
     except ConfigError as e:
         print(f'recorder: error: {e}', file=sys.stderr)
-        code = 2
+        code = EXIT_BAD_PARAM
+    except WriteFailed:
+        code = EXIT_FAILED
     except SystemExit as e:
         code = int(e.code or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130          # stopped by a signal before the run ended (the file is complete)
+        code = EXIT_SIGNAL  # stopped by a signal before the run ended (the file is complete)
     finally:
         if node is not None:
-            node.close()
+            node.progress.stop()
+            closed = node.close()
+            code = code if closed == EXIT_DONE else closed
             node.destroy_node()
         rclpy.try_shutdown()
     return code

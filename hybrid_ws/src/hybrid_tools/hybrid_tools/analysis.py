@@ -11,13 +11,21 @@ import math
 
 import numpy as np
 
-from compensators import LoopConfig
+from compensators import ConfigError, LoopConfig
 from compensators.loop import z_to_s
-from compensators.sim import ideal_solution
+from compensators.sim import DigitalComputer, ideal_solution
+from hybrid_common import topics as tp
 
 from .errors import ToolError
+from .integrity import sequence_check
 
-__all__ = ['analyze', 'identify_modes', 'AnalysisError', 'sequence_check']
+__all__ = ['analyze', 'identify_modes', 'AnalysisError', 'completeness', 'consistency',
+           'clean_stretch', 'VERDICTS']
+
+#: verdicts of an analysis: the loop's stability, or why it cannot be given for the whole run
+VERDICTS = ('stable', 'UNSTABLE', 'INCOMPLETE', 'MISMATCH')
+#: relative tolerance of the lockstep self-consistency checks (rounding is ~1e-15)
+CONSISTENCY_TOL = 1e-9
 
 
 class AnalysisError(ToolError):
@@ -75,17 +83,6 @@ def identify_modes(signals, rel_tol=1e-8, max_order=16):
     return z[np.argsort(-np.abs(z), kind='stable')], sv
 
 
-def sequence_check(seq):
-    """(lost, reordered) from a publisher's sequence counters as received."""
-    seq = np.asarray(seq, dtype=float)
-    if seq.size == 0:
-        return 0, 0
-    reordered = int(np.sum(np.diff(seq) < 0))
-    expected = int(seq.max() - seq.min() + 1)
-    lost = expected - np.unique(seq).size
-    return int(lost), reordered
-
-
 def _stats(v):
     v = np.asarray(v, dtype=float)
     if v.size == 0:
@@ -95,33 +92,184 @@ def _stats(v):
             'std': float(v.std()), 'n': int(v.size)}
 
 
-def timing(rec):
-    """Realised sample period and release delay (problem seconds) and message integrity."""
+def final_reports(rec):
+    """(plant's done/overload status, computer's final report) from the recording, or None."""
+    plant = next((s for s in reversed(rec.status) if s.get('node', 'analog_plant') == 'analog_plant'
+                  and s.get('state') in ('done', 'overload')), None)
+    comp = next((s for s in reversed(rec.status) if s.get('node') == 'digital_computer'
+                 and s.get('state') == 'final'), None)
+    return plant, comp
+
+
+def timing(rec, stretch=None):
+    """Realised sample period and release delay (problem seconds) and message integrity.
+
+    ``stretch`` (a boolean mask over the outputs sorted by j) limits the timing to the clean
+    samples; the integrity counts always cover the whole recording, from sequence number 0
+    to the publishers' final counters where the recording has them.
+    """
     out, ap = rec.output, rec.applied
-    t_s = out['t_sample']
+    order = np.argsort(out['j'], kind='stable')
+    j_s, t_s = out['j'][order], out['t_sample'][order]
+    if stretch is not None:
+        j_s, t_s = j_s[stretch], t_s[stretch]
     period = np.diff(t_s)
-    # release delay: when the plant applied output j, minus its sample instant
     delay = []
-    if ap['j'].size and out['j'].size:
-        ts_by_j = dict(zip(out['j'].astype(int), t_s))
+    if ap['j'].size and j_s.size:
+        ts_by_j = dict(zip(j_s.astype(int), t_s))
         delay = [ta - ts_by_j[int(j)] for j, ta in zip(ap['j'], ap['t_applied']) if int(j) in ts_by_j]
     res = {'period': _stats(period), 'delay': _stats(delay),
            'nominal_period': rec.config.loop.period, 'nominal_delay': rec.config.loop.tau}
+    plant, comp = final_reports(rec)
+    sent = {}
+    if plant is not None:
+        sent = {tp.STATE: plant.get('last_state_seq', -1) + 1,
+                tp.APPLIED: plant.get('last_applied_seq', -1) + 1}
+    if comp is not None:
+        sent[tp.OUTPUT] = comp.get('outputs')
     integrity = {}
-    for name, cols in (('/plant/state', rec.state), ('/computer/output', rec.output),
-                       ('/plant/applied', rec.applied)):
-        lost, reord = sequence_check(cols['seq'])
-        integrity[name] = {'received': int(cols['seq'].size), 'lost': lost, 'reordered': reord}
+    for name, cols in ((tp.STATE, rec.state), (tp.OUTPUT, rec.output), (tp.APPLIED, rec.applied)):
+        chk = sequence_check(cols['seq'], expected=sent.get(name))
+        integrity[name] = dict(chk.to_dict(), sent=sent.get(name))
     res['messages'] = integrity
     res['lost'] = sum(v['lost'] for v in integrity.values())
     res['reordered'] = sum(v['reordered'] for v in integrity.values())
-    for d in reversed(rec.diagnostics):
-        if d['name'] == 'digital_computer':
-            for k in ('overruns', 'missed', 'stale', 'late_releases'):
-                if k in d['values']:
-                    res[k] = int(float(d['values'][k]))
-            break
+    src = comp or {}
+    if not src:
+        for d in reversed(rec.diagnostics):
+            if d['name'] == 'digital_computer':
+                src = {k: float(v) for k, v in d['values'].items()
+                       if k in ('overruns', 'missed', 'stale', 'late_releases')}
+                break
+    for k in ('overruns', 'missed', 'stale', 'late_releases'):
+        if k in src:
+            res[k] = int(src[k])
     return res
+
+
+def clean_stretch(rec):
+    """The longest run of samples fit to identify roots from.
+
+    Returns ``(mask, reasons)``: ``mask`` over the outputs sorted by j marks the longest run
+    of consecutive j whose sample instants and sampled states both move forward (no gap, no
+    stale or repeated sample); ``reasons`` lists what breaks the run elsewhere.
+    """
+    out = rec.output
+    n = out['j'].size
+    if n == 0:
+        return np.zeros(0, dtype=bool), ['no digital samples recorded']
+    order = np.argsort(out['j'], kind='stable')
+    j = out['j'][order]
+    ts = out['t_sample'][order]
+    ss = out['state_seq'][order] if 'state_seq' in out else None
+    ok_step = (np.diff(j) == 1) & (np.diff(ts) > 0)
+    if ss is not None:
+        ok_step &= np.diff(ss) > 0
+    reasons = []
+    gaps = int(np.sum(np.diff(j) > 1))
+    if gaps:
+        reasons.append(f'{int(np.sum(np.diff(j)[np.diff(j) > 1] - 1))} samples missing in {gaps} '
+                       'gap(s)')
+    if j.size and j[0] > 0:
+        reasons.append(f'samples 0..{int(j[0]) - 1} missing at the start')
+    dup = int(np.sum(np.diff(j) == 0))
+    if dup:
+        reasons.append(f'{dup} repeated sample index(es)')
+    stale = int(np.sum((np.diff(j) >= 1) & ((np.diff(ts) <= 0) |
+                                            ((np.diff(ss) <= 0) if ss is not None else False))))
+    if stale:
+        reasons.append(f'{stale} stale sample(s) (the sampled state did not move on)')
+    # longest run of ok steps
+    best, best_a, a = 0, 0, 0
+    for i, good in enumerate(np.append(ok_step, False)):
+        if not good:
+            if i - a + 1 > best:
+                best, best_a = i - a + 1, a
+            a = i + 1
+    mask = np.zeros(n, dtype=bool)
+    mask[best_a:best_a + best] = True
+    return mask, reasons
+
+
+def completeness(rec, tm):
+    """What keeps a verdict from covering the whole run (list of one-line reasons)."""
+    reasons = list(rec.damage)
+    if rec.truncated and not any('TRUNCATED' in r for r in reasons):
+        reasons.append(f'TRUNCATED recording: {rec.messages_used} messages recovered')
+    plant, comp = final_reports(rec)
+    if plant is None:
+        reasons.append('no done/overload status: the run did not finish or its end was not '
+                       'recorded')
+    for topic, v in tm['messages'].items():
+        what = [f'{v[k]} {k}' for k in ('lost', 'reordered', 'duplicated', 'extra', 'invalid')
+                if v[k]]
+        if what:
+            reasons.append(f'{topic}: ' + ', '.join(what) + f' of {v["sent"] or v["received"]}')
+    if plant is not None and comp is not None and rec.config.clock == 'lockstep' \
+            and comp.get('outputs') != plant.get('samples'):
+        reasons.append(f'the computer answered {comp.get("outputs")} of {plant.get("samples")} '
+                       'samples')
+    for k, text in (('missed', 'sample frames missed'), ('stale', 'stale samples')):
+        if tm.get(k):
+            reasons.append(f'{tm[k]} {text} (wall clock)')
+    return reasons
+
+
+def consistency(rec, mask):
+    """Check a recording against its own configuration (list of one-line mismatches).
+
+    Lockstep: every sample instant is j T and every output took effect at its release
+    instant (j + tau/T) T.  Both clocks: the computed m and the released y are recomputed
+    from the recorded sampled values with the configured compensator (``DigitalComputer``,
+    the code the node runs), and the /clock topic is there exactly when the clock is lockstep.
+    """
+    run, loop = rec.config, rec.config.loop
+    bad = []
+    has_clock = tp.CLOCK in rec.topics
+    if has_clock != (run.clock == 'lockstep'):
+        bad.append(f'the configuration says clock {run.clock} but the recording '
+                   f'{"has" if has_clock else "has no"} {tp.CLOCK} topic')
+    out = rec.output
+    order = np.argsort(out['j'], kind='stable')
+    o = {k: v[order][mask] for k, v in out.items()}
+    if o['j'].size == 0:
+        return bad
+    j = o['j']
+    if run.clock == 'lockstep':
+        want = np.array([loop.sample_time(int(v)) for v in j])
+        err = np.max(np.abs(o['t_sample'] - want)) / max(np.max(np.abs(want)), loop.period)
+        if err > CONSISTENCY_TOL:
+            k = int(np.argmax(np.abs(o['t_sample'] - want)))
+            bad.append(f'sample instants are not j T for the configured T = {loop.period:.6g} s '
+                       f'(sample {int(j[k])} at {o["t_sample"][k]:.6g} s)')
+        ap = rec.applied
+        if ap['j'].size:
+            want = np.array([loop.release_time(int(v)) for v in ap['j']])
+            err = np.max(np.abs(ap['t_applied'] - want)) / max(np.max(np.abs(want)), loop.period)
+            if err > CONSISTENCY_TOL:
+                bad.append(f'outputs did not take effect at (j + tau/T) T for the configured '
+                           f'tau/T = {loop.tau_over_t:g}')
+    else:
+        per = np.diff(o['t_sample'])
+        if per.size and not 0.5 * loop.period <= np.median(per) <= 2.0 * loop.period:
+            bad.append(f'the realised sample period {np.median(per):.4g} s is far from the '
+                       f'configured T = {loop.period:.4g} s')
+    comp = DigitalComputer(loop)
+    ms, ys = [], []
+    for q, al, u in zip(o['Q'], o['alpha'], o['u_now']):
+        m, y = comp.compute(q, al, u)
+        ms.append(m)
+        ys.append(y)
+    ms, ys = np.array(ms), np.array(ys)
+    skip = 0 if j[0] == 0 else len(loop.coeffs) - 1      # the filter history before the stretch
+    scale = max(np.max(np.abs(o['m'])), np.max(np.abs(o['y'])), 1e-300)
+    if np.max(np.abs(ms - o['m'])) > CONSISTENCY_TOL * scale:
+        bad.append(f'the recorded m is not what the configured gains M_Q = {loop.mq:g}, '
+                   f'M_alpha = {loop.ma:g} ({loop.compensator.spec}) give')
+    elif ys.size > skip and np.max(np.abs(ys[skip:] - o['y'][skip:])) > CONSISTENCY_TOL * scale:
+        bad.append(f'the recorded outputs are not what the configured compensator '
+                   f'{loop.compensator.spec} gives')
+    return bad
 
 
 def _pairs(a):
@@ -153,19 +301,31 @@ def _match(ident_s, anal_s):
 
 
 def analyze(rec, rel_tol=None):
-    """Full analysis of a :class:`~hybrid_tools.recording.Recording` as a JSON-ready dict."""
+    """Full analysis of a :class:`~hybrid_tools.recording.Recording` as a JSON-ready dict.
+
+    The roots are identified from the longest clean stretch of samples only (never across a
+    gap or a stale sample).  ``verdict`` is ``stable`` or ``UNSTABLE`` for a whole, consistent
+    run; ``INCOMPLETE`` (with ``incomplete``: what is missing) when the recording lacks part of
+    the run; ``MISMATCH`` (with ``mismatch``) when the data contradict the recorded
+    configuration.  ``stable`` always gives the identified stretch's answer.
+    """
     from compensators import roots as analytic_roots
     run = rec.config
     loop = run.loop
-    out = rec.output
-    n = out['j'].size
+    mask, stretch_reasons = clean_stretch(rec)
+    n_all = int(rec.output['j'].size)
+    n = int(mask.sum())
     if n < 8:
         extra = (f' (truncated file: {rec.messages_used} messages recovered)' if rec.truncated else '')
-        raise AnalysisError(f'{rec.path}: only {n} digital samples recorded; at least 8 are '
-                            f'needed{extra}')
-    order = np.argsort(out['j'], kind='stable')
-    sig = np.c_[out['Q'][order], out['alpha'][order], out['m'][order], out['y'][order]]
-    tm = timing(rec)
+        why = f'; {"; ".join(stretch_reasons)}' if stretch_reasons and n_all >= 8 else ''
+        raise AnalysisError(f'{rec.path}: only {n} consecutive clean digital samples recorded '
+                            f'(of {n_all}); at least 8 are needed{extra}{why}')
+    order = np.argsort(rec.output['j'], kind='stable')
+    o = {k: v[order][mask] for k, v in rec.output.items()}
+    sig = np.c_[o['Q'], o['alpha'], o['m'], o['y']]
+    tm = timing(rec, stretch=mask)
+    incomplete = completeness(rec, tm) + stretch_reasons
+    mismatch = consistency(rec, mask)
     t_real = tm['period']['mean'] if tm['period'] else loop.period
     if rel_tol is None:
         rel_tol = 1e-8 if run.clock == 'lockstep' else 3e-3
@@ -178,9 +338,13 @@ def analyze(rec, rel_tol=None):
     an_info = _root_info(an.z, loop.period)[1]
     for d, p in zip(an_info, an.principal):
         d['principal'] = bool(p)
+    j0, j1 = int(o['j'][0]), int(o['j'][-1])
     result = {
-        'file': rec.path, 'config': run.to_dict(), 'samples': int(n),
-        'messages_used': rec.messages_used, 'truncated': rec.truncated, 'problems': rec.problems,
+        'file': rec.path, 'config': run.to_dict(), 'samples': n, 'samples_recorded': n_all,
+        'stretch': {'first_j': j0, 'last_j': j1, 'samples': n, 'whole': n == n_all and j0 == 0},
+        'messages_used': rec.messages_used, 'truncated': rec.truncated,
+        'index_damaged': rec.index_damaged, 'problems': rec.problems,
+        'incomplete': incomplete, 'mismatch': mismatch,
         'timing': tm,
         'identified': {'z': _pairs(z_id), 's': _pairs(s_id), 'roots': id_info,
                        'order': int(z_id.size), 'singular_values': [float(v) for v in sv[:20]],
@@ -189,10 +353,15 @@ def analyze(rec, rel_tol=None):
                      'stable': bool(an.stable), 'spectral_radius': an.spectral_radius},
     }
     # the analytic model at the realised timing
+    real = None
     if run.clock == 'wall' and tm['period'] and tm['delay']:
-        real = LoopConfig(mq=loop.mq, ma=loop.ma, period=t_real,
-                          tau_over_t=max(tm['delay']['mean'], 0.0) / t_real,
-                          compensator=loop.compensator.spec, q0=loop.q0, alpha0=loop.alpha0)
+        try:
+            real = LoopConfig(mq=loop.mq, ma=loop.ma, period=t_real,
+                              tau_over_t=max(tm['delay']['mean'], 0.0) / t_real,
+                              compensator=loop.compensator.spec, q0=loop.q0, alpha0=loop.alpha0)
+        except ConfigError as e:
+            result['realised_model_error'] = f'no analytic model at the realised timing: {e}'
+    if real is not None:
         ar = analytic_roots(real)
         result['analytic_realised'] = {'z': _pairs(ar.z), 's': _pairs(ar.s), 'period': t_real,
                                        'tau': real.tau, 'stable': bool(ar.stable),
@@ -213,6 +382,13 @@ def analyze(rec, rel_tol=None):
     result['identified']['spectral_radius'] = rho
     result['overload'] = overloaded
     result['stable'] = bool(rho < 1.0 and not overloaded)
+    result['complete'] = not incomplete
+    if mismatch:
+        result['verdict'] = 'MISMATCH'
+    elif incomplete:
+        result['verdict'] = 'INCOMPLETE'
+    else:
+        result['verdict'] = 'stable' if result['stable'] else 'UNSTABLE'
     # error against the ideal continuous solution from the same initial state
     st = rec.state
     if st['t'].size:

@@ -13,6 +13,7 @@ __all__ = ['main', 'UsageError', 'add_loop_options', 'loop_config_from_args']
 
 
 from .errors import ToolError, UsageError
+from .paths import check_out_dir, check_png
 
 
 class _Parser(argparse.ArgumentParser):
@@ -158,15 +159,13 @@ def cmd_locus(args):
     mqs = _mq_list(args.mqs)
     args.mq = mqs[0]
     cfg = loop_config_from_args(args, need_rate=False)
-    if not args.out.lower().endswith('.png'):
-        raise UsageError(f'--out must name a .png file, got {args.out!r}')
-    d = os.path.dirname(os.path.abspath(args.out))
-    if not os.path.isdir(d):
-        raise UsageError(f'--out directory does not exist: {d}')
+    check_png(args.out, '--out')
     try:
         locus_figure(cfg, mqs, args.out, plane=args.plane)
     except ConfigError as e:
         raise UsageError(str(e)) from None
+    except OSError as e:
+        raise ToolError(f'cannot write {args.out}: {e.strerror or e}') from None
     print(args.out)
     return 0
 
@@ -252,6 +251,7 @@ def cmd_compare(args):
 
 def cmd_paper(args):
     from .paper import write_paper
+    check_out_dir(args.out, '--out')
     md, rows, secs = write_paper(args.out, figures=not args.no_figures, measured=args.measured)
     if args.json:
         print(json.dumps({'rows': rows, 'seconds': secs, 'out': args.out}))

@@ -5,6 +5,7 @@ import math
 import os
 
 from .errors import ToolError, UsageError
+from .paths import check_out_dir, check_png
 
 __all__ = ['register']
 
@@ -12,24 +13,27 @@ __all__ = ['register']
 def cmd_analyze(args):
     from .analysis import analyze, plot
     from .recording import read_recording
+    if args.plot:
+        check_png(args.plot, '--plot')
     rec = read_recording(args.file)
     res = analyze(rec)
+    code = 0 if res['verdict'] in ('stable', 'UNSTABLE') else 1
     if args.plot:
-        if not args.plot.lower().endswith('.png'):
-            raise UsageError(f'--plot must name a .png file, got {args.plot!r}')
-        d = os.path.dirname(os.path.abspath(args.plot))
-        if not os.path.isdir(d):
-            raise UsageError(f'--plot directory does not exist: {d}')
-        plot(rec, res, args.plot)
+        try:
+            plot(rec, res, args.plot)
+        except OSError as e:
+            raise ToolError(f'cannot write {args.plot}: {e.strerror or e}') from None
     if args.json:
         print(json.dumps(res))
-        return 0
+        return code
     cfg = rec.config
     lp = cfg.loop
     print(f'{args.file}: {lp.compensator.spec}, M_Q={lp.mq:g} M_alpha={lp.ma:g}, '
           f'{lp.samples_per_cycle:.4g} samples/cycle, tau/T={lp.tau_over_t:g}, clock {cfg.clock}')
     if rec.truncated:
         print(f'TRUNCATED recording: analysed the {rec.messages_used} messages recovered')
+    for p in rec.problems:
+        print(f'file: {p}')
     tm = res['timing']
     for name in ('period', 'delay'):
         s = tm[name]
@@ -39,7 +43,12 @@ def cmd_analyze(args):
                   f'p99 {s["p99"]:.6g}, max {s["max"]:.6g}')
     print(f'messages lost {tm["lost"]}, reordered {tm["reordered"]}, overruns {tm.get("overruns", 0)}, '
           f'missed {tm.get("missed", 0)}, stale {tm.get("stale", 0)}')
-    print(f'identified roots (order {res["identified"]["order"]}, from {res["samples"]} samples):')
+    st = res['stretch']
+    where = ('' if st['whole'] else
+             f', the longest clean stretch j = {st["first_j"]}..{st["last_j"]} of '
+             f'{res["samples_recorded"]} recorded')
+    print(f'identified roots (order {res["identified"]["order"]}, from {res["samples"]} samples'
+          f'{where}):')
     for r in res['identified']['roots']:
         print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
               f'{r["frequency"]:.4f} rad/s   damping {r["damping"] if r["damping"] is None else round(r["damping"], 4)}')
@@ -53,8 +62,19 @@ def cmd_analyze(args):
     if e:
         print(f'error vs ideal continuous solution: alpha RMS {e["rms_alpha"]:.4g} max {e["max_alpha"]:.4g}; '
               f'Q RMS {e["rms_Q"]:.4g} max {e["max_Q"]:.4g}')
-    print('verdict: ' + ('stable' if res['stable'] else 'UNSTABLE') + (' (overload)' if res['overload'] else ''))
-    return 0
+    if res.get('realised_model_error'):
+        print(res['realised_model_error'])
+    for m in res['mismatch']:
+        print(f'MISMATCH: {m}')
+    for r in res['incomplete']:
+        print(f'INCOMPLETE: {r}')
+    ident = 'stable' if res['stable'] else 'UNSTABLE'
+    if res['verdict'] in ('stable', 'UNSTABLE'):
+        print(f'verdict: {res["verdict"]}' + (' (overload)' if res['overload'] else ''))
+    else:
+        print(f'verdict: {res["verdict"]} (the identified stretch alone looks {ident}'
+              f'{", overload" if res["overload"] else ""}; not a verdict on the whole run)')
+    return code
 
 
 def cmd_sweep(args):
@@ -71,8 +91,18 @@ def cmd_sweep(args):
     if args.jobs is not None and not 1 <= args.jobs <= 16:
         raise UsageError(f'--jobs must be 1..16, got {args.jobs}')
     out = args.out
-    results, secs = run_sweep(base, grid, os.path.join(out, 'runs'), jobs=args.jobs,
-                              progress=not args.json)
+    from hybrid_common.files import OutputError, check_output
+    from .sweep import point_path
+    runs_dir = os.path.join(out, 'runs')
+    check_out_dir(runs_dir, '--out')
+    try:
+        for n in grid:
+            check_output(point_path(runs_dir, n), args.force)
+    except OutputError as e:
+        raise UsageError(f'--out: {e}') from None
+    from .cli_run import stall_timeout
+    results, secs = run_sweep(base, grid, runs_dir, jobs=args.jobs, progress=not args.json,
+                              force=args.force, stall_timeout=stall_timeout(args))
     md, meas, al = sweep_table(base, results)
     with open(os.path.join(out, 'sweep.md'), 'w') as fh:
         fh.write(md + '\n')
@@ -99,6 +129,8 @@ def cmd_replay(args):
         raise UsageError(f'--rate must be > 0, got {args.rate!r}')
     if not (math.isfinite(args.wait) and args.wait >= 0):
         raise UsageError(f'--wait must be >= 0, got {args.wait!r}')
+    if args.domain is not None and not 0 <= args.domain <= 232:
+        raise UsageError(f'--domain must be a ROS domain id 0..232, got {args.domain}')
     n = replay(args.file, rate=args.rate, domain=args.domain, wait_subscribers=args.wait)
     print(f'replayed {n} messages from {args.file}')
     return 0

@@ -6,6 +6,7 @@ import os
 
 from .cli import _float, loop_config_from_args
 from .errors import ToolError, UsageError
+from .paths import check_recording_out
 
 __all__ = ['register', 'run_config_from_args']
 
@@ -24,6 +25,10 @@ def add_run_options(p):
                    help='plant state messages per sample period (default 50: step T/50)')
     g.add_argument('--overload', type=_float('--overload'), default=1.0e4,
                    help='overload limit on |Q| and |alpha| (default 1e4)')
+    g.add_argument('--stall-timeout', type=_float('--stall-timeout'), default=None,
+                   help='wall seconds a process may go without progress (default 60)')
+    g.add_argument('--force', action='store_true',
+                   help='replace an existing output (never the target of a symlink)')
 
 
 def run_config_from_args(args):
@@ -41,17 +46,12 @@ def run_config_from_args(args):
         raise UsageError(str(e)) from None
 
 
-def _check_out(path, suffix='.mcap'):
-    if not path.endswith(suffix):
-        raise UsageError(f'--out must name a {suffix} file, got {path!r}')
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        try:
-            os.makedirs(d, exist_ok=True)
-        except OSError as e:
-            raise UsageError(f'--out directory {d} cannot be created: {e.strerror}') from None
-    if os.path.isdir(path):
-        raise UsageError(f'--out is a directory: {path}')
+def stall_timeout(args):
+    from .run import STALL_TIMEOUT
+    v = STALL_TIMEOUT if args.stall_timeout is None else args.stall_timeout
+    if not 1.0 <= v <= 86400.0:
+        raise UsageError(f'--stall-timeout must be 1 .. 86400 s, got {v!r}')
+    return v
 
 
 def print_summary(s, rec=None):
@@ -75,10 +75,13 @@ def print_summary(s, rec=None):
 
 def cmd_run(args):
     from .run import RunFailed, run_loop
+    from hybrid_common.files import OutputError
     run = run_config_from_args(args)
-    _check_out(args.out)
+    check_recording_out(args.out, force=args.force)
     try:
-        s = run_loop(run, args.out)
+        s = run_loop(run, args.out, force=args.force, stall_timeout=stall_timeout(args))
+    except OutputError as e:
+        raise UsageError(f'--out: {e}') from None
     except RunFailed as e:
         raise RunError(str(e)) from None
     _enrich(s)

@@ -108,7 +108,7 @@ def _measure_limit(mq, comp, paper, out_dir, resolution=0.25):
     from .sweep import run_sweep
     base = RunConfig(loop=_cfg(mq, comp), clock='lockstep', cycles=12.0, fine_steps=10)
     grid = sorted({round(v * 4) / 4 for v in np.linspace(0.6 * paper, 1.4 * paper, 5)})
-    res, _ = run_sweep(base, grid, out_dir, progress=False)
+    res, _ = run_sweep(base, grid, out_dir, progress=False, force=True)
     seen = {r['n']: r for r in res if r.get('stable') is not None}
 
     def bracket():
@@ -122,7 +122,7 @@ def _measure_limit(mq, comp, paper, out_dir, resolution=0.25):
     u, s = bracket()
     while u is not None and s is not None and s - u > resolution:
         mid = 0.5 * (u + s)
-        r, _ = run_sweep(base, [mid], out_dir, progress=False)
+        r, _ = run_sweep(base, [mid], out_dir, progress=False, force=True)
         if r[0].get('stable') is None:
             break
         seen[r[0]['n']] = r[0]

@@ -9,7 +9,8 @@ import sys
 import tempfile
 import time
 
-__all__ = ['ros_env', 'DomainLock', 'node_command', 'start_node', 'stop_process', 'describe_exit']
+__all__ = ['ros_env', 'DomainLock', 'node_command', 'start_node', 'stop_process', 'describe_exit',
+           'process_state']
 
 _LOCK_DIR = os.path.join(tempfile.gettempdir(), 'hybrid-ros-domains')
 
@@ -63,19 +64,26 @@ def ros_env(domain):
     return env
 
 
-def _die_with_parent():
-    """preexec_fn: the child gets SIGTERM if the supervising process dies (Linux)."""
-    try:
-        import ctypes
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
 def start_node(cmd, env, log):
-    """Popen a node process that dies with its parent, output to ``log``."""
+    """Popen a node process that dies with its parent, output to ``log``.
+
+    The node ties itself to this process at start (``hybrid_common.ros.die_with_parent``,
+    from the environment variable set here): no pre-exec hook runs in the forked child, so
+    this is safe from threads (sweeps start runs from a thread pool).
+    """
+    from hybrid_common.topics import PARENT_ENV
+    env = dict(env, **{PARENT_ENV: str(os.getpid())})
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+                            stdin=subprocess.DEVNULL)
+
+
+def process_state(pid):
+    """One-letter state of a process from /proc (R, S, D, T for stopped, Z), or None."""
+    try:
+        with open(f'/proc/{pid}/stat') as fh:
+            return fh.read().rsplit(')', 1)[1].split()[0]
+    except (OSError, IndexError):
+        return None
 
 
 def node_command(module, params_file, extra=()):
@@ -88,6 +96,10 @@ def stop_process(p, sig=signal.SIGINT, grace=5.0):
     """Signal a process and wait; escalate to SIGTERM then SIGKILL. Returns its exit code."""
     if p.poll() is not None:
         return p.returncode
+    try:
+        p.send_signal(signal.SIGCONT)      # a stopped process cannot act on the signal
+    except ProcessLookupError:
+        pass
     for s, wait in ((sig, grace), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
         try:
             p.send_signal(s)

@@ -1,61 +1,240 @@
-"""Reading a run's MCAP recording without ROS (mcap reader; CDR decoded here).
+"""Reading a run's MCAP recording without ROS (mcap reader; CDR decoded in hybrid_common.cdr).
 
-``sensor_msgs/JointState`` is decoded by a small direct CDR parser (the loop topics are
-many and simple); the other topics go through ``mcap_ros2``'s generic decoder.
+Every chunk is checked against its CRC and the data section against its CRC.  Damage is
+never read as data: a chunk that fails its CRC (or has none, which this project's recorder
+never writes) is skipped and counted; if the stream breaks off, the chunks after the break
+are recovered through the summary's chunk index where it is intact.  What was found is in
+:attr:`Recording.problems`; ``truncated`` says that messages are missing.
 """
 
+import io
 import json
+import math
+import os
 import struct
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from compensators import ConfigError, RunConfig
+from hybrid_common import topics as tp
+from hybrid_common.cdr import CdrError, decode_joint_state, decode_string
 
 from .errors import ToolError
 
-__all__ = ['Recording', 'RecordingError', 'read_recording', 'decode_joint_state']
+__all__ = ['Recording', 'RecordingError', 'read_recording', 'scan_messages', 'McapScan']
 
-STATE, APPLIED, OUTPUT = '/plant/state', '/plant/applied', '/computer/output'
-DIAG, STATUS, CLOCK = '/diagnostics', '/run/status', '/clock'
+MAGIC = b'\x89MCAP0\r\n'
+#: no record of ours is near this large; a longer length field is damage
+RECORD_LIMIT = 64 << 20
 
 
 class RecordingError(ToolError):
     """The file is missing, empty, not MCAP, or not a recording made by this project."""
 
 
-def _align(off, n):
-    return off + (-off % n)
+@dataclass
+class RawMessage:
+    """One message as stored: topic, receipt time (ns), per-topic sequence, CDR bytes, schema."""
+
+    topic: str
+    log_time: int
+    sequence: int
+    data: bytes
+    schema: object
 
 
-def decode_joint_state(data):
-    """(stamp_seconds, names, positions) from the CDR bytes of a sensor_msgs/JointState."""
-    if len(data) < 4 or data[1] not in (0, 1):
-        raise ValueError('not CDR')
-    le = data[1] == 1
-    e = '<' if le else '>'
-    b = memoryview(data)[4:]
-    sec, nsec = struct.unpack_from(e + 'iI', b, 0)
-    off = 8
-    (n,) = struct.unpack_from(e + 'I', b, off)
-    off += 4 + n
-    off = _align(off, 4)
-    (cnt,) = struct.unpack_from(e + 'I', b, off)
-    off += 4
-    names = []
-    for _ in range(cnt):
-        off = _align(off, 4)
-        (n,) = struct.unpack_from(e + 'I', b, off)
-        off += 4
-        names.append(bytes(b[off:off + n - 1]).decode())
-        off += n
-    off = _align(off, 4)
-    (cnt,) = struct.unpack_from(e + 'I', b, off)
-    off += 4
-    if cnt:
-        off = _align(off, 8)
-    pos = struct.unpack_from(f'{e}{cnt}d', b, off)
-    return sec + nsec * 1e-9, names, pos
+class McapScan:
+    """All messages of an MCAP file whose CRCs hold, and an account of any damage.
+
+    Attributes
+    ----------
+    messages : list of RawMessage
+        In file order of their chunks, recovered chunks after the others.
+    metadata : dict
+        Metadata records by name.
+    problems : list of str
+        Damage found (one line each).
+    truncated : bool
+        True when messages are known or likely to be missing.
+    index_damaged : bool
+        The index or summary is damaged but every chunk was read.
+    """
+
+    def __init__(self, path):
+        self.path = path
+        self.messages, self.metadata, self.problems = [], {}, []
+        self.schemas, self.channels = {}, {}
+        self.truncated = False
+        self.index_damaged = False
+        self._chunks_read = set()
+        self._bad_chunks = 0
+        self._check_file()
+        with open(path, 'rb') as fh:
+            self._stream(fh)
+
+    def _check_file(self):
+        path = self.path
+        if not os.path.lexists(path):
+            raise RecordingError(f'{path}: no such file')
+        if os.path.isdir(path):
+            raise RecordingError(f'{path}: is a directory, not an MCAP file')
+        if os.path.getsize(path) == 0:
+            raise RecordingError(f'{path}: empty file')
+        with open(path, 'rb') as fh:
+            if fh.read(8) != MAGIC:
+                raise RecordingError(f'{path}: not an MCAP file')
+
+    # ---- the stream pass --------------------------------------------------------------
+    def _stream(self, fh):
+        from mcap.exceptions import McapError
+        from mcap.records import DataEnd, Footer
+        from mcap.stream_reader import CRCValidationError, StreamReader
+        reader = StreamReader(fh, skip_magic=False, emit_chunks=True, validate_crcs=True,
+                              record_size_limit=RECORD_LIMIT)
+        saw_end = False
+        try:
+            for rec in reader.records:
+                if isinstance(rec, DataEnd):
+                    saw_end = True
+                elif isinstance(rec, Footer):
+                    return
+                else:
+                    self._record(rec)
+        except CRCValidationError as e:
+            if isinstance(getattr(e, 'record', None), DataEnd):
+                # every chunk held its own CRC, so the damage is outside the messages
+                if self._bad_chunks == 0:
+                    self.index_damaged = True
+                    self.problems.append('index damaged (data-section CRC mismatch outside the '
+                                         f'chunks): all {len(self.messages)} messages read')
+                return
+            self.problems.append(f'damaged record ({e})')
+        except (McapError, struct.error, ValueError, EOFError, OSError, KeyError,
+                UnicodeDecodeError, IndexError, MemoryError) as e:
+            if saw_end:
+                # the summary after the data is damaged: every chunk was read
+                self.index_damaged = True
+                self.problems.append(f'index damaged ({type(e).__name__} in the summary): all '
+                                     f'{len(self.messages)} messages read')
+                return
+            where = f'at byte {fh.tell()}' if not fh.closed else ''
+            self.problems.append(f'file ends early or is damaged {where} '
+                                 f'({type(e).__name__})'.replace('  ', ' '))
+        self._recover(fh)
+
+    def _record(self, rec):
+        from mcap.records import Channel, Chunk, Message, Metadata, Schema
+        if isinstance(rec, Schema):
+            self.schemas.setdefault(rec.id, rec)
+        elif isinstance(rec, Channel):
+            self.channels.setdefault(rec.id, rec)
+        elif isinstance(rec, Metadata):
+            self.metadata.setdefault(rec.name, dict(rec.metadata))
+        elif isinstance(rec, Chunk):
+            self._chunk(rec)
+        elif isinstance(rec, Message):
+            self._message(rec)
+
+    def _chunk(self, chunk):
+        from mcap.stream_reader import CRCValidationError, breakup_chunk
+        key = (chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size)
+        if key in self._chunks_read:
+            return
+        self._chunks_read.add(key)
+        if chunk.uncompressed_crc == 0:
+            self._bad_chunks += 1
+            self.truncated = True
+            self.problems.append('a chunk has no CRC (this recorder always writes one): damaged, '
+                                 'its messages were skipped')
+            return
+        try:
+            records = breakup_chunk(chunk, validate_crc=True)
+        except CRCValidationError:
+            self._bad_chunks += 1
+            self.truncated = True
+            self.problems.append('a chunk fails its CRC: its messages were skipped')
+            return
+        except Exception as e:  # noqa: BLE001  (a decompressor's own error types)
+            self._bad_chunks += 1
+            self.truncated = True
+            self.problems.append(f'a chunk cannot be decompressed ({type(e).__name__}): its '
+                                 'messages were skipped')
+            return
+        for r in records:
+            self._record(r)
+
+    def _message(self, rec):
+        ch = self.channels.get(rec.channel_id)
+        if ch is None:
+            self.problems.append('a message on an unknown channel was skipped')
+            return
+        sch = self.schemas.get(ch.schema_id)
+        self.messages.append(RawMessage(ch.topic, rec.log_time, rec.sequence, rec.data, sch))
+
+    # ---- recovery through the summary -----------------------------------------------------
+    def _recover(self, fh):
+        """Read the chunks the stream pass did not reach, through the summary's chunk index."""
+        from mcap.records import ChunkIndex, Footer, Statistics
+        from mcap.stream_reader import StreamReader
+        try:
+            fh.seek(-(8 + 29), os.SEEK_END)
+            tail = fh.read(8 + 29)
+            if tail[-8:] != MAGIC or tail[0] != 0x02:
+                raise ValueError('no footer')
+            footer = next(iter(StreamReader(io.BytesIO(tail[:-8] + MAGIC), skip_magic=True).records))
+            if not isinstance(footer, Footer) or footer.summary_start == 0:
+                raise ValueError('no summary')
+            fh.seek(footer.summary_start)
+            size = os.fstat(fh.fileno()).st_size - footer.summary_start - 8
+            summary = fh.read(size) + MAGIC
+            idx, stats = [], None
+            for r in StreamReader(io.BytesIO(summary), skip_magic=True,
+                                  record_size_limit=RECORD_LIMIT).records:
+                if isinstance(r, ChunkIndex):
+                    idx.append(r)
+                elif isinstance(r, Statistics):
+                    stats = r
+                elif isinstance(r, Footer):
+                    break
+                else:
+                    self._record(r)        # schemas, channels and metadata repeated there
+        except Exception:  # noqa: BLE001  (any damage in the tail: no summary to use)
+            self.truncated = True
+            return
+        missing = 0
+        for ci in idx:
+            key = (ci.message_start_time, ci.message_end_time, ci.uncompressed_size)
+            if key in self._chunks_read:
+                continue
+            try:
+                fh.seek(ci.chunk_start_offset)
+                raw = fh.read(ci.chunk_length)
+                rec = next(iter(StreamReader(io.BytesIO(raw + _FOOTER_STUB), skip_magic=True,
+                                             emit_chunks=True,
+                                             record_size_limit=RECORD_LIMIT).records))
+                self._chunk(rec)
+            except Exception:  # noqa: BLE001  (that chunk is damaged too)
+                missing += 1
+        expected = stats.message_count if stats is not None else None
+        if missing or self._bad_chunks or (expected is not None and len(self.messages) < expected):
+            self.truncated = True
+            got = len(self.messages)
+            self.problems.append(f'recovered {got} messages through the index'
+                                 + (f' of {expected}' if expected is not None else ''))
+        else:
+            self.index_damaged = True
+            self.problems.append(f'index damaged: all {len(self.messages)} messages read '
+                                 '(recovered through the chunk index)')
+
+
+#: a minimal footer + magic so that StreamReader stops after one record
+_FOOTER_STUB = bytes([0x02]) + (20).to_bytes(8, 'little') + bytes(20) + MAGIC
+
+
+def scan_messages(path):
+    """:class:`McapScan` of ``path`` (raises RecordingError for a file that is not MCAP)."""
+    return McapScan(path)
 
 
 @dataclass
@@ -75,17 +254,24 @@ class Recording:
     diagnostics: list
     status: list
     counts: dict
+    topics: tuple = ()
     truncated: bool = False
+    index_damaged: bool = False
     problems: list = field(default_factory=list)
 
     @property
     def messages_used(self):
         return int(sum(self.counts.values()))
 
+    @property
+    def damage(self):
+        """Problems that mean some of what was written is not here (empty when whole)."""
+        return [p for p in self.problems if not p.startswith('index damaged')]
+
 
 def _columns(rows, names):
     if not rows:
-        return {k: np.zeros(0) for k in names + ['log_time']}
+        return {k: np.zeros(0) for k in list(names) + ['log_time']}
     arr = np.array([r[1] for r in rows], dtype=float)
     out = {k: arr[:, i] for i, k in enumerate(names)}
     out['log_time'] = np.array([r[0] for r in rows]) * 1e-9
@@ -93,99 +279,96 @@ def _columns(rows, names):
 
 
 def read_recording(path):
-    """Read and decode a recording; a truncated file yields what could be recovered.
+    """Read and decode a recording; a damaged or truncated file yields what is sound.
 
     Raises
     ------
     RecordingError
-        Missing, empty, not an MCAP file, or not made by this project.
+        Missing, empty, not an MCAP file, not made by this project, or nothing recoverable.
     """
-    import os
-    from mcap.reader import make_reader
-    from mcap.stream_reader import StreamReader
-    from mcap.records import Channel, Message, Metadata, Schema
-
-    if not os.path.exists(path):
-        raise RecordingError(f'{path}: no such file')
-    if os.path.isdir(path):
-        raise RecordingError(f'{path}: is a directory, not an MCAP file')
-    size = os.path.getsize(path)
-    if size == 0:
-        raise RecordingError(f'{path}: empty file')
-    with open(path, 'rb') as fh:
-        magic = fh.read(8)
-    if magic != b'\x89MCAP0\r\n':
-        raise RecordingError(f'{path}: not an MCAP file')
-
-    channels, schemas, meta = {}, {}, {}
-    rows = {STATE: [], OUTPUT: [], APPLIED: []}
-    other = {DIAG: [], STATUS: []}
-    counts = {}
-    truncated, problems = False, []
-    fields = {}
-    with open(path, 'rb') as fh:
-        reader = StreamReader(fh, skip_magic=False, emit_chunks=False, validate_crcs=True)
-        try:
-            for rec in reader.records:
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = rec
-                elif isinstance(rec, Metadata):
-                    meta[rec.name] = dict(rec.metadata)
-                elif isinstance(rec, Message):
-                    ch = channels.get(rec.channel_id)
-                    if ch is None:
-                        continue
-                    topic = ch.topic
-                    counts[topic] = counts.get(topic, 0) + 1
-                    if topic in rows:
-                        try:
-                            _, names, pos = decode_joint_state(rec.data)
-                        except (ValueError, struct.error):
-                            problems.append(f'undecodable message on {topic}')
-                            counts[topic] -= 1
-                            continue
-                        if topic not in fields:
-                            fields[topic] = names
-                        rows[topic].append((rec.log_time, pos))
-                    elif topic in other:
-                        other[topic].append((rec, schemas.get(ch.schema_id)))
-        except Exception as e:  # noqa: BLE001  (any damage: keep what was read before it)
-            truncated = True
-            problems.append(f'file ends early or is damaged ({type(e).__name__}): read what '
-                            f'could be recovered')
-    if 'hybrid_run' not in meta:
-        if truncated and not any(counts.values()):
+    scan = McapScan(path)
+    if 'hybrid_run' not in scan.metadata:
+        if scan.problems and not scan.messages:
             raise RecordingError(f'{path}: damaged MCAP file, nothing could be recovered')
         raise RecordingError(f'{path}: not a recording made by this project (no hybrid_run metadata)')
     try:
-        cfg = RunConfig.from_dict(json.loads(meta['hybrid_run']['config']))
-    except (ValueError, KeyError, ConfigError) as e:
-        raise RecordingError(f'{path}: run configuration in the metadata is unusable: {e}') from None
+        cfg = RunConfig.from_dict(json.loads(scan.metadata['hybrid_run']['config']))
+    except (ValueError, KeyError, TypeError, ConfigError) as e:
+        raise RecordingError(f'{path}: run configuration in the metadata is unusable: '
+                             f'{" ".join(str(e).split())}') from None
+    problems = list(scan.problems)
+    rows = {t: [] for t in tp.LAYOUTS}
+    other = {tp.DIAGNOSTICS: [], tp.STATUS: []}
+    counts = {}
+    bad = {}
+    msgs = sorted(scan.messages, key=lambda m: (m.topic, m.sequence))
+    for m in msgs:
+        counts[m.topic] = counts.get(m.topic, 0) + 1
+        if m.topic in rows:
+            layout = tp.LAYOUTS[m.topic]
+            try:
+                _, names, pos = decode_joint_state(m.data)
+            except CdrError:
+                bad[(m.topic, 'undecodable')] = bad.get((m.topic, 'undecodable'), 0) + 1
+                continue
+            if tuple(names) != layout:
+                if len(names) != len(pos) or not set(layout) <= set(names):
+                    raise RecordingError(
+                        f'{path}: {m.topic} has a layout this project does not write '
+                        f'(fields {list(names)[:12]}, {len(pos)} values; expected {list(layout)})')
+                d = dict(zip(names, pos))
+                pos = [d[k] for k in layout]
+            if not all(math.isfinite(v) for v in pos):
+                bad[(m.topic, 'non-finite values')] = bad.get((m.topic, 'non-finite values'), 0) + 1
+                continue
+            rows[m.topic].append((m.log_time, pos))
+        elif m.topic in other:
+            other[m.topic].append(m)
+    for (topic, what), n in sorted(bad.items()):
+        problems.append(f'{n} {what} message(s) on {topic} skipped')
+        counts[topic] -= n
+    cols = {t: _columns(rows[t], tp.LAYOUTS[t]) for t in rows}
+    t_state = cols[tp.STATE]['t']
+    if t_state.size > 1 and np.any(np.diff(t_state) <= 0):
+        problems.append(f'{tp.STATE}: problem time does not increase at '
+                        f'{int(np.sum(np.diff(t_state) <= 0))} place(s)')
+    diags, stats = _decode_other(other, problems)
+    return Recording(path=path, config=cfg, metadata=scan.metadata['hybrid_run'],
+                     state=cols[tp.STATE], output=cols[tp.OUTPUT], applied=cols[tp.APPLIED],
+                     diagnostics=diags, status=stats, counts=counts,
+                     topics=tuple(sorted({c.topic for c in scan.channels.values()})),
+                     truncated=scan.truncated or bool(bad), index_damaged=scan.index_damaged,
+                     problems=problems)
 
-    from hybrid_common.topics import APPLIED_FIELDS, OUTPUT_FIELDS, STATE_FIELDS
-    default = {STATE: list(STATE_FIELDS), OUTPUT: list(OUTPUT_FIELDS), APPLIED: list(APPLIED_FIELDS)}
-    cols = {t: _columns(rows[t], fields.get(t, default[t])) for t in rows}
+
+def _decode_other(other, problems):
     diags, stats = [], []
-    if other[DIAG] or other[STATUS]:
+    if other[tp.DIAGNOSTICS]:
         from mcap_ros2.decoder import DecoderFactory
         fac = DecoderFactory()
-        for rec, sch in other[DIAG]:
+        n_bad = 0
+        for m in other[tp.DIAGNOSTICS]:
             try:
-                msg = fac.decoder_for('cdr', sch)(rec.data)
+                msg = fac.decoder_for('cdr', m.schema)(m.data)
                 for st in msg.status:
                     diags.append({'name': st.name, 'level': int.from_bytes(st.level, 'little')
                                   if isinstance(st.level, bytes) else int(st.level),
                                   'message': st.message,
                                   'values': {kv.key: kv.value for kv in st.values}})
-            except Exception:  # noqa: BLE001
-                problems.append('undecodable diagnostics message')
-        for rec, sch in other[STATUS]:
-            try:
-                stats.append(json.loads(fac.decoder_for('cdr', sch)(rec.data).data))
-            except Exception:  # noqa: BLE001
-                problems.append('undecodable status message')
-    return Recording(path=path, config=cfg, metadata=meta['hybrid_run'], state=cols[STATE],
-                     output=cols[OUTPUT], applied=cols[APPLIED], diagnostics=diags, status=stats,
-                     counts=counts, truncated=truncated, problems=problems)
+            except Exception:  # noqa: BLE001  (the generic decoder raises many kinds)
+                n_bad += 1
+        if n_bad:
+            problems.append(f'{n_bad} undecodable diagnostics message(s) skipped')
+    n_bad = 0
+    for m in other[tp.STATUS]:
+        try:
+            st = json.loads(decode_string(m.data))
+            if not isinstance(st, dict):
+                raise ValueError('not an object')
+            stats.append(st)
+        except (CdrError, ValueError):
+            n_bad += 1
+    if n_bad:
+        problems.append(f'{n_bad} undecodable status message(s) skipped')
+    return diags, stats
+

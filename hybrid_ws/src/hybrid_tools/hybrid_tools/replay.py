@@ -1,88 +1,105 @@
-"""Republish a recording onto ROS so that live tools can watch a past run."""
+"""Republish a recording onto ROS so that live tools can watch a past run.
 
-import os
+Only messages whose chunk passed its CRC are published (the same reading as ``analyze``);
+every publisher waits until each matched subscriber has acknowledged everything before the
+node is destroyed, so the end of a file is never dropped.  A damaged or cut file is replayed
+as far as it is sound and then reported (exit status 1).
+"""
+
 import time
 
+from hybrid_common import topics as tp
+from hybrid_common.cdr import CdrError, decode_joint_state
+
 from .errors import ToolError
-from .recording import read_recording
+from .recording import read_recording, scan_messages
 
-__all__ = ['replay']
+__all__ = ['replay', 'ReplayIncomplete']
 
 
-def replay(path, rate=1.0, domain=None, wait_subscribers=0.0):
-    """Publish every recorded message, paced by the recorded receipt times / ``rate``.
+class ReplayIncomplete(ToolError):
+    """The file was replayed only as far as it is sound."""
 
-    /clock is republished as recorded (lockstep runs) so that ``use_sim_time`` tools follow
-    the problem time.  Returns the number of messages published.
+
+def _message_class(name):
+    import importlib
+    pkg, kind, cls = name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), cls)
+
+
+def replay(path, rate=1.0, domain=None, wait_subscribers=0.0, ack_timeout=30.0):
+    """Publish every sound recorded message, paced by the receipt times / ``rate``.
+
+    /clock is republished as recorded (lockstep runs) or derived from the problem time of
+    the plant states (wall runs) so that ``use_sim_time`` tools follow the problem time.
+
+    Returns the number of messages published.
+
+    Raises
+    ------
+    RecordingError
+        The file is not a recording of this project.
+    ReplayIncomplete
+        The file is damaged or cut: what was sound has been replayed.
+    ToolError
+        The subscribers did not acknowledge every message within ``ack_timeout`` s.
     """
-    read_recording(path)                      # validates the file (clear error if not ours)
-    if domain is not None:
-        os.environ['ROS_DOMAIN_ID'] = str(domain)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rec = read_recording(path)                # validates the file (clear error if not ours)
+    scan = scan_messages(path)
     import rclpy
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from mcap.stream_reader import StreamReader
-    from mcap.records import Channel, Message, Schema
-
-    def get_message(name):
-        pkg, kind, cls = name.split('/')
-        import importlib
-        return getattr(importlib.import_module(f'{pkg}.{kind}'), cls)
-    qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                     depth=5000, durability=DurabilityPolicy.VOLATILE)
-    rclpy.init()
-    node = rclpy.create_node('hybrid_replay')
+    from rclpy.duration import Duration
     from rosgraph_msgs.msg import Clock
-    from .recording import decode_joint_state
-    pubs, schemas, channels = {}, {}, {}
-    clock_pub, state_ch, has_clock = None, None, False
+    from hybrid_common.ros import LOOP_QOS, TOPIC_QOS
+    msgs = sorted(scan.messages, key=lambda m: m.log_time)
+    ctx = rclpy.Context()
+    ctx.init(domain_id=domain) if domain is not None else ctx.init()
+    node = rclpy.create_node('hybrid_replay', context=ctx)
+    pubs = {}
+    for m in msgs:
+        if m.topic not in pubs and m.schema is not None:
+            pubs[m.topic] = node.create_publisher(_message_class(m.schema.name), m.topic,
+                                                  TOPIC_QOS.get(m.topic, LOOP_QOS))
+    clock_pub = None
+    if tp.CLOCK not in pubs and tp.STATE in pubs:
+        # a wall-clock recording has no /clock: derive it from problem time
+        clock_pub = node.create_publisher(Clock, tp.CLOCK, LOOP_QOS)
     n = 0
     try:
-        with open(path, 'rb') as fh:
-            t_first = None
-            w_first = time.monotonic()
-            for rec in StreamReader(fh, emit_chunks=False).records:
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = rec
-                    typ = get_message(schemas[rec.schema_id].name)
-                    pubs[rec.id] = node.create_publisher(typ, rec.topic, qos)
-                    has_clock = has_clock or rec.topic == '/clock'
-                    if rec.topic == '/plant/state':
-                        state_ch = rec.id
-                elif isinstance(rec, Message) and rec.channel_id in pubs:
-                    if t_first is None and wait_subscribers:
-                        # give live tools a moment to discover the replay's publishers
-                        end = time.monotonic() + wait_subscribers
-                        while (not any(p.get_subscription_count() for p in pubs.values())
-                               and time.monotonic() < end):
-                            time.sleep(0.01)
-                        time.sleep(0.2)
-                        w_first = time.monotonic()
-                    if t_first is None:
-                        t_first = rec.log_time
-                    due = w_first + (rec.log_time - t_first) * 1e-9 / rate
-                    delay = due - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
-                    pubs[rec.channel_id].publish(bytes(rec.data))
-                    n += 1
-                    if not has_clock and rec.channel_id == state_ch:
-                        # a wall-clock recording has no /clock: derive it from problem time
-                        if clock_pub is None:
-                            clock_pub = node.create_publisher(Clock, '/clock', qos)
-                        stamp, _, _ = decode_joint_state(rec.data)
-                        c = Clock()
-                        c.clock.sec = int(stamp)
-                        c.clock.nanosec = int(round((stamp - int(stamp)) * 1e9)) % 1_000_000_000
-                        clock_pub.publish(c)
-    except Exception as e:  # noqa: BLE001
-        if type(e).__name__ in ('McapError', 'EndOfFile', 'InvalidMagic', 'EOFError'):
-            pass              # a truncated file: what was read has been replayed
-        else:
-            raise ToolError(f'replay failed: {e}') from None
+        if wait_subscribers and pubs:
+            end = time.monotonic() + wait_subscribers
+            while (not any(p.get_subscription_count() for p in pubs.values())
+                   and time.monotonic() < end):
+                time.sleep(0.01)
+            time.sleep(0.2)
+        w_first = time.monotonic()
+        t_first = msgs[0].log_time if msgs else 0
+        for m in msgs:
+            pub = pubs.get(m.topic)
+            if pub is None:
+                continue
+            due = w_first + (m.log_time - t_first) * 1e-9 / rate
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            pub.publish(bytes(m.data))
+            n += 1
+            if clock_pub is not None and m.topic == tp.STATE:
+                try:
+                    stamp, _, _ = decode_joint_state(m.data)
+                except CdrError:
+                    continue
+                c = Clock()
+                c.clock.sec, c.clock.nanosec = tp.to_stamp(stamp)
+                clock_pub.publish(c)
+        unacked = [t for t, p in list(pubs.items()) + [(tp.CLOCK, clock_pub)]
+                   if p is not None and not p.wait_for_all_acked(Duration(seconds=ack_timeout))]
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        ctx.try_shutdown()
+    if unacked:
+        raise ToolError(f'replayed {n} messages, but the subscribers of {", ".join(unacked)} did '
+                        f'not acknowledge them all within {ack_timeout:g} s')
+    if rec.truncated or rec.damage:
+        raise ReplayIncomplete(f'replayed the {n} sound messages of {path}; the file is damaged: '
+                               + '; '.join(rec.damage or rec.problems))
     return n

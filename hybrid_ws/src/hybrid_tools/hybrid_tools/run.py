@@ -1,103 +1,149 @@
-"""`hybrid run`: plant, computer and recorder as separate processes on a private domain."""
+"""`hybrid run`: plant, computer and recorder as separate processes on a private domain.
+
+The supervisor starts the three processes, watches their progress (each node rewrites a
+progress file; a process whose counter stops for ``stall_timeout`` seconds is named, with
+what the plant was waiting for and whether the process is stopped), stops them, and then
+checks the outcome against the recording: every process's exit, the computer's outputs
+against the samples taken, and the recording's counts against every publisher's final
+counters.  A run is ``done`` (or ``overload``) only when all of it is there.
+"""
 
 import json
+import math
 import os
+import shutil
 import signal
 import tempfile
 import threading
 import time
 
 from compensators import RunConfig
+from hybrid_common import topics as tp
+from hybrid_common.files import OutputError, check_output, finalize, partial_path
+from hybrid_common.progress import read_progress
 
-from .procs import DomainLock, describe_exit, node_command, ros_env, start_node, stop_process
+from .errors import ToolError
+from .procs import DomainLock, describe_exit, node_command, process_state, ros_env, start_node, \
+    stop_process
 
-__all__ = ['run_loop', 'RunFailed', 'write_params']
+__all__ = ['run_loop', 'RunFailed', 'RunIncomplete', 'write_params', 'NODES', 'check_outcome']
 
-NODES = (('recorder', 'hybrid_recorder.recorder_node'),
-         ('digital_node', 'digital_node.computer_node'),
-         ('analog_node', 'analog_node.plant_node'))
+#: process name, module, ROS node name
+NODES = (('recorder', 'hybrid_recorder.recorder_node', 'hybrid_recorder'),
+         ('digital_node', 'digital_node.computer_node', 'digital_computer'),
+         ('analog_node', 'analog_node.plant_node', 'analog_plant'))
+
+#: seconds without progress after which a process is declared stalled
+STALL_TIMEOUT = 60.0
 
 
-class RunFailed(RuntimeError):
-    """A node died or timed out; the message says which and how."""
+class RunFailed(ToolError):
+    """A node died, stalled or the run is incomplete; the message says which and how."""
 
 
-def write_params(path, run, run_id, output):
+class RunIncomplete(RunFailed):
+    """The run ended but the recording or the outputs are short of what was sent."""
+
+
+def write_params(path, run, run_id, output, progress_dir=None, force=False):
     """The one parameters file every node of the run reads (YAML, wildcard node name)."""
     d = run.to_dict()
     lines = ['/**:', '  ros__parameters:']
     for k, v in d.items():
-        lines.append(f'    {k}: {json.dumps(v)}')
-    lines.append(f'    run_id: {json.dumps(run_id)}')
-    lines.append(f'    output: {json.dumps(output)}')
-    if run.clock == 'lockstep':
-        # the computer lives in problem time: its ROS clock follows the plant's /clock
-        lines += ['/digital_computer:', '  ros__parameters:', '    use_sim_time: true']
-    with open(path, 'w') as fh:
+        lines.append(f'    {k}: {json.dumps(v, ensure_ascii=False)}')
+    lines.append(f'    run_id: {json.dumps(run_id, ensure_ascii=False)}')
+    lines.append(f'    output: {json.dumps(output, ensure_ascii=False)}')
+    lines.append(f'    force: {"true" if force else "false"}')
+    for _, _, node in NODES:
+        sect = []
+        if progress_dir:
+            sect.append(f'    progress_file: '
+                        f'{json.dumps(os.path.join(progress_dir, node + ".json"), ensure_ascii=False)}')
+        if node == 'digital_computer' and run.clock == 'lockstep':
+            # the computer lives in problem time: its ROS clock follows the plant's /clock
+            sect.append('    use_sim_time: true')
+        if sect:
+            lines += [f'/{node}:', '  ros__parameters:'] + sect
+    with open(path, 'w', encoding='utf-8') as fh:
         fh.write('\n'.join(lines) + '\n')
 
 
-def run_loop(run: RunConfig, out, timeout=None, log_dir=None, quiet=True, domain=None,
-             on_start=None):
+def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, force=False,
+             stall_timeout=STALL_TIMEOUT, verify=True):
     """Run the distributed loop once and return a summary dict.
 
     Parameters
     ----------
     run : RunConfig
     out : str
-        MCAP file to write (its directory must exist).
-    timeout : float, optional
-        Wall seconds before the run is declared hung (default from the run length).
+        MCAP file to write.  It must not exist (unless ``force``); it appears only when the
+        recorder has finished (or, if the recorder died, with what it had flushed).
+    stall_timeout : float
+        Wall seconds a process may go without progress before the run is declared stalled.
     on_start : callable, optional
         Called with the dict of Popen objects once all are started (used by kill tests).
+    verify : bool
+        Check the recording against the publishers' final counters (default).
 
     Raises
     ------
+    OutputError
+        ``out`` exists, is being written by another run, or cannot be written (nothing started).
     RunFailed
-        When a node dies or the run hangs; the other nodes are stopped and the recording
-        written so far is kept.
+        A node died or stalled, or (:class:`RunIncomplete`) the recording or the outputs are
+        short; the other nodes are stopped and the recording written so far is kept.
     """
     out = os.path.abspath(out)
-    if timeout is None:
-        wall = run.t_end / run.time_scale if run.clock == 'wall' else 0.0
-        timeout = 60.0 + 2.0 * wall + 2e-3 * run.n_samples * run.fine_steps
+    check_output(out, force)
     tmp = tempfile.mkdtemp(prefix='hybrid-run-')
     log_dir = log_dir or tmp
     run_id = os.path.basename(out)
     params = os.path.join(tmp, 'params.yaml')
-    write_params(params, run, run_id, out)
+    write_params(params, run, run_id, out, progress_dir=tmp, force=force)
     t_start = time.monotonic()
     old_term = None
     if threading.current_thread() is threading.main_thread():
         old_term = signal.signal(signal.SIGTERM, _term_as_interrupt)
+    ok = False
     try:
-        return _run(run, out, timeout, log_dir, tmp, run_id, params, t_start, domain, on_start)
+        s = _run(run, out, log_dir, tmp, params, t_start, domain, on_start, force, stall_timeout,
+                 verify)
+        ok = True
+        return s
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
+        if ok and log_dir == tmp:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _term_as_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def _run(run, out, timeout, log_dir, tmp, run_id, params, t_start, domain, on_start):
+def _run(run, out, log_dir, tmp, params, t_start, domain, on_start, force, stall_timeout, verify):
     with DomainLock(domain) as lock:
         env = ros_env(lock.domain)
         procs, logs = {}, {}
         try:
-            for name, module in NODES:
+            for name, module, _ in NODES:
                 logs[name] = open(os.path.join(log_dir, f'{name}.log'), 'w+')
                 procs[name] = start_node(node_command(module, params), env, logs[name])
             if on_start is not None:
                 on_start(procs)
-            outcome = _supervise(procs, logs, timeout)
+            outcome = _supervise(procs, logs, tmp, stall_timeout)
         finally:
             for name in ('analog_node', 'digital_node', 'recorder'):
                 if name in procs:
                     stop_process(procs[name])
             for fh in logs.values():
                 fh.flush()
+            # a recorder that died leaves <out>.partial: put what it flushed in place
+            if os.path.lexists(partial_path(out)) and 'recorder' in procs:
+                try:
+                    finalize(out, force)
+                except (OutputError, OSError):
+                    pass
     codes = {n: p.returncode for n, p in procs.items()}
     summary = {'file': out, 'domain': lock.domain, 'wall_seconds': time.monotonic() - t_start,
                'exit_codes': codes, 'outcome': outcome['outcome'], 'logs': log_dir,
@@ -105,11 +151,76 @@ def _run(run, out, timeout, log_dir, tmp, run_id, params, t_start, domain, on_st
     rec = _tail_json(logs['recorder'])
     if rec:
         summary['messages'] = rec.get('messages')
+        summary['duplicates'] = rec.get('duplicates')
     for fh in logs.values():
         fh.close()
     if outcome['outcome'] == 'failed':
         raise RunFailed(outcome['reason'] + f' (logs in {log_dir}; recording so far: {out})')
+    if verify:
+        problems = check_outcome(run, out)
+        summary['problems'] = problems
+        if problems:
+            summary['outcome'] = 'incomplete'
+            raise RunIncomplete('run incomplete: ' + '; '.join(problems) +
+                                f' (logs in {log_dir}; recording: {out})')
     return summary
+
+
+def check_outcome(run, path):
+    """What the recording of a finished run lacks (list of one-line problems; empty: complete).
+
+    Compares the recording with the publishers' final counters (the plant's done/overload
+    status, the computer's final report), the computer's outputs with the samples taken, and
+    (wall clock) the frames the computer missed or sampled without a fresh state.
+    """
+    from .recording import RecordingError, read_recording
+    from .integrity import sequence_check
+    try:
+        rec = read_recording(path)
+    except RecordingError as e:
+        return [str(e)]
+    problems = list(rec.damage)
+    plant = next((s for s in reversed(rec.status) if s.get('node', 'analog_plant') == 'analog_plant'
+                  and s.get('state') in ('done', 'overload')), None)
+    comp = next((s for s in reversed(rec.status) if s.get('node') == 'digital_computer'
+                 and s.get('state') == 'final'), None)
+    if plant is None:
+        problems.append('no done/overload status from the plant in the recording')
+        return problems
+    if comp is None:
+        problems.append('no final report from the digital computer in the recording')
+    sent = {tp.STATE: plant['last_state_seq'] + 1, tp.APPLIED: plant['last_applied_seq'] + 1}
+    if run.clock == 'lockstep':
+        sent[tp.CLOCK] = sent[tp.STATE]
+    if comp is not None:
+        sent[tp.OUTPUT] = comp['outputs']
+    cols = {tp.STATE: rec.state, tp.APPLIED: rec.applied, tp.OUTPUT: rec.output}
+    for topic, n in sent.items():
+        if topic in cols:
+            chk = sequence_check(cols[topic]['seq'], expected=n)
+            if chk.lost or chk.extra:
+                problems.append(f'{topic}: recorded {chk.received} of {n} sent '
+                                f'({chk.lost} lost{f", {chk.extra} unexpected" if chk.extra else ""})')
+        else:
+            got = rec.counts.get(topic, 0)
+            if got != n:
+                problems.append(f'{topic}: recorded {got} of {n} sent')
+    if comp is not None:
+        outs = comp['outputs']
+        if run.clock == 'lockstep':
+            if outs != plant.get('samples', outs):
+                problems.append(f'the computer answered {outs} of {plant["samples"]} samples')
+        else:
+            loop = run.loop
+            t_end = min(plant.get('t', run.t_end), run.t_end)
+            expected = int(math.floor((t_end - loop.tau) / loop.period + 1e-9)) + 1
+            if outs < expected - 1:
+                problems.append(f'the computer released {outs} of about {expected} outputs')
+            if comp.get('missed', 0):
+                problems.append(f'the computer missed {comp["missed"]} sample frames')
+            if comp.get('stale', 0):
+                problems.append(f'the computer sampled a stale plant state {comp["stale"]} times')
+    return problems
 
 
 def _tail_json(fh):
@@ -136,36 +247,80 @@ def _last_error(fh):
     return lines[-1] if lines else ''
 
 
-def _supervise(procs, logs, timeout):
-    deadline = time.monotonic() + timeout
+class _Watch:
+    """Progress of one process, from its progress file."""
+
+    def __init__(self, path):
+        self.path = path
+        self.count = None
+        self.changed = time.monotonic()
+        self.report = None
+
+    def poll(self, now):
+        r = read_progress(self.path)
+        if r is not None:
+            self.report = r
+            if r.get('count') != self.count:
+                self.count = r.get('count')
+                self.changed = now
+        return now - self.changed
+
+
+def _supervise(procs, logs, tmp, stall_timeout):
+    watches = {name: _Watch(os.path.join(tmp, node + '.json')) for name, _, node in NODES}
     plant = procs['analog_node']
     while True:
+        now = time.monotonic()
         for name, p in procs.items():
             code = p.poll()
             if code is None:
                 continue
-            if name == 'analog_node' and code in (0, 3):
+            if name == 'analog_node' and code in (tp.EXIT_DONE, tp.EXIT_OVERLOAD):
                 continue
-            if name == 'recorder' and code == 0:      # it closes itself at the end of the run
+            if name == 'recorder' and code == tp.EXIT_DONE:  # it closes itself at the end
                 continue
             why = _last_error(logs[name])
-            how = describe_exit(code) + (' before the run finished' if code in (0, 130) else '')
-            return {'outcome': 'failed',
-                    'reason': f'{name} {how}' + (f': {why}' if why else '')}
-        if plant.poll() in (0, 3):
+            how = describe_exit(code) + (' before the run finished'
+                                         if code in (tp.EXIT_DONE, tp.EXIT_SIGNAL) else '')
+            return {'outcome': 'failed', 'reason': f'{name} {how}' + (f': {why}' if why else '')}
+        if plant.poll() in (tp.EXIT_DONE, tp.EXIT_OVERLOAD):
             break
-        if time.monotonic() > deadline:
-            return {'outcome': 'failed', 'reason': f'run did not finish within {timeout:.0f} s'}
-        time.sleep(0.02)
-    outcome = 'overload' if plant.returncode == 3 else 'done'
+        stalled = {n: w.poll(now) for n, w in watches.items() if procs[n].poll() is None}
+        # the plant's counter is the run's progress: when it stops, name who holds it up
+        if stalled.get('analog_node', 0.0) > stall_timeout or \
+                any(v > stall_timeout for v in stalled.values()):
+            return {'outcome': 'failed',
+                    'reason': _stall_reason(procs, watches, stalled, stall_timeout)}
+        time.sleep(0.05)
+    outcome = 'overload' if plant.returncode == tp.EXIT_OVERLOAD else 'done'
     # the recorder closes the file itself once it has every message of the run
     rec = procs['recorder']
-    end = time.monotonic() + 10.0
+    end = time.monotonic() + 15.0
     while rec.poll() is None and time.monotonic() < end:
         time.sleep(0.02)
     if rec.poll() is None:
         stop_process(rec)
-    if rec.returncode not in (0,):
+    if rec.returncode != tp.EXIT_DONE:
         return {'outcome': 'failed', 'reason': f'recorder {describe_exit(rec.returncode)}: '
                                                f'{_last_error(logs["recorder"])}'}
     return {'outcome': outcome}
+
+
+def _stall_reason(procs, watches, stalled, limit):
+    stopped = [n for n in procs if process_state(procs[n].pid) == 'T']
+    waiting = (watches['analog_node'].report or {}).get('waiting')
+    if stopped:
+        who = stopped[0]
+        how = 'is stopped (SIGSTOP or a debugger)'
+    else:
+        who = None
+        for n in ('recorder', 'digital_node'):
+            node = dict((a, c) for a, _, c in NODES)[n]
+            if waiting and waiting.startswith(node):
+                who = n
+        if who is None:
+            who = max(stalled, key=stalled.get)
+        how = 'runs but reports no progress'
+    detail = f'; the plant is waiting for {waiting}' if waiting else ''
+    return (f'{who} made no progress for {stalled.get(who, limit):.0f} s ({how}){detail}; '
+            f'stall limit {limit:g} s')

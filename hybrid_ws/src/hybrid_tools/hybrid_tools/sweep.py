@@ -11,10 +11,11 @@ import numpy as np
 from compensators import RunConfig, stability_limit
 
 from .analysis import analyze
+from .errors import ToolError
 from .recording import read_recording
-from .run import RunFailed, run_loop
+from .run import STALL_TIMEOUT, run_loop
 
-__all__ = ['parse_grid', 'run_sweep', 'measured_limit', 'interpolated_limit', 'sweep_table',
+__all__ = ['parse_grid', 'point_path', 'run_sweep', 'measured_limit', 'interpolated_limit', 'sweep_table',
            'sweep_figure']
 
 
@@ -39,12 +40,19 @@ def parse_grid(text):
     return vals
 
 
-def _one(run, path):
-    s = run_loop(run, path)
+def point_path(out_dir, n):
+    """The recording of the sweep point at ``n`` samples per cycle."""
+    return os.path.join(out_dir, f'n{n:08.3f}.mcap')
+
+
+def _one(run, path, force, stall_timeout):
+    s = run_loop(run, path, force=force, stall_timeout=stall_timeout)
     rec = read_recording(path)
     a = analyze(rec)
+    if a['verdict'] not in ('stable', 'UNSTABLE'):
+        raise ToolError(f'analysis: {a["verdict"]}: ' + '; '.join(a['mismatch'] + a['incomplete']))
     return {'n': run.loop.samples_per_cycle, 'file': path, 'outcome': s['outcome'],
-            'wall_seconds': s['wall_seconds'], 'stable': a['stable'],
+            'wall_seconds': s['wall_seconds'], 'stable': a['stable'], 'verdict': a['verdict'],
             'identified_radius': a['identified']['spectral_radius'],
             'analytic_radius': a['analytic']['spectral_radius'],
             'analytic_stable': a['analytic']['stable'],
@@ -52,8 +60,13 @@ def _one(run, path):
             'analytic_s': a['analytic']['s']}
 
 
-def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True):
-    """Run the distributed loop at every samples-per-cycle value of ``grid``."""
+def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=False,
+              stall_timeout=STALL_TIMEOUT):
+    """Run the distributed loop at every samples-per-cycle value of ``grid``.
+
+    A point whose run or analysis fails is reported in its result (``error``) and the sweep
+    goes on; the caller decides what a failed point means.
+    """
     os.makedirs(out_dir, exist_ok=True)
     jobs = jobs or max(1, min(len(grid), (os.cpu_count() or 2)))
     runs = []
@@ -76,14 +89,18 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True):
 
     bar()
     with ThreadPoolExecutor(max_workers=jobs) as ex:
-        futs = {ex.submit(_one, r, os.path.join(out_dir, f'n{r.loop.samples_per_cycle:08.3f}.mcap')): i
+        futs = {ex.submit(_one, r, point_path(out_dir, r.loop.samples_per_cycle), force,
+                          stall_timeout): i
                 for i, r in enumerate(runs)}
         for f in as_completed(futs):
             i = futs[f]
             try:
                 results[i] = f.result()
-            except RunFailed as e:
+            except ToolError as e:
                 results[i] = {'n': runs[i].loop.samples_per_cycle, 'error': str(e), 'stable': None}
+            except Exception as e:  # noqa: BLE001  (one point's defect must not lose the rest)
+                results[i] = {'n': runs[i].loop.samples_per_cycle, 'stable': None,
+                              'error': f'internal error: {type(e).__name__}: {e}'}
             done += 1
             bar()
     if progress:
@@ -149,6 +166,8 @@ def sweep_figure(base, results, path):
     import matplotlib.pyplot as plt
     from compensators.loop import eigenvalues
     ok = sorted((r for r in results if not r.get('error')), key=lambda r: r['n'])
+    if not ok:
+        return False
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.8))
     lo = min(r['n'] for r in ok) * 0.9
     hi = max(r['n'] for r in ok) * 1.1
@@ -190,3 +209,4 @@ def sweep_figure(base, results, path):
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+    return True

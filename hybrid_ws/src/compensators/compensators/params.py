@@ -1,0 +1,118 @@
+"""The one table of run parameters: name, type, default, allowed range, description.
+
+The configuration objects (:class:`~compensators.config.LoopConfig`,
+:class:`~compensators.config.RunConfig`) validate against it, the ROS nodes build their
+parameter descriptors from it, and the command line goes through the configuration objects,
+so a value is allowed or refused the same way everywhere.  Ranges are closed intervals.
+"""
+
+import math
+from dataclasses import dataclass
+
+__all__ = ['Param', 'RUN_PARAMETERS', 'LOOP_FIELDS', 'RUN_FIELDS', 'check_value', 'MAX_STATES',
+           'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'param']
+
+#: clocks a run can use
+CLOCKS = ('lockstep', 'wall')
+
+#: largest run accepted up front: plant state messages (about 250 bytes each with /clock)
+MAX_STATES = 2_000_000
+#: estimated recorded bytes per plant state message (state + clock, compressed less)
+STATE_MESSAGE_BYTES = 250
+#: longest wall-clock run accepted up front (seconds)
+MAX_WALL_SECONDS = 24 * 3600.0
+
+
+@dataclass(frozen=True)
+class Param:
+    """One run parameter.
+
+    Attributes
+    ----------
+    name : str
+    kind : {'float', 'int', 'str'}
+    default
+    lo, hi : float or None
+        Closed range for numbers (None: unbounded on that side).
+    choices : tuple of str or None
+        Allowed values for strings (None: free text).
+    text : str
+        What it means (also the ROS parameter description).
+    """
+
+    name: str
+    kind: str
+    default: object
+    lo: float = None
+    hi: float = None
+    choices: tuple = None
+    text: str = ''
+
+    def describe_range(self):
+        """'-1000 .. 0' or 'lockstep, wall' (for messages and tables)."""
+        if self.choices:
+            return ', '.join(self.choices)
+        if self.lo is None and self.hi is None:
+            return 'any'
+        return f'{_g(self.lo)} .. {_g(self.hi)}'
+
+
+def _g(v):
+    return '-inf' if v is None else f'{v:g}'
+
+
+RUN_PARAMETERS = (
+    Param('mq', 'float', -1.0, -1000.0, 0.0, text='damping derivative M_Q (1/s)'),
+    Param('ma', 'float', -1.0, -1.0e6, -1.0e-6, text='stiffness derivative M_alpha (1/s^2)'),
+    Param('period', 'float', 2.0 * math.pi / 20.0, 1.0e-6, 1.0e3, text='sample period T (problem s)'),
+    Param('tau_over_t', 'float', 1.0, 0.0, 50.0, text='computation delay tau as a multiple of T'),
+    Param('compensator', 'str', 'delay', text='compensator name (see hybrid --help)'),
+    Param('q0', 'float', 0.0, -1.0e6, 1.0e6, text='initial Q (rad/s)'),
+    Param('alpha0', 'float', 1.0, -1.0e6, 1.0e6, text='initial alpha (rad)'),
+    Param('clock', 'str', 'lockstep', choices=CLOCKS,
+          text='lockstep (simulated /clock, deterministic) or wall (real timers)'),
+    Param('time_scale', 'float', 1.0, 1.0e-3, 1.0e3, text='problem seconds per wall second (wall clock)'),
+    Param('cycles', 'float', 12.0, 1.0e-3, 1.0e5, text='run length in cycles of wn'),
+    Param('fine_steps', 'int', 50, 1, 1000, text='plant steps (state messages) per sample period'),
+    Param('overload', 'float', 1.0e4, 1.0e-6, 1.0e12, text='overload limit on |Q| and |alpha|'),
+)
+
+_BY_NAME = {p.name: p for p in RUN_PARAMETERS}
+#: fields of LoopConfig.to_dict / RunConfig.to_dict, in table order
+LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0')
+RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload')
+
+
+def param(name):
+    """The :class:`Param` called ``name``."""
+    return _BY_NAME[name]
+
+
+def check_value(name, value, label=None, error=ValueError):
+    """Validate ``value`` for parameter ``name`` and return it converted.
+
+    Raises ``error`` (a ValueError subclass) with one line naming the value and the range.
+    """
+    p = _BY_NAME[name]
+    label = label or name
+    if p.kind == 'str':
+        if not isinstance(value, str):
+            raise error(f'{label} must be text, got {value!r}')
+        if p.choices and value not in p.choices:
+            raise error(f'{label} must be one of {p.describe_range()}, got {value!r}')
+        return value
+    if isinstance(value, bool):
+        raise error(f'{label} must be a number, got {value!r}')
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise error(f'{label} must be a number, got {value!r}') from None
+    if not math.isfinite(v):
+        raise error(f'{label} must be finite, got {value!r}')
+    if p.kind == 'int':
+        if v != int(v):
+            raise error(f'{label} must be an integer {p.describe_range()}, got {value!r}')
+        v = int(v)
+    if (p.lo is not None and v < p.lo) or (p.hi is not None and v > p.hi):
+        raise error(f'{label} must be in {p.describe_range()}, got {value!r}')
+    return v

@@ -1,0 +1,116 @@
+"""Writing a recording without ever losing or overwriting one (no ROS import).
+
+A recording is written to ``<out>.partial`` (created exclusively, never through a symlink,
+held under an exclusive lock while it is written) and put in place only when it is complete:
+by a hard link that fails if ``<out>`` appeared meanwhile, or, with ``force``, by a rename
+that replaces ``<out>`` itself (a symlink there is replaced, its target is left alone).
+"""
+
+import errno
+import fcntl
+import os
+
+__all__ = ['OutputError', 'partial_path', 'check_output', 'open_partial', 'finalize']
+
+
+class OutputError(ValueError):
+    """The output cannot be written as asked; the message says why (one line)."""
+
+
+def partial_path(out):
+    """Where ``out`` is written until it is complete."""
+    return out + '.partial'
+
+
+def _partial_in_use(part):
+    """True if another live process holds the lock on ``part``."""
+    try:
+        fd = os.open(part, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return False
+    except OSError:
+        return True
+    finally:
+        os.close(fd)
+
+
+def check_output(out, force=False):
+    """Refuse, with one line, an output that would overwrite or collide with a recording."""
+    if os.path.isdir(out):
+        raise OutputError(f'{out} is a directory')
+    part = partial_path(out)
+    if os.path.lexists(part):
+        if _partial_in_use(part):
+            raise OutputError(f'another run is writing {out} (its {part} is locked)')
+        raise OutputError(f'{part} is left by an interrupted run: recover it (rename it to a '
+                          '.mcap file and analyze it) or remove it first')
+    if os.path.lexists(out) and not force:
+        kind = 'a symlink' if os.path.islink(out) else 'a file'
+        raise OutputError(f'{out} already exists ({kind}); choose another name or pass --force '
+                          'to replace it')
+    d = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(d):
+        raise OutputError(f'directory {d} does not exist')
+    probe_writable(d)
+
+
+def probe_writable(directory):
+    """Create and remove a file in ``directory``; OutputError with the reason if it cannot."""
+    probe = os.path.join(directory, f'.hybrid-probe-{os.getpid()}')
+    try:
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise OutputError(f'cannot write in {directory}: {e.strerror}') from None
+
+
+def open_partial(out, force=False):
+    """Create ``<out>.partial`` exclusively and lock it; returns a binary file object."""
+    check_output(out, force)
+    part = partial_path(out)
+    try:
+        fd = os.open(part, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o644)
+    except FileExistsError:
+        raise OutputError(f'another run is writing {out} ({part} exists)') from None
+    except OSError as e:
+        raise OutputError(f'cannot create {part}: {e.strerror}') from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise OutputError(f'another run is writing {out} ({part} is locked)') from None
+    return os.fdopen(fd, 'wb')
+
+
+def finalize(out, force=False):
+    """Put ``<out>.partial`` in place as ``out``; returns the path where the recording now is.
+
+    Without ``force`` an ``out`` that appeared meanwhile is never replaced: the recording
+    stays at the partial path and OutputError says so.
+    """
+    part = partial_path(out)
+    if not os.path.lexists(part):
+        raise OutputError(f'{part} is missing: nothing to put in place')
+    if force:
+        os.replace(part, out)
+        return out
+    try:
+        os.link(part, out, follow_symlinks=False)
+    except FileExistsError:
+        raise OutputError(f'{out} appeared during the run and was kept; this run\'s recording is '
+                          f'{part}') from None
+    except OSError as e:
+        if e.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.EXDEV):
+            raise
+        # a file system without hard links: a rename after a last check
+        if os.path.lexists(out):
+            raise OutputError(f'{out} appeared during the run and was kept; this run\'s '
+                              f'recording is {part}') from None
+        os.rename(part, out)
+        return out
+    os.unlink(part)
+    return out
