@@ -99,9 +99,12 @@ class DigitalComputerNode(Node):
         self.finished = True
         self.publish_diag()
         out = String()
+        tm = self.timing()
         out.data = status_json(state='final', node='digital_computer', run_id=self.run_id,
-                               outputs=self.out_seq, last_output_seq=self.out_seq - 1,
-                               samples=self.computer.samples)
+                               last_output_seq=self.out_seq - 1,
+                               **{k: tm[k] for k in ('outputs', 'samples', 'overruns', 'missed',
+                                                     'stale', 'late_releases', 'sample_gaps',
+                                                     'duplicates_dropped') if k in tm})
         self.pub_status.publish(out)
 
     def _wait_outputs_matched(self):

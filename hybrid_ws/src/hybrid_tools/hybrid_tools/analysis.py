@@ -209,9 +209,7 @@ def completeness(rec, tm):
             and comp.get('outputs') != plant.get('samples'):
         reasons.append(f'the computer answered {comp.get("outputs")} of {plant.get("samples")} '
                        'samples')
-    for k, text in (('missed', 'sample frames missed'), ('stale', 'stale samples')):
-        if tm.get(k):
-            reasons.append(f'{tm[k]} {text} (wall clock)')
+    # missed frames and stale samples show as gaps and stale steps in clean_stretch
     return reasons
 
 
