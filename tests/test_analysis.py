@@ -145,8 +145,10 @@ def test_analyze_truncated_recovers_and_counts(good_recording, tmp_path):
     cut = tmp_path / 'cut.mcap'
     cut.write_bytes(data[:int(len(data) * 0.6)])
     p = hybrid('analyze', str(cut))
-    assert p.returncode == 0, p.stderr
+    # what could be recovered is analysed, and the verdict says it is not the whole run
+    assert p.returncode == 1, p.stderr
     assert 'TRUNCATED' in p.stdout and 'messages recovered' in p.stdout
+    assert 'verdict: INCOMPLETE' in p.stdout
 
 
 @pytest.mark.parametrize('kind', ['missing', 'empty', 'text', 'dir', 'foreign', 'header_only',
@@ -171,14 +173,17 @@ def test_analyze_bad_files(good_recording, tmp_path, kind):
     elif kind == 'header_only':
         path.write_bytes(open(good_recording, 'rb').read()[:200])
     elif kind == 'corrupt':
+        import random
         data = bytearray(open(good_recording, 'rb').read())
         mid = len(data) // 3
-        data[mid:mid + 4000] = os.urandom(4000)
+        data[mid:mid + 4000] = random.Random(7).randbytes(4000)
         path.write_bytes(bytes(data))
     p = hybrid('analyze', str(path))
     assert 'Traceback' not in p.stderr
-    if kind == 'corrupt' and p.returncode == 0:
-        assert 'TRUNCATED' in p.stdout               # analysed what could be recovered, said so
+    if kind == 'corrupt' and p.stdout:
+        # analysed what could be recovered, and said so
+        assert 'TRUNCATED' in p.stdout or 'index damaged' in p.stdout
+        assert p.returncode == 0 or 'verdict: INCOMPLETE' in p.stdout
         return
     assert p.returncode != 0
     assert len(p.stderr.strip().splitlines()) == 1, p.stderr

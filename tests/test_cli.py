@@ -92,6 +92,19 @@ BAD = [
     (['locus', '--out', 'x.jpg'], 'png'),
     (['bound', '--mq', '-1', '--tolerance', '2'], 'tolerance'),
     (['nosuchcommand'], 'invalid choice'),
+    # values the nodes would refuse are refused here too (one table of allowed values)
+    (['roots', '--mq', '-2000', '-N', '10'], 'mq'),
+    (['roots', '--mq', '-1', '-N', '1e9'], 'period'),
+    (['roots', '--mq', '-1', '-N', '10', '--alpha0', '1e300'], 'alpha0'),
+    (['roots', '--mq', '-1', '-N', '10', '--ma', '-1e-12'], 'period'),
+    (['roots', '--mq', '-1', '-N', '10', '-c', 'corrected:mq=1e308'], 'corrected mq'),
+    (['roots', '--mq', '-1', '-N', '10', '-c', 'coeffs:1e308,1e308'], 'coefficient'),
+    (['roots', '--mq=-1e308', '-N', '10'], 'mq'),
+    (['roots', '--mq', '-1', '--period', '1e300'], 'period'),
+    (['roots', '--mq', '-1', '--period', '1e-300'], 'period'),
+    (['roots', '--mq', '-1', '-N', '10', '-c', 'munroe:taps=3,degree=2,advance=1e308'], 'advance'),
+    (['locus', '--out', '/proc/x.png'], 'cannot write'),
+    (['paper', '--out', '/proc/hybrid-paper'], 'cannot be created'),
 ]
 
 
@@ -120,6 +133,14 @@ RUN_BAD = [
     (['sweep', '--mq', '-1', '--samples-per-cycle', 'a:b'], 'samples-per-cycle'),
     (['replay', 'x.mcap', '--rate', '0'], 'rate'),
     (['analyze', 'no_such_file.mcap'], 'no such file'),
+    (['run', '--mq', '-2000', '-N', '10', '--out', 'x.mcap'], 'mq'),
+    (['run', '--mq', '-1', '-N', '10', '--out', '/proc/x.mcap'], 'cannot write'),
+    (['run', '--mq', '-1', '-N', '20', '--cycles', '1e5', '--fine-steps', '1000', '--out', 'x.mcap'],
+     'run too large'),
+    (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--stall-timeout', '0'], 'stall-timeout'),
+    (['analyze', 'x.mcap', '--plot', '/proc/a.png'], 'cannot write'),
+    (['sweep', '--mq', '-1', '--samples-per-cycle', '8:9', '--out', '/proc/sw'], 'cannot be created'),
+    (['replay', 'x.mcap', '--domain', '999'], 'domain'),
 ]
 
 

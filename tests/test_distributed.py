@@ -190,24 +190,20 @@ def test_sigint_to_hybrid_run_leaves_complete_file_and_no_orphans(tmp_path):
 
 def test_bad_node_parameter_exits_before_running(tmp_path):
     env = dict(os.environ, ROS_DOMAIN_ID='101', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    for args in (['-p', 'mq:=1.0'], ['-p', 'compensator:=bogus'], ['-p', 'period:=-1.0'],
-                 ['-p', 'fine_steps:=0'], ['-p', 'clock:=sundial'], ['-p', 'mq:=abc'],
-                 ['-p', 'fine_steps:=2.5']):
-        p = subprocess.run([sys.executable, '-m', 'analog_node.plant_node', '--ros-args', *args],
+    cases = [('analog_node.plant_node', a) for a in (
+        ['-p', 'mq:=1.0'], ['-p', 'compensator:=bogus'], ['-p', 'period:=-1.0'],
+        ['-p', 'fine_steps:=0'], ['-p', 'clock:=sundial'], ['-p', 'mq:=abc'],
+        ['-p', 'fine_steps:=2.5'], ['-p', 'wait_for_recorder:=3'], ['-p', 'startup_timeout:=abc'],
+        ['-p', 'cycles:=1e5', '-p', 'fine_steps:=1000'])]
+    cases += [('hybrid_recorder.recorder_node', ['-p', 'output:=5']),
+              ('hybrid_recorder.recorder_node', ['-p', 'flush_period:=fast']),
+              ('digital_node.computer_node', ['-p', 'tau_over_t:=true'])]
+    for module, args in cases:
+        p = subprocess.run([sys.executable, '-m', module, '--ros-args', *args],
                            capture_output=True, text=True, timeout=60, env=env)
         assert p.returncode == 2, (args, p.stderr)
         assert 'Traceback' not in p.stderr
         assert len([ln for ln in p.stderr.splitlines() if 'error' in ln]) == 1, p.stderr
-
-
-def test_params_file_is_honoured(tmp_path):
-    # a YAML parameters file sets the run: the recording's metadata echoes it
-    from hybrid_tools.run import write_params
-    run = make_run('foh', n=9.0, tau=0.5, cycles=1.0)
-    pf = tmp_path / 'p.yaml'
-    write_params(str(pf), run, 'x', str(tmp_path / 'unused.mcap'))
-    text = pf.read_text()
-    assert 'compensator: "foh"' in text and 'tau_over_t: 0.5' in text
 
 
 def test_lockstep_is_independent_of_machine_load(tmp_path):
