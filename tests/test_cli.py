@@ -96,7 +96,7 @@ BAD = [
     (['roots', '--mq', '-2000', '-N', '10'], 'mq'),
     (['roots', '--mq', '-1', '-N', '1e9'], 'period'),
     (['roots', '--mq', '-1', '-N', '10', '--alpha0', '1e300'], 'alpha0'),
-    (['roots', '--mq', '-1', '-N', '10', '--ma', '-1e-12'], 'period'),
+    (['roots', '--mq', '-1', '-N', '10', '--ma=-1e-12'], 'period'),
     (['roots', '--mq', '-1', '-N', '10', '-c', 'corrected:mq=1e308'], 'corrected mq'),
     (['roots', '--mq', '-1', '-N', '10', '-c', 'coeffs:1e308,1e308'], 'coefficient'),
     (['roots', '--mq=-1e308', '-N', '10'], 'mq'),

@@ -10,7 +10,8 @@ import errno
 import fcntl
 import os
 
-__all__ = ['OutputError', 'partial_path', 'check_output', 'open_partial', 'finalize']
+__all__ = ['OutputError', 'partial_path', 'check_output', 'open_partial', 'finalize', 'partial_in_use',
+           'probe_writable']
 
 
 class OutputError(ValueError):
@@ -22,7 +23,7 @@ def partial_path(out):
     return out + '.partial'
 
 
-def _partial_in_use(part):
+def partial_in_use(part):
     """True if another live process holds the lock on ``part``."""
     try:
         fd = os.open(part, os.O_RDONLY | os.O_NOFOLLOW)
@@ -43,7 +44,7 @@ def check_output(out, force=False):
         raise OutputError(f'{out} is a directory')
     part = partial_path(out)
     if os.path.lexists(part):
-        if _partial_in_use(part):
+        if partial_in_use(part):
             raise OutputError(f'another run is writing {out} (its {part} is locked)')
         raise OutputError(f'{part} is left by an interrupted run: recover it (rename it to a '
                           '.mcap file and analyze it) or remove it first')

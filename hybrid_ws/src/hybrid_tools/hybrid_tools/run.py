@@ -19,7 +19,7 @@ import time
 
 from compensators import RunConfig
 from hybrid_common import topics as tp
-from hybrid_common.files import OutputError, check_output, finalize, partial_path
+from hybrid_common.files import OutputError, check_output, finalize, partial_in_use, partial_path
 from hybrid_common.progress import read_progress
 
 from .errors import ToolError
@@ -138,8 +138,12 @@ def _run(run, out, log_dir, tmp, params, t_start, domain, on_start, force, stall
                     stop_process(procs[name])
             for fh in logs.values():
                 fh.flush()
-            # a recorder that died leaves <out>.partial: put what it flushed in place
-            if os.path.lexists(partial_path(out)) and 'recorder' in procs:
+            # a recorder that died leaves <out>.partial: put what it flushed in place (never
+            # another run's: ours created one only if it got past its parameters, and a
+            # partial still locked belongs to a live recorder)
+            rec_p = procs.get('recorder')
+            if rec_p is not None and rec_p.returncode != tp.EXIT_BAD_PARAM and \
+                    os.path.lexists(partial_path(out)) and not partial_in_use(partial_path(out)):
                 try:
                     finalize(out, force)
                 except (OutputError, OSError):
