@@ -11,6 +11,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>compensators</exec_depend>
   <exec_depend>hybrid_common</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -13,6 +13,10 @@
   <exec_depend>compensators</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>hybrid_common</exec_depend>
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

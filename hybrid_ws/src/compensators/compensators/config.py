@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .design import PRESETS, munroe
-from .params import CLOCKS, MAX_STATES, MAX_WALL_SECONDS, STATE_MESSAGE_BYTES, check_value, param
+from .params import (CLOCKS, MAX_STATES, MAX_WALL_SECONDS, STATE_MESSAGE_BYTES, check_value,
+                     finite_number, param)
 
 __all__ = ['ConfigError', 'Compensator', 'LoopConfig', 'RunConfig', 'CLOCKS', 'parse_compensator',
            'COMPENSATOR_HELP', 'KINDS']
@@ -29,17 +30,7 @@ KINDS = ('filter', 'miura-iwata', 'foh', 'input', 'corrected')
 
 
 def _finite(name, value, lo=None, hi=None):
-    if isinstance(value, bool):
-        raise ConfigError(f'{name} must be a number, got {value!r}')
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f'{name} must be a number, got {value!r}') from None
-    if not math.isfinite(v):
-        raise ConfigError(f'{name} must be finite, got {value!r}')
-    if (lo is not None and v < lo) or (hi is not None and v > hi):
-        raise ConfigError(f'{name} must be in {lo:g} .. {hi:g}, got {value!r}')
-    return v
+    return finite_number(name, value, lo, hi, error=ConfigError)
 
 
 def _check(name, value, label=None):

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 
 __all__ = ['Param', 'RUN_PARAMETERS', 'LOOP_FIELDS', 'RUN_FIELDS', 'check_value', 'MAX_STATES',
-           'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'param']
+           'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'param', 'finite_number']
 
 #: clocks a run can use
 CLOCKS = ('lockstep', 'wall')
@@ -88,6 +88,21 @@ def param(name):
     return _BY_NAME[name]
 
 
+def finite_number(label, value, lo=None, hi=None, error=ValueError):
+    """``value`` as a finite float within ``lo .. hi``; ``error`` with one line otherwise."""
+    if isinstance(value, bool):
+        raise error(f'{label} must be a number, got {value!r}')
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise error(f'{label} must be a number, got {value!r}') from None
+    if not math.isfinite(v):
+        raise error(f'{label} must be finite, got {value!r}')
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise error(f'{label} must be in {_g(lo)} .. {_g(hi)}, got {value!r}')
+    return v
+
+
 def check_value(name, value, label=None, error=ValueError):
     """Validate ``value`` for parameter ``name`` and return it converted.
 
@@ -101,14 +116,7 @@ def check_value(name, value, label=None, error=ValueError):
         if p.choices and value not in p.choices:
             raise error(f'{label} must be one of {p.describe_range()}, got {value!r}')
         return value
-    if isinstance(value, bool):
-        raise error(f'{label} must be a number, got {value!r}')
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise error(f'{label} must be a number, got {value!r}') from None
-    if not math.isfinite(v):
-        raise error(f'{label} must be finite, got {value!r}')
+    v = finite_number(label, value, error=error)
     if p.kind == 'int':
         if v != int(v):
             raise error(f'{label} must be an integer {p.describe_range()}, got {value!r}')
