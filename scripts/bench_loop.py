@@ -24,10 +24,11 @@ from compensators import LoopConfig, RunConfig
 from hybrid_tools.analysis import timing
 from hybrid_tools.procs import DomainLock, ros_env
 from hybrid_tools.recording import read_recording
+from hybrid_common import topics as tp
 from hybrid_tools.run import run_loop
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-LOOP_TOPICS = ('/plant/state', '/clock', '/computer/output', '/plant/applied')
+LOOP_TOPICS = (tp.STATE, tp.CLOCK, tp.OUTPUT, tp.APPLIED)
 
 
 def pingpong(seconds=5.0):
@@ -78,7 +79,7 @@ def wall_run(tmp, t_wall, hold, fine):
     cycles = hold / (20 * t_wall)
     run = RunConfig(loop=loop, clock='wall', cycles=cycles, fine_steps=fine, time_scale=1.0)
     path = os.path.join(tmp, f'wall{t_wall * 1e3:.1f}.mcap')
-    run_loop(run, path)
+    run_loop(run, path, verify=False)      # overruns and missed frames are what is measured
     rec = read_recording(path)
     tm = timing(rec)
     diag = [d for d in rec.diagnostics if d['name'] == 'digital_computer'][-1]['values']
