@@ -326,3 +326,24 @@ def test_replay_of_a_cut_file_is_honest(good, tmp_path, frac):
     else:
         assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1, p.stderr
         assert 'replayed the' in p.stderr or 'nothing could be recovered' in p.stderr, p.stderr
+
+
+def test_full_disk_is_one_line_and_keeps_what_was_written(tmp_path):
+    # a 256 KiB file system of our own: the recorder runs out of space mid-run
+    mnt = tmp_path / 'tiny'
+    mnt.mkdir()
+    r = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=256k', 'tmpfs', str(mnt)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f'cannot mount a tmpfs here: {r.stderr.strip()}')
+    try:
+        out = mnt / 'full.mcap'
+        p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'run', '-c', 'linear', '--mq', '-1',
+                            '-N', '20', '--cycles', '20', '--out', str(out)],
+                           capture_output=True, text=True, timeout=180)
+        assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+        assert 'No space left on device' in p.stderr and 'Traceback' not in p.stderr
+        rec = read_recording(str(out))                 # what was flushed, put in place
+        assert rec.truncated and rec.counts['/plant/state'] > 0
+    finally:
+        subprocess.run(['umount', '-l', str(mnt)], capture_output=True)
