@@ -5,9 +5,7 @@ polynomial and an independent simulation in test_loop_model.py).
 """
 
 import json
-import math
 import os
-import struct
 import subprocess
 import sys
 import time

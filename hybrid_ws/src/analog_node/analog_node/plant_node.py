@@ -60,6 +60,8 @@ class AnalogPlantNode(Node):
         self.answered_seq = -1
         self.waiting = None
         self.received = {}
+        self.next_release = 0           # lockstep: the next output to apply
+        self._last_finite = (cfg.q0, cfg.alpha0)
         self.seq = 0
         self.applied_seq = 0
         self.outputs_received = 0
@@ -81,8 +83,9 @@ class AnalogPlantNode(Node):
 
     def on_ack(self, msg):
         if len(msg.position) == len(tp.ACK_FIELDS):
-            taken = min(msg.position[_ACK_STATE], msg.position[_ACK_CLOCK] if self.pub_clock
-                        else msg.position[_ACK_STATE])
+            taken = msg.position[_ACK_STATE]
+            if self.pub_clock is not None:
+                taken = min(taken, msg.position[_ACK_CLOCK])
             self.recorder_taken = max(self.recorder_taken, int(taken) - 1)
 
     def on_output(self, msg):
@@ -108,22 +111,17 @@ class AnalogPlantNode(Node):
                 self._advance(t)
                 self._apply(j, d['y'], t)
 
-    next_release = 0
-
     def publish_state(self, sample_j):
         q, al = self.plant.measured()
-        finite = math.isfinite(q) and math.isfinite(al)
-        if not finite:
-            # never publish a non-finite value: it is an overload at the last finite state
-            self.nonfinite = True
-            q, al = self._last_finite
-        else:
-            self._last_finite = (q, al)
-        over = (not finite or not (abs(q) <= self.run.overload and abs(al) <= self.run.overload))
-        t = self.plant.t
         u, mom = self.plant.input_at(), self.plant.applied_moment()
-        if not (math.isfinite(u) and math.isfinite(mom)):
-            self.nonfinite, over, u, mom = True, True, 0.0, 0.0
+        if all(map(math.isfinite, (q, al, u, mom))):
+            self._last_finite = (q, al)
+            over = not (abs(q) <= self.run.overload and abs(al) <= self.run.overload)
+        else:
+            # never publish a non-finite value: it is an overload at the last finite state
+            self.nonfinite, over = True, True
+            (q, al), u, mom = self._last_finite, 0.0, 0.0
+        t = self.plant.t
         self.pub_state.publish(pack(tp.STATE_FIELDS, (
             t, q, al, u, mom, self.seq, sample_j, 1.0 if over else 0.0, self.held_j), t))
         self.seq += 1
@@ -136,8 +134,6 @@ class AnalogPlantNode(Node):
         if over:
             self.overloaded = True
         return over
-
-    _last_finite = (0.0, 0.0)
 
     def _apply(self, j, y, t):
         self.plant.release(y)
@@ -217,7 +213,7 @@ class AnalogPlantNode(Node):
         i_end = int(math.floor(run.t_end / cfg.period * fs + 1e-9))
         fine_t, rel_t = run.fine_time, cfg.release_time
         self.publish_status('started', clock='lockstep')
-        i, next_rel, sampled = 0, 0, 0
+        i, sampled = 0, 0
         while True:
             t = self.plant.t
             if t == fine_t(i):
@@ -227,15 +223,15 @@ class AnalogPlantNode(Node):
                     return self.stop_overload()
                 if is_sample:
                     sampled += 1
-            while next_rel < sampled and rel_t(next_rel) <= t:
-                self._apply(next_rel, self.wait_output(ex, next_rel), t)
-                next_rel += 1
-                self.next_release = next_rel
+            while self.next_release < sampled and rel_t(self.next_release) <= t:
+                j = self.next_release
+                self._apply(j, self.wait_output(ex, j), t)
+                self.next_release = j + 1
             if t == fine_t(i) and i >= i_end:
                 break
             t_next = fine_t(i + 1)
-            if next_rel < sampled and rel_t(next_rel) < t_next:
-                t_next = rel_t(next_rel)
+            if self.next_release < sampled and rel_t(self.next_release) < t_next:
+                t_next = rel_t(self.next_release)
             self.plant.advance_to(t_next)
             if t_next == fine_t(i + 1):
                 i += 1
@@ -243,7 +239,7 @@ class AnalogPlantNode(Node):
                 ex.spin_once(timeout_sec=0)
         # outputs of samples whose release falls after the end: wait for them (not applied),
         # so the recording of a lockstep run is the same every time
-        for j in range(next_rel, sampled):
+        for j in range(self.next_release, sampled):
             self.wait_output(ex, j)
             self.next_release = j + 1
         self.waiting = None

@@ -6,7 +6,6 @@ reference simulation composes the same objects in one process, event by event, s
 lockstep distributed run must reproduce it to rounding.
 """
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

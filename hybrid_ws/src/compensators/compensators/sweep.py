@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .loop import eigenvalues, loop_model, z_to_s
+from .loop import eigenvalues, z_to_s
 
 __all__ = ['Locus', 'locus', 'stability_limit', 'accuracy_bound', 'principal_measures',
            'N_MIN', 'N_MAX']

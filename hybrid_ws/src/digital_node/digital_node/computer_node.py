@@ -86,7 +86,7 @@ class DigitalComputerNode(Node):
             st = json.loads(msg.data)
         except ValueError:
             return
-        if st.get('node') == 'analog_plant' and st.get('state') in ('done', 'overload'):
+        if tp.is_plant_final(st):
             self.finish()
 
     def finish(self):

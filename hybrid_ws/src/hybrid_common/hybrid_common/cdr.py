@@ -8,7 +8,7 @@ against rclpy's own serializer.
 import math
 import struct
 
-__all__ = ['CdrError', 'decode_joint_state', 'decode_clock', 'decode_string']
+__all__ = ['CdrError', 'decode_joint_state', 'decode_clock', 'decode_string', 'PositionReader']
 
 
 class CdrError(ValueError):
@@ -33,6 +33,35 @@ def decode_joint_state(data):
     CdrError
         Bytes too short, lengths that run past the end, or names that are not text.
     """
+    t, names, pos, _ = _decode(data)
+    return t, names, pos
+
+
+class PositionReader:
+    """One entry of ``position`` from messages of one fixed layout, without a full decode.
+
+    The first message is decoded in full to learn where ``position`` starts; later messages
+    of the same length and byte order (a fixed set of names) are read there directly, any
+    other one is decoded in full again.
+    """
+
+    def __init__(self, index):
+        self.index = index
+        self._key = None
+        self._offset = None
+
+    def read(self, data):
+        key = (len(data), bytes(data[:2]))
+        if key != self._key:
+            _, _, pos, off = _decode(data)
+            if self.index >= len(pos):
+                raise CdrError(f'no position entry {self.index}')
+            self._key, self._offset = key, off + 4 + 8 * self.index
+        e = '<' if data[1] == 1 else '>'
+        return struct.unpack_from(e + 'd', data, self._offset)[0]
+
+
+def _decode(data):
     e = _endian(data)
     b = memoryview(data)[4:]
     try:
@@ -66,7 +95,7 @@ def decode_joint_state(data):
         raise CdrError(f'truncated message ({ex})') from None
     except UnicodeDecodeError:
         raise CdrError('a name is not UTF-8') from None
-    return sec + nsec * 1e-9, names, pos
+    return sec + nsec * 1e-9, names, pos, off
 
 
 def decode_clock(data):

@@ -39,7 +39,8 @@ LAYOUTS = {STATE: STATE_FIELDS, OUTPUT: OUTPUT_FIELDS, APPLIED: APPLIED_FIELDS}
 
 #: lockstep: the plant publishes at most this many states beyond the last one the recorder has
 #: taken and beyond the last sample the computer has answered (below every loop queue depth,
-#: so no queue can overflow whatever the load; at least 2 fine_steps + 1)
+#: so no queue can overflow whatever the load; more than the largest fine_steps, so that the
+#: plant can always reach the next sample state)
 LOCKSTEP_WINDOW = 2500
 #: history depth of the loop topics (must exceed LOCKSTEP_WINDOW)
 LOOP_DEPTH = 5000
@@ -57,6 +58,33 @@ EXIT_SIGNAL = 130
 EXIT_MEANING = {EXIT_DONE: 'run complete', EXIT_FAILED: 'failed', EXIT_BAD_PARAM: 'bad parameter',
                 EXIT_OVERLOAD: 'overload', EXIT_PEER: 'peer not responding',
                 EXIT_SIGNAL: 'stopped by a signal'}
+
+
+def is_plant_final(status):
+    """True for the plant's end-of-run status (``done`` or ``overload``)."""
+    return status.get('node', 'analog_plant') == 'analog_plant' and \
+        status.get('state') in ('done', 'overload')
+
+
+def is_computer_final(status):
+    """True for the computer's final report."""
+    return status.get('node') == 'digital_computer' and status.get('state') == 'final'
+
+
+def sent_counts(plant_final, computer_final, clock):
+    """Messages each loop topic's publisher says it sent, from the final statuses.
+
+    Either status may be None (not received); its topics are then left out.
+    """
+    sent = {}
+    if plant_final is not None:
+        sent[STATE] = plant_final.get('last_state_seq', -1) + 1
+        sent[APPLIED] = plant_final.get('last_applied_seq', -1) + 1
+        if clock == 'lockstep':
+            sent[CLOCK] = sent[STATE]
+    if computer_final is not None:
+        sent[OUTPUT] = computer_final.get('outputs', 0)
+    return sent
 
 
 def to_stamp(t):

@@ -30,7 +30,7 @@ from std_msgs.msg import Bool, String
 
 from compensators import ConfigError
 from hybrid_common import topics as tp
-from hybrid_common.cdr import CdrError, decode_clock, decode_joint_state, decode_string
+from hybrid_common.cdr import CdrError, PositionReader, decode_clock, decode_string
 from hybrid_common.files import OutputError, finalize, open_partial, partial_path
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (LATCHED_QOS, TOPIC_QOS, declare_node_parameters,
@@ -106,12 +106,12 @@ class RecorderNode(Node):
 
     def _make_cb(self, topic):
         cid = self.channels[topic]
-        seq_i = _SEQ.get(topic)
+        seq_reader = PositionReader(_SEQ[topic]) if topic in _SEQ else None
 
         def cb(data):
             if self.closed or self.failed:
                 return
-            if not self._is_new(topic, seq_i, data):
+            if not self._is_new(topic, seq_reader, data):
                 self.duplicates[topic] += 1
                 return
             now = time.time_ns()
@@ -128,12 +128,11 @@ class RecorderNode(Node):
                 self._on_status(data)
         return cb
 
-    def _is_new(self, topic, seq_i, data):
+    def _is_new(self, topic, seq_reader, data):
         """False for a message already written (sent again after a rematch)."""
         try:
-            if seq_i is not None:
-                _, _, pos = decode_joint_state(data)
-                seq = int(pos[seq_i])
+            if seq_reader is not None:
+                seq = int(seq_reader.read(data))
                 if seq < self.next_seq[topic]:
                     return False
                 self.gaps[topic] += seq - self.next_seq[topic]
@@ -162,10 +161,10 @@ class RecorderNode(Node):
             st = json.loads(decode_string(data))
         except (CdrError, ValueError):
             return
-        if st.get('node', 'analog_plant') == 'analog_plant' and st.get('state') in ('done', 'overload'):
+        if tp.is_plant_final(st):
             self.final = st
             self.final_at = time.monotonic()
-        elif st.get('node') == 'digital_computer' and st.get('state') == 'final':
+        elif tp.is_computer_final(st):
             self.final_digital = st
 
     def _check_ready(self):
@@ -188,17 +187,9 @@ class RecorderNode(Node):
 
     def missing(self):
         """What the recording still lacks of what the publishers said they sent (dict)."""
-        f, miss = self.final or {}, {}
-        want = {tp.STATE: f.get('last_state_seq', -1) + 1,
-                tp.APPLIED: f.get('last_applied_seq', -1) + 1}
-        if self.run.clock == 'lockstep':
-            want[tp.CLOCK] = want[tp.STATE]
-        if self.final_digital is not None:
-            want[tp.OUTPUT] = self.final_digital.get('outputs', 0)
-        for topic, n in want.items():
-            if self.counts.get(topic, 0) < n:
-                miss[topic] = n - self.counts.get(topic, 0)
-        return miss
+        want = tp.sent_counts(self.final or {}, self.final_digital, self.run.clock)
+        return {topic: n - self.counts.get(topic, 0) for topic, n in want.items()
+                if self.counts.get(topic, 0) < n}
 
     def _check_done(self):
         if self.final is None or self.closed:

@@ -7,7 +7,6 @@ Hankel singular values drop most above a noise floor set by the clock (rounding 
 jitter for wall runs); the fit is never given the analytic roots.
 """
 
-import math
 
 import numpy as np
 
@@ -94,10 +93,8 @@ def _stats(v):
 
 def final_reports(rec):
     """(plant's done/overload status, computer's final report) from the recording, or None."""
-    plant = next((s for s in reversed(rec.status) if s.get('node', 'analog_plant') == 'analog_plant'
-                  and s.get('state') in ('done', 'overload')), None)
-    comp = next((s for s in reversed(rec.status) if s.get('node') == 'digital_computer'
-                 and s.get('state') == 'final'), None)
+    plant = next((s for s in reversed(rec.status) if tp.is_plant_final(s)), None)
+    comp = next((s for s in reversed(rec.status) if tp.is_computer_final(s)), None)
     return plant, comp
 
 
@@ -121,12 +118,7 @@ def timing(rec, stretch=None):
     res = {'period': _stats(period), 'delay': _stats(delay),
            'nominal_period': rec.config.loop.period, 'nominal_delay': rec.config.loop.tau}
     plant, comp = final_reports(rec)
-    sent = {}
-    if plant is not None:
-        sent = {tp.STATE: plant.get('last_state_seq', -1) + 1,
-                tp.APPLIED: plant.get('last_applied_seq', -1) + 1}
-    if comp is not None:
-        sent[tp.OUTPUT] = comp.get('outputs')
+    sent = tp.sent_counts(plant, comp, rec.config.clock)
     integrity = {}
     for name, cols in ((tp.STATE, rec.state), (tp.OUTPUT, rec.output), (tp.APPLIED, rec.applied)):
         chk = sequence_check(cols['seq'], expected=sent.get(name))
@@ -162,30 +154,27 @@ def clean_stretch(rec):
     j = out['j'][order]
     ts = out['t_sample'][order]
     ss = out['state_seq'][order] if 'state_seq' in out else None
-    ok_step = (np.diff(j) == 1) & (np.diff(ts) > 0)
+    dj = np.diff(j)
+    moved = np.diff(ts) > 0                 # the sample instant and the sampled state move on
     if ss is not None:
-        ok_step &= np.diff(ss) > 0
+        moved &= np.diff(ss) > 0
+    ok_step = (dj == 1) & moved
     reasons = []
-    gaps = int(np.sum(np.diff(j) > 1))
+    gaps = int(np.sum(dj > 1))
     if gaps:
-        reasons.append(f'{int(np.sum(np.diff(j)[np.diff(j) > 1] - 1))} samples missing in {gaps} '
-                       'gap(s)')
-    if j.size and j[0] > 0:
+        reasons.append(f'{int(np.sum(dj[dj > 1] - 1))} samples missing in {gaps} gap(s)')
+    if j[0] > 0:
         reasons.append(f'samples 0..{int(j[0]) - 1} missing at the start')
-    dup = int(np.sum(np.diff(j) == 0))
+    dup = int(np.sum(dj == 0))
     if dup:
         reasons.append(f'{dup} repeated sample index(es)')
-    stale = int(np.sum((np.diff(j) >= 1) & ((np.diff(ts) <= 0) |
-                                            ((np.diff(ss) <= 0) if ss is not None else False))))
+    stale = int(np.sum((dj >= 1) & ~moved))
     if stale:
         reasons.append(f'{stale} stale sample(s) (the sampled state did not move on)')
-    # longest run of ok steps
-    best, best_a, a = 0, 0, 0
-    for i, good in enumerate(np.append(ok_step, False)):
-        if not good:
-            if i - a + 1 > best:
-                best, best_a = i - a + 1, a
-            a = i + 1
+    # the longest run of good steps: segments between the breaks
+    bounds = np.r_[-1, np.flatnonzero(~ok_step), n - 1]
+    k = int(np.argmax(np.diff(bounds)))
+    best_a, best = int(bounds[k] + 1), int(bounds[k + 1] - bounds[k])
     mask = np.zeros(n, dtype=bool)
     mask[best_a:best_a + best] = True
     return mask, reasons

@@ -2,7 +2,6 @@
 
 import json
 import math
-import os
 
 from .cli import _float, loop_config_from_args
 from .errors import ToolError, UsageError
@@ -84,7 +83,7 @@ def cmd_run(args):
         raise UsageError(f'--out: {e}') from None
     except RunFailed as e:
         raise RunError(str(e)) from None
-    _enrich(s)
+    s.pop('recording', None)
     if args.json:
         print(json.dumps(s))
     else:
@@ -94,21 +93,6 @@ def cmd_run(args):
 
 class RunError(ToolError):
     """A run that started but failed (exit status 1)."""
-
-
-def _enrich(s):
-    """Add realised timing and overload instant from the recording itself."""
-    from .recording import RecordingError, read_recording
-    try:
-        rec = read_recording(s['file'])
-    except RecordingError:
-        return
-    from .analysis import timing
-    s['timing'] = timing(rec)
-    for st in rec.status:
-        if st.get('state') == 'overload':
-            s['overload_at'] = st.get('t')
-    s['messages'] = rec.counts
 
 
 def register(sub, add_loop_options):

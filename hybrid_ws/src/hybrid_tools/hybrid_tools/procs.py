@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import time
 
 __all__ = ['ros_env', 'DomainLock', 'node_command', 'start_node', 'stop_process', 'describe_exit',
            'process_state']

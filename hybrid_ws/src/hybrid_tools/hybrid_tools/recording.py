@@ -278,15 +278,17 @@ def _columns(rows, names):
     return out
 
 
-def read_recording(path):
+def read_recording(path, scan=None):
     """Read and decode a recording; a damaged or truncated file yields what is sound.
+
+    ``scan`` is the file's :class:`McapScan` when the caller has one already.
 
     Raises
     ------
     RecordingError
         Missing, empty, not an MCAP file, not made by this project, or nothing recoverable.
     """
-    scan = McapScan(path)
+    scan = McapScan(path) if scan is None else scan
     if 'hybrid_run' not in scan.metadata:
         if scan.problems and not scan.messages:
             raise RecordingError(f'{path}: damaged MCAP file, nothing could be recovered')

@@ -44,8 +44,8 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0, ack_timeout=30.0):
     ToolError
         The subscribers did not acknowledge every message within ``ack_timeout`` s.
     """
-    rec = read_recording(path)                # validates the file (clear error if not ours)
     scan = scan_messages(path)
+    rec = read_recording(path, scan=scan)     # validates the file (clear error if not ours)
     import rclpy
     from rclpy.duration import Duration
     from rosgraph_msgs.msg import Clock

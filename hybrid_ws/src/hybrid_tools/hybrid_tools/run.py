@@ -78,6 +78,10 @@ def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, forc
     out : str
         MCAP file to write.  It must not exist (unless ``force``); it appears only when the
         recorder has finished (or, if the recorder died, with what it had flushed).
+    log_dir : str, optional
+        Where the node logs go.  By default they live in a temporary folder that is removed
+        after a successful run; after a failed or interrupted one they are moved beside the
+        recording (``<out>.logs-XXXX``), and the error names that folder.
     stall_timeout : float
         Wall seconds a process may go without progress before the run is declared stalled.
     on_start : callable, optional
@@ -96,7 +100,7 @@ def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, forc
     out = os.path.abspath(out)
     check_output(out, force)
     tmp = tempfile.mkdtemp(prefix='hybrid-run-')
-    log_dir = log_dir or tmp
+    logs = _Logs(log_dir or tmp, out, kept=log_dir is not None)
     run_id = os.path.basename(out)
     params = os.path.join(tmp, 'params.yaml')
     write_params(params, run, run_id, out, progress_dir=tmp, force=force)
@@ -106,28 +110,58 @@ def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, forc
         old_term = signal.signal(signal.SIGTERM, _term_as_interrupt)
     ok = False
     try:
-        s = _run(run, out, log_dir, tmp, params, t_start, domain, on_start, force, stall_timeout,
+        s = _run(run, out, logs, tmp, params, t_start, domain, on_start, force, stall_timeout,
                  verify)
         ok = True
         return s
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
-        if ok and log_dir == tmp:
-            shutil.rmtree(tmp, ignore_errors=True)
+        if not ok:
+            logs.keep()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+class _Logs:
+    """The node logs of one run: kept beside the recording only when the run failed."""
+
+    def __init__(self, folder, out, kept):
+        self.folder, self.out, self.kept = folder, out, kept
+
+    def path(self, name):
+        return os.path.join(self.folder, f'{name}.log')
+
+    def keep(self):
+        """Move the logs beside the recording (once); returns where they are."""
+        if not self.kept:
+            self.kept = True
+            try:
+                dest = tempfile.mkdtemp(prefix=os.path.basename(self.out) + '.logs-',
+                                        dir=os.path.dirname(self.out))
+                for f in os.listdir(self.folder):
+                    if f.endswith('.log'):
+                        shutil.move(os.path.join(self.folder, f), dest)
+                self.folder = dest
+            except OSError:
+                pass            # the logs stay where they are (and are named there)
+        return self.folder
+
+    def note(self):
+        """' (logs in X; recording: OUT)', keeping the logs."""
+        return f' (logs in {self.keep()}; recording: {self.out})'
 
 
 def _term_as_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def _run(run, out, log_dir, tmp, params, t_start, domain, on_start, force, stall_timeout, verify):
+def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall_timeout, verify):
     with DomainLock(domain) as lock:
         env = ros_env(lock.domain)
         procs, logs = {}, {}
         try:
             for name, module, _ in NODES:
-                logs[name] = open(os.path.join(log_dir, f'{name}.log'), 'w+')
+                logs[name] = open(logs_at.path(name), 'w+')
                 procs[name] = start_node(node_command(module, params), env, logs[name])
             if on_start is not None:
                 on_start(procs)
@@ -150,7 +184,7 @@ def _run(run, out, log_dir, tmp, params, t_start, domain, on_start, force, stall
                     pass
     codes = {n: p.returncode for n, p in procs.items()}
     summary = {'file': out, 'domain': lock.domain, 'wall_seconds': time.monotonic() - t_start,
-               'exit_codes': codes, 'outcome': outcome['outcome'], 'logs': log_dir,
+               'exit_codes': codes, 'outcome': outcome['outcome'],
                'config': run.to_dict()}
     rec = _tail_json(logs['recorder'])
     if rec:
@@ -159,71 +193,75 @@ def _run(run, out, log_dir, tmp, params, t_start, domain, on_start, force, stall
     for fh in logs.values():
         fh.close()
     if outcome['outcome'] == 'failed':
-        raise RunFailed(outcome['reason'] + f' (logs in {log_dir}; recording so far: {out})')
+        raise RunFailed(outcome['reason'] + logs_at.note())
     if verify:
-        problems = check_outcome(run, out)
-        summary['problems'] = problems
+        from .analysis import timing
+        from .recording import RecordingError, read_recording
+        try:
+            rec = read_recording(out)
+        except RecordingError as e:
+            raise RunIncomplete(f'run incomplete: {e}{logs_at.note()}') from None
+        tm = timing(rec)
+        problems = check_outcome(run, rec, tm)
+        summary.update(problems=problems, timing=tm, messages=rec.counts, recording=rec)
+        for st in rec.status:
+            if st.get('state') == 'overload':
+                summary['overload_at'] = st.get('t')
         if problems:
             summary['outcome'] = 'incomplete'
-            raise RunIncomplete('run incomplete: ' + '; '.join(problems) +
-                                f' (logs in {log_dir}; recording: {out})')
+            raise RunIncomplete('run incomplete: ' + '; '.join(problems) + logs_at.note())
     return summary
 
 
-def check_outcome(run, path):
+def check_outcome(run, rec, tm=None):
     """What the recording of a finished run lacks (list of one-line problems; empty: complete).
 
-    Compares the recording with the publishers' final counters (the plant's done/overload
-    status, the computer's final report), the computer's outputs with the samples taken, and
-    (wall clock) the frames the computer missed or sampled without a fresh state.
+    ``rec`` is a :class:`~hybrid_tools.recording.Recording` or the path of one (``tm``: its
+    ``analysis.timing`` when the caller has it).  Compares the
+    recording with the publishers' final counters (the plant's done/overload status, the
+    computer's final report), the computer's outputs with the samples taken, and (wall clock)
+    the frames the computer missed or sampled without a fresh state.
     """
+    from .analysis import final_reports, timing
     from .recording import RecordingError, read_recording
-    from .integrity import sequence_check
-    try:
-        rec = read_recording(path)
-    except RecordingError as e:
-        return [str(e)]
+    if isinstance(rec, str):
+        try:
+            rec = read_recording(rec)
+        except RecordingError as e:
+            return [str(e)]
     problems = list(rec.damage)
-    plant = next((s for s in reversed(rec.status) if s.get('node', 'analog_plant') == 'analog_plant'
-                  and s.get('state') in ('done', 'overload')), None)
-    comp = next((s for s in reversed(rec.status) if s.get('node') == 'digital_computer'
-                 and s.get('state') == 'final'), None)
+    plant, comp = final_reports(rec)
     if plant is None:
         problems.append('no done/overload status from the plant in the recording')
         return problems
     if comp is None:
         problems.append('no final report from the digital computer in the recording')
-    sent = {tp.STATE: plant['last_state_seq'] + 1, tp.APPLIED: plant['last_applied_seq'] + 1}
+    checked = (tm or timing(rec))['messages']       # sequence counters against what was sent
+    for topic, n in tp.sent_counts(plant, comp, run.clock).items():
+        if topic in checked:
+            chk = checked[topic]
+            if chk['lost'] or chk['extra']:
+                extra = f', {chk["extra"]} unexpected' if chk['extra'] else ''
+                problems.append(f'{topic}: recorded {chk["received"]} of {n} sent '
+                                f'({chk["lost"]} lost{extra})')
+        elif rec.counts.get(topic, 0) != n:
+            problems.append(f'{topic}: recorded {rec.counts.get(topic, 0)} of {n} sent')
+    if comp is None:
+        return problems
+    outs = comp['outputs']
     if run.clock == 'lockstep':
-        sent[tp.CLOCK] = sent[tp.STATE]
-    if comp is not None:
-        sent[tp.OUTPUT] = comp['outputs']
-    cols = {tp.STATE: rec.state, tp.APPLIED: rec.applied, tp.OUTPUT: rec.output}
-    for topic, n in sent.items():
-        if topic in cols:
-            chk = sequence_check(cols[topic]['seq'], expected=n)
-            if chk.lost or chk.extra:
-                problems.append(f'{topic}: recorded {chk.received} of {n} sent '
-                                f'({chk.lost} lost{f", {chk.extra} unexpected" if chk.extra else ""})')
-        else:
-            got = rec.counts.get(topic, 0)
-            if got != n:
-                problems.append(f'{topic}: recorded {got} of {n} sent')
-    if comp is not None:
-        outs = comp['outputs']
-        if run.clock == 'lockstep':
-            if outs != plant.get('samples', outs):
-                problems.append(f'the computer answered {outs} of {plant["samples"]} samples')
-        else:
-            loop = run.loop
-            t_end = min(plant.get('t', run.t_end), run.t_end)
-            expected = int(math.floor((t_end - loop.tau) / loop.period + 1e-9)) + 1
-            if outs < expected - 1:
-                problems.append(f'the computer released {outs} of about {expected} outputs')
-            if comp.get('missed', 0):
-                problems.append(f'the computer missed {comp["missed"]} sample frames')
-            if comp.get('stale', 0):
-                problems.append(f'the computer sampled a stale plant state {comp["stale"]} times')
+        if outs != plant.get('samples', outs):
+            problems.append(f'the computer answered {outs} of {plant["samples"]} samples')
+        return problems
+    loop = run.loop
+    t_end = min(plant.get('t', run.t_end), run.t_end)
+    expected = int(math.floor((t_end - loop.tau) / loop.period + 1e-9)) + 1
+    if outs < expected - 1:
+        problems.append(f'the computer released {outs} of about {expected} outputs')
+    if comp.get('missed', 0):
+        problems.append(f'the computer missed {comp["missed"]} sample frames')
+    if comp.get('stale', 0):
+        problems.append(f'the computer sampled a stale plant state {comp["stale"]} times')
     return problems
 
 
@@ -290,9 +328,7 @@ def _supervise(procs, logs, tmp, stall_timeout):
         if plant.poll() in (tp.EXIT_DONE, tp.EXIT_OVERLOAD):
             break
         stalled = {n: w.poll(now) for n, w in watches.items() if procs[n].poll() is None}
-        # the plant's counter is the run's progress: when it stops, name who holds it up
-        if stalled.get('analog_node', 0.0) > stall_timeout or \
-                any(v > stall_timeout for v in stalled.values()):
+        if any(v > stall_timeout for v in stalled.values()):
             return {'outcome': 'failed',
                     'reason': _stall_reason(procs, watches, stalled, stall_timeout)}
         time.sleep(0.05)
@@ -317,13 +353,9 @@ def _stall_reason(procs, watches, stalled, limit):
         who = stopped[0]
         how = 'is stopped (SIGSTOP or a debugger)'
     else:
-        who = None
-        for n in ('recorder', 'digital_node'):
-            node = dict((a, c) for a, _, c in NODES)[n]
-            if waiting and waiting.startswith(node):
-                who = n
-        if who is None:
-            who = max(stalled, key=stalled.get)
+        # the plant says whom it waits for (by ROS node name); else the longest stalled
+        who = next((proc for proc, _, node in NODES if waiting and waiting.startswith(node)),
+                   max(stalled, key=stalled.get))
         how = 'runs but reports no progress'
     detail = f'; the plant is waiting for {waiting}' if waiting else ''
     return (f'{who} made no progress for {stalled.get(who, limit):.0f} s ({how}){detail}; '

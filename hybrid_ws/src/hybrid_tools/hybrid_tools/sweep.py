@@ -12,7 +12,6 @@ from compensators import RunConfig, stability_limit
 
 from .analysis import analyze
 from .errors import ToolError
-from .recording import read_recording
 from .run import STALL_TIMEOUT, run_loop
 
 __all__ = ['parse_grid', 'point_path', 'run_sweep', 'measured_limit', 'interpolated_limit', 'sweep_table',
@@ -47,8 +46,7 @@ def point_path(out_dir, n):
 
 def _one(run, path, force, stall_timeout):
     s = run_loop(run, path, force=force, stall_timeout=stall_timeout)
-    rec = read_recording(path)
-    a = analyze(rec)
+    a = analyze(s['recording'])
     if a['verdict'] not in ('stable', 'UNSTABLE'):
         raise ToolError(f'analysis: {a["verdict"]}: ' + '; '.join(a['mismatch'] + a['incomplete']))
     return {'n': run.loop.samples_per_cycle, 'file': path, 'outcome': s['outcome'],
