@@ -253,9 +253,12 @@ def check_outcome(run, rec, tm=None):
         if outs != plant.get('samples', outs):
             problems.append(f'the computer answered {outs} of {plant["samples"]} samples')
         return problems
+    # wall clock: the computer's frame starts when it first sees the plant, some time into the
+    # plant's run; count the frames from there (the problem time of its first sample)
     loop = run.loop
     t_end = min(plant.get('t', run.t_end), run.t_end)
-    expected = int(math.floor((t_end - loop.tau) / loop.period + 1e-9)) + 1
+    t_first = float(rec.output['t_sample'].min()) if rec.output['t_sample'].size else 0.0
+    expected = int(math.floor((t_end - t_first - loop.tau) / loop.period + 1e-9)) + 1
     if outs < expected - 1:
         problems.append(f'the computer released {outs} of about {expected} outputs')
     if comp.get('missed', 0):
