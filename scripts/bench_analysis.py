@@ -1,5 +1,9 @@
-"""Prints: root-locus throughput (vectorised vs plain per-point loop, same computation)
-and the wall time of `hybrid paper` (with and without figures)."""
+"""
+Benchmark of the exact analysis (not a test).
+
+Prints root-locus throughput (vectorised vs plain per-point loop, same computation) and the
+wall time of `hybrid paper` (with and without figures).
+"""
 
 import math
 import os
@@ -8,10 +12,9 @@ import sys
 import tempfile
 import time
 
-import numpy as np
-
 from compensators import LoopConfig
 from compensators.loop import eigenvalues
+import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -28,7 +31,8 @@ def best(fn, reps=5):
 def main():
     print('root-locus throughput: eigenvalues of the exact loop matrix, 2000 points, 2..1000 '
           'samples/cycle (best of 5)')
-    print(f'{"compensator":>14} {"states":>6} {"vectorised pts/s":>17} {"plain loop pts/s":>17} {"ratio":>7}')
+    print(f'{"compensator":>14} {"states":>6} {"vectorised pts/s":>17} '
+          f'{"plain loop pts/s":>17} {"ratio":>7}')
     for comp, tau in (('delay', 1.0), ('linear', 1.0), ('quadratic', 1.0), ('foh', 1.0),
                       ('input', 2.5), ('munroe:taps=6,degree=3', 1.0)):
         cfg = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator=comp, tau_over_t=tau)
@@ -38,8 +42,10 @@ def main():
         plain = best(lambda: [eigenvalues(cfg, [t]) for t in periods], reps=2)
         a = eigenvalues(cfg, periods)
         b = np.vstack([eigenvalues(cfg, [t]) for t in periods])
-        assert np.allclose(np.sort_complex(np.nan_to_num(a)), np.sort_complex(np.nan_to_num(b)), atol=1e-9)
-        print(f'{comp:>14} {a.shape[1]:6d} {n.size / vec:17.0f} {n.size / plain:17.0f} {plain / vec:7.1f}')
+        assert np.allclose(np.sort_complex(np.nan_to_num(a)), np.sort_complex(np.nan_to_num(b)),
+                           atol=1e-9)
+        print(f'{comp:>14} {a.shape[1]:6d} {n.size / vec:17.0f} {n.size / plain:17.0f} '
+              f'{plain / vec:7.1f}')
     with tempfile.TemporaryDirectory() as d:
         env = dict(os.environ)
         cmd = [sys.executable, '-m', 'hybrid_tools', 'paper', '--out', d]

@@ -1,4 +1,7 @@
-"""Benchmark of the distributed loop (not a test). Prints, from one run:
+"""
+Benchmark of the distributed loop (not a test).
+
+Prints, from one run:
 
 * lockstep throughput (digital samples and loop messages per wall second) at the default
   fine rate (50 states per sample) and with the state published once per sample, against a
@@ -18,14 +21,12 @@ import sys
 import tempfile
 import time
 
-import numpy as np
-
 from compensators import LoopConfig, RunConfig
-from hybrid_tools.analysis import timing
-from hybrid_tools.procs import DomainLock, ros_env
-from hybrid_tools.recording import read_recording
 from hybrid_common import topics as tp
-from hybrid_tools.run import run_loop
+from hybrid_tools.analysis import timing
+from hybrid_tools.launch import DomainLock, ros_env, run_loop
+from hybrid_tools.recording import read_recording
+import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 LOOP_TOPICS = (tp.STATE, tp.CLOCK, tp.OUTPUT, tp.APPLIED)
@@ -34,10 +35,11 @@ LOOP_TOPICS = (tp.STATE, tp.CLOCK, tp.OUTPUT, tp.APPLIED)
 def pingpong(seconds=5.0):
     with DomainLock() as lock:
         env = ros_env(lock.domain)
-        pong = subprocess.Popen([sys.executable, os.path.join(HERE, 'pingpong.py'), 'pong'], env=env,
+        script = os.path.join(HERE, 'pingpong.py')
+        pong = subprocess.Popen([sys.executable, script, 'pong'], env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            out = subprocess.run([sys.executable, os.path.join(HERE, 'pingpong.py'), 'ping', str(seconds)],
+            out = subprocess.run([sys.executable, script, 'ping', str(seconds)],
                                  env=env, capture_output=True, text=True, timeout=120)
         finally:
             pong.terminate()
@@ -55,7 +57,8 @@ def lockstep_throughput(tmp, fine, n=20.0, cycles=40.0):
     span = t.max() - t.min()
     msgs = sum(rec.counts.get(k, 0) for k in LOOP_TOPICS)
     return {'fine_steps': fine, 'samples_per_s': rec.output['j'].size / span,
-            'loop_messages_per_s': msgs / span, 'run_wall_s': s['wall_seconds'], 'loop_span_s': span}
+            'loop_messages_per_s': msgs / span, 'run_wall_s': s['wall_seconds'],
+            'loop_span_s': span}
 
 
 def short_run(tmp):
@@ -88,8 +91,8 @@ def wall_run(tmp, t_wall, hold, fine):
             'period_p99_error_over_T': float(diag['period_error_p99']) / t_wall,
             'delay_p99_over_T': tm['delay']['p99'] / t_wall if tm['delay'] else None,
             'lost': tm['lost'], 'reordered': tm['reordered'],
-            'state_rate': rec.counts.get('/plant/state', 0) / (rec.state['t'].max() or 1),
-            'states': rec.counts.get('/plant/state', 0)}
+            'state_rate': rec.counts.get(tp.STATE, 0) / (rec.state['t'].max() or 1),
+            'states': rec.counts.get(tp.STATE, 0)}
 
 
 def main():
@@ -99,15 +102,18 @@ def main():
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         pp = pingpong()
-        print(f'DDS ping-pong (two processes, reliable, JointState): {pp["messages_per_s"]:.0f} messages/s '
+        print('DDS ping-pong (two processes, reliable, JointState): '
+              f'{pp["messages_per_s"]:.0f} messages/s '
               f'({pp["round_trips_per_s"]:.0f} round trips/s)')
         for fine in (50, 1):
             r = lockstep_throughput(tmp, fine)
-            print(f'lockstep, {fine:2d} state(s) per sample: {r["samples_per_s"]:8.1f} digital samples/s, '
+            print(f'lockstep, {fine:2d} state(s) per sample: '
+                  f'{r["samples_per_s"]:8.1f} digital samples/s, '
                   f'{r["loop_messages_per_s"]:7.0f} loop messages/s '
                   f'({r["loop_messages_per_s"] / pp["messages_per_s"]:.2f} x ping-pong)')
         best, med = short_run(tmp)
-        print(f'one short lockstep run (10 samples, start + discovery + run + close): best {best:.2f} s, '
+        print('one short lockstep run (10 samples, start + discovery + run + close): '
+              f'best {best:.2f} s, '
               f'median {med:.2f} s')
         if a.skip_wall:
             return
@@ -116,7 +122,8 @@ def main():
         for t_ms in (20.0, 10.0, 5.0, 2.0, 1.0):
             r = wall_run(tmp, t_ms * 1e-3, a.hold, fine=max(1, min(10, int(round(t_ms)))))
             ok = r['overruns'] == 0 and r['missed'] == 0
-            print(f'wall T = {t_ms:4.1f} ms for {a.hold:.0f} s: overruns {r["overruns"]}, missed {r["missed"]}, '
+            print(f'wall T = {t_ms:4.1f} ms for {a.hold:.0f} s: overruns {r["overruns"]}, '
+                  f'missed {r["missed"]}, '
                   f'stale {r["stale"]}, p99 |period error| {r["period_p99_error_over_T"]:.4f} T, '
                   f'p99 delay {r["delay_p99_over_T"]:.3f} T, state rate {r["state_rate"]:.0f}/s, '
                   f'lost {r["lost"]}')

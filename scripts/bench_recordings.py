@@ -1,4 +1,7 @@
-"""Benchmark of recording analysis (not a test). Prints, from one run:
+"""
+Benchmark of recording analysis (not a test).
+
+Prints, from one run:
 
 * analysis throughput (messages per second through `hybrid analyze`'s reading, decoding and
   analysis) against a plain iteration over the same file with the mcap reader;
@@ -9,13 +12,12 @@ import os
 import tempfile
 import time
 
-from mcap.reader import make_reader
-
 from compensators import LoopConfig, RunConfig
 from hybrid_tools.analysis import analyze
+from hybrid_tools.campaign import measured_limit, run_sweep
+from hybrid_tools.launch import run_loop
 from hybrid_tools.recording import read_recording
-from hybrid_tools.run import run_loop
-from hybrid_tools.sweep import measured_limit, run_sweep
+from mcap.reader import make_reader
 
 
 def best(fn, reps=3):
@@ -49,8 +51,8 @@ def main():
         print(f'plain mcap iteration:        {n / t_plain:10.0f} messages/s')
         print(f'hybrid analyze (read+decode+identify+error): {n / t_ours:10.0f} messages/s '
               f'({t_plain / t_ours:.2f} x plain)')
-        base = RunConfig(loop=LoopConfig.make(-1.0, -1.0, samples_per_cycle=13, compensator='linear'),
-                         clock='lockstep', cycles=12.0, fine_steps=50)
+        loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=13, compensator='linear')
+        base = RunConfig(loop=loop, clock='lockstep', cycles=12.0, fine_steps=50)
         grid = [float(v) for v in range(8, 31)]
         results, secs = run_sweep(base, grid, os.path.join(tmp, 'sweep'), progress=False)
         print(f'23-point lockstep sweep (8:30:1, 12 cycles, 50 states/sample, 2 runs at once): '

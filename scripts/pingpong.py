@@ -1,4 +1,5 @@
-"""Plain DDS ping-pong between two rclpy processes (the benchmark's baseline).
+"""
+Plain DDS ping-pong between two rclpy processes (the benchmark's baseline).
 
 Usage: pingpong.py pong | ping SECONDS.  Same message type (JointState, 8 named values) and
 QoS as the loop topics; ``ping`` prints one JSON line with round trips and messages per second.
@@ -8,11 +9,11 @@ import json
 import sys
 import time
 
+from hybrid_common.ros import LOOP_QOS, pack
+from hybrid_common.topics import STATE_FIELDS
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
-
-from hybrid_common.ros import LOOP_QOS, pack
 
 
 def main():
@@ -32,12 +33,13 @@ def main():
     seconds = float(sys.argv[2])
     pub = node.create_publisher(JointState, '/bench/ping', LOOP_QOS)
     got = [0]
-    node.create_subscription(JointState, '/bench/pong', lambda m: got.__setitem__(0, got[0] + 1), LOOP_QOS)
+    node.create_subscription(JointState, '/bench/pong',
+                             lambda m: got.__setitem__(0, got[0] + 1), LOOP_QOS)
     deadline = time.monotonic() + 30
     while (pub.get_subscription_count() < 1) and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.05)
     time.sleep(1.0)
-    msg = pack(('t', 'Q', 'alpha', 'u', 'moment', 'seq', 'sample', 'overload', 'held_j'), [0.0] * 9, 0.0)
+    msg = pack(STATE_FIELDS, [0.0] * len(STATE_FIELDS), 0.0)
     # warm up
     for _ in range(50):
         want = got[0] + 1

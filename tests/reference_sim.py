@@ -1,4 +1,5 @@
-"""Independent fine-step simulation of the hybrid loop, written from model.md alone.
+"""
+Independent fine-step simulation of the hybrid loop, written from model.md alone.
 
 It shares no code with ``compensators``: the continuous plant is integrated with
 classical RK4 on a fine grid that hits every sample and release instant, with the held
@@ -54,7 +55,9 @@ def simulate_rk4(mq, ma, period, tau, kind, coeffs, n_samples, mq_hat=0.0, ma_ha
                 h = h_total / nsub
                 for i in range(nsub):
                     ta = t + i * h
-                    f = lambda tt, xx: deriv(xx, u_of(tt, applied))
+
+                    def f(tt, xx):
+                        return deriv(xx, u_of(tt, applied))
                     k1 = f(ta, x)
                     k2 = f(ta + h / 2, x + h / 2 * k1)
                     k3 = f(ta + h / 2, x + h / 2 * k2)

@@ -1,4 +1,5 @@
-"""Replay of recordings into root and error analysis (integration: real processes over DDS).
+"""
+Replay of recordings into root and error analysis (integration: real processes over DDS).
 
 Analytic reference values: compensators' exact loop model (tested against the paper's
 polynomial and an independent simulation in test_loop_model.py).
@@ -10,14 +11,13 @@ import subprocess
 import sys
 import time
 
+from compensators import LoopConfig, roots, RunConfig, stability_limit
+from hybrid_tools.analysis import analyze, identify_modes
+from hybrid_tools.campaign import measured_limit, run_sweep
+from hybrid_tools.launch import run_loop
+from hybrid_tools.recording import read_recording
 import numpy as np
 import pytest
-
-from compensators import LoopConfig, RunConfig, roots, stability_limit
-from hybrid_tools.analysis import analyze, identify_modes
-from hybrid_tools.recording import read_recording
-from hybrid_tools.run import run_loop
-from hybrid_tools.sweep import measured_limit, run_sweep
 
 pytestmark = pytest.mark.integration
 
@@ -39,7 +39,7 @@ def test_identify_modes_on_synthetic_signal():
     # two known modes in two channels, no noise: recovered to 1e-10
     z = np.array([0.9 * np.exp(0.3j), 0.9 * np.exp(-0.3j), 0.5])
     j = np.arange(60)
-    sig = np.c_[np.real(2 * z[0] ** j) + 0.3 * z[2] ** j, np.imag(z[0] ** j) - z[2] ** j]
+    sig = np.c_[np.real(2 * z[0] ** j + 0.3 * z[2] ** j), np.imag(z[0] ** j) - np.real(z[2] ** j)]
     zi, _ = identify_modes(sig, rel_tol=1e-9)
     assert zi.size == 3
     np.testing.assert_allclose(np.sort_complex(zi), np.sort_complex(z), atol=1e-10)
@@ -61,9 +61,10 @@ def test_low_rate_instability_is_found(tmp_path, comp, mq, n_unstable, n_stable)
 def test_lockstep_sweep_locates_case3_boundary(tmp_path):
     base = RunConfig(loop=LoopConfig.make(-1.0, -1.0, samples_per_cycle=13, compensator='linear'),
                      clock='lockstep', cycles=8.0, fine_steps=10)
-    results, _ = run_sweep(base, [11.0, 12.0, 13.0, 14.0, 15.0, 16.0], str(tmp_path), progress=False)
+    results, _ = run_sweep(base, [11.0, 12.0, 13.0, 14.0, 15.0, 16.0], str(tmp_path),
+                           progress=False)
     meas = measured_limit(results)
-    ana = stability_limit(base.loop)['samples_per_cycle']
+    ana = stability_limit(base.loop).samples_per_cycle
     assert meas is not None and abs(meas - ana) <= 1.0
 
 
@@ -101,7 +102,8 @@ def test_wall_run_roots_agree_within_jitter_tolerance(tmp_path):
     t_r, d_r = tm['period']['mean'], tm['delay']['mean']
 
     def dom(period, tau):
-        c = LoopConfig(mq=-1.0, ma=-1.0, period=period, tau_over_t=tau / period, compensator='linear')
+        c = LoopConfig(mq=-1.0, ma=-1.0, period=period, tau_over_t=tau / period,
+                       compensator='linear')
         return dominant_analytic(c)
     s0 = dom(t_r, d_r)
     h = 1e-4
@@ -197,15 +199,15 @@ def wall_recording(tmp_path_factory):
 
 
 @pytest.mark.parametrize('which', ['lockstep', 'wall'])
-def test_replay_republishes(good_recording, wall_recording, which):
+def test_replay_republishes(good_recording, wall_recording, which, monkeypatch):
     rec_path = good_recording if which == 'lockstep' else wall_recording
     import rclpy
     from sensor_msgs.msg import JointState
     from hybrid_common.ros import LOOP_QOS
-    from hybrid_tools.procs import DomainLock
+    from hybrid_tools.launch import DomainLock
     with DomainLock() as lock:
-        os.environ['ROS_DOMAIN_ID'] = str(lock.domain)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        monkeypatch.setenv('ROS_DOMAIN_ID', str(lock.domain))
+        monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         rclpy.init()
         try:
             node = rclpy.create_node('replay_listener')
@@ -218,7 +220,8 @@ def test_replay_republishes(good_recording, wall_recording, which):
                                   'import sys; from hybrid_tools.replay import replay; '
                                   f'print(replay({rec_path!r}, rate=5.0, domain={lock.domain}, '
                                   'wait_subscribers=10.0))'],
-                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                 text=True)
             deadline = time.monotonic() + 60
             while p.poll() is None and time.monotonic() < deadline:
                 rclpy.spin_once(node, timeout_sec=0.05)

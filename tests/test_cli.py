@@ -1,4 +1,4 @@
-"""The hybrid command line: JSON shapes and every bad-input class (exit 2, one line, no traceback)."""
+"""The hybrid command line: JSON shapes and every bad-input class (exit 2, one line)."""
 
 import json
 import os
@@ -16,7 +16,8 @@ def hybrid(*args, timeout=60):
 
 
 def test_roots_json_shape():
-    p = hybrid('roots', '--mq', '-1', '--samples-per-cycle', '10', '--compensator', 'linear', '--json')
+    p = hybrid('roots', '--mq', '-1', '--samples-per-cycle', '10', '--compensator', 'linear',
+               '--json')
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert len(d['z']) == len(d['s']) == len(d['principal']) == 4
@@ -135,11 +136,13 @@ RUN_BAD = [
     (['analyze', 'no_such_file.mcap'], 'no such file'),
     (['run', '--mq', '-2000', '-N', '10', '--out', 'x.mcap'], 'mq'),
     (['run', '--mq', '-1', '-N', '10', '--out', '/proc/x.mcap'], 'cannot write'),
-    (['run', '--mq', '-1', '-N', '20', '--cycles', '1e5', '--fine-steps', '1000', '--out', 'x.mcap'],
-     'run too large'),
-    (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--stall-timeout', '0'], 'stall-timeout'),
+    (['run', '--mq', '-1', '-N', '20', '--cycles', '1e5', '--fine-steps', '1000',
+      '--out', 'x.mcap'], 'run too large'),
+    (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--stall-timeout', '0'],
+     'stall-timeout'),
     (['analyze', 'x.mcap', '--plot', '/proc/a.png'], 'cannot write'),
-    (['sweep', '--mq', '-1', '--samples-per-cycle', '8:9', '--out', '/proc/sw'], 'cannot be created'),
+    (['sweep', '--mq', '-1', '--samples-per-cycle', '8:9', '--out', '/proc/sw'],
+     'cannot be created'),
     (['replay', 'x.mcap', '--domain', '999'], 'domain'),
 ]
 

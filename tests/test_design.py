@@ -1,13 +1,13 @@
-"""Munroe predictor design and filter frequency response.
+"""
+Munroe predictor design and filter frequency response.
 
 Reference values: the paper's case III/IV coefficients (model.md table) and hand
 derivations written out in each test.
 """
 
+from compensators import frequency_response, munroe, noise_gain, nyquist_gain
 import numpy as np
 import pytest
-
-from compensators import frequency_response, munroe, noise_gain, nyquist_gain
 
 
 def test_paper_linear_and_quadratic():

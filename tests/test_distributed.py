@@ -1,4 +1,5 @@
-"""Integration tests: the real node processes over DDS (each run on its own ROS domain).
+"""
+Integration tests: the real node processes over DDS (each run on its own ROS domain).
 
 Reference values come from the library's reference simulation (compensators.sim.simulate),
 which the lockstep run must reproduce to rounding: 1e-9 relative to the trajectory's
@@ -12,13 +13,13 @@ import sys
 import threading
 import time
 
-import numpy as np
-import pytest
-
 from compensators import LoopConfig, RunConfig
 from compensators.sim import simulate
+from hybrid_common import topics as tp
+from hybrid_tools.launch import run_loop, RunFailed
 from hybrid_tools.recording import read_recording
-from hybrid_tools.run import RunFailed, run_loop
+import numpy as np
+import pytest
 
 pytestmark = pytest.mark.integration
 
@@ -62,6 +63,10 @@ def test_lockstep_matches_reference(tmp_path, comp, tau):
 def test_lockstep_is_bit_identical_when_repeated(tmp_path):
     run = make_run('quadratic', n=15.0, tau=0.7)
     recs = [read_recording(run_loop(run, str(tmp_path / f'r{i}.mcap'))['file']) for i in range(2)]
+    # both whole (an empty or cut pair would compare equal too)
+    for rec in recs:
+        assert rec.state['t'].size == run.n_states and not rec.truncated
+        assert rec.output['j'].size == run.n_samples and rec.applied['j'].size > 0
     for topic in ('state', 'output', 'applied'):
         a, b = getattr(recs[0], topic), getattr(recs[1], topic)
         for k in a:
@@ -130,7 +135,8 @@ def test_recording_is_a_ros2_mcap(tmp_path):
                 assert list(decoded.name)[:3] == ['t', 'Q', 'alpha']
         assert n == sum(summary.statistics.channel_message_counts.values())
         meta = list(reader.iter_metadata())
-        assert meta and meta[0].name == 'hybrid_run' and '"compensator": "linear"' in meta[0].metadata['config']
+        assert meta and meta[0].name == 'hybrid_run'
+        assert '"compensator": "linear"' in meta[0].metadata['config']
 
 
 def _kill_after(holder, name, sig, delay):
@@ -145,9 +151,9 @@ def _kill_after(holder, name, sig, delay):
     return go
 
 
-@pytest.mark.parametrize('name,sig', [('recorder', signal.SIGINT), ('recorder', signal.SIGTERM),
-                                      ('recorder', signal.SIGKILL), ('digital_node', signal.SIGKILL),
-                                      ('analog_node', signal.SIGKILL), ('digital_node', signal.SIGTERM)])
+@pytest.mark.parametrize('name,sig', [
+    (tp.RECORDER, signal.SIGINT), (tp.RECORDER, signal.SIGTERM), (tp.RECORDER, signal.SIGKILL),
+    (tp.COMPUTER, signal.SIGKILL), (tp.PLANT, signal.SIGKILL), (tp.COMPUTER, signal.SIGTERM)])
 def test_kill_a_node(tmp_path, name, sig):
     # a wall-clock run of ~12 s, one process signalled 4 s in
     run = make_run('delay', n=20.0, cycles=2.0, clock='wall', fine=20, time_scale=1.0)
@@ -158,11 +164,11 @@ def test_kill_a_node(tmp_path, name, sig):
     assert name in str(ei.value)
     rec = read_recording(path)                     # still readable
     assert rec.counts.get('/plant/state', 0) > 20
-    if name == 'recorder' and sig == signal.SIGKILL:
+    if name == 'hybrid_recorder' and sig == signal.SIGKILL:
         assert rec.truncated                        # no summary, recovered what was flushed
         # at most the last second is lost (chunks are flushed every 0.5 s)
         assert rec.state['log_time'].max() >= holder['killed_at'] - 1.0
-    elif name == 'recorder':
+    elif name == 'hybrid_recorder':
         assert not rec.truncated
     else:
         assert not rec.truncated                    # the recorder was stopped cleanly
@@ -184,20 +190,21 @@ def test_sigint_to_hybrid_run_leaves_complete_file_and_no_orphans(tmp_path):
     assert not rec.truncated and rec.counts['/plant/state'] > 10
     # nothing of that session is left running
     time.sleep(0.5)
-    left = subprocess.run(['pgrep', '-s', str(p.pid)], capture_output=True, text=True).stdout.split()
+    left = subprocess.run(['pgrep', '-s', str(p.pid)], capture_output=True,
+                          text=True).stdout.split()
     assert left == []
 
 
 def test_bad_node_parameter_exits_before_running(tmp_path):
     env = dict(os.environ, ROS_DOMAIN_ID='101', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    cases = [('analog_node.plant_node', a) for a in (
+    cases = [('analog_node.analog_plant', a) for a in (
         ['-p', 'mq:=1.0'], ['-p', 'compensator:=bogus'], ['-p', 'period:=-1.0'],
         ['-p', 'fine_steps:=0'], ['-p', 'clock:=sundial'], ['-p', 'mq:=abc'],
         ['-p', 'fine_steps:=2.5'], ['-p', 'wait_for_recorder:=3'], ['-p', 'startup_timeout:=abc'],
         ['-p', 'cycles:=1e5', '-p', 'fine_steps:=1000'])]
-    cases += [('hybrid_recorder.recorder_node', ['-p', 'output:=5']),
-              ('hybrid_recorder.recorder_node', ['-p', 'flush_period:=fast']),
-              ('digital_node.computer_node', ['-p', 'tau_over_t:=true'])]
+    cases += [('hybrid_recorder.hybrid_recorder', ['-p', 'output:=5']),
+              ('hybrid_recorder.hybrid_recorder', ['-p', 'flush_period:=fast']),
+              ('digital_node.digital_computer', ['-p', 'tau_over_t:=true'])]
     for module, args in cases:
         p = subprocess.run([sys.executable, '-m', module, '--ros-args', *args],
                            capture_output=True, text=True, timeout=60, env=env)
@@ -209,8 +216,8 @@ def test_bad_node_parameter_exits_before_running(tmp_path):
 def test_lockstep_is_independent_of_machine_load(tmp_path):
     # two busy-looping processes compete for both cores; the lockstep run still equals the
     # reference simulation to rounding
-    hogs = [subprocess.Popen([sys.executable, '-c', 'import time\nt=time.time()+120\nwhile time.time()<t: pass'])
-            for _ in range(2)]
+    hog = 'import time\nt=time.time()+120\nwhile time.time()<t: pass'
+    hogs = [subprocess.Popen([sys.executable, '-c', hog]) for _ in range(2)]
     try:
         run = make_run('quadratic', n=30.0, tau=1.0, cycles=2.0)
         s = run_loop(run, str(tmp_path / 'load.mcap'))

@@ -1,20 +1,19 @@
-"""Unit tests of the pure helpers that keep recordings whole and honest (no DDS).
+"""
+Unit tests of the pure helpers that keep recordings whole and honest (no DDS).
 
-Independent references: rclpy's own serializer for the CDR decoder, rclpy's own YAML
-parameter parser for the parameters file, hand-made sequences for the counters.
+Independent references: rclpy's own YAML parameter parser for the parameters file,
+hand-made sequences for the counters (the CDR decoders are in test_cdr.py).
 """
 
 import os
 
-import numpy as np
-import pytest
-
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.params import RUN_PARAMETERS
 from hybrid_common import topics as tp
-from hybrid_common.cdr import CdrError, decode_clock, decode_joint_state, decode_string
-from hybrid_common.files import OutputError, check_output, finalize, open_partial, partial_path
+from hybrid_common.files import check_output, finalize, open_partial, OutputError, partial_path
 from hybrid_tools.integrity import sequence_check
+import numpy as np
+import pytest
 
 
 def test_sequence_check_counts_start_and_tail_losses():
@@ -26,30 +25,6 @@ def test_sequence_check_counts_start_and_tail_losses():
     assert c.invalid == 2 and c.extra == 1 and c.lost == 3
     assert sequence_check(np.arange(100), expected=100).clean
     assert sequence_check([], expected=3).lost == 3
-
-
-def test_cdr_decoder_matches_rclpy_serializer():
-    from rclpy.serialization import serialize_message
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import String
-    from hybrid_common.ros import pack
-    vals = (1.25, -3.5e-7, 2.0, 1e300, 0.0, 7.0, -1.0, 0.0, 3.0)
-    data = serialize_message(pack(tp.STATE_FIELDS, vals, 12.345678901))
-    t, names, pos = decode_joint_state(data)
-    assert tuple(names) == tp.STATE_FIELDS and pos == vals
-    assert t == pytest.approx(12.345678901, abs=1e-9)
-    m = JointState()
-    m.name = ['é', 'b' * 13]
-    m.position = []
-    assert decode_joint_state(serialize_message(m))[1:] == (['é', 'b' * 13], ())
-    c = Clock()
-    c.clock.sec, c.clock.nanosec = tp.to_stamp(41.999999999)
-    assert decode_clock(serialize_message(c)) == pytest.approx(41.999999999, abs=1e-9)
-    assert decode_string(serialize_message(String(data='{"a": 1}'))) == '{"a": 1}'
-    for bad in (b'', b'\0\1\0\0', data[:len(data) // 2], b'\7' * 40):
-        with pytest.raises(CdrError):
-            decode_joint_state(bad)
 
 
 def test_stamp_conversion_never_gives_a_billion_nanoseconds():
@@ -71,15 +46,15 @@ def test_node_descriptors_come_from_the_one_table():
 
 
 @pytest.mark.parametrize('kw,needle', [
-    (dict(mq=-2000.0), 'mq'), (dict(samples_per_cycle=1e9), 'period'),
-    (dict(alpha0=1e300), 'alpha0'), (dict(ma=-1e-12), 'period'),
-    (dict(compensator='corrected:mq=1e308'), 'corrected mq'),
-    (dict(compensator='coeffs:1e308,1e308'), 'coefficient'),
-    (dict(compensator='munroe:taps=3,degree=2,advance=1e308'), 'advance'),
-    (dict(samples_per_cycle=None, period=1e300), 'period'),
-    (dict(samples_per_cycle=None, period=1e-300), 'period')])
+    ({'mq': -2000.0}, 'mq'), ({'samples_per_cycle': 1e9}, 'period'),
+    ({'alpha0': 1e300}, 'alpha0'), ({'ma': -1e-12}, 'period'),
+    ({'compensator': 'corrected:mq=1e308'}, 'corrected mq'),
+    ({'compensator': 'coeffs:1e308,1e308'}, 'coefficient'),
+    ({'compensator': 'munroe:taps=3,degree=2,advance=1e308'}, 'advance'),
+    ({'samples_per_cycle': None, 'period': 1e300}, 'period'),
+    ({'samples_per_cycle': None, 'period': 1e-300}, 'period')])
 def test_config_refuses_what_the_nodes_refuse(kw, needle):
-    args = dict(mq=-1.0, samples_per_cycle=20.0)
+    args = {'mq': -1.0, 'samples_per_cycle': 20.0}
     args.update(kw)
     with pytest.raises(ConfigError, match=needle):
         LoopConfig.make(**args)
@@ -94,7 +69,7 @@ def test_run_size_is_refused_up_front_with_the_estimate():
 def test_params_file_reads_back_as_the_run(tmp_path):
     # rclpy's own parser reads the file every node reads; an emoji in the output path too
     from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
-    from hybrid_tools.run import write_params
+    from hybrid_tools.launch import write_params
     loop = LoopConfig.make(-0.7, -1.3, samples_per_cycle=9.0, compensator='foh', tau_over_t=0.5)
     run = RunConfig(loop=loop, cycles=1.5, fine_steps=7, clock='lockstep')
     pf = tmp_path / 'p.yaml'
@@ -106,7 +81,8 @@ def test_params_file_reads_back_as_the_run(tmp_path):
         assert vals[k] == v, k
     assert vals['output'] == out and vals['run_id'] == 'id-\u00e9' and vals['force'] is False
     plant = parameter_dict_from_yaml_file(str(pf), target_nodes=['/analog_plant'])
-    assert parameter_value_to_python(plant['progress_file'].value) == str(tmp_path / 'analog_plant.json')
+    progress = parameter_value_to_python(plant['progress_file'].value)
+    assert progress == str(tmp_path / 'analog_plant.json')
 
 
 def test_existing_output_and_symlinks_are_never_overwritten(tmp_path):

@@ -1,9 +1,8 @@
-"""Batched matrix exponential against scipy.linalg.expm (1e-12 relative, norms up to ~10 as used here)."""
-
-import numpy as np
-import scipy.linalg
+"""Batched matrix exponential against scipy.linalg.expm (1e-12 relative, norms up to ~10)."""
 
 from compensators.linalg import expm
+import numpy as np
+import scipy.linalg
 
 
 def test_against_scipy_random_batch():
@@ -21,4 +20,5 @@ def test_defective_and_nilpotent():
     e = expm(np.array([[lam, 1.0], [0.0, lam]]) * t)
     np.testing.assert_allclose(e, np.exp(lam * t) * np.array([[1, t], [0, 1]]), rtol=1e-14)
     # double integrator: exp([[0,0],[1,0]] T) = [[1,0],[T,1]]
-    np.testing.assert_allclose(expm(np.array([[0.0, 0.0], [2.0, 0.0]])), [[1, 0], [2, 1]], atol=1e-15)
+    np.testing.assert_allclose(expm(np.array([[0.0, 0.0], [2.0, 0.0]])), [[1, 0], [2, 1]],
+                               atol=1e-15)

@@ -1,8 +1,10 @@
-"""The exact discrete loop model.
+"""
+The exact discrete loop model.
 
 * For tau = T and a filter, the loop's characteristic polynomial equals the paper's
-  (z-1)^2 z^3 - (a0 z^3 + a1 z^2 + a2 z + a3)(gamma z - xi) (model.md), up to the
-  structural factor z^p.  Tolerance 1e-12 on the coefficients.
+  (z-1)^2 z^3 - (a0 z^3 + a1 z^2 + a2 z + a3)(gamma z - xi) (docs/model.md), up to the
+  structural factor z^p.  Tolerance 1e-11 absolute on the coefficients (1e-12 for the
+  delay-free polynomial).
 * For every compensator and several tau, the sampled trajectory of the loop matrix
   equals an independent RK4 fine simulation of the continuous plant with its held input
   (tests/reference_sim.py, 64 RK4 steps per period: truncation error ~1e-9, so the
@@ -10,11 +12,10 @@
   of that independent trajectory matches the largest root's modulus.
 """
 
+from compensators import loop_matrix, LoopConfig, roots
+from compensators.sim import iterate_loop, simulate
 import numpy as np
 import pytest
-
-from compensators import LoopConfig, loop_matrix, roots
-from compensators.sim import iterate_loop, simulate
 from reference_sim import simulate_rk4
 
 

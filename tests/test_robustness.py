@@ -1,6 +1,9 @@
-"""The attacks of issue 7 as test cases: load, stopped and killed processes, existing and
-concurrent outputs, damaged and edited files, cut files in replay.  Every run is a real
-three-process run over DDS on its own ROS domain.
+"""
+The attacks of issue 7 as test cases.
+
+Load, stopped and killed processes, existing and concurrent outputs, damaged and edited
+files, cut files in replay.  Every run is a real three-process run over DDS on its own ROS
+domain.
 
 Reference values: compensators.sim.simulate (a lockstep run equals it to 1e-9 relative).
 """
@@ -13,16 +16,15 @@ import sys
 import threading
 import time
 
-import numpy as np
-import pytest
-
 from compensators import LoopConfig, RunConfig
 from compensators.sim import simulate
 from hybrid_common.files import OutputError
 from hybrid_tools.analysis import analyze
 from hybrid_tools.integrity import sequence_check
+from hybrid_tools.launch import check_outcome, run_loop, RunFailed, RunIncomplete
 from hybrid_tools.recording import McapScan, read_recording
-from hybrid_tools.run import RunFailed, RunIncomplete, check_outcome, run_loop
+import numpy as np
+import pytest
 
 pytestmark = pytest.mark.integration
 
@@ -78,7 +80,7 @@ def _signal_later(name, sig_times):
     return go
 
 
-@pytest.mark.parametrize('name', ['digital_node', 'analog_node', 'recorder'])
+@pytest.mark.parametrize('name', ['digital_computer', 'analog_plant', 'hybrid_recorder'])
 def test_lockstep_survives_a_stop_longer_than_the_dds_lease(tmp_path, name):
     # stopped 25 s (past Fast DDS's 20 s participant lease: the peers drop and rematch it);
     # the transient-local history and de-duplication make the run whole and exact
@@ -95,16 +97,16 @@ def test_watchdog_names_the_stopped_process(tmp_path):
     t0 = time.monotonic()
     with pytest.raises(RunFailed) as ei:
         run_loop(run, str(path), stall_timeout=4.0,
-                 on_start=_signal_later('digital_node', [(3.0, signal.SIGSTOP)]))
+                 on_start=_signal_later('digital_computer', [(3.0, signal.SIGSTOP)]))
     msg = str(ei.value)
-    assert msg.startswith('digital_node made no progress') and 'stopped' in msg, msg
+    assert msg.startswith('digital_computer made no progress') and 'stopped' in msg, msg
     assert 'waiting for digital_computer' in msg
     assert time.monotonic() - t0 < 60
     assert read_recording(str(path)).counts['/plant/state'] > 0       # kept, readable
 
 
-@pytest.mark.parametrize('name,needle', [('digital_node', 'missed'),
-                                         ('analog_node', 'stale'),
+@pytest.mark.parametrize('name,needle', [('digital_computer', 'missed'),
+                                         ('analog_plant', 'stale'),
                                          ])
 def test_wall_run_with_a_stopped_node_is_not_done(tmp_path, name, needle):
     run = make_run(n=20.0, cycles=2.0, clock='wall', fine=20, time_scale=2.0)
@@ -120,9 +122,9 @@ def test_wall_run_with_a_stopped_node_is_not_done(tmp_path, name, needle):
 
 def test_wall_run_with_the_computer_stopped_for_good_fails(tmp_path):
     run = make_run(n=20.0, cycles=2.0, clock='wall', fine=20, time_scale=2.0)
-    with pytest.raises(RunFailed, match='digital_node made no progress .*stopped'):
+    with pytest.raises(RunFailed, match='digital_computer made no progress .*stopped'):
         run_loop(run, str(tmp_path / 'w.mcap'), stall_timeout=3.0,
-                 on_start=_signal_later('digital_node', [(2.0, signal.SIGSTOP)]))
+                 on_start=_signal_later('digital_computer', [(2.0, signal.SIGSTOP)]))
 
 
 def test_existing_recording_is_kept_and_two_runs_to_one_file(tmp_path):
@@ -207,8 +209,8 @@ def rewrite(src, dst, config=None, drop=None):
         w.finish()
 
 
-@pytest.mark.parametrize('edit', [dict(period=0.2), dict(compensator='quadratic'),
-                                  dict(clock='wall'), dict(mq=-0.5)])
+@pytest.mark.parametrize('edit', [{'period': 0.2}, {'compensator': 'quadratic'},
+                                  {'clock': 'wall'}, {'mq': -0.5}])
 def test_edited_configuration_is_a_mismatch(good, tmp_path, edit):
     cfg = read_recording(good).config.to_dict()
     cfg.update(edit)
@@ -300,7 +302,8 @@ def test_foreign_joint_state_layout_is_one_line(good, tmp_path):
         w.add_metadata('hybrid_run', scan.metadata['hybrid_run'])
         ch = next(c for c in scan.channels.values() if c.topic == '/plant/state')
         sch = scan.schemas[ch.schema_id]
-        cid = w.register_channel('/plant/state', 'cdr', w.register_schema(sch.name, 'ros2msg', sch.data))
+        sid = w.register_schema(sch.name, 'ros2msg', sch.data)
+        cid = w.register_channel('/plant/state', 'cdr', sid)
         w.add_message(cid, log_time=1, publish_time=1, data=bad, sequence=0)
         w.finish()
     p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'analyze', path],
@@ -314,7 +317,7 @@ def test_replay_of_a_cut_file_is_honest(good, tmp_path, frac):
     data = open(good, 'rb').read()
     path = tmp_path / 'cut.mcap'
     path.write_bytes(data[:int(len(data) * frac)])
-    from hybrid_tools.procs import DomainLock
+    from hybrid_tools.launch import DomainLock
     with DomainLock() as lock:
         p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'replay', str(path), '--rate',
                             '50', '--wait', '0', '--domain', str(lock.domain)],
@@ -338,8 +341,8 @@ def test_full_disk_is_one_line_and_keeps_what_was_written(tmp_path):
         pytest.skip(f'cannot mount a tmpfs here: {r.stderr.strip()}')
     try:
         out = mnt / 'full.mcap'
-        p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'run', '-c', 'linear', '--mq', '-1',
-                            '-N', '20', '--cycles', '20', '--out', str(out)],
+        p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'run', '-c', 'linear',
+                            '--mq', '-1', '-N', '20', '--cycles', '20', '--out', str(out)],
                            capture_output=True, text=True, timeout=180)
         assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1, p.stderr
         assert 'No space left on device' in p.stderr and 'Traceback' not in p.stderr

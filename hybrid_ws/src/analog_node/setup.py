@@ -17,5 +17,5 @@ setup(
     description='Analog-plant node of the hybrid loop.',
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={'console_scripts': ['analog_node = analog_node.plant_node:main']},
+    entry_points={'console_scripts': ['analog_plant = analog_node.analog_plant:main']},
 )

@@ -17,5 +17,5 @@ setup(
     description='Digital-computer node of the hybrid loop.',
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={'console_scripts': ['digital_node = digital_node.computer_node:main']},
+    entry_points={'console_scripts': ['digital_computer = digital_node.digital_computer:main']},
 )

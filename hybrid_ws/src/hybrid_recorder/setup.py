@@ -17,5 +17,5 @@ setup(
     description='MCAP recorder of the hybrid loop.',
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={'console_scripts': ['recorder = hybrid_recorder.recorder_node:main']},
+    entry_points={'console_scripts': ['hybrid_recorder = hybrid_recorder.hybrid_recorder:main']},
 )

@@ -1,18 +1,19 @@
-"""Validated description of one hybrid loop: plant, sample period, delay, compensator.
+"""
+Validated description of one hybrid loop: plant, sample period, delay, compensator.
 
 The same object is used by the analysis, the reference simulation and (serialised
 with :meth:`LoopConfig.to_dict`) the ROS nodes and the MCAP recordings, so that what
 is simulated is exactly what is analysed.
 """
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
-from .design import PRESETS, munroe
-from .params import (CLOCKS, MAX_STATES, MAX_WALL_SECONDS, STATE_MESSAGE_BYTES, check_value,
-                     finite_number, param)
+from .design import munroe, PRESETS
+from .params import (check_value, CLOCKS, finite_number, MAX_STATES, MAX_WALL_SECONDS, param,
+                     STATE_MESSAGE_BYTES)
 
 __all__ = ['ConfigError', 'Compensator', 'LoopConfig', 'RunConfig', 'CLOCKS', 'parse_compensator',
            'COMPENSATOR_HELP', 'KINDS']
@@ -45,7 +46,8 @@ COEFF_LIMIT = 1.0e6
 
 @dataclass(frozen=True)
 class Compensator:
-    """A compensator choice, as parsed from its name.
+    """
+    A compensator choice, as parsed from its name.
 
     Attributes
     ----------
@@ -64,6 +66,7 @@ class Compensator:
         Explicit filter taps for ``coeffs:``.
     mq_hat, ma_hat : float or None
         Analog model of ``corrected`` (None: the plant's own value).
+
     """
 
     spec: str
@@ -96,18 +99,21 @@ def _kv(body, allowed, spec):
         k, v = part.split('=', 1)
         k = k.strip()
         if k not in allowed:
-            raise ConfigError(f'compensator {spec!r}: unknown key {k!r} (allowed: {", ".join(allowed)})')
+            raise ConfigError(f'compensator {spec!r}: unknown key {k!r} '
+                              f'(allowed: {", ".join(allowed)})')
         out[k] = v.strip()
     return out
 
 
 def parse_compensator(spec):
-    """Parse a compensator name into a :class:`Compensator`.
+    """
+    Parse a compensator name into a :class:`Compensator`.
 
     Raises
     ------
     ConfigError
         For an unknown name or a bad parameter.
+
     """
     if isinstance(spec, Compensator):
         return spec
@@ -130,7 +136,8 @@ def parse_compensator(spec):
         if taps < 1 or taps > 12:
             raise ConfigError(f'compensator {s!r}: taps must be 1..12, got {taps}')
         if not 0 <= degree <= taps - 1:
-            raise ConfigError(f'compensator {s!r}: degree must be 0..taps-1 = {taps - 1}, got {degree}')
+            raise ConfigError(f'compensator {s!r}: degree must be 0..taps-1 = {taps - 1}, '
+                              f'got {degree}')
         adv = None
         canon = f'munroe:taps={taps},degree={degree}'
         if 'advance' in kv:
@@ -140,10 +147,12 @@ def parse_compensator(spec):
     if name == 'coeffs':
         parts = [p for p in body.split(',') if p.strip()]
         if not parts:
-            raise ConfigError(f'compensator {s!r}: coeffs needs at least one number, e.g. coeffs:2.5,-1.5')
+            raise ConfigError(f'compensator {s!r}: coeffs needs at least one number, '
+                              'e.g. coeffs:2.5,-1.5')
         if len(parts) > 12:
             raise ConfigError(f'compensator {s!r}: at most 12 coefficients, got {len(parts)}')
-        c = [_finite(f'coefficient {i}', p, -COEFF_LIMIT, COEFF_LIMIT) for i, p in enumerate(parts)]
+        c = [_finite(f'coefficient {i}', p, -COEFF_LIMIT, COEFF_LIMIT)
+             for i, p in enumerate(parts)]
         while len(c) > 1 and c[-1] == 0.0:
             c.pop()
         if all(v == 0.0 for v in c):
@@ -158,14 +167,16 @@ def parse_compensator(spec):
         mah = _finite('corrected ma', kv['ma'], ma_p.lo, 0.0) if 'ma' in kv else None
         canon = 'corrected'
         if kv:
-            canon += ':' + ','.join(f'{k}={v!r}' for k, v in (('mq', mqh), ('ma', mah)) if v is not None)
+            canon += ':' + ','.join(f'{k}={v!r}' for k, v in (('mq', mqh), ('ma', mah))
+                                    if v is not None)
         return Compensator(spec=canon, kind='corrected', mq_hat=mqh, ma_hat=mah)
     raise ConfigError(f'unknown compensator {spec!r}; allowed: {COMPENSATOR_HELP}')
 
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """One hybrid loop.
+    """
+    One hybrid loop.
 
     Parameters
     ----------
@@ -180,6 +191,7 @@ class LoopConfig:
     compensator : Compensator or str
     q0, alpha0 : float
         Initial state (defaults Q = 0, alpha = 1, as in the paper-style runs).
+
     """
 
     mq: float
@@ -212,7 +224,8 @@ class LoopConfig:
             raise ConfigError(f'tau/T must be >= 0, got {r!r}')
         r = _check('tau_over_t', r, 'tau/T')
         if comp.preset == 'ideal' and r != 0:
-            raise ConfigError(f'compensator ideal means no computation delay; tau/T must be 0, got {r!r}')
+            raise ConfigError('compensator ideal means no computation delay; tau/T must be 0, '
+                              f'got {r!r}')
         object.__setattr__(self, 'mq', mq)
         object.__setattr__(self, 'ma', ma)
         object.__setattr__(self, 'period', t)
@@ -243,7 +256,7 @@ class LoopConfig:
 
     @property
     def tau(self):
-        """Computation delay in problem seconds."""
+        """Return the computation delay tau in problem seconds."""
         return self.tau_over_t * self.period
 
     @property
@@ -256,7 +269,8 @@ class LoopConfig:
         return j * self.period
 
     def release_time(self, j):
-        """Problem time at which output j takes effect, (j + tau/T) T.
+        """
+        Problem time at which output j takes effect, (j + tau/T) T.
 
         Computed this one way everywhere, so that a release and a sample that fall on the
         same instant (tau a multiple of T) compare equal and the tie rule applies.
@@ -292,7 +306,8 @@ class LoopConfig:
             if n < 2:
                 raise ConfigError(f'samples per cycle must be >= 2, got {n!r}')
             if ma_f >= 0:
-                raise ConfigError(f'ma (M_alpha) must be < 0 for an oscillatory plant, got {ma_f!r}')
+                raise ConfigError('ma (M_alpha) must be < 0 for an oscillatory plant, '
+                                  f'got {ma_f!r}')
             period = 2.0 * math.pi / (math.sqrt(-ma_f) * n)
             p = param('period')
             if not p.lo <= period <= p.hi:
@@ -314,7 +329,8 @@ class LoopConfig:
         """Inverse of :meth:`to_dict`; raises :class:`ConfigError` on a missing or bad field."""
         try:
             return cls(mq=d['mq'], ma=d['ma'], period=d['period'], tau_over_t=d['tau_over_t'],
-                       compensator=d['compensator'], q0=d.get('q0', 0.0), alpha0=d.get('alpha0', 1.0))
+                       compensator=d['compensator'], q0=d.get('q0', 0.0),
+                       alpha0=d.get('alpha0', 1.0))
         except KeyError as e:
             raise ConfigError(f'loop configuration lacks field {e.args[0]!r}') from None
         except TypeError as e:
@@ -323,7 +339,8 @@ class LoopConfig:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """One distributed run: the loop plus how it is run and for how long.
+    """
+    One distributed run: the loop plus how it is run and for how long.
 
     Parameters
     ----------
@@ -339,6 +356,7 @@ class RunConfig:
         Plant state publications per sample period (the plant's problem-time step is T/fine_steps).
     overload : float
         Overload limit on |Q| and |alpha|; the plant stops when it is exceeded.
+
     """
 
     loop: LoopConfig
@@ -367,11 +385,12 @@ class RunConfig:
         if states > MAX_STATES:
             raise ConfigError(
                 f'run too large: {states:.3g} plant states (about '
-                f'{states * STATE_MESSAGE_BYTES / 1e9:.3g} GB of recording) is beyond the limit of '
-                f'{MAX_STATES:.0e}; use fewer cycles or fine steps')
+                f'{states * STATE_MESSAGE_BYTES / 1e9:.3g} GB of recording) is beyond the '
+                f'limit of {MAX_STATES:.0e}; use fewer cycles or fine steps')
         if self.clock == 'wall' and self.wall_seconds > MAX_WALL_SECONDS:
-            raise ConfigError(f'run too long: {self.wall_seconds:.3g} wall seconds is beyond the '
-                              f'limit of {MAX_WALL_SECONDS:.0f}; use fewer cycles or a larger time scale')
+            raise ConfigError(f'run too long: {self.wall_seconds:.3g} wall seconds is beyond '
+                              f'the limit of {MAX_WALL_SECONDS:.0f}; use fewer cycles or a '
+                              'larger time scale')
 
     @property
     def n_states(self):
@@ -394,7 +413,7 @@ class RunConfig:
 
     @property
     def n_samples(self):
-        """Samples taken in [0, t_end]."""
+        """Return the number of samples taken in [0, t_end]."""
         return int(math.floor(self.t_end / self.loop.period + 1e-9)) + 1
 
     def to_dict(self):

@@ -1,4 +1,5 @@
-"""Predictor design (Munroe) and frequency response of compensating filters.
+"""
+Predictor design (Munroe) and frequency response of compensating filters.
 
 A compensating filter is the sequence ``c`` in ``y_j = sum_k c[k] * m[j-k]``.
 """
@@ -9,7 +10,8 @@ __all__ = ['munroe', 'frequency_response', 'noise_gain', 'nyquist_gain', 'PRESET
 
 
 def munroe(taps, degree, advance):
-    """Coefficients of the Munroe polynomial extrapolation filter.
+    """
+    Coefficients of the Munroe polynomial extrapolation filter.
 
     Solves ``sum_k c_k (-k)**i = advance**i`` for ``i = 0..degree``.  With
     ``degree == taps - 1`` the solution is unique (Lagrange extrapolation);
@@ -33,6 +35,7 @@ def munroe(taps, degree, advance):
     --------
     >>> munroe(2, 1, 1.5)
     array([ 2.5, -1.5])
+
     """
     taps, degree = int(taps), int(degree)
     if taps < 1:
@@ -55,7 +58,8 @@ def munroe(taps, degree, advance):
 
 
 def frequency_response(coeffs, omega_t, advance=None):
-    """Gain and phase of a filter against normalised frequency omega*T.
+    """
+    Gain and phase of a filter against normalised frequency omega*T.
 
     Parameters
     ----------
@@ -72,6 +76,7 @@ def frequency_response(coeffs, omega_t, advance=None):
     dict
         ``gain`` (|H|), ``phase`` (rad), and ``phase_error`` (rad) when
         ``advance`` is given.
+
     """
     c = np.asarray(coeffs, dtype=float)
     w = np.asarray(omega_t, dtype=float)

@@ -6,7 +6,8 @@ __all__ = ['expm']
 
 
 def expm(a):
-    """Matrix exponential of a square matrix or a stack of them.
+    """
+    Compute the matrix exponential of a square matrix or a stack of them.
 
     Scaling and squaring with a Taylor polynomial of degree 18, which reaches
     double precision once the scaled norm is below 1/2.  Intended for the small
@@ -16,10 +17,12 @@ def expm(a):
     Parameters
     ----------
     a : array_like, shape (..., n, n)
+        The matrices.
 
     Returns
     -------
     ndarray, shape (..., n, n)
+
     """
     a = np.asarray(a, dtype=float)
     n = a.shape[-1]

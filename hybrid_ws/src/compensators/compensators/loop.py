@@ -1,4 +1,5 @@
-"""Exact discrete closed-loop model of the hybrid loop, for every compensator and every tau.
+"""
+Exact discrete closed-loop model of the hybrid loop, for every compensator and every tau.
 
 Over one sample period [jT, (j+1)T) the held input changes at most once, at the
 release instant of an output (tau = d T + f T, 0 <= f < 1):
@@ -22,15 +23,15 @@ All functions are batched over an array of sample periods (one tau/T), so a root
 sweep is a handful of numpy calls.
 """
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
 from .linalg import expm
 
-__all__ = ['LoopModel', 'loop_model', 'loop_matrix', 'eigenvalues', 'roots', 'Roots',
-           'ZERO_TOL']
+__all__ = ['LoopModel', 'loop_model', 'loop_matrix', 'eigenvalues', 'z_to_s', 'delay_split',
+           'segment_maps', 'ZERO_TOL']
 
 #: eigenvalues with modulus below this are treated as the structural zero roots
 ZERO_TOL = 1e-8
@@ -52,7 +53,8 @@ def _plant_ab(cfg, periods):
 
 
 def segment_maps(a, b, h):
-    """Exact maps of one segment with input u(s) = u0 + u1 s over length h.
+    """
+    Exact maps of one segment with input u(s) = u0 + u1 s over length h.
 
     Returns E, F0, F1 with x(h) = E x(0) + F0 u0 + F1 u1 (batched over the first axis).
     """
@@ -93,7 +95,8 @@ def delay_split(tau_over_t):
 
 @dataclass
 class LoopModel:
-    """Batched loop matrices and the maps to the measured quantities.
+    """
+    Batched loop matrices and the maps to the measured quantities.
 
     Attributes
     ----------
@@ -106,6 +109,7 @@ class LoopModel:
         Sampled (Q, alpha) as seen by the digital side (Miura-Iwata reports Q_int + k u).
     ny, nm : int
         Lengths of the output and computed-value histories in the state.
+
     """
 
     periods: np.ndarray
@@ -129,17 +133,20 @@ class LoopModel:
 
 
 def loop_model(cfg, periods=None):
-    """Build the exact discrete loop for ``cfg`` at one or many sample periods.
+    """
+    Build the exact discrete loop for ``cfg`` at one or many sample periods.
 
     Parameters
     ----------
     cfg : LoopConfig
+        The loop (plant, compensator, tau/T).
     periods : array_like, optional
         Sample periods T to evaluate (same tau/T); default ``cfg.period``.
 
     Returns
     -------
     LoopModel
+
     """
     periods = np.atleast_1d(np.asarray(cfg.period if periods is None else periods, dtype=float))
     p = periods.shape[0]
@@ -180,8 +187,12 @@ def loop_model(cfg, periods=None):
     ny = max(lags) if lags else 0
     nm = c.size - 1
     s = 2 + ny + nm
-    iy = lambda i: 1 + i              # column of y_{j-i}, i >= 1
-    im = lambda i: 1 + ny + i         # column of m_{j-i}, i >= 1
+
+    def iy(i):                        # column of y_{j-i}, i >= 1
+        return 1 + i
+
+    def im(i):                        # column of m_{j-i}, i >= 1
+        return 1 + ny + i
 
     m_row = np.zeros((p, s))
     m_row[:, :2] = kx
@@ -217,7 +228,7 @@ def loop_model(cfg, periods=None):
 
 
 def loop_matrix(cfg):
-    """The loop matrix (S, S) at the configured period."""
+    """Return the loop matrix (S, S) at the configured period."""
     return loop_model(cfg).matrix[0]
 
 
@@ -228,45 +239,6 @@ def eigenvalues(cfg, periods):
 
 
 def z_to_s(z, period):
-    """s = ln(z) / T (principal branch), NaN passes through."""
+    """Map z-plane roots to s = ln(z) / T (principal branch); NaN passes through."""
     with np.errstate(divide='ignore', invalid='ignore'):
         return np.log(z) / period
-
-
-@dataclass
-class Roots:
-    """Nonzero closed-loop roots at one sample period.
-
-    Attributes
-    ----------
-    z, s : ndarray of complex
-        Roots in the z-plane and s = ln(z)/T, sorted by decreasing |z|.
-    principal : ndarray of bool
-        True for the two roots that continue the continuous roots as T -> 0.
-    period : float
-    """
-
-    z: np.ndarray
-    s: np.ndarray
-    principal: np.ndarray
-    period: float
-
-    @property
-    def spectral_radius(self):
-        return float(np.max(np.abs(self.z))) if self.z.size else 0.0
-
-    @property
-    def stable(self):
-        return self.spectral_radius < 1.0
-
-
-def roots(cfg):
-    """Nonzero roots of the loop at ``cfg.period``, principal ones marked by continuation."""
-    from .sweep import locus
-    loc = locus(cfg, [cfg.samples_per_cycle])
-    z = loc.z[0]
-    keep = ~np.isnan(z)
-    z, pr = z[keep], loc.principal[0][keep]
-    order = np.argsort(-np.abs(z), kind='stable')
-    z, pr = z[order], pr[order]
-    return Roots(z=z, s=z_to_s(z, cfg.period), principal=pr, period=cfg.period)

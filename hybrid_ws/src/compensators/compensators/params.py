@@ -1,4 +1,5 @@
-"""The one table of run parameters: name, type, default, allowed range, description.
+"""
+The one table of run parameters: name, type, default, allowed range, description.
 
 The configuration objects (:class:`~compensators.config.LoopConfig`,
 :class:`~compensators.config.RunConfig`) validate against it, the ROS nodes build their
@@ -6,8 +7,8 @@ parameter descriptors from it, and the command line goes through the configurati
 so a value is allowed or refused the same way everywhere.  Ranges are closed intervals.
 """
 
-import math
 from dataclasses import dataclass
+import math
 
 __all__ = ['Param', 'RUN_PARAMETERS', 'LOOP_FIELDS', 'RUN_FIELDS', 'check_value', 'MAX_STATES',
            'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'param', 'finite_number']
@@ -25,7 +26,8 @@ MAX_WALL_SECONDS = 24 * 3600.0
 
 @dataclass(frozen=True)
 class Param:
-    """One run parameter.
+    """
+    One run parameter.
 
     Attributes
     ----------
@@ -38,6 +40,7 @@ class Param:
         Allowed values for strings (None: free text).
     text : str
         What it means (also the ROS parameter description).
+
     """
 
     name: str
@@ -64,14 +67,16 @@ def _g(v):
 RUN_PARAMETERS = (
     Param('mq', 'float', -1.0, -1000.0, 0.0, text='damping derivative M_Q (1/s)'),
     Param('ma', 'float', -1.0, -1.0e6, -1.0e-6, text='stiffness derivative M_alpha (1/s^2)'),
-    Param('period', 'float', 2.0 * math.pi / 20.0, 1.0e-6, 1.0e3, text='sample period T (problem s)'),
+    Param('period', 'float', 2.0 * math.pi / 20.0, 1.0e-6, 1.0e3,
+          text='sample period T (problem s)'),
     Param('tau_over_t', 'float', 1.0, 0.0, 50.0, text='computation delay tau as a multiple of T'),
     Param('compensator', 'str', 'delay', text='compensator name (see hybrid --help)'),
     Param('q0', 'float', 0.0, -1.0e6, 1.0e6, text='initial Q (rad/s)'),
     Param('alpha0', 'float', 1.0, -1.0e6, 1.0e6, text='initial alpha (rad)'),
     Param('clock', 'str', 'lockstep', choices=CLOCKS,
           text='lockstep (simulated /clock, deterministic) or wall (real timers)'),
-    Param('time_scale', 'float', 1.0, 1.0e-3, 1.0e3, text='problem seconds per wall second (wall clock)'),
+    Param('time_scale', 'float', 1.0, 1.0e-3, 1.0e3,
+          text='problem seconds per wall second (wall clock)'),
     Param('cycles', 'float', 12.0, 1.0e-3, 1.0e5, text='run length in cycles of wn'),
     Param('fine_steps', 'int', 50, 1, 1000, text='plant steps (state messages) per sample period'),
     Param('overload', 'float', 1.0e4, 1.0e-6, 1.0e12, text='overload limit on |Q| and |alpha|'),
@@ -84,7 +89,7 @@ RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'over
 
 
 def param(name):
-    """The :class:`Param` called ``name``."""
+    """Return the :class:`Param` called ``name``."""
     return _BY_NAME[name]
 
 
@@ -104,7 +109,8 @@ def finite_number(label, value, lo=None, hi=None, error=ValueError):
 
 
 def check_value(name, value, label=None, error=ValueError):
-    """Validate ``value`` for parameter ``name`` and return it converted.
+    """
+    Validate ``value`` for parameter ``name`` and return it converted.
 
     Raises ``error`` (a ValueError subclass) with one line naming the value and the range.
     """

@@ -1,5 +1,5 @@
-"""Step objects for the two halves of the loop, the reference sampled simulation and the
-continuous ideal solution.
+"""
+The two halves of the loop as step objects, the reference simulation, the ideal solution.
 
 :class:`AnalogPlant` and :class:`DigitalComputer` are what the ROS nodes run; the
 reference simulation composes the same objects in one process, event by event, so a
@@ -11,17 +11,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from .linalg import expm
+from .loop import loop_model
 
 __all__ = ['AnalogPlant', 'DigitalComputer', 'simulate', 'Trajectory', 'ideal_solution',
-           'iterate_loop', 'Overload']
-
-
-class Overload(RuntimeError):
-    """A plant state went beyond the overload limit (an analog computer's overload lamp)."""
+           'iterate_loop']
 
 
 class AnalogPlant:
-    """The analog side: exact integration of the plant for the input it holds.
+    """
+    The analog side: exact integration of the plant for the input it holds.
 
     The input law follows the compensator: a staircase (zero-order hold), the first-order
     hold ramp through the last two releases, the corrected-inputs analog model in the
@@ -31,6 +29,7 @@ class AnalogPlant:
     Parameters
     ----------
     cfg : LoopConfig
+
     """
 
     def __init__(self, cfg):
@@ -87,7 +86,7 @@ class AnalogPlant:
         self.t = t_new
 
     def release(self, y):
-        """A new digital output takes effect now."""
+        """Let a new digital output take effect now."""
         self.y_prev = self.y_cur
         self.y_cur = float(y)
         self.t_rel = self.t
@@ -107,11 +106,13 @@ class AnalogPlant:
 
 
 class DigitalComputer:
-    """The digital side: m_j from the sampled state, then the output filter.
+    """
+    The digital side: m_j from the sampled state, then the output filter.
 
     Parameters
     ----------
     cfg : LoopConfig
+
     """
 
     def __init__(self, cfg):
@@ -142,11 +143,11 @@ class DigitalComputer:
 
 @dataclass
 class Trajectory:
-    """Sampled trajectory of a loop run (index j = sample number).
+    """
+    Sampled trajectory of a loop run (index j = sample number).
 
     ``q``/``alpha`` are the sampled values the digital side used, ``m`` the computed values,
-    ``y`` the released outputs (released at ``t + tau``); ``fine_t``/``fine_x`` the plant
-    state on a fine grid when requested.
+    ``y`` the released outputs (released at ``t + tau``).
     """
 
     t: np.ndarray
@@ -154,13 +155,12 @@ class Trajectory:
     alpha: np.ndarray
     m: np.ndarray
     y: np.ndarray
-    fine_t: np.ndarray = None
-    fine_x: np.ndarray = None
     overload_at: float = None
 
 
-def simulate(cfg, n_samples, fine_steps=0, overload=None):
-    """Reference sampled simulation of the loop, event by event.
+def simulate(cfg, n_samples, overload=None):
+    """
+    Simulate the sampled loop event by event (the reference the distributed runs must match).
 
     Samples at t_j = j T, releases at t_j + tau; where both fall on one instant the
     sample sees the value before the change.
@@ -168,46 +168,30 @@ def simulate(cfg, n_samples, fine_steps=0, overload=None):
     Parameters
     ----------
     cfg : LoopConfig
+        The loop to simulate.
     n_samples : int
-    fine_steps : int
-        If > 0, also record the plant state ``fine_steps`` times per period.
+        Samples to take (fewer when an overload stops the run).
     overload : float, optional
         Stop when |Q| or |alpha| exceeds this (``overload_at`` gives the time).
 
     Returns
     -------
     Trajectory
+
     """
     plant = AnalogPlant(cfg)
     comp = DigitalComputer(cfg)
-    period, r = cfg.period, cfg.tau_over_t
+    r = cfg.tau_over_t
     ts, qs, als, ms, ys = [], [], [], [], []
     pending = []                                  # (time, y)
-    fine_t, fine_x = [], []
     over_at = None
-
-    def go(t_target):
-        nonlocal over_at
-        if fine_steps:
-            while True:
-                nxt = (round(plant.t / period * fine_steps) + 1) * period / fine_steps
-                if nxt >= t_target:
-                    break
-                plant.advance_to(nxt)
-                fine_t.append(plant.t)
-                fine_x.append(plant.measured())
-        plant.advance_to(t_target)
-
     for j in range(n_samples):
         t_s = cfg.sample_time(j)
         while pending and pending[0][0] < t_s:
             tr, y = pending.pop(0)
-            go(tr)
+            plant.advance_to(tr)
             plant.release(y)
-        go(t_s)
-        if fine_steps:
-            fine_t.append(plant.t)
-            fine_x.append(plant.measured())
+        plant.advance_to(t_s)
         q, al = plant.measured()
         if overload is not None and (abs(q) > overload or abs(al) > overload):
             over_at = t_s
@@ -219,15 +203,15 @@ def simulate(cfg, n_samples, fine_steps=0, overload=None):
             tr, yv = pending.pop(0)
             plant.release(yv)
     return Trajectory(t=np.array(ts), q=np.array(qs), alpha=np.array(als), m=np.array(ms),
-                      y=np.array(ys),
-                      fine_t=np.array(fine_t) if fine_steps else None,
-                      fine_x=np.array(fine_x) if fine_steps else None, overload_at=over_at)
+                      y=np.array(ys), overload_at=over_at)
 
 
 def iterate_loop(cfg, n_samples):
-    """Sampled (Q, alpha, m, y) by iterating the loop matrix (an independent path to
-    :func:`simulate`'s samples)."""
-    from .loop import loop_model
+    """
+    Compute the sampled (Q, alpha, m, y) by iterating the loop matrix.
+
+    An independent path to :func:`simulate`'s samples.
+    """
     lm = loop_model(cfg)
     mat, meas = lm.matrix[0], lm.meas_rows[0]
     s = lm.initial_state(cfg)
@@ -241,7 +225,8 @@ def iterate_loop(cfg, n_samples):
 
 
 def ideal_solution(cfg, t, q0=None, alpha0=None):
-    """Continuous solution x(t) = exp(A t) x0 of dQ/dt = M_Q Q + M_alpha alpha, dalpha/dt = Q.
+    """
+    Continuous solution x(t) = exp(A t) x0 of dQ/dt = M_Q Q + M_alpha alpha, dalpha/dt = Q.
 
     Returns an array (len(t), 2) of (Q, alpha).
     """

@@ -1,14 +1,16 @@
-"""Direct CDR decoding of the loop's messages (no ROS import).
+"""
+Direct CDR decoding of the loop's messages (no ROS import).
 
 The loop topics are many and simple, so the recorder (for de-duplication) and the analysis
-decode them here instead of through a generic decoder; ``tests/test_cdr.py`` checks this
-against rclpy's own serializer.
+decode them here instead of through a generic decoder; ``tests/test_cdr.py`` checks every
+decoder against rclpy's own serializer.
 """
 
 import math
 import struct
 
-__all__ = ['CdrError', 'decode_joint_state', 'decode_clock', 'decode_string', 'PositionReader']
+__all__ = ['CdrError', 'decode_clock', 'decode_diagnostics', 'decode_joint_state', 'decode_string',
+           'PositionReader']
 
 
 class CdrError(ValueError):
@@ -25,20 +27,89 @@ def _endian(data):
     return '<' if data[1] == 1 else '>'
 
 
+_U32 = {'<': struct.Struct('<I'), '>': struct.Struct('>I')}
+
+
+class _Cursor:
+    """Sequential reads of CDR fields (alignment relative to the end of the 4-byte header)."""
+
+    def __init__(self, data):
+        self.e = _endian(data)
+        self.b = memoryview(data)[4:]
+        self.off = 0
+        self._u32 = _U32[self.e].unpack_from
+
+    def _take(self, fmt, size):
+        self.off = _align(self.off, size)
+        try:
+            v = struct.unpack_from(self.e + fmt, self.b, self.off)[0]
+        except struct.error:
+            raise CdrError('truncated message') from None
+        self.off += size
+        return v
+
+    def u8(self):
+        return self._take('B', 1)
+
+    def u32(self):
+        off = self.off + (-self.off % 4)
+        try:
+            (v,) = self._u32(self.b, off)
+        except struct.error:
+            raise CdrError('truncated message') from None
+        self.off = off + 4
+        return v
+
+    def i32(self):
+        return self._take('i', 4)
+
+    def count(self):
+        n = self.u32()
+        if n > len(self.b) - self.off:
+            raise CdrError('sequence runs past the end')
+        return n
+
+    def doubles(self, what):
+        """Return (offset, values) of a float64 sequence."""
+        n = self.u32()
+        if n:
+            self.off = _align(self.off, 8)
+        if self.off + 8 * n > len(self.b):
+            raise CdrError(f'{what} runs past the end')
+        start = self.off
+        self.off += 8 * n
+        return start, struct.unpack_from(f'{self.e}{n}d', self.b, start)
+
+    def string(self):
+        n = self.u32()
+        off = self.off
+        if n < 1 or off + n > len(self.b):
+            raise CdrError('string runs past the end')
+        try:
+            text = bytes(self.b[off:off + n - 1]).decode()
+        except UnicodeDecodeError:
+            raise CdrError('a string is not UTF-8') from None
+        self.off = off + n
+        return text
+
+
 def decode_joint_state(data):
-    """(stamp_seconds, names, positions) of a serialized ``sensor_msgs/msg/JointState``.
+    """
+    (stamp_seconds, names, positions) of a serialized ``sensor_msgs/msg/JointState``.
 
     Raises
     ------
     CdrError
         Bytes too short, lengths that run past the end, or names that are not text.
+
     """
     t, names, pos, _ = _decode(data)
     return t, names, pos
 
 
 class PositionReader:
-    """One entry of ``position`` from messages of one fixed layout, without a full decode.
+    """
+    One entry of ``position`` from messages of one fixed layout, without a full decode.
 
     The first message is decoded in full to learn where ``position`` starts; later messages
     of the same length and byte order (a fixed set of names) are read there directly, any
@@ -62,39 +133,13 @@ class PositionReader:
 
 
 def _decode(data):
-    e = _endian(data)
-    b = memoryview(data)[4:]
-    try:
-        sec, nsec = struct.unpack_from(e + 'iI', b, 0)
-        off = 8
-        (n,) = struct.unpack_from(e + 'I', b, off)
-        off += 4 + n
-        off = _align(off, 4)
-        (cnt,) = struct.unpack_from(e + 'I', b, off)
-        off += 4
-        if cnt > len(b):
-            raise CdrError('name count runs past the end')
-        names = []
-        for _ in range(cnt):
-            off = _align(off, 4)
-            (n,) = struct.unpack_from(e + 'I', b, off)
-            off += 4
-            if n < 1 or off + n > len(b):
-                raise CdrError('name runs past the end')
-            names.append(bytes(b[off:off + n - 1]).decode())
-            off += n
-        off = _align(off, 4)
-        (cnt,) = struct.unpack_from(e + 'I', b, off)
-        off += 4
-        if cnt:
-            off = _align(off, 8)
-        if off + 8 * cnt > len(b):
-            raise CdrError('positions run past the end')
-        pos = struct.unpack_from(f'{e}{cnt}d', b, off)
-    except struct.error as ex:
-        raise CdrError(f'truncated message ({ex})') from None
-    except UnicodeDecodeError:
-        raise CdrError('a name is not UTF-8') from None
+    c = _Cursor(data)
+    sec, nsec = c.i32(), c.u32()
+    c.string()                                    # header frame_id
+    names = [c.string() for _ in range(c.count())]
+    off, pos = c.doubles('positions')
+    c.doubles('velocity')                         # present, empty in this loop
+    c.doubles('effort')
     return sec + nsec * 1e-9, names, pos, off
 
 
@@ -124,3 +169,36 @@ def decode_string(data):
         return bytes(data[8:8 + n - 1]).decode()
     except UnicodeDecodeError:
         raise CdrError('string is not UTF-8') from None
+
+
+def decode_diagnostics(data):
+    """
+    Decode a serialized ``diagnostic_msgs/msg/DiagnosticArray``.
+
+    Returns
+    -------
+    list of dict
+        One per status: ``name``, ``level`` (int), ``message``, ``hardware_id`` and
+        ``values`` (dict key -> value).
+
+    Raises
+    ------
+    CdrError
+        Bytes too short, lengths that run past the end, or text that is not UTF-8.
+
+    """
+    c = _Cursor(data)
+    c.i32()
+    c.u32()                                   # header stamp
+    c.string()                                # header frame_id
+    out = []
+    for _ in range(c.count()):
+        level = c.u8()
+        name, message, hardware_id = c.string(), c.string(), c.string()
+        values = {}
+        for _ in range(c.count()):
+            key = c.string()
+            values[key] = c.string()
+        out.append({'name': name, 'level': level, 'message': message,
+                    'hardware_id': hardware_id, 'values': values})
+    return out

@@ -1,4 +1,5 @@
-"""Writing a recording without ever losing or overwriting one (no ROS import).
+"""
+Writing a recording without ever losing or overwriting one (no ROS import).
 
 A recording is written to ``<out>.partial`` (created exclusively, never through a symlink,
 held under an exclusive lock while it is written) and put in place only when it is complete:
@@ -10,8 +11,8 @@ import errno
 import fcntl
 import os
 
-__all__ = ['OutputError', 'partial_path', 'check_output', 'open_partial', 'finalize', 'partial_in_use',
-           'probe_writable']
+__all__ = ['check_output', 'finalize', 'open_partial', 'OutputError', 'partial_in_use',
+           'partial_path', 'probe_writable']
 
 
 class OutputError(ValueError):
@@ -24,7 +25,7 @@ def partial_path(out):
 
 
 def partial_in_use(part):
-    """True if another live process holds the lock on ``part``."""
+    """Tell whether another live process holds the lock on ``part``."""
     try:
         fd = os.open(part, os.O_RDONLY | os.O_NOFOLLOW)
     except OSError:
@@ -88,7 +89,8 @@ def open_partial(out, force=False):
 
 
 def finalize(out, force=False):
-    """Put ``<out>.partial`` in place as ``out``; returns the path where the recording now is.
+    """
+    Put ``<out>.partial`` in place as ``out``; returns the path where the recording now is.
 
     Without ``force`` an ``out`` that appeared meanwhile is never replaced: the recording
     stays at the partial path and OutputError says so.
@@ -102,14 +104,14 @@ def finalize(out, force=False):
     try:
         os.link(part, out, follow_symlinks=False)
     except FileExistsError:
-        raise OutputError(f'{out} appeared during the run and was kept; this run\'s recording is '
-                          f'{part}') from None
+        raise OutputError(f"{out} appeared during the run and was kept; this run's recording "
+                          f'is {part}') from None
     except OSError as e:
         if e.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.EXDEV):
             raise
         # a file system without hard links: a rename after a last check
         if os.path.lexists(out):
-            raise OutputError(f'{out} appeared during the run and was kept; this run\'s '
+            raise OutputError(f"{out} appeared during the run and was kept; this run's "
                               f'recording is {part}') from None
         os.rename(part, out)
         return out

@@ -1,4 +1,5 @@
-"""Progress reports for the supervisor's watchdog (no ROS import).
+"""
+Progress reports for the supervisor's watchdog (no ROS import).
 
 Each node rewrites a small JSON file twice a second from a thread of its own: a counter that
 grows while the node makes progress, and what it is waiting for.  A stopped or hung process
@@ -15,7 +16,8 @@ __all__ = ['ProgressReporter', 'read_progress']
 
 
 class ProgressReporter:
-    """Rewrite ``path`` every ``period`` s with ``{"count", "waiting", "wall"}``.
+    """
+    Rewrite ``path`` every ``period`` s with ``{"count", "waiting", "wall"}``.
 
     ``source`` is a callable returning ``(count, waiting_for_text_or_None)``.
     """
@@ -53,7 +55,7 @@ class ProgressReporter:
 
 
 def read_progress(path):
-    """The last report in ``path`` as a dict, or None if there is none (yet)."""
+    """Return the last report in ``path`` as a dict, or None if there is none (yet)."""
     try:
         with open(path) as fh:
             d = json.load(fh)

@@ -4,12 +4,11 @@ import json
 import os
 import sys
 
+from compensators import ConfigError, LoopConfig, RunConfig
+from compensators.params import Param, RUN_PARAMETERS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-
-from compensators import ConfigError, LoopConfig, RunConfig
-from compensators.params import RUN_PARAMETERS, Param
 
 from . import topics as tp
 
@@ -35,7 +34,8 @@ TOPIC_QOS = {tp.STATE: LOOP_QOS, tp.APPLIED: LOOP_QOS, tp.OUTPUT: LOOP_QOS, tp.C
 NODE_PARAMETERS = {
     'run_id': Param('run_id', 'str', '', text='identifier of the run (free text)'),
     'progress_file': Param('progress_file', 'str', '',
-                           text='file the node rewrites twice a second with its progress (watchdog)'),
+                           text='file the node rewrites twice a second with its progress '
+                                '(watchdog)'),
     'wait_for_recorder': Param('wait_for_recorder', 'bool', True,
                                text='plant: start only when the recorder is ready; lockstep: pace '
                                     'to the recorder'),
@@ -51,7 +51,7 @@ NODE_PARAMETERS = {
 
 
 def descriptor(p):
-    """A read-only ParameterDescriptor with the table's range and text."""
+    """Build a read-only ParameterDescriptor with the table's range and text."""
     d = ParameterDescriptor(description=p.text + (f' ({p.describe_range()})'
                                                   if p.kind in ('float', 'int') else ''),
                             read_only=True)
@@ -80,7 +80,8 @@ def declare_node_parameters(node, *names):
 
 
 def declare_run_config(node):
-    """Declare the run parameters on ``node`` and build the validated RunConfig.
+    """
+    Declare the run parameters on ``node`` and build the validated RunConfig.
 
     Returns ``(run, run_id, progress_file)``.
 
@@ -88,6 +89,7 @@ def declare_run_config(node):
     ------
     ConfigError
         With a one-line message naming the bad parameter.
+
     """
     values = {p.name: _declare(node, p) for p in RUN_PARAMETERS}
     run_id, progress = declare_node_parameters(node, 'run_id', 'progress_file')
@@ -104,7 +106,7 @@ def _one_line(e):
 
 
 def pack(msg_fields, values, stamp_s):
-    """A JointState whose ``name`` labels ``position`` (stamp in problem seconds)."""
+    """Build a JointState whose ``name`` labels ``position`` (stamp in problem seconds)."""
     m = JointState()
     m.header.stamp.sec, m.header.stamp.nanosec = tp.to_stamp(stamp_s)
     m.header.frame_id = 'problem_time'
@@ -114,7 +116,7 @@ def pack(msg_fields, values, stamp_s):
 
 
 def unpack(msg):
-    """dict name -> value of a packed JointState."""
+    """Return the dict name -> value of a packed JointState."""
     return dict(zip(msg.name, msg.position))
 
 
@@ -123,7 +125,8 @@ def status_json(**kw):
 
 
 def init_or_report(name, args=None):
-    """rclpy.init for a node process; a bad --ros-args is one error line (False), no traceback.
+    """
+    rclpy.init for a node process; a bad --ros-args is one error line (False), no traceback.
 
     Also ties the process to the run that started it (it gets SIGTERM when that process
     dies) and shortens the interpreter's thread switch interval so that the real-time frame
@@ -135,13 +138,14 @@ def init_or_report(name, args=None):
     try:
         rclpy.init(args=args)
         return True
-    except Exception as e:  # noqa: BLE001  (rclpy raises plain RuntimeError/RCLError here)
+    except (RuntimeError, ValueError) as e:   # every rclpy init error is a RuntimeError
         print(f'{name}: error: ' + ' '.join(str(e).split())[:300], file=sys.stderr)
         return False
 
 
 def die_with_parent():
-    """If started by a supervisor, get SIGTERM when it dies (Linux PR_SET_PDEATHSIG).
+    """
+    If started by a supervisor, get SIGTERM when it dies (Linux PR_SET_PDEATHSIG).
 
     Done in the child itself after exec (not in a pre-exec hook, which is unsafe in a
     process with threads); if the supervisor is already gone, exit at once.
@@ -160,7 +164,8 @@ def die_with_parent():
 
 
 def make_thread_realtime(priority=20):
-    """Give the calling thread SCHED_FIFO priority where the OS allows it; True if it did.
+    """
+    Give the calling thread SCHED_FIFO priority where the OS allows it; True if it did.
 
     The frame threads sleep until absolute deadlines; real-time scheduling makes them wake
     on time even when the other loop processes keep both cores busy.

@@ -1,9 +1,15 @@
-"""Topic names, types and message field layouts of the hybrid loop (no ROS import).
+"""
+Topic names, types and message field layouts of the hybrid loop (no ROS import).
 
 Loop values travel in ``sensor_msgs/msg/JointState``: ``name`` labels every entry of
 ``position``, so each message describes itself in Foxglove and in the analysis; ``seq`` is a
 per-publisher counter from which a lost or reordered message is detected.
 """
+
+#: ROS node names of a run's processes (each is also the executable's and the module's name)
+PLANT = 'analog_plant'
+COMPUTER = 'digital_computer'
+RECORDER = 'hybrid_recorder'
 
 STATE = '/plant/state'
 APPLIED = '/plant/applied'
@@ -45,6 +51,11 @@ LOCKSTEP_WINDOW = 2500
 #: history depth of the loop topics (must exceed LOCKSTEP_WINDOW)
 LOOP_DEPTH = 5000
 
+#: ROS domain ids a user may name (the DDS port mapping's limit)
+DOMAIN_RANGE = (0, 232)
+#: the domain ids a supervisor takes for its runs, one per run on a machine
+RUN_DOMAINS = range(1, 101)
+
 #: environment variable by which a supervisor tells its node processes its pid
 PARENT_ENV = 'HYBRID_PARENT_PID'
 
@@ -61,18 +72,19 @@ EXIT_MEANING = {EXIT_DONE: 'run complete', EXIT_FAILED: 'failed', EXIT_BAD_PARAM
 
 
 def is_plant_final(status):
-    """True for the plant's end-of-run status (``done`` or ``overload``)."""
-    return status.get('node', 'analog_plant') == 'analog_plant' and \
+    """Tell whether ``status`` is the plant's end-of-run status (``done`` or ``overload``)."""
+    return status.get('node', PLANT) == PLANT and \
         status.get('state') in ('done', 'overload')
 
 
 def is_computer_final(status):
-    """True for the computer's final report."""
-    return status.get('node') == 'digital_computer' and status.get('state') == 'final'
+    """Tell whether ``status`` is the computer's final report."""
+    return status.get('node') == COMPUTER and status.get('state') == 'final'
 
 
 def sent_counts(plant_final, computer_final, clock):
-    """Messages each loop topic's publisher says it sent, from the final statuses.
+    """
+    Messages each loop topic's publisher says it sent, from the final statuses.
 
     Either status may be None (not received); its topics are then left out.
     """

@@ -1,28 +1,35 @@
-"""Root and error analysis of a recorded run (no ROS needed).
+"""
+Root and error analysis of a recorded run (no ROS needed).
 
 The closed-loop roots are identified from the recorded sampled signals alone with a
 multi-channel matrix-pencil (Ho-Kalman) fit: after its initial disturbance the loop runs
 free, so its sampled signals are sums of modes z_i^j.  The model order is where the
-Hankel singular values drop most above a noise floor set by the clock (rounding for lockstep, timing
-jitter for wall runs); the fit is never given the analytic roots.
+Hankel singular values drop most above a noise floor set by the clock (rounding for
+lockstep, timing jitter for wall runs); the fit is never given the analytic roots.
 """
-
-
-import numpy as np
 
 from compensators import ConfigError, LoopConfig
 from compensators.loop import z_to_s
+from compensators.rates import complex_pairs
 from compensators.sim import DigitalComputer, ideal_solution
 from hybrid_common import topics as tp
+import numpy as np
 
 from .errors import ToolError
 from .integrity import sequence_check
 
-__all__ = ['analyze', 'identify_modes', 'AnalysisError', 'completeness', 'consistency',
-           'clean_stretch', 'VERDICTS']
+__all__ = ['AnalysisError', 'analyze', 'clean_stretch', 'completeness', 'consistency',
+           'final_reports', 'identify_modes', 'is_verdict', 'timing', 'VERDICTS']
 
 #: verdicts of an analysis: the loop's stability, or why it cannot be given for the whole run
 VERDICTS = ('stable', 'UNSTABLE', 'INCOMPLETE', 'MISMATCH')
+
+
+def is_verdict(verdict):
+    """Return True for a verdict on the whole run (``stable`` or ``UNSTABLE``)."""
+    return verdict in VERDICTS[:2]
+
+
 #: relative tolerance of the lockstep self-consistency checks (rounding is ~1e-15)
 CONSISTENCY_TOL = 1e-9
 
@@ -32,7 +39,8 @@ class AnalysisError(ToolError):
 
 
 def identify_modes(signals, rel_tol=1e-8, max_order=16):
-    """Modes z_i of a multi-channel free response by the matrix-pencil method.
+    """
+    Identify the modes z_i of a multi-channel free response (matrix-pencil method).
 
     Parameters
     ----------
@@ -43,6 +51,7 @@ def identify_modes(signals, rel_tol=1e-8, max_order=16):
         model order is where the singular values drop most (largest ratio of neighbours)
         above that floor.
     max_order : int
+        Largest model order considered.
 
     Returns
     -------
@@ -50,6 +59,7 @@ def identify_modes(signals, rel_tol=1e-8, max_order=16):
         Identified modes, sorted by decreasing modulus.
     sv : ndarray
         Normalised Hankel singular values (for the order decision).
+
     """
     x = np.asarray(signals, dtype=float)
     if x.ndim == 1:
@@ -99,7 +109,8 @@ def final_reports(rec):
 
 
 def timing(rec, stretch=None):
-    """Realised sample period and release delay (problem seconds) and message integrity.
+    """
+    Realised sample period and release delay (problem seconds) and message integrity.
 
     ``stretch`` (a boolean mask over the outputs sorted by j) limits the timing to the clean
     samples; the integrity counts always cover the whole recording, from sequence number 0
@@ -114,7 +125,8 @@ def timing(rec, stretch=None):
     delay = []
     if ap['j'].size and j_s.size:
         ts_by_j = dict(zip(j_s.astype(int), t_s))
-        delay = [ta - ts_by_j[int(j)] for j, ta in zip(ap['j'], ap['t_applied']) if int(j) in ts_by_j]
+        delay = [ta - ts_by_j[int(j)] for j, ta in zip(ap['j'], ap['t_applied'])
+                 if int(j) in ts_by_j]
     res = {'period': _stats(period), 'delay': _stats(delay),
            'nominal_period': rec.config.loop.period, 'nominal_delay': rec.config.loop.tau}
     plant, comp = final_reports(rec)
@@ -129,7 +141,7 @@ def timing(rec, stretch=None):
     src = comp or {}
     if not src:
         for d in reversed(rec.diagnostics):
-            if d['name'] == 'digital_computer':
+            if d['name'] == tp.COMPUTER:
                 src = {k: float(v) for k, v in d['values'].items()
                        if k in ('overruns', 'missed', 'stale', 'late_releases')}
                 break
@@ -140,7 +152,8 @@ def timing(rec, stretch=None):
 
 
 def clean_stretch(rec):
-    """The longest run of samples fit to identify roots from.
+    """
+    Find the longest run of samples fit to identify roots from.
 
     Returns ``(mask, reasons)``: ``mask`` over the outputs sorted by j marks the longest run
     of consecutive j whose sample instants and sampled states both move forward (no gap, no
@@ -181,7 +194,7 @@ def clean_stretch(rec):
 
 
 def completeness(rec, tm):
-    """What keeps a verdict from covering the whole run (list of one-line reasons)."""
+    """List what keeps a verdict from covering the whole run (one-line reasons)."""
     reasons = list(rec.damage)
     if rec.truncated and not any('TRUNCATED' in r for r in reasons):
         reasons.append(f'TRUNCATED recording: {rec.messages_used} messages recovered')
@@ -203,7 +216,8 @@ def completeness(rec, tm):
 
 
 def consistency(rec, mask):
-    """Check a recording against its own configuration (list of one-line mismatches).
+    """
+    Check a recording against its own configuration (list of one-line mismatches).
 
     Lockstep: every sample instant is j T and every output took effect at its release
     instant (j + tau/T) T.  Both clocks: the computed m and the released y are recomputed
@@ -259,10 +273,6 @@ def consistency(rec, mask):
     return bad
 
 
-def _pairs(a):
-    return [[float(v.real), float(v.imag)] for v in a]
-
-
 def _root_info(z, period):
     s = z_to_s(z, period)
     info = []
@@ -288,7 +298,8 @@ def _match(ident_s, anal_s):
 
 
 def analyze(rec, rel_tol=None):
-    """Full analysis of a :class:`~hybrid_tools.recording.Recording` as a JSON-ready dict.
+    """
+    Full analysis of a :class:`~hybrid_tools.recording.Recording` as a JSON-ready dict.
 
     The roots are identified from the longest clean stretch of samples only (never across a
     gap or a stale sample).  ``verdict`` is ``stable`` or ``UNSTABLE`` for a whole, consistent
@@ -303,7 +314,8 @@ def analyze(rec, rel_tol=None):
     n_all = int(rec.output['j'].size)
     n = int(mask.sum())
     if n < 8:
-        extra = (f' (truncated file: {rec.messages_used} messages recovered)' if rec.truncated else '')
+        extra = (f' (truncated file: {rec.messages_used} messages recovered)'
+                 if rec.truncated else '')
         why = f'; {"; ".join(stretch_reasons)}' if stretch_reasons and n_all >= 8 else ''
         raise AnalysisError(f'{rec.path}: only {n} consecutive clean digital samples recorded '
                             f'(of {n_all}); at least 8 are needed{extra}{why}')
@@ -333,10 +345,10 @@ def analyze(rec, rel_tol=None):
         'index_damaged': rec.index_damaged, 'problems': rec.problems,
         'incomplete': incomplete, 'mismatch': mismatch,
         'timing': tm,
-        'identified': {'z': _pairs(z_id), 's': _pairs(s_id), 'roots': id_info,
+        'identified': {'z': complex_pairs(z_id), 's': complex_pairs(s_id), 'roots': id_info,
                        'order': int(z_id.size), 'singular_values': [float(v) for v in sv[:20]],
                        'rel_tol': rel_tol, 'period_used': t_real},
-        'analytic': {'z': _pairs(an.z), 's': _pairs(an.s), 'roots': an_info,
+        'analytic': {'z': complex_pairs(an.z), 's': complex_pairs(an.s), 'roots': an_info,
                      'stable': bool(an.stable), 'spectral_radius': an.spectral_radius},
     }
     # the analytic model at the realised timing
@@ -350,7 +362,8 @@ def analyze(rec, rel_tol=None):
             result['realised_model_error'] = f'no analytic model at the realised timing: {e}'
     if real is not None:
         ar = analytic_roots(real)
-        result['analytic_realised'] = {'z': _pairs(ar.z), 's': _pairs(ar.s), 'period': t_real,
+        result['analytic_realised'] = {'z': complex_pairs(ar.z), 's': complex_pairs(ar.s),
+                                       'period': t_real,
                                        'tau': real.tau, 'stable': bool(ar.stable),
                                        'spectral_radius': ar.spectral_radius}
         ref_s = ar.s
@@ -389,52 +402,3 @@ def analyze(rec, rel_tol=None):
     else:
         result['error'] = None
     return result
-
-
-def plot(rec, result, path):
-    """Time histories (with the held-output staircase) and the s-plane, one figure."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    from compensators import locus
-    loop = rec.config.loop
-    st = rec.state
-    fig = plt.figure(figsize=(13, 5.5))
-    ax1 = fig.add_subplot(1, 2, 1)
-    t = st['t']
-    ax1.plot(t, st['alpha'], label='alpha (rad)')
-    ax1.plot(t, st['Q'], label='Q (rad/s)')
-    ax1.step(t, st['u'], where='post', lw=0.8, label='held input u')
-    if t.size:
-        ideal = ideal_solution(loop, t)
-        ax1.plot(t, ideal[:, 1], 'k--', lw=0.8, label='ideal alpha')
-    ax1.set_xlabel('problem time (s)')
-    ax1.set_title(f'{loop.compensator.spec}, M_Q={loop.mq:g}, N={loop.samples_per_cycle:.3g}, '
-                  f'tau/T={loop.tau_over_t:g} ({rec.config.clock})', fontsize=9)
-    ax1.legend(fontsize=8)
-    ax1.grid(True, lw=0.3)
-    ax2 = fig.add_subplot(1, 2, 2)
-    ns = np.geomspace(400, 3, 300)
-    loc = locus(loop, ns)
-    pr = loc.principal
-    ax2.plot(loc.s[pr].real, loc.s[pr].imag, '.', ms=1.5, color='tab:blue', label='analytic locus (principal)')
-    ax2.plot(loc.s[~pr].real, loc.s[~pr].imag, '.', ms=1.0, color='tab:blue', alpha=0.3,
-             label='analytic locus (extra)')
-    a = np.array(result['analytic']['s'])
-    if a.size:
-        ax2.plot(a[:, 0], a[:, 1], 's', mfc='none', color='k', label='analytic roots, this T')
-    i = np.array(result['identified']['s'])
-    if i.size:
-        ax2.plot(i[:, 0], i[:, 1], 'x', color='tab:red', ms=8, label='identified from the run')
-    ax2.axvline(0, color='k', lw=0.8)
-    lim = max(3.0, float(np.nanmax(np.abs(a[:, 1]))) * 1.3 if a.size else 3.0)
-    ax2.set_xlim(-lim, lim * 0.6)
-    ax2.set_ylim(-lim, lim)
-    ax2.set_xlabel('Re s')
-    ax2.set_ylabel('Im s')
-    ax2.set_title('s-plane: ' + ('stable' if result['stable'] else 'UNSTABLE'), fontsize=9)
-    ax2.legend(fontsize=7)
-    ax2.grid(True, lw=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)

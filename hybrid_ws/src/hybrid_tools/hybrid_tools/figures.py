@@ -1,10 +1,20 @@
-"""Root-locus figures in the style of the paper's Figures 4 to 8."""
+"""
+Every figure the tools draw: root loci (the paper's Figures 4 to 8), a run, a sweep.
 
+matplotlib is imported on first use (with the Agg backend), so the commands that draw
+nothing start without it.
+"""
+
+import math
+
+from compensators import locus, LoopConfig, stability_limit
+from compensators.loop import eigenvalues
+from compensators.sim import ideal_solution
 import numpy as np
 
-from compensators import LoopConfig, locus
+from .campaign import interpolated_limit
 
-__all__ = ['locus_figure', 'MARKS']
+__all__ = ['locus_figure', 'MARKS', 'run_figure', 'sweep_figure']
 
 #: samples per cycle annotated along each locus
 MARKS = (4, 6, 8, 10, 13, 16, 20, 28, 40, 64, 100)
@@ -19,7 +29,8 @@ def _plt():
 
 
 def locus_figure(base, mqs, out, n_min=3.0, n_max=1000.0, title=None, plane='both'):
-    """Draw the root loci of ``base`` (a LoopConfig) for several M_Q on one sheet.
+    """
+    Draw the root loci of ``base`` (a LoopConfig) for several M_Q on one sheet.
 
     Parameters
     ----------
@@ -29,7 +40,13 @@ def locus_figure(base, mqs, out, n_min=3.0, n_max=1000.0, title=None, plane='bot
         Damping derivatives, one locus each.
     out : str or path
         PNG file to write.
+    n_min, n_max : float
+        Samples per cycle the loci run over.
+    title : str, optional
+        Figure title (default: names the compensator and tau/T).
     plane : {'both', 's', 'z'}
+        Which root planes to draw.
+
     """
     plt = _plt()
     panels = {'both': ('s', 'z'), 's': ('s',), 'z': ('z',)}[plane]
@@ -92,3 +109,109 @@ def locus_figure(base, mqs, out, n_min=3.0, n_max=1000.0, title=None, plane='bot
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def run_figure(rec, result, path):
+    """
+    Draw a run's time histories (with the held-output staircase) and its s-plane.
+
+    ``result`` is :func:`~hybrid_tools.analysis.analyze`'s result for ``rec``.
+    """
+    plt = _plt()
+    loop = rec.config.loop
+    st = rec.state
+    fig = plt.figure(figsize=(13, 5.5))
+    ax1 = fig.add_subplot(1, 2, 1)
+    t = st['t']
+    ax1.plot(t, st['alpha'], label='alpha (rad)')
+    ax1.plot(t, st['Q'], label='Q (rad/s)')
+    ax1.step(t, st['u'], where='post', lw=0.8, label='held input u')
+    if t.size:
+        ideal = ideal_solution(loop, t)
+        ax1.plot(t, ideal[:, 1], 'k--', lw=0.8, label='ideal alpha')
+    ax1.set_xlabel('problem time (s)')
+    ax1.set_title(f'{loop.compensator.spec}, M_Q={loop.mq:g}, N={loop.samples_per_cycle:.3g}, '
+                  f'tau/T={loop.tau_over_t:g} ({rec.config.clock})', fontsize=9)
+    ax1.legend(fontsize=8)
+    ax1.grid(True, lw=0.3)
+    ax2 = fig.add_subplot(1, 2, 2)
+    ns = np.geomspace(400, 3, 300)
+    loc = locus(loop, ns)
+    pr = loc.principal
+    ax2.plot(loc.s[pr].real, loc.s[pr].imag, '.', ms=1.5, color='tab:blue',
+             label='analytic locus (principal)')
+    ax2.plot(loc.s[~pr].real, loc.s[~pr].imag, '.', ms=1.0, color='tab:blue', alpha=0.3,
+             label='analytic locus (extra)')
+    a = np.array(result['analytic']['s'])
+    if a.size:
+        ax2.plot(a[:, 0], a[:, 1], 's', mfc='none', color='k', label='analytic roots, this T')
+    i = np.array(result['identified']['s'])
+    if i.size:
+        ax2.plot(i[:, 0], i[:, 1], 'x', color='tab:red', ms=8, label='identified from the run')
+    ax2.axvline(0, color='k', lw=0.8)
+    lim = max(3.0, float(np.nanmax(np.abs(a[:, 1]))) * 1.3 if a.size else 3.0)
+    ax2.set_xlim(-lim, lim * 0.6)
+    ax2.set_ylim(-lim, lim)
+    ax2.set_xlabel('Re s')
+    ax2.set_ylabel('Im s')
+    ax2.set_title('s-plane: ' + ('stable' if result['stable'] else 'UNSTABLE'), fontsize=9)
+    ax2.legend(fontsize=7)
+    ax2.grid(True, lw=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def sweep_figure(base, results, path):
+    """
+    Draw a sweep: identified against analytic largest |z|, and every run's roots.
+
+    Returns False (and draws nothing) when no run of the sweep succeeded.
+    """
+    plt = _plt()
+    ok = sorted((r for r in results if not r.get('error')), key=lambda r: r['n'])
+    if not ok:
+        return False
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.8))
+    lo = min(r['n'] for r in ok) * 0.9
+    hi = max(r['n'] for r in ok) * 1.1
+    grid = np.geomspace(hi, lo, 400)
+    per = 2 * math.pi / (base.loop.wn * grid)
+    rad = np.nanmax(np.abs(eigenvalues(base.loop, per)), axis=1)
+    a1.plot(grid, rad, 'k-', lw=1, label='analytic largest |z|')
+    a1.plot([r['n'] for r in ok], [r['identified_radius'] for r in ok], 'o', mfc='none',
+            color='tab:red',
+            label='identified from each run')
+    a1.axhline(1.0, color='gray', lw=0.8)
+    lim = stability_limit(base.loop).samples_per_cycle
+    if lim:
+        a1.axvline(lim, color='tab:blue', ls='--', lw=0.8, label=f'analytic limit {lim:.2f}')
+    meas = interpolated_limit(results)
+    if meas:
+        a1.axvline(meas, color='tab:red', ls=':', lw=1,
+                   label=f'measured limit {meas:.2f} (identified |z| = 1)')
+    a1.set_xlabel('samples per cycle')
+    a1.set_ylabel('largest |z|')
+    a1.legend(fontsize=8)
+    a1.grid(True, lw=0.3)
+    for r in ok:
+        an = np.array(r['analytic_s'])
+        idn = np.array(r['identified_s'])
+        a2.plot(an[:, 0], an[:, 1], 's', mfc='none', ms=5, color='k')
+        if idn.size:
+            a2.plot(idn[:, 0], idn[:, 1], 'x', ms=5, color='tab:red')
+    a2.plot([], [], 's', mfc='none', color='k', label='analytic roots')
+    a2.plot([], [], 'x', color='tab:red', label='identified roots')
+    a2.axvline(0, color='k', lw=0.8)
+    a2.set_xlim(-6, 2)
+    a2.set_ylim(0, 9)
+    a2.set_xlabel('Re s')
+    a2.set_ylabel('Im s')
+    a2.legend(fontsize=8)
+    a2.grid(True, lw=0.3)
+    fig.suptitle(f'Measured vs analytic: {base.loop.compensator.spec}, M_Q = {base.loop.mq:g}, '
+                 f'{base.clock}', fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True

@@ -9,7 +9,8 @@ __all__ = ['SequenceCheck', 'sequence_check']
 
 @dataclass(frozen=True)
 class SequenceCheck:
-    """What a stream of sequence numbers says about the messages of one publisher.
+    """
+    What a stream of sequence numbers says about the messages of one publisher.
 
     Attributes
     ----------
@@ -26,6 +27,7 @@ class SequenceCheck:
         Numbers at or beyond ``expected`` (more than the publisher said it sent).
     invalid : int
         Entries that are not whole non-negative numbers.
+
     """
 
     received: int
@@ -44,7 +46,8 @@ class SequenceCheck:
 
 
 def sequence_check(seq, expected=None):
-    """Check the counters ``seq`` of one publisher, which numbers from 0.
+    """
+    Check the counters ``seq`` of one publisher, which numbers from 0.
 
     Parameters
     ----------
@@ -53,6 +56,7 @@ def sequence_check(seq, expected=None):
     expected : int, optional
         How many the publisher said it sent (its final counter + 1); without it the tail
         cannot be judged and the largest number received stands in.
+
     """
     seq = np.asarray(seq, dtype=float)
     ok = np.isfinite(seq) & (seq >= 0) & (seq == np.round(seq)) & (seq < 2 ** 53)

@@ -1,55 +1,100 @@
-"""The paper's claims regenerated from the exact discrete model."""
+"""
+The paper's claims regenerated from the exact discrete model (and, optionally, runs).
 
+Each claim is a :class:`Claim` with a key; a claim's quantity is computed from the exact
+model for one case (M_Q, compensator) and set against the paper's figure.  With
+``measured`` the stability limits (and their crossing frequencies) are also located by
+distributed lockstep runs alone, matched to the claims by their case.
+"""
+
+from dataclasses import asdict, dataclass
 import os
 import time
 
-from compensators import LoopConfig, accuracy_bound, stability_limit
+from compensators import accuracy_bound, LoopConfig, RunConfig, stability_limit
+import numpy as np
 
+from .campaign import run_sweep
 from .figures import locus_figure
 
-__all__ = ['claims', 'paper_table', 'write_paper']
+__all__ = ['Claim', 'CLAIMS', 'claims', 'paper_table', 'paper_table_measured', 'write_paper']
+
+#: what a claim measures: a stability limit, the crossing frequency there (rad/s, or in units
+#: of wn), or the 10 % accuracy bound
+QUANTITIES = {
+    'limit': 'stability limit (samples/cycle)',
+    'frequency': 'rad/s',
+    'frequency_ratio': 'crossing frequency / wn',
+    'bound': '10 % accuracy bound (samples/cycle)',
+}
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One figure of the paper: ``quantity`` of the case (``mq``, ``compensator``)."""
+
+    key: str
+    text: str
+    quantity: str
+    mq: float
+    compensator: str
+    paper: float
+    tolerance: float
+
+    @property
+    def case(self):
+        """(M_Q, compensator): the loop the claim is about."""
+        return (self.mq, self.compensator)
+
+
+CLAIMS = (
+    Claim('case3-limit', 'Case III (linear prediction), M_Q = -1.0', 'limit',
+          -1.0, 'linear', 13, 0.10),
+    Claim('case3-frequency', 'Case III (linear prediction), M_Q = -1.0: frequency of the '
+          'crossing roots', 'frequency', -1.0, 'linear', 2.7, 0.10),
+    Claim('case4-limit-0.2', 'Case IV (quadratic prediction), M_Q = -0.2', 'limit',
+          -0.2, 'quadratic', 10, 0.10),
+    Claim('case4-limit-1.0', 'Case IV (quadratic prediction), M_Q = -1.0', 'limit',
+          -1.0, 'quadratic', 28, 0.10),
+    Claim('case3-limit-2.0', 'Case III, unity damping M_Q = -2.0', 'limit',
+          -2.0, 'linear', 25, 0.10),
+    Claim('case1-bound-0.2', 'Case I (no delay), M_Q = -0.2', 'bound', -0.2, 'ideal', 160, 0.15),
+    Claim('case1-bound-1.0', 'Case I (no delay), M_Q = -1.0', 'bound', -1.0, 'ideal', 21, 0.15),
+    Claim('case2-bound-0.2', 'Case II (one-sample delay), M_Q = -0.2', 'bound',
+          -0.2, 'delay', 520, 0.15),
+    Claim('case2-bound-1.0', 'Case II (one-sample delay), M_Q = -1.0', 'bound',
+          -1.0, 'delay', 64, 0.15),
+    Claim('case3-bound-2.0', 'Case III, unity damping M_Q = -2.0 ("at least 30/cycle for '
+          'adequate simulation")', 'bound', -2.0, 'linear', 30, 0.15),
+    Claim('helicopter', 'Helicopter: quadratic prediction on the heavily damped airframe '
+          '(M_Q = -1.0) oscillates at about 8x the natural frequency', 'frequency_ratio',
+          -1.0, 'quadratic', 8, 0.15),
+)
 
 
 def _cfg(mq, comp, tau=None):
     return LoopConfig.make(mq, -1.0, samples_per_cycle=20, compensator=comp, tau_over_t=tau)
 
 
-def claims():
-    """List of dicts: claim, paper figure, ours, relative tolerance, agrees."""
+def _model_value(claim):
+    cfg = _cfg(*claim.case)
+    if claim.quantity == 'bound':
+        return accuracy_bound(cfg).samples_per_cycle
+    lim = stability_limit(cfg)
+    if claim.quantity == 'limit':
+        return lim.samples_per_cycle
+    if lim.frequency is None:
+        return None
+    return lim.frequency if claim.quantity == 'frequency' else lim.frequency / cfg.wn
+
+
+def claims(table=CLAIMS):
+    """Every claim with the model's value: list of dicts (key, claim, kind, paper, ours, ...)."""
     rows = []
-
-    def limit(text, mq, comp, paper, tol, freq_paper=None):
-        r = stability_limit(_cfg(mq, comp))
-        ours = r['samples_per_cycle']
-        rows.append({'claim': text, 'kind': 'stability limit (samples/cycle)', 'paper': paper,
-                     'ours': ours, 'tolerance': tol, 'frequency': r['frequency']})
-        if freq_paper is not None:
-            rows.append({'claim': text + ': frequency of the crossing roots', 'kind': 'rad/s',
-                         'paper': freq_paper, 'ours': r['frequency'], 'tolerance': tol})
-
-    def bound(text, mq, comp, paper, tol):
-        r = accuracy_bound(_cfg(mq, comp))
-        rows.append({'claim': text, 'kind': '10 % accuracy bound (samples/cycle)', 'paper': paper,
-                     'ours': r['samples_per_cycle'], 'tolerance': tol})
-
-    limit('Case III (linear prediction), M_Q = -1.0', -1.0, 'linear', 13, 0.10, 2.7)
-    limit('Case IV (quadratic prediction), M_Q = -0.2', -0.2, 'quadratic', 10, 0.10)
-    limit('Case IV (quadratic prediction), M_Q = -1.0', -1.0, 'quadratic', 28, 0.10)
-    limit('Case III, unity damping M_Q = -2.0', -2.0, 'linear', 25, 0.10)
-    bound('Case I (no delay), M_Q = -0.2', -0.2, 'ideal', 160, 0.15)
-    bound('Case I (no delay), M_Q = -1.0', -1.0, 'ideal', 21, 0.15)
-    bound('Case II (one-sample delay), M_Q = -0.2', -0.2, 'delay', 520, 0.15)
-    bound('Case II (one-sample delay), M_Q = -1.0', -1.0, 'delay', 64, 0.15)
-    bound('Case III, unity damping M_Q = -2.0 ("at least 30/cycle for adequate simulation")',
-          -2.0, 'linear', 30, 0.15)
-    heli = stability_limit(_cfg(-1.0, 'quadratic'))
-    rows.append({'claim': 'Helicopter: quadratic prediction on the heavily damped airframe '
-                          '(M_Q = -1.0) oscillates at about 8x the natural frequency',
-                 'kind': 'crossing frequency / wn', 'paper': 8, 'ours': heli['frequency'] / 1.0,
-                 'tolerance': 0.15})
-    for r in rows:
-        o, p = r['ours'], r['paper']
-        r['agrees'] = o is not None and abs(o - p) <= r['tolerance'] * p
+    for c in table:
+        ours = _model_value(c)
+        rows.append(dict(asdict(c), claim=c.text, kind=QUANTITIES[c.quantity], ours=ours,
+                         agrees=ours is not None and abs(ours - c.paper) <= c.tolerance * c.paper))
     return rows
 
 
@@ -69,13 +114,15 @@ FIGURES = (
     ('fig4_case1_no_delay.png', 'ideal', 's', 'Figure 4 style: case I, no computation delay'),
     ('fig5_case2_delay.png', 'delay', 's', 'Figure 5 style: case II, one-sample delay'),
     ('fig6_case3_linear.png', 'linear', 's', 'Figure 6 style: case III, linear prediction'),
-    ('fig7_case4_quadratic.png', 'quadratic', 's', 'Figure 7 style: case IV, quadratic prediction'),
+    ('fig7_case4_quadratic.png', 'quadratic', 's',
+     'Figure 7 style: case IV, quadratic prediction'),
     ('fig8_case4_zplane.png', 'quadratic', 'z', 'Figure 8 style: case IV in the z-plane'),
 )
 
 
 def write_paper(out_dir, figures=True, measured=False):
-    """Compute the claims, write ``paper.md`` and the figures into ``out_dir``.
+    """
+    Compute the claims, write ``paper.md`` and the figures into ``out_dir``.
 
     With ``measured`` the stability limits are also located by distributed lockstep runs.
     Returns (markdown text, rows, seconds).
@@ -91,21 +138,21 @@ def write_paper(out_dir, figures=True, measured=False):
     if figures:
         for name, comp, plane, title in FIGURES:
             base = _cfg(-1.0, comp)
-            locus_figure(base, (-0.2, -1.0), os.path.join(out_dir, name), title=title, plane=plane)
+            locus_figure(base, (-0.2, -1.0), os.path.join(out_dir, name), title=title,
+                         plane=plane)
     with open(os.path.join(out_dir, 'paper.md'), 'w') as fh:
         fh.write(md + '\n')
     return md, rows, time.perf_counter() - t0
 
 
 def _measure_limit(mq, comp, paper, out_dir, resolution=0.25):
-    """Stability limit located by distributed lockstep runs alone (bracket, then bisect).
+    """
+    Locate a stability limit by distributed lockstep runs alone (bracket, then bisect).
 
     The first grid spans the paper's own figure +-40 %; every verdict comes from a
-    recording's identified roots (and overload), never from the model.
+    recording's identified roots (and overload), never from the model.  Returns
+    (limit, frequency of the identified dominant root there, runs).
     """
-    import numpy as np
-    from compensators import RunConfig
-    from .sweep import run_sweep
     base = RunConfig(loop=_cfg(mq, comp), clock='lockstep', cycles=12.0, fine_steps=10)
     grid = sorted({round(v * 4) / 4 for v in np.linspace(0.6 * paper, 1.4 * paper, 5)})
     res, _ = run_sweep(base, grid, out_dir, progress=False, force=True)
@@ -135,33 +182,36 @@ def _measure_limit(mq, comp, paper, out_dir, resolution=0.25):
 
 
 def add_measured(rows, out_dir):
-    """Fill ``measured`` for the stability-limit rows from distributed runs."""
-    specs = {
-        'Case III (linear prediction), M_Q = -1.0': (-1.0, 'linear', 13),
-        'Case IV (quadratic prediction), M_Q = -0.2': (-0.2, 'quadratic', 10),
-        'Case IV (quadratic prediction), M_Q = -1.0': (-1.0, 'quadratic', 28),
-        'Case III, unity damping M_Q = -2.0': (-2.0, 'linear', 25),
-    }
-    cache, runs = {}, 0
-    for key, (mq, comp, paper) in specs.items():
-        sub = os.path.join(out_dir, 'measured', f'{comp}_{-mq:g}')
-        cache[key] = _measure_limit(mq, comp, paper, sub)
-        runs += cache[key][2]
+    """
+    Fill ``measured`` for the stability-limit and crossing-frequency rows from runs.
+
+    One measurement per case with a stability-limit claim; the accuracy bounds stay
+    model-only (``measured`` None).  Returns the number of runs.
+    """
+    found, runs = {}, 0
+    for c in CLAIMS:
+        if c.quantity == 'limit' and c.case not in found:
+            sub = os.path.join(out_dir, 'measured', f'{c.compensator}_{-c.mq:g}')
+            found[c.case] = _measure_limit(c.mq, c.compensator, c.paper, sub)
+            runs += found[c.case][2]
     for r in rows:
-        c = r['claim']
-        if c in cache and r['kind'].startswith('stability'):
-            r['measured'] = cache[c][0]
-        elif c.endswith(': frequency of the crossing roots') and c[:-33] in cache:
-            r['measured'] = cache[c[:-33]][1]
-        elif c.startswith('Helicopter'):
-            r['measured'] = cache['Case IV (quadratic prediction), M_Q = -1.0'][1]
-        else:
-            r['measured'] = None
+        got = found.get((r['mq'], r['compensator']))
+        r['measured'] = None
+        if got is None or r['quantity'] == 'bound':
+            continue
+        limit, freq, _ = got
+        if r['quantity'] == 'limit':
+            r['measured'] = limit
+        elif freq is not None:
+            wn = _cfg(r['mq'], r['compensator']).wn
+            r['measured'] = freq if r['quantity'] == 'frequency' else freq / wn
     return runs
 
 
 def paper_table_measured(rows):
-    lines = ['| claim | quantity | paper | ours (model) | measured (distributed runs) | agrees (tolerance) |',
+    """Markdown table of the claims with the measured column."""
+    lines = ['| claim | quantity | paper | ours (model) | measured (distributed runs) '
+             '| agrees (tolerance) |',
              '|---|---|---:|---:|---:|---|']
     for r in rows:
         ours = 'none' if r['ours'] is None else f"{r['ours']:.2f}"

@@ -1,4 +1,5 @@
-"""Reading a run's MCAP recording without ROS (mcap reader; CDR decoded in hybrid_common.cdr).
+"""
+Reading a run's MCAP recording without ROS (mcap reader; CDR decoded in hybrid_common.cdr).
 
 Every chunk is checked against its CRC and the data section against its CRC.  Damage is
 never read as data: a chunk that fails its CRC (or has none, which this project's recorder
@@ -7,18 +8,22 @@ are recovered through the summary's chunk index where it is intact.  What was fo
 :attr:`Recording.problems`; ``truncated`` says that messages are missing.
 """
 
+from dataclasses import dataclass, field
 import io
 import json
 import math
 import os
 import struct
-from dataclasses import dataclass, field
-
-import numpy as np
 
 from compensators import ConfigError, RunConfig
 from hybrid_common import topics as tp
-from hybrid_common.cdr import CdrError, decode_joint_state, decode_string
+from hybrid_common.cdr import CdrError, decode_diagnostics, decode_joint_state, decode_string
+from mcap.exceptions import McapError
+from mcap.records import Channel, Chunk, ChunkIndex, DataEnd, Footer, Message, Metadata, Schema, \
+    Statistics
+from mcap.stream_reader import breakup_chunk, CRCValidationError, StreamReader
+import numpy as np
+from zstandard import ZstdError
 
 from .errors import ToolError
 
@@ -27,6 +32,10 @@ __all__ = ['Recording', 'RecordingError', 'read_recording', 'scan_messages', 'Mc
 MAGIC = b'\x89MCAP0\r\n'
 #: no record of ours is near this large; a longer length field is damage
 RECORD_LIMIT = 64 << 20
+#: what reading damaged bytes raises: the mcap reader's own errors, short reads, bad lengths
+#: and text, and the decompressors' errors (lz4's are RuntimeErrors)
+DAMAGE = (McapError, struct.error, ValueError, EOFError, OSError, KeyError, UnicodeDecodeError,
+          IndexError, MemoryError, StopIteration, RuntimeError, ZstdError)
 
 
 class RecordingError(ToolError):
@@ -45,7 +54,8 @@ class RawMessage:
 
 
 class McapScan:
-    """All messages of an MCAP file whose CRCs hold, and an account of any damage.
+    """
+    All messages of an MCAP file whose CRCs hold, and an account of any damage.
 
     Attributes
     ----------
@@ -59,6 +69,7 @@ class McapScan:
         True when messages are known or likely to be missing.
     index_damaged : bool
         The index or summary is damaged but every chunk was read.
+
     """
 
     def __init__(self, path):
@@ -87,9 +98,6 @@ class McapScan:
 
     # ---- the stream pass --------------------------------------------------------------
     def _stream(self, fh):
-        from mcap.exceptions import McapError
-        from mcap.records import DataEnd, Footer
-        from mcap.stream_reader import CRCValidationError, StreamReader
         reader = StreamReader(fh, skip_magic=False, emit_chunks=True, validate_crcs=True,
                               record_size_limit=RECORD_LIMIT)
         saw_end = False
@@ -110,8 +118,7 @@ class McapScan:
                                          f'chunks): all {len(self.messages)} messages read')
                 return
             self.problems.append(f'damaged record ({e})')
-        except (McapError, struct.error, ValueError, EOFError, OSError, KeyError,
-                UnicodeDecodeError, IndexError, MemoryError) as e:
+        except DAMAGE as e:
             if saw_end:
                 # the summary after the data is damaged: every chunk was read
                 self.index_damaged = True
@@ -124,7 +131,6 @@ class McapScan:
         self._recover(fh)
 
     def _record(self, rec):
-        from mcap.records import Channel, Chunk, Message, Metadata, Schema
         if isinstance(rec, Schema):
             self.schemas.setdefault(rec.id, rec)
         elif isinstance(rec, Channel):
@@ -137,7 +143,6 @@ class McapScan:
             self._message(rec)
 
     def _chunk(self, chunk):
-        from mcap.stream_reader import CRCValidationError, breakup_chunk
         key = (chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size)
         if key in self._chunks_read:
             return
@@ -155,7 +160,7 @@ class McapScan:
             self.truncated = True
             self.problems.append('a chunk fails its CRC: its messages were skipped')
             return
-        except Exception as e:  # noqa: BLE001  (a decompressor's own error types)
+        except DAMAGE as e:
             self._bad_chunks += 1
             self.truncated = True
             self.problems.append(f'a chunk cannot be decompressed ({type(e).__name__}): its '
@@ -175,14 +180,13 @@ class McapScan:
     # ---- recovery through the summary -----------------------------------------------------
     def _recover(self, fh):
         """Read the chunks the stream pass did not reach, through the summary's chunk index."""
-        from mcap.records import ChunkIndex, Footer, Statistics
-        from mcap.stream_reader import StreamReader
         try:
             fh.seek(-(8 + 29), os.SEEK_END)
             tail = fh.read(8 + 29)
             if tail[-8:] != MAGIC or tail[0] != 0x02:
                 raise ValueError('no footer')
-            footer = next(iter(StreamReader(io.BytesIO(tail[:-8] + MAGIC), skip_magic=True).records))
+            reader = StreamReader(io.BytesIO(tail[:-8] + MAGIC), skip_magic=True)
+            footer = next(iter(reader.records))
             if not isinstance(footer, Footer) or footer.summary_start == 0:
                 raise ValueError('no summary')
             fh.seek(footer.summary_start)
@@ -199,7 +203,7 @@ class McapScan:
                     break
                 else:
                     self._record(r)        # schemas, channels and metadata repeated there
-        except Exception:  # noqa: BLE001  (any damage in the tail: no summary to use)
+        except DAMAGE:                     # any damage in the tail: no summary to use
             self.truncated = True
             return
         missing = 0
@@ -214,7 +218,7 @@ class McapScan:
                                              emit_chunks=True,
                                              record_size_limit=RECORD_LIMIT).records))
                 self._chunk(rec)
-            except Exception:  # noqa: BLE001  (that chunk is damaged too)
+            except DAMAGE:                 # that chunk is damaged too
                 missing += 1
         expected = stats.message_count if stats is not None else None
         if missing or self._bad_chunks or (expected is not None and len(self.messages) < expected):
@@ -239,7 +243,8 @@ def scan_messages(path):
 
 @dataclass
 class Recording:
-    """Decoded content of one run.
+    """
+    Decoded content of one run.
 
     ``state``, ``output`` and ``applied`` are dicts of numpy arrays keyed by field name
     (see ``hybrid_common.topics``), plus ``log_time`` (wall receipt, s).
@@ -279,7 +284,8 @@ def _columns(rows, names):
 
 
 def read_recording(path, scan=None):
-    """Read and decode a recording; a damaged or truncated file yields what is sound.
+    """
+    Read and decode a recording; a damaged or truncated file yields what is sound.
 
     ``scan`` is the file's :class:`McapScan` when the caller has one already.
 
@@ -287,12 +293,14 @@ def read_recording(path, scan=None):
     ------
     RecordingError
         Missing, empty, not an MCAP file, not made by this project, or nothing recoverable.
+
     """
     scan = McapScan(path) if scan is None else scan
     if 'hybrid_run' not in scan.metadata:
         if scan.problems and not scan.messages:
             raise RecordingError(f'{path}: damaged MCAP file, nothing could be recovered')
-        raise RecordingError(f'{path}: not a recording made by this project (no hybrid_run metadata)')
+        raise RecordingError(f'{path}: not a recording made by this project '
+                             '(no hybrid_run metadata)')
     try:
         cfg = RunConfig.from_dict(json.loads(scan.metadata['hybrid_run']['config']))
     except (ValueError, KeyError, TypeError, ConfigError) as e:
@@ -321,7 +329,8 @@ def read_recording(path, scan=None):
                 d = dict(zip(names, pos))
                 pos = [d[k] for k in layout]
             if not all(math.isfinite(v) for v in pos):
-                bad[(m.topic, 'non-finite values')] = bad.get((m.topic, 'non-finite values'), 0) + 1
+                key = (m.topic, 'non-finite values')
+                bad[key] = bad.get(key, 0) + 1
                 continue
             rows[m.topic].append((m.log_time, pos))
         elif m.topic in other:
@@ -345,22 +354,14 @@ def read_recording(path, scan=None):
 
 def _decode_other(other, problems):
     diags, stats = [], []
-    if other[tp.DIAGNOSTICS]:
-        from mcap_ros2.decoder import DecoderFactory
-        fac = DecoderFactory()
-        n_bad = 0
-        for m in other[tp.DIAGNOSTICS]:
-            try:
-                msg = fac.decoder_for('cdr', m.schema)(m.data)
-                for st in msg.status:
-                    diags.append({'name': st.name, 'level': int.from_bytes(st.level, 'little')
-                                  if isinstance(st.level, bytes) else int(st.level),
-                                  'message': st.message,
-                                  'values': {kv.key: kv.value for kv in st.values}})
-            except Exception:  # noqa: BLE001  (the generic decoder raises many kinds)
-                n_bad += 1
-        if n_bad:
-            problems.append(f'{n_bad} undecodable diagnostics message(s) skipped')
+    n_bad = 0
+    for m in other[tp.DIAGNOSTICS]:
+        try:
+            diags += decode_diagnostics(m.data)
+        except CdrError:
+            n_bad += 1
+    if n_bad:
+        problems.append(f'{n_bad} undecodable diagnostics message(s) skipped')
     n_bad = 0
     for m in other[tp.STATUS]:
         try:
@@ -373,4 +374,3 @@ def _decode_other(other, problems):
     if n_bad:
         problems.append(f'{n_bad} undecodable status message(s) skipped')
     return diags, stats
-

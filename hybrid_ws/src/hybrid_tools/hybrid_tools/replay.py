@@ -1,4 +1,5 @@
-"""Republish a recording onto ROS so that live tools can watch a past run.
+"""
+Republish a recording onto ROS so that live tools can watch a past run.
 
 Only messages whose chunk passed its CRC are published (the same reading as ``analyze``);
 every publisher waits until each matched subscriber has acknowledged everything before the
@@ -28,7 +29,8 @@ def _message_class(name):
 
 
 def replay(path, rate=1.0, domain=None, wait_subscribers=0.0, ack_timeout=30.0):
-    """Publish every sound recorded message, paced by the receipt times / ``rate``.
+    """
+    Publish every sound recorded message, paced by the receipt times / ``rate``.
 
     /clock is republished as recorded (lockstep runs) or derived from the problem time of
     the plant states (wall runs) so that ``use_sim_time`` tools follow the problem time.
@@ -43,6 +45,7 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0, ack_timeout=30.0):
         The file is damaged or cut: what was sound has been replayed.
     ToolError
         The subscribers did not acknowledge every message within ``ack_timeout`` s.
+
     """
     scan = scan_messages(path)
     rec = read_recording(path, scan=scan)     # validates the file (clear error if not ours)

@@ -1,31 +1,38 @@
-"""Vectorised sweeps over samples per cycle: root loci, stability limit, accuracy bound.
+"""
+The loop over sample rates: roots, root loci, stability limit, accuracy bound.
 
 Samples per cycle N = 2 pi / (wn T); tau/T is held fixed along a sweep (as in the paper,
-where tau = T at every rate).
+where tau = T at every rate).  Results are frozen dataclasses with ``to_dict()``.
 """
 
+from dataclasses import asdict, dataclass
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from .loop import eigenvalues, z_to_s
 
-__all__ = ['Locus', 'locus', 'stability_limit', 'accuracy_bound', 'principal_measures',
-           'N_MIN', 'N_MAX']
+__all__ = ['AccuracyBound', 'accuracy_bound', 'complex_pairs', 'Locus', 'locus', 'N_MAX', 'N_MIN',
+           'principal_measures', 'Roots', 'roots', 'stability_limit', 'StabilityLimit']
 
 N_MIN, N_MAX = 2.0, 1000.0
 _TRACK_TOP = 4000.0
 _TRACK_RATIO = 1.01
 
 
+def complex_pairs(values):
+    """[[re, im], ...] of complex values (JSON-ready)."""
+    return [[float(v.real), float(v.imag)] for v in np.asarray(values).ravel()]
+
+
 def _periods(cfg, n):
     return 2.0 * math.pi / (cfg.wn * np.asarray(n, dtype=float))
 
 
-@dataclass
+@dataclass(frozen=True)
 class Locus:
-    """Root locus over samples per cycle.
+    """
+    Root locus over samples per cycle.
 
     Attributes
     ----------
@@ -35,6 +42,7 @@ class Locus:
     z, s : ndarray (P, S) complex
         Roots (NaN where a structural zero root was dropped).
     principal : ndarray (P, S) bool
+
     """
 
     n: np.ndarray
@@ -49,7 +57,8 @@ class Locus:
 
 
 def _track(z, z_start):
-    """Principal mask (P, S) following the two roots that start nearest ``z_start``.
+    """
+    Principal mask (P, S) following the two roots that start nearest ``z_start``.
 
     ``z`` is ordered from the highest rate to the lowest; each step keeps the pair of
     distinct roots closest to the previous principal pair.
@@ -71,7 +80,8 @@ def _track(z, z_start):
 
 
 def locus(cfg, samples_per_cycle):
-    """Roots at each requested samples-per-cycle value, principal roots identified.
+    """
+    Roots at each requested samples-per-cycle value, principal roots identified.
 
     The principal pair is followed by continuation along a dense geometric grid from
     4000 samples/cycle (where it sits next to exp(s_c T)) down to the lowest rate asked.
@@ -100,7 +110,8 @@ def locus(cfg, samples_per_cycle):
 
 
 def principal_measures(loc):
-    """Natural frequency and damping ratio of the principal pair at each locus point.
+    """
+    Natural frequency and damping ratio of the principal pair at each locus point.
 
     For the pair s1, s2: wn^2 = s1 s2 and 2 zeta wn = -(s1 + s2), which covers a
     complex pair and two real roots alike.  Returns (wn, zeta) arrays (NaN where
@@ -121,27 +132,91 @@ def _radius(cfg, n):
     return np.nanmax(np.abs(z), axis=1)
 
 
+@dataclass(frozen=True)
+class StabilityLimit:
+    """
+    Where the loop turns unstable as the sample rate falls.
+
+    Attributes
+    ----------
+    samples_per_cycle : float or None
+        Samples per cycle below which the loop is unstable; None if it is stable at
+        every rate of the range, or unstable at every rate of it.
+    frequency : float or None
+        Oscillation (rad/s) of the root that crosses |z| = 1 there.
+    stable_everywhere, unstable_everywhere : bool
+        Stable at every rate from ``n_min`` to ``n_max``; unstable already at ``n_max``.
+    n_min, n_max : float
+        The range searched.
+
+    """
+
+    samples_per_cycle: float = None
+    frequency: float = None
+    stable_everywhere: bool = False
+    unstable_everywhere: bool = False
+    n_min: float = N_MIN
+    n_max: float = N_MAX
+
+    def to_dict(self):
+        """Plain dict of the fields (JSON-ready)."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class AccuracyBound:
+    """
+    From which sample rate on the principal roots stay accurate.
+
+    Attributes
+    ----------
+    samples_per_cycle : float or None
+        Smallest samples per cycle from which on the principal pair's natural frequency
+        and damping ratio stay within ``tolerance`` and the loop is stable; None if that
+        holds at every rate of the range, or at none.
+    accurate_everywhere, inaccurate_everywhere : bool
+        Accurate down to ``n_min``; inaccurate already at ``n_max``.
+    wn_error, zeta_error : float or None
+        The errors at the bound (relative; absolute for zeta of an undamped plant).
+    tolerance, n_min, n_max : float
+
+    """
+
+    samples_per_cycle: float = None
+    accurate_everywhere: bool = False
+    inaccurate_everywhere: bool = False
+    wn_error: float = None
+    zeta_error: float = None
+    tolerance: float = 0.10
+    n_min: float = N_MIN
+    n_max: float = N_MAX
+
+    def to_dict(self):
+        """Plain dict of the fields (JSON-ready)."""
+        return asdict(self)
+
+
 def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005):
-    """Samples per cycle below which the loop is unstable, and the crossing frequency.
+    """
+    Find the samples per cycle below which the loop is unstable, and the crossing frequency.
 
     Scans from ``n_max`` down to ``n_min`` for the highest rate at which the largest
     nonzero root has |z| >= 1, then bisects the crossing to ``tol`` samples/cycle.
 
     Returns
     -------
-    dict
-        ``samples_per_cycle`` (None if stable at every rate in range),
-        ``frequency`` (rad/s of the crossing root, None likewise),
-        ``unstable_everywhere`` (True if already unstable at ``n_max``).
+    StabilityLimit
+
     """
+    rng = {'n_min': float(n_min), 'n_max': float(n_max)}
     grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.002)) + 2)
     rad = _radius(cfg, grid)
     unstable = rad >= 1.0
     if not unstable.any():
-        return {'samples_per_cycle': None, 'frequency': None, 'unstable_everywhere': False}
+        return StabilityLimit(stable_everywhere=True, **rng)
     i = int(np.argmax(unstable))
     if i == 0:
-        return {'samples_per_cycle': None, 'frequency': None, 'unstable_everywhere': True}
+        return StabilityLimit(unstable_everywhere=True, **rng)
     lo, hi = grid[i], grid[i - 1]            # unstable at lo, stable at hi
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
@@ -154,12 +229,12 @@ def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005):
     z = eigenvalues(cfg, t)[0]
     zc = z[np.nanargmax(np.abs(z))]
     freq = abs(np.angle(zc)) / t[0]
-    return {'samples_per_cycle': float(n_cross), 'frequency': float(freq),
-            'unstable_everywhere': False}
+    return StabilityLimit(samples_per_cycle=float(n_cross), frequency=float(freq), **rng)
 
 
 def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX):
-    """Smallest samples per cycle from which on the principal roots stay accurate.
+    """
+    Find the smallest samples per cycle from which on the principal roots stay accurate.
 
     Accurate means: the principal pair's natural frequency and damping ratio are each
     within ``tolerance`` (relative) of the continuous ones and no root is unstable.
@@ -167,10 +242,10 @@ def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX):
 
     Returns
     -------
-    dict
-        ``samples_per_cycle`` (None if inaccurate already at ``n_max``), the errors at
-        that rate, and ``accurate_everywhere`` (True if accurate down to ``n_min``).
+    AccuracyBound
+
     """
+    rng = {'tolerance': float(tolerance), 'n_min': float(n_min), 'n_max': float(n_max)}
     grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.001)) + 2)
     loc = locus(cfg, grid)
     wn, zeta = principal_measures(loc)
@@ -187,10 +262,10 @@ def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX):
     score = np.where(np.isnan(score), np.inf, score)
     bad = score > 1.0
     if not bad.any():
-        return {'samples_per_cycle': None, 'accurate_everywhere': True, 'inaccurate_at_max': False}
+        return AccuracyBound(accurate_everywhere=True, **rng)
     i = int(np.argmax(bad))
     if i == 0:
-        return {'samples_per_cycle': None, 'accurate_everywhere': False, 'inaccurate_at_max': True}
+        return AccuracyBound(inaccurate_everywhere=True, **rng)
     # interpolate the crossing of score = 1 between grid[i] (bad) and grid[i-1] (good)
     s_lo, s_hi = score[i], score[i - 1]
     if np.isfinite(s_lo) and s_lo != s_hi:
@@ -198,6 +273,52 @@ def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX):
         n_b = grid[i - 1] + frac * (grid[i] - grid[i - 1])
     else:
         n_b = grid[i - 1]
-    return {'samples_per_cycle': float(n_b), 'accurate_everywhere': False,
-            'inaccurate_at_max': False,
-            'wn_error': float(wn_err[i - 1]), 'zeta_error': float(z_err[i - 1])}
+    return AccuracyBound(samples_per_cycle=float(n_b), wn_error=float(wn_err[i - 1]),
+                         zeta_error=float(z_err[i - 1]), **rng)
+
+
+@dataclass(frozen=True)
+class Roots:
+    """
+    Nonzero closed-loop roots at one sample period.
+
+    Attributes
+    ----------
+    z, s : ndarray of complex
+        Roots in the z-plane and s = ln(z)/T, sorted by decreasing |z|.
+    principal : ndarray of bool
+        True for the two roots that continue the continuous roots as T -> 0.
+    period : float
+
+    """
+
+    z: np.ndarray
+    s: np.ndarray
+    principal: np.ndarray
+    period: float
+
+    @property
+    def spectral_radius(self):
+        return float(np.max(np.abs(self.z))) if self.z.size else 0.0
+
+    @property
+    def stable(self):
+        return self.spectral_radius < 1.0
+
+    def to_dict(self):
+        """Roots as [re, im] pairs with |z|, principal flags and stability (JSON-ready)."""
+        return {'z': complex_pairs(self.z), 's': complex_pairs(self.s),
+                'principal': [bool(b) for b in self.principal],
+                'abs_z': [float(abs(v)) for v in self.z], 'stable': bool(self.stable),
+                'spectral_radius': self.spectral_radius, 'period': float(self.period)}
+
+
+def roots(cfg):
+    """Nonzero roots of the loop at ``cfg.period``, principal ones marked by continuation."""
+    loc = locus(cfg, [cfg.samples_per_cycle])
+    z = loc.z[0]
+    keep = ~np.isnan(z)
+    z, pr = z[keep], loc.principal[0][keep]
+    order = np.argsort(-np.abs(z), kind='stable')
+    z, pr = z[order], pr[order]
+    return Roots(z=z, s=z_to_s(z, cfg.period), principal=pr, period=cfg.period)

@@ -1,52 +1,168 @@
-"""`hybrid run`: plant, computer and recorder as separate processes on a private domain.
+"""
+Launching a run: plant, computer and recorder as separate processes on a private domain.
 
-The supervisor starts the three processes, watches their progress (each node rewrites a
+The supervisor takes a ROS domain id of its own (:class:`DomainLock`), starts the three
+node processes with one parameters file, watches their progress (each node rewrites a
 progress file; a process whose counter stops for ``stall_timeout`` seconds is named, with
 what the plant was waiting for and whether the process is stopped), stops them, and then
-checks the outcome against the recording: every process's exit, the computer's outputs
-against the samples taken, and the recording's counts against every publisher's final
-counters.  A run is ``done`` (or ``overload``) only when all of it is there.
+checks the outcome against the recording (:func:`check_outcome`): every process's exit, the
+computer's outputs against the samples taken, and the recording's counts against every
+publisher's final counters.  A run is ``done`` (or ``overload``) only when all of it is there.
+No ROS import here: the nodes are plain subprocesses.
 """
 
+import fcntl
 import json
 import math
 import os
+import random
 import shutil
 import signal
+import subprocess
+import sys
 import tempfile
 import threading
 import time
 
 from compensators import RunConfig
 from hybrid_common import topics as tp
-from hybrid_common.files import OutputError, check_output, finalize, partial_in_use, partial_path
+from hybrid_common.files import check_output, finalize, OutputError, partial_in_use, partial_path
 from hybrid_common.progress import read_progress
 
-from .errors import ToolError
-from .procs import DomainLock, describe_exit, node_command, process_state, ros_env, start_node, \
-    stop_process
+from .analysis import final_reports, timing
+from .args import STALL_TIMEOUT
+from .errors import RunFailed, RunIncomplete
+from .recording import read_recording, RecordingError
 
-__all__ = ['run_loop', 'RunFailed', 'RunIncomplete', 'write_params', 'NODES', 'check_outcome']
+__all__ = ['check_outcome', 'describe_exit', 'DomainLock', 'node_command', 'NODES',
+           'process_state', 'ros_env', 'run_loop', 'RunFailed', 'RunIncomplete', 'start_node',
+           'stop_process', 'write_params']
 
-#: process name, module, ROS node name
-NODES = (('recorder', 'hybrid_recorder.recorder_node', 'hybrid_recorder'),
-         ('digital_node', 'digital_node.computer_node', 'digital_computer'),
-         ('analog_node', 'analog_node.plant_node', 'analog_plant'))
-
-#: seconds without progress after which a process is declared stalled
-STALL_TIMEOUT = 60.0
+_LOCK_DIR = os.path.join(tempfile.gettempdir(), 'hybrid-ros-domains')
 
 
-class RunFailed(ToolError):
-    """A node died, stalled or the run is incomplete; the message says which and how."""
+class DomainLock:
+    """
+    Hold an exclusive lock on a ROS domain id for this machine (``topics.RUN_DOMAINS``).
+
+    Parallel runs (tests, sweeps) each take their own domain, so they never cross-talk.
+    """
+
+    def __init__(self, preferred=None):
+        os.makedirs(_LOCK_DIR, exist_ok=True)
+        ids = list(tp.RUN_DOMAINS)
+        random.shuffle(ids)
+        if preferred is not None:
+            ids = [int(preferred)]
+        self.fh = None
+        for i in ids:
+            fh = open(os.path.join(_LOCK_DIR, f'{i}.lock'), 'w')
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.close()
+                continue
+            self.fh, self.domain = fh, i
+            break
+        if self.fh is None:
+            if preferred is not None:
+                raise RunFailed(f'ROS domain {preferred} is taken by another run on this machine')
+            raise RunFailed(f'no free ROS domain id ({min(tp.RUN_DOMAINS)}..'
+                            f'{max(tp.RUN_DOMAINS)}) on this machine')
+
+    def release(self):
+        if self.fh is not None:
+            self.fh.close()
+            self.fh = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
 
 
-class RunIncomplete(RunFailed):
-    """The run ended but the recording or the outputs are short of what was sent."""
+def ros_env(domain):
+    """Environment for a node process: private domain, discovery on localhost only."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
+    env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
+    return env
+
+
+def start_node(cmd, env, log):
+    """
+    Popen a node process that dies with its parent, output to ``log``.
+
+    The node ties itself to this process at start (``hybrid_common.ros.die_with_parent``,
+    from the environment variable set here): no pre-exec hook runs in the forked child, so
+    this is safe from threads (sweeps start runs from a thread pool).
+    """
+    env = dict(env, **{tp.PARENT_ENV: str(os.getpid())})
+    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL)
+
+
+def process_state(pid):
+    """One-letter state of a process from /proc (R, S, D, T for stopped, Z), or None."""
+    try:
+        with open(f'/proc/{pid}/stat') as fh:
+            return fh.read().rsplit(')', 1)[1].split()[0]
+    except (OSError, IndexError):
+        return None
+
+
+def node_command(module, params_file, extra=()):
+    """Command line that runs a node module with a parameters file."""
+    return [sys.executable, '-m', module, '--ros-args', '--params-file', params_file,
+            *extra]
+
+
+def stop_process(p, sig=signal.SIGINT, grace=5.0):
+    """Signal a process and wait; escalate to SIGTERM then SIGKILL. Returns its exit code."""
+    if p.poll() is not None:
+        return p.returncode
+    try:
+        p.send_signal(signal.SIGCONT)      # a stopped process cannot act on the signal
+    except ProcessLookupError:
+        pass
+    for s, wait in ((sig, grace), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+        try:
+            p.send_signal(s)
+        except ProcessLookupError:
+            break
+        try:
+            return p.wait(timeout=wait)
+        except subprocess.TimeoutExpired:
+            continue
+    return p.wait()
+
+
+def describe_exit(code):
+    if code is None:
+        return 'still running'
+    if code < 0:
+        try:
+            return f'killed by {signal.Signals(-code).name}'
+        except ValueError:
+            return f'killed by signal {-code}'
+    if code in tp.EXIT_MEANING and code != tp.EXIT_DONE:
+        return f'exit status {code} ({tp.EXIT_MEANING[code]})'
+    return f'exit status {code}'
+
+
+#: the processes of a run, in start order: ROS node name (= executable = module name), module
+NODES = ((tp.RECORDER, 'hybrid_recorder.hybrid_recorder'),
+         (tp.COMPUTER, 'digital_node.digital_computer'),
+         (tp.PLANT, 'analog_node.analog_plant'))
 
 
 def write_params(path, run, run_id, output, progress_dir=None, force=False):
-    """The one parameters file every node of the run reads (YAML, wildcard node name)."""
+    """Write the one parameters file every node of the run reads (YAML, wildcard node)."""
     d = run.to_dict()
     lines = ['/**:', '  ros__parameters:']
     for k, v in d.items():
@@ -54,12 +170,12 @@ def write_params(path, run, run_id, output, progress_dir=None, force=False):
     lines.append(f'    run_id: {json.dumps(run_id, ensure_ascii=False)}')
     lines.append(f'    output: {json.dumps(output, ensure_ascii=False)}')
     lines.append(f'    force: {"true" if force else "false"}')
-    for _, _, node in NODES:
+    for node, _ in NODES:
         sect = []
         if progress_dir:
-            sect.append(f'    progress_file: '
-                        f'{json.dumps(os.path.join(progress_dir, node + ".json"), ensure_ascii=False)}')
-        if node == 'digital_computer' and run.clock == 'lockstep':
+            where = os.path.join(progress_dir, node + '.json')
+            sect.append(f'    progress_file: {json.dumps(where, ensure_ascii=False)}')
+        if node == tp.COMPUTER and run.clock == 'lockstep':
             # the computer lives in problem time: its ROS clock follows the plant's /clock
             sect.append('    use_sim_time: true')
         if sect:
@@ -70,14 +186,20 @@ def write_params(path, run, run_id, output, progress_dir=None, force=False):
 
 def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, force=False,
              stall_timeout=STALL_TIMEOUT, verify=True):
-    """Run the distributed loop once and return a summary dict.
+    """
+    Run the distributed loop once and return a summary dict.
 
     Parameters
     ----------
     run : RunConfig
+        What to run.
     out : str
         MCAP file to write.  It must not exist (unless ``force``); it appears only when the
         recorder has finished (or, if the recorder died, with what it had flushed).
+    domain : int, optional
+        ROS domain id to run on (default: a free one, see :class:`DomainLock`).
+    force : bool
+        Replace an existing ``out`` (never the target of a symlink).
     log_dir : str, optional
         Where the node logs go.  By default they live in a temporary folder that is removed
         after a successful run; after a failed or interrupted one they are moved beside the
@@ -96,6 +218,7 @@ def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, forc
     RunFailed
         A node died or stalled, or (:class:`RunIncomplete`) the recording or the outputs are
         short; the other nodes are stopped and the recording written so far is kept.
+
     """
     out = os.path.abspath(out)
     check_output(out, force)
@@ -160,14 +283,14 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
         env = ros_env(lock.domain)
         procs, logs = {}, {}
         try:
-            for name, module, _ in NODES:
+            for name, module in NODES:
                 logs[name] = open(logs_at.path(name), 'w+')
                 procs[name] = start_node(node_command(module, params), env, logs[name])
             if on_start is not None:
                 on_start(procs)
             outcome = _supervise(procs, logs, tmp, stall_timeout)
         finally:
-            for name in ('analog_node', 'digital_node', 'recorder'):
+            for name in (tp.PLANT, tp.COMPUTER, tp.RECORDER):
                 if name in procs:
                     stop_process(procs[name])
             for fh in logs.values():
@@ -175,7 +298,7 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
             # a recorder that died leaves <out>.partial: put what it flushed in place (never
             # another run's: ours created one only if it got past its parameters, and a
             # partial still locked belongs to a live recorder)
-            rec_p = procs.get('recorder')
+            rec_p = procs.get(tp.RECORDER)
             if rec_p is not None and rec_p.returncode != tp.EXIT_BAD_PARAM and \
                     os.path.lexists(partial_path(out)) and not partial_in_use(partial_path(out)):
                 try:
@@ -186,7 +309,7 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
     summary = {'file': out, 'domain': lock.domain, 'wall_seconds': time.monotonic() - t_start,
                'exit_codes': codes, 'outcome': outcome['outcome'],
                'config': run.to_dict()}
-    rec = _tail_json(logs['recorder'])
+    rec = _tail_json(logs[tp.RECORDER])
     if rec:
         summary['messages'] = rec.get('messages')
         summary['duplicates'] = rec.get('duplicates')
@@ -195,8 +318,6 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
     if outcome['outcome'] == 'failed':
         raise RunFailed(outcome['reason'] + logs_at.note())
     if verify:
-        from .analysis import timing
-        from .recording import RecordingError, read_recording
         try:
             rec = read_recording(out)
         except RecordingError as e:
@@ -214,7 +335,8 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
 
 
 def check_outcome(run, rec, tm=None):
-    """What the recording of a finished run lacks (list of one-line problems; empty: complete).
+    """
+    List what the recording of a finished run lacks (one-line problems; empty: complete).
 
     ``rec`` is a :class:`~hybrid_tools.recording.Recording` or the path of one (``tm``: its
     ``analysis.timing`` when the caller has it).  Compares the
@@ -222,8 +344,6 @@ def check_outcome(run, rec, tm=None):
     computer's final report), the computer's outputs with the samples taken, and (wall clock)
     the frames the computer missed or sampled without a fresh state.
     """
-    from .analysis import final_reports, timing
-    from .recording import RecordingError, read_recording
     if isinstance(rec, str):
         try:
             rec = read_recording(rec)
@@ -312,17 +432,17 @@ class _Watch:
 
 
 def _supervise(procs, logs, tmp, stall_timeout):
-    watches = {name: _Watch(os.path.join(tmp, node + '.json')) for name, _, node in NODES}
-    plant = procs['analog_node']
+    watches = {name: _Watch(os.path.join(tmp, name + '.json')) for name, _ in NODES}
+    plant = procs[tp.PLANT]
     while True:
         now = time.monotonic()
         for name, p in procs.items():
             code = p.poll()
             if code is None:
                 continue
-            if name == 'analog_node' and code in (tp.EXIT_DONE, tp.EXIT_OVERLOAD):
+            if name == tp.PLANT and code in (tp.EXIT_DONE, tp.EXIT_OVERLOAD):
                 continue
-            if name == 'recorder' and code == tp.EXIT_DONE:  # it closes itself at the end
+            if name == tp.RECORDER and code == tp.EXIT_DONE:  # it closes itself at the end
                 continue
             why = _last_error(logs[name])
             how = describe_exit(code) + (' before the run finished'
@@ -337,27 +457,27 @@ def _supervise(procs, logs, tmp, stall_timeout):
         time.sleep(0.05)
     outcome = 'overload' if plant.returncode == tp.EXIT_OVERLOAD else 'done'
     # the recorder closes the file itself once it has every message of the run
-    rec = procs['recorder']
+    rec = procs[tp.RECORDER]
     end = time.monotonic() + 15.0
     while rec.poll() is None and time.monotonic() < end:
         time.sleep(0.02)
     if rec.poll() is None:
         stop_process(rec)
     if rec.returncode != tp.EXIT_DONE:
-        return {'outcome': 'failed', 'reason': f'recorder {describe_exit(rec.returncode)}: '
-                                               f'{_last_error(logs["recorder"])}'}
+        return {'outcome': 'failed', 'reason': f'{tp.RECORDER} {describe_exit(rec.returncode)}: '
+                                               f'{_last_error(logs[tp.RECORDER])}'}
     return {'outcome': outcome}
 
 
 def _stall_reason(procs, watches, stalled, limit):
     stopped = [n for n in procs if process_state(procs[n].pid) == 'T']
-    waiting = (watches['analog_node'].report or {}).get('waiting')
+    waiting = (watches[tp.PLANT].report or {}).get('waiting')
     if stopped:
         who = stopped[0]
         how = 'is stopped (SIGSTOP or a debugger)'
     else:
         # the plant says whom it waits for (by ROS node name); else the longest stalled
-        who = next((proc for proc, _, node in NODES if waiting and waiting.startswith(node)),
+        who = next((node for node, _ in NODES if waiting and waiting.startswith(node)),
                    max(stalled, key=stalled.get))
         how = 'runs but reports no progress'
     detail = f'; the plant is waiting for {waiting}' if waiting else ''

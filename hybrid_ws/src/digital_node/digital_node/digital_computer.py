@@ -1,4 +1,5 @@
-"""Digital-computer node: timer sampling, compensated output, timer-driven release delay.
+"""
+Digital-computer node: timer sampling, compensated output, timer-driven release delay.
 
 In ``lockstep`` the sample instants and the delay are problem time: each sample state the
 plant flags is computed and its output is published stamped with its release instant
@@ -15,21 +16,21 @@ import sys
 import threading
 import time
 
+from compensators import ConfigError
+from compensators.sim import DigitalComputer
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from hybrid_common import topics as tp
+from hybrid_common.progress import ProgressReporter
+from hybrid_common.ros import (declare_run_config, DIAG_QOS, init_or_report, LATCHED_QOS,
+                               LATEST_QOS, LOOP_QOS, make_thread_realtime, pack, status_json,
+                               unpack)
+from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-
-from compensators import ConfigError
-from compensators.sim import DigitalComputer
-from hybrid_common import topics as tp
-from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LATEST_QOS, LOOP_QOS, declare_run_config,
-                               init_or_report, make_thread_realtime, pack, status_json, unpack)
-from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
 
 _SAMPLE = tp.STATE_FIELDS.index('sample')
 
@@ -38,20 +39,21 @@ class DigitalComputerNode(Node):
     """The computer: m_j from the latest state, filter, delayed release."""
 
     def __init__(self):
-        super().__init__('digital_computer')
+        super().__init__(tp.COMPUTER)
         self.run, self.run_id, progress = declare_run_config(self)
         self.cfg = self.run.loop
         self.computer = DigitalComputer(self.cfg)
         self.pub_out = self.create_publisher(JointState, tp.OUTPUT, LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
         if self.run.clock == 'lockstep':
-            self.sub_state = self.create_subscription(JointState, tp.STATE, self.on_state, LOOP_QOS)
+            self.sub_state = self.create_subscription(JointState, tp.STATE, self.on_state,
+                                                      LOOP_QOS)
             self.io_node = None
         else:
             # wall clock: the frame thread takes the newest state itself at each sample
             # instant from a depth-1 reader on a node no executor spins, so the stream of
             # fine-step states never wakes this process between samples
-            self.io_node = rclpy.create_node('digital_computer_io',
+            self.io_node = rclpy.create_node(tp.COMPUTER + '_io',
                                              context=self.context)
             self.sub_state = self.io_node.create_subscription(
                 JointState, tp.STATE, lambda m: None, LATEST_QOS)
@@ -90,7 +92,7 @@ class DigitalComputerNode(Node):
             self.finish()
 
     def finish(self):
-        """The run is over: stop the frame thread, then report the final counters once."""
+        """End the run: stop the frame thread, then report the final counters once."""
         if self.finished:
             return
         self.stopped = True
@@ -100,7 +102,7 @@ class DigitalComputerNode(Node):
         self.publish_diag()
         out = String()
         tm = self.timing()
-        out.data = status_json(state='final', node='digital_computer', run_id=self.run_id,
+        out.data = status_json(state='final', node=tp.COMPUTER, run_id=self.run_id,
                                last_output_seq=self.out_seq - 1,
                                **{k: tm[k] for k in ('outputs', 'samples', 'overruns', 'missed',
                                                      'stale', 'late_releases', 'sample_gaps',
@@ -145,7 +147,7 @@ class DigitalComputerNode(Node):
                     if info is None:
                         break
                     got = info[0]
-        except Exception:  # noqa: BLE001  (handle destroyed at shutdown)
+        except RuntimeError:          # InvalidHandle: destroyed at shutdown
             return None
         if got is not None:
             d = unpack(got)
@@ -159,7 +161,8 @@ class DigitalComputerNode(Node):
         self.out_seq += 1
 
     def _wall_loop(self):
-        """The computer's real-time frame: sample every T and release tau after each sample.
+        """
+        Run the computer's real-time frame: sample every T, release tau after each sample.
 
         Deadlines are absolute (start + j T and start + j T + tau in wall seconds), so the
         schedule never drifts; a frame that starts late is counted as an overrun.
@@ -262,7 +265,7 @@ class DigitalComputerNode(Node):
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         st = DiagnosticStatus()
-        st.name = 'digital_computer'
+        st.name = tp.COMPUTER
         st.hardware_id = 'digital'
         tm = self.timing()
         bad = tm.get('overruns', 0) or tm.get('missed', 0)
@@ -274,7 +277,7 @@ class DigitalComputerNode(Node):
 
 
 def main(args=None):
-    if not init_or_report('digital_node', args):
+    if not init_or_report(tp.COMPUTER, args):
         return EXIT_BAD_PARAM
     node = None
     code = EXIT_DONE
@@ -286,7 +289,7 @@ def main(args=None):
             node.start_wall()
         ex.spin()
     except ConfigError as e:
-        print(f'digital_node: error: {e}', file=sys.stderr)
+        print(f'{tp.COMPUTER}: error: {e}', file=sys.stderr)
         code = EXIT_BAD_PARAM
     except (KeyboardInterrupt, ExternalShutdownException):
         code = EXIT_SIGNAL          # stopped by a signal (the normal end of a run)
@@ -299,7 +302,7 @@ def main(args=None):
             node.progress.stop()
             try:
                 node.publish_diag()
-            except Exception:  # noqa: BLE001  (the context may already be shut down)
+            except RuntimeError:      # the context may already be shut down
                 pass
             if node.io_node is not None:
                 node.io_node.destroy_node()

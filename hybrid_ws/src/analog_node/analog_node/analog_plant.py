@@ -1,4 +1,5 @@
-"""Analog-plant node: exact integration for the held input, fine-step state publication.
+"""
+Analog-plant node: exact integration for the held input, fine-step state publication.
 
 Exit status (``hybrid_common.topics``): 0 run complete, 3 overload, 2 bad parameter,
 4 peer not found at start, 130 stopped by a signal, 1 other.
@@ -9,22 +10,21 @@ import sys
 import threading
 import time
 
-import rclpy
+from compensators import ConfigError
+from compensators.sim import AnalogPlant
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from hybrid_common import topics as tp
+from hybrid_common.progress import ProgressReporter
+from hybrid_common.ros import (declare_node_parameters, declare_run_config, DIAG_QOS,
+                               init_or_report, LATCHED_QOS, LOOP_QOS, make_thread_realtime, pack,
+                               status_json, unpack)
+from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER, EXIT_SIGNAL
+import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
-
-from compensators import ConfigError
-from compensators.sim import AnalogPlant
-from hybrid_common import topics as tp
-from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (DIAG_QOS, LATCHED_QOS, LOOP_QOS, declare_node_parameters,
-                               declare_run_config, init_or_report, make_thread_realtime, pack,
-                               status_json, unpack)
-from hybrid_common.topics import EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER, EXIT_SIGNAL, EXIT_BAD_PARAM
 
 _ACK_STATE = tp.ACK_FIELDS.index('state')
 _ACK_CLOCK = tp.ACK_FIELDS.index('clock')
@@ -38,9 +38,10 @@ class AnalogPlantNode(Node):
     """The plant: holds the last output, integrates exactly, publishes its state."""
 
     def __init__(self):
-        super().__init__('analog_plant')
+        super().__init__(tp.PLANT)
         self.run, self.run_id, progress = declare_run_config(self)
-        self.wait_for_recorder, self.startup_timeout, self.max_state_rate = declare_node_parameters(
+        (self.wait_for_recorder, self.startup_timeout,
+         self.max_state_rate) = declare_node_parameters(
             self, 'wait_for_recorder', 'startup_timeout', 'max_state_rate')
         cfg = self.run.loop
         self.cfg = cfg
@@ -147,7 +148,7 @@ class AnalogPlantNode(Node):
 
     def publish_status(self, state, **extra):
         msg = String()
-        msg.data = status_json(state=state, node='analog_plant', run_id=self.run_id, t=self.plant.t,
+        msg.data = status_json(state=state, node=tp.PLANT, run_id=self.run_id, t=self.plant.t,
                                last_state_seq=self.seq - 1, last_applied_seq=self.applied_seq - 1,
                                outputs_received=self.outputs_received,
                                samples=self.samples_flagged, **extra)
@@ -157,7 +158,7 @@ class AnalogPlantNode(Node):
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         st = DiagnosticStatus()
-        st.name = 'analog_plant'
+        st.name = tp.PLANT
         st.hardware_id = 'analog'
         st.level = DiagnosticStatus.ERROR if self.overloaded else DiagnosticStatus.OK
         st.message = 'OVERLOAD' if self.overloaded else 'running'
@@ -189,7 +190,7 @@ class AnalogPlantNode(Node):
     def wait_for_peers(self, ex):
         need = 2 if self.wait_for_recorder else 1
         deadline = time.monotonic() + self.startup_timeout
-        self.waiting = 'peers at start (digital_computer, recorder)'
+        self.waiting = f'peers at start ({tp.COMPUTER}, {tp.RECORDER})'
         while True:
             ok = (self.pub_state.get_subscription_count() >= need
                   and self.sub_out.get_publisher_count() >= 1 and self.recorder_ready)
@@ -249,7 +250,8 @@ class AnalogPlantNode(Node):
         return EXIT_DONE
 
     def wait_window(self, ex):
-        """Lockstep: publish state ``seq`` only within the window of what the peers have taken.
+        """
+        Lockstep: publish state ``seq`` only within the window of what the peers have taken.
 
         The recorder must have taken every state up to ``seq - LOCKSTEP_WINDOW`` and the
         computer must have answered a sample state at most ``LOCKSTEP_WINDOW`` states back,
@@ -260,9 +262,10 @@ class AnalogPlantNode(Node):
         w = tp.LOCKSTEP_WINDOW
         while True:
             if self.wait_for_recorder and self.seq - self.recorder_taken > w:
-                self.waiting = f'recorder (took state {self.recorder_taken}, plant at {self.seq})'
+                self.waiting = (f'{tp.RECORDER} (took state {self.recorder_taken}, '
+                                f'plant at {self.seq})')
             elif self.seq - self.answered_seq > w:
-                self.waiting = (f'digital_computer (answered state {self.answered_seq}, plant at '
+                self.waiting = (f'{tp.COMPUTER} (answered state {self.answered_seq}, plant at '
                                 f'{self.seq})')
             else:
                 self.waiting = None
@@ -272,7 +275,7 @@ class AnalogPlantNode(Node):
     def wait_output(self, ex, j):
         """Lockstep: the output of sample ``j`` (waits as long as it takes, see wait_window)."""
         if j not in self.received:
-            self.waiting = f'digital_computer (output of sample {j})'
+            self.waiting = f'{tp.COMPUTER} (output of sample {j})'
             while j not in self.received:
                 ex.spin_once(timeout_sec=0.05)
             self.waiting = None
@@ -281,8 +284,8 @@ class AnalogPlantNode(Node):
     def stop_overload(self):
         self.finished = True
         q, al = self.plant.measured()
-        self.get_logger().error(f'OVERLOAD at t = {self.plant.t:.6g}: Q = {q:.4g}, alpha = {al:.4g} '
-                                f'(limit {self.run.overload:g}); stopping')
+        self.get_logger().error(f'OVERLOAD at t = {self.plant.t:.6g}: Q = {q:.4g}, '
+                                f'alpha = {al:.4g} (limit {self.run.overload:g}); stopping')
         self.publish_diag()
         self.publish_status('overload', q=q, alpha=al)
         return EXIT_OVERLOAD
@@ -349,7 +352,7 @@ class AnalogPlantNode(Node):
 
 
 def main(args=None):
-    if not init_or_report('analog_node', args):
+    if not init_or_report(tp.PLANT, args):
         return EXIT_BAD_PARAM
     node = None
     code = 1
@@ -361,10 +364,10 @@ def main(args=None):
         code = node.run_lockstep(ex) if node.run.clock == 'lockstep' else node.run_wall(ex)
         node.flush_publishers()
     except ConfigError as e:
-        print(f'analog_node: error: {e}', file=sys.stderr)
+        print(f'{tp.PLANT}: error: {e}', file=sys.stderr)
         code = EXIT_BAD_PARAM
     except PeerTimeout as e:
-        print(f'analog_node: error: {e}', file=sys.stderr)
+        print(f'{tp.PLANT}: error: {e}', file=sys.stderr)
         code = EXIT_PEER
     except (KeyboardInterrupt, ExternalShutdownException):
         code = EXIT_SIGNAL

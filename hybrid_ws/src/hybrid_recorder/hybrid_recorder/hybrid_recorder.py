@@ -1,4 +1,5 @@
-"""MCAP recorder: every loop topic of a run, serialized messages written as received.
+"""
+MCAP recorder: every loop topic of a run, serialized messages written as received.
 
 The file is a ROS 2 bag in MCAP form (profile ``ros2``, ``cdr`` messages, ``ros2msg``
 schemas with their dependent definitions, ``offered_qos_profiles`` per channel, chunk and
@@ -19,27 +20,27 @@ import os
 import sys
 import time
 
-import rclpy
+from compensators import ConfigError
 from diagnostic_msgs.msg import DiagnosticArray
+from hybrid_common import topics as tp
+from hybrid_common.cdr import CdrError, decode_clock, decode_string, PositionReader
+from hybrid_common.files import finalize, open_partial, OutputError, partial_path
+from hybrid_common.progress import ProgressReporter
+from hybrid_common.ros import (declare_node_parameters, declare_run_config, init_or_report,
+                               LATCHED_QOS, pack, TOPIC_QOS)
+from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_FAILED, EXIT_SIGNAL
 from mcap.writer import CompressionType, Writer
+import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 
-from compensators import ConfigError
-from hybrid_common import topics as tp
-from hybrid_common.cdr import CdrError, PositionReader, decode_clock, decode_string
-from hybrid_common.files import OutputError, finalize, open_partial, partial_path
-from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (LATCHED_QOS, TOPIC_QOS, declare_node_parameters,
-                               declare_run_config, init_or_report, pack)
-from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_FAILED, EXIT_SIGNAL
-
 from .schema import full_definition, qos_yaml
 
-_MSG = {'sensor_msgs/msg/JointState': JointState, 'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray,
+_MSG = {'sensor_msgs/msg/JointState': JointState,
+        'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray,
         'rosgraph_msgs/msg/Clock': Clock, 'std_msgs/msg/String': String}
 _SEQ = {topic: fields.index('seq') for topic, fields in tp.LAYOUTS.items()}
 #: acknowledge at least every this many state messages (and on a timer)
@@ -50,11 +51,11 @@ class WriteFailed(RuntimeError):
     """The recording could not be written (disk full, I/O error)."""
 
 
-class RecorderNode(Node):
+class HybridRecorderNode(Node):
     """Subscribes raw to every loop topic and appends the bytes to one MCAP file."""
 
     def __init__(self):
-        super().__init__('hybrid_recorder')
+        super().__init__(tp.RECORDER)
         self.run, self.run_id, progress = declare_run_config(self)
         self.path, self.force, self.flush_period = declare_node_parameters(
             self, 'output', 'force', 'flush_period')
@@ -70,15 +71,15 @@ class RecorderNode(Node):
         self.failed = None
         self.writer = Writer(self.fh, chunk_size=1 << 20, compression=CompressionType.ZSTD,
                              enable_crcs=True, enable_data_crcs=True)
-        self.writer.start(profile='ros2', library='hybrid_recorder')
+        self.writer.start(profile='ros2', library=tp.RECORDER)
         self.writer.add_metadata('hybrid_run', {
             'config': json.dumps(self.run.to_dict(), sort_keys=True), 'run_id': self.run_id,
             'format': 'hybrid-loop/2', 'topics': json.dumps(tp.TYPES, sort_keys=True)})
         self.topics = [t for t in tp.TYPES if t != tp.CLOCK or self.run.clock == 'lockstep']
         self.channels, self.counts, self.subs = {}, {}, {}
-        self.next_seq = {t: 0 for t in _SEQ}
-        self.gaps = {t: 0 for t in _SEQ}
-        self.duplicates = {t: 0 for t in self.topics}
+        self.next_seq = dict.fromkeys(_SEQ, 0)
+        self.gaps = dict.fromkeys(_SEQ, 0)
+        self.duplicates = dict.fromkeys(self.topics, 0)
         self.last_clock = None
         self.status_seen = set()
         for topic in self.topics:
@@ -129,7 +130,7 @@ class RecorderNode(Node):
         return cb
 
     def _is_new(self, topic, seq_reader, data):
-        """False for a message already written (sent again after a rematch)."""
+        """Tell whether a message is new (False: written already, sent again after a rematch)."""
         try:
             if seq_reader is not None:
                 seq = int(seq_reader.read(data))
@@ -186,7 +187,7 @@ class RecorderNode(Node):
                 raise WriteFailed(self.failed) from None
 
     def missing(self):
-        """What the recording still lacks of what the publishers said they sent (dict)."""
+        """Return what the recording still lacks of what the publishers said they sent (dict)."""
         want = tp.sent_counts(self.final or {}, self.final_digital, self.run.clock)
         return {topic: n - self.counts.get(topic, 0) for topic, n in want.items()
                 if self.counts.get(topic, 0) < n}
@@ -215,21 +216,24 @@ class RecorderNode(Node):
             self.fh.flush()
             os.fsync(self.fh.fileno())
         except OSError as e:
-            self.failed = self.failed or f'cannot write {partial_path(self.path)}: {e.strerror or e}'
+            why = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
+            self.failed = self.failed or why
         finally:
             try:
                 self.fh.close()
             except OSError as e:
-                self.failed = self.failed or f'cannot write {partial_path(self.path)}: {e.strerror}'
+                why = f'cannot write {partial_path(self.path)}: {e.strerror}'
+                self.failed = self.failed or why
         where = self.path
         try:
             where = finalize(self.path, self.force)
         except (OutputError, OSError) as e:
-            print(f'recorder: error: {e}', file=sys.stderr)
+            print(f'{tp.RECORDER}: error: {e}', file=sys.stderr)
             where = partial_path(self.path)
             code = EXIT_FAILED
         if self.failed:
-            print(f'recorder: error: {self.failed} (what was written is in {where})', file=sys.stderr)
+            print(f'{tp.RECORDER}: error: {self.failed} (what was written is in {where})',
+                  file=sys.stderr)
             code = EXIT_FAILED
         print(json.dumps({'output': where, 'messages': self.counts, 'duplicates': self.duplicates,
                           'gaps': self.gaps}), flush=True)
@@ -237,17 +241,17 @@ class RecorderNode(Node):
 
 
 def main(args=None):
-    if not init_or_report('recorder', args):
+    if not init_or_report(tp.RECORDER, args):
         return EXIT_BAD_PARAM
     node = None
     code = EXIT_DONE
     try:
-        node = RecorderNode()
+        node = HybridRecorderNode()
         ex = SingleThreadedExecutor()
         ex.add_node(node)
         ex.spin()
     except ConfigError as e:
-        print(f'recorder: error: {e}', file=sys.stderr)
+        print(f'{tp.RECORDER}: error: {e}', file=sys.stderr)
         code = EXIT_BAD_PARAM
     except WriteFailed:
         code = EXIT_FAILED

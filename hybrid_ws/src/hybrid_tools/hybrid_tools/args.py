@@ -1,0 +1,229 @@
+"""
+Options, validators and the configuration a command builds from its arguments.
+
+Every check here ends in :class:`~hybrid_tools.errors.UsageError` (one line, exit 2) before
+anything runs; the ranges themselves live in :mod:`compensators.params`.
+"""
+
+import argparse
+import math
+import os
+
+from compensators import ConfigError, LoopConfig, RunConfig
+from compensators.config import COMPENSATOR_HELP
+from hybrid_common.files import check_output, OutputError, probe_writable
+
+from .errors import UsageError
+
+__all__ = ['add_grid_options', 'add_loop_options', 'add_run_options', 'check_out_dir',
+           'check_png', 'check_recording_out', 'loop_config_from_args', 'mq_list', 'number',
+           'parse_grid', 'Parser', 'run_config_from_args', 'stall_timeout', 'STALL_TIMEOUT']
+
+#: seconds without progress after which a process of a run is declared stalled
+STALL_TIMEOUT = 60.0
+STALL_RANGE = (1.0, 86400.0)
+#: most points a sweep grid may have
+MAX_GRID_POINTS = 500
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are a :class:`UsageError` (exit 2, one line)."""
+
+    def error(self, message):
+        raise UsageError(message)
+
+
+def number(name):
+    """Argparse type: a finite float, named ``name`` in the error."""
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{name} must be a number, got {text!r}') from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f'{name} must be finite, got {text!r}')
+        return v
+    return conv
+
+
+def _loop_group(p, mq_default):
+    g = p.add_argument_group('loop')
+    g.add_argument('--mq', type=number('--mq'), default=mq_default, required=mq_default is None,
+                   help='damping derivative M_Q (<= 0), e.g. -0.2, -1.0, -2.0')
+    g.add_argument('--ma', type=number('--ma'), default=-1.0, help='M_alpha (< 0), default -1')
+    return g
+
+
+def _loop_rest(g):
+    g.add_argument('--tau-over-t', type=number('--tau-over-t'), default=None,
+                   help='computation delay tau/T (default 1, or 0 for ideal)')
+    g.add_argument('--compensator', '-c', default='delay', help=COMPENSATOR_HELP)
+    g.add_argument('--alpha0', type=number('--alpha0'), default=1.0, help='initial alpha (rad)')
+    g.add_argument('--q0', type=number('--q0'), default=0.0, help='initial Q (rad/s)')
+    g.add_argument('--json', action='store_true', help='machine-readable output')
+
+
+def add_loop_options(p, mq_default=None):
+    """Add the options every analysis and run command shares (one rate: -N or -T)."""
+    g = _loop_group(p, mq_default)
+    rate = g.add_mutually_exclusive_group()
+    rate.add_argument('--samples-per-cycle', '-N', type=number('--samples-per-cycle'),
+                      help='samples per cycle N = 2 pi / (wn T)')
+    rate.add_argument('--period', '-T', type=number('--period'), help='sample period T (s)')
+    _loop_rest(g)
+
+
+def add_grid_options(p):
+    """Add the loop options of a sweep: a grid of samples per cycle instead of one rate."""
+    g = _loop_group(p, None)
+    g.add_argument('--samples-per-cycle', '-N', dest='grid', required=True,
+                   help='grid START:STOP[:STEP] or a list, e.g. 8:30:1')
+    _loop_rest(g)
+    p.set_defaults(samples_per_cycle=None, period=None)
+
+
+def add_run_options(p):
+    """Add the options of a distributed run (length, clock, fine steps, supervision, output)."""
+    g = p.add_argument_group('run')
+    length = g.add_mutually_exclusive_group()
+    length.add_argument('--cycles', type=number('--cycles'), default=None,
+                        help='run length in cycles of wn (default 12)')
+    length.add_argument('--problem-time', type=number('--problem-time'), default=None,
+                        help='run length in problem seconds (instead of --cycles)')
+    g.add_argument('--clock', choices=('lockstep', 'wall'), default='lockstep')
+    g.add_argument('--time-scale', type=number('--time-scale'), default=1.0,
+                   help='problem seconds per wall second (wall clock)')
+    g.add_argument('--fine-steps', type=int, default=50,
+                   help='plant state messages per sample period (default 50: step T/50)')
+    g.add_argument('--overload', type=number('--overload'), default=1.0e4,
+                   help='overload limit on |Q| and |alpha| (default 1e4)')
+    g.add_argument('--stall-timeout', type=number('--stall-timeout'), default=None,
+                   help=f'wall seconds a process may go without progress '
+                        f'(default {STALL_TIMEOUT:g})')
+    g.add_argument('--force', action='store_true',
+                   help='replace an existing output (never the target of a symlink)')
+
+
+def loop_config_from_args(args, need_rate=True, default_n=20.0):
+    """Build the :class:`LoopConfig` the loop options describe."""
+    n, t = args.samples_per_cycle, args.period
+    if n is None and t is None:
+        if need_rate:
+            raise UsageError('give --samples-per-cycle N or --period T')
+        n = default_n
+    try:
+        return LoopConfig.make(args.mq, args.ma, samples_per_cycle=n, period=t,
+                               tau_over_t=args.tau_over_t, compensator=args.compensator,
+                               q0=args.q0, alpha0=args.alpha0)
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
+
+
+def run_config_from_args(args):
+    """Build the :class:`RunConfig` the loop and run options describe."""
+    loop = loop_config_from_args(args)
+    cycles = 12.0 if args.cycles is None else args.cycles
+    if args.problem_time is not None:
+        if args.problem_time <= 0:
+            raise UsageError(f'--problem-time must be > 0, got {args.problem_time!r}')
+        cycles = args.problem_time * loop.wn / (2.0 * math.pi)
+    try:
+        return RunConfig(loop=loop, clock=args.clock, time_scale=args.time_scale,
+                         cycles=cycles, fine_steps=args.fine_steps, overload=args.overload)
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
+
+
+def stall_timeout(args):
+    """Return the ``--stall-timeout`` in seconds (default :data:`STALL_TIMEOUT`)."""
+    v = STALL_TIMEOUT if args.stall_timeout is None else args.stall_timeout
+    lo, hi = STALL_RANGE
+    if not lo <= v <= hi:
+        raise UsageError(f'--stall-timeout must be {lo:g} .. {hi:g} s, got {v!r}')
+    return v
+
+
+def mq_list(text, option='--mqs'):
+    """Comma-separated M_Q values; each finite and <= 0."""
+    try:
+        mqs = [float(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        raise UsageError(f'{option} must be a comma-separated list of numbers, '
+                         f'got {text!r}') from None
+    if not mqs:
+        raise UsageError(f'{option} must name at least one M_Q')
+    for mq in mqs:
+        if not math.isfinite(mq) or mq > 0:
+            raise UsageError(f'{option} values must be finite and <= 0, got {mq!r}')
+    return mqs
+
+
+def parse_grid(text):
+    """
+    Samples-per-cycle grid: '8:30:1' -> [8, 9, ..., 30]; '10,12.5,20' -> a list.
+
+    Raises
+    ------
+    ValueError
+        Not a grid, a point below 2 samples/cycle, or more than 500 points.
+
+    """
+    if ':' in text:
+        parts = text.split(':')
+        if len(parts) not in (2, 3):
+            raise ValueError(f'grid {text!r}: use START:STOP[:STEP]')
+        a, b = float(parts[0]), float(parts[1])
+        st = float(parts[2]) if len(parts) == 3 else 1.0
+        if not all(math.isfinite(v) for v in (a, b, st)) or st <= 0 or b < a:
+            raise ValueError(f'grid {text!r}: need START <= STOP and STEP > 0')
+        n = int(math.floor((b - a) / st + 1e-9)) + 1
+        if n > MAX_GRID_POINTS:
+            raise ValueError(f'grid {text!r}: {n} points is more than {MAX_GRID_POINTS}')
+        vals = [a + i * st for i in range(n)]
+    else:
+        vals = [float(v) for v in text.split(',') if v.strip()]
+    if not vals or any(not math.isfinite(v) or v < 2 for v in vals):
+        raise ValueError(f'grid {text!r}: samples per cycle must be finite and >= 2')
+    return vals
+
+
+def check_png(path, option):
+    """Check a PNG path: its directory exists and is writable."""
+    if not path.lower().endswith('.png'):
+        raise UsageError(f'{option} must name a .png file, got {path!r}')
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise UsageError(f'{option} directory does not exist: {d}')
+    try:
+        probe_writable(d)
+    except OutputError as e:
+        raise UsageError(f'{option}: {e}') from None
+
+
+def check_out_dir(path, option):
+    """Check a directory: it exists or can be made, and can be written in."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise UsageError(f'{option} {path} exists and is not a directory')
+    try:
+        os.makedirs(path, exist_ok=True)
+        probe_writable(path)
+    except OSError as e:
+        raise UsageError(f'{option} {path} cannot be created: {e.strerror}') from None
+    except OutputError as e:
+        raise UsageError(f'{option}: {e}') from None
+
+
+def check_recording_out(path, suffix='.mcap', force=False, option='--out'):
+    """Check a recording path: writable, and replacing no recording (unless ``force``)."""
+    if not path.endswith(suffix):
+        raise UsageError(f'{option} must name a {suffix} file, got {path!r}')
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        try:
+            os.makedirs(d, exist_ok=True)
+        except OSError as e:
+            raise UsageError(f'{option} directory {d} cannot be created: {e.strerror}') from None
+    try:
+        check_output(path, force)
+    except OutputError as e:
+        raise UsageError(f'{option}: {e}') from None

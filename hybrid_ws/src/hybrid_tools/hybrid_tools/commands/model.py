@@ -1,0 +1,237 @@
+"""Exact-analysis commands (no ROS): roots, limit, bound, locus, filter, compare, paper."""
+
+import json
+import math
+
+from compensators import (accuracy_bound, ConfigError, frequency_response, LoopConfig, noise_gain,
+                          nyquist_gain, roots, stability_limit)
+import numpy as np
+
+from ..args import (add_loop_options, check_out_dir, check_png, loop_config_from_args, mq_list,
+                    number)
+from ..errors import ToolError, UsageError
+from ..figures import locus_figure
+from ..paper import write_paper
+
+__all__ = ['COMPARE', 'register']
+
+
+def cmd_roots(args):
+    """Print every nonzero closed-loop root at one rate."""
+    cfg = loop_config_from_args(args)
+    r = roots(cfg)
+    wn = abs(r.s)
+    with_damp = [(-v.real / abs(v)) if abs(v) > 0 else float('nan') for v in r.s]
+    if args.json:
+        print(json.dumps(dict(r.to_dict(), config=cfg.to_dict(),
+                              samples_per_cycle=cfg.samples_per_cycle,
+                              coeffs=[float(c) for c in cfg.coeffs])))
+        return 0
+    print(f'{cfg.compensator.spec}: M_Q={cfg.mq:g} M_alpha={cfg.ma:g} '
+          f'N={cfg.samples_per_cycle:.4g} samples/cycle (T={cfg.period:.6g} s) '
+          f'tau/T={cfg.tau_over_t:g} c=[{", ".join(f"{c:.6g}" for c in cfg.coeffs)}]')
+    print(f'{"kind":9} {"z":>26} {"|z|":>9} {"s":>28} {"wn":>9} {"zeta":>8}')
+    for z, s, p, w, zt in zip(r.z, r.s, r.principal, wn, with_damp):
+        print(f'{"principal" if p else "extra":9} {z.real:12.6f}{z.imag:+12.6f}j {abs(z):9.6f} '
+              f'{s.real:13.6f}{s.imag:+13.6f}j {w:9.5f} {zt:8.4f}')
+    sc = cfg.continuous_roots()
+    print(f'continuous roots: {sc[0].real:.6f}{sc[0].imag:+.6f}j, '
+          f'{sc[1].real:.6f}{sc[1].imag:+.6f}j; '
+          f'{"stable" if r.stable else "UNSTABLE"} (largest |z| = {r.spectral_radius:.6f})')
+    return 0
+
+
+def cmd_limit(args):
+    """Print the stability limit in samples per cycle."""
+    cfg = loop_config_from_args(args, need_rate=False)
+    r = stability_limit(cfg)
+    if args.json:
+        print(json.dumps(dict(r.to_dict(), config=cfg.to_dict())))
+        return 0
+    if r.samples_per_cycle is None:
+        if r.unstable_everywhere:
+            print(f'{cfg.compensator.spec}: unstable even at {r.n_max:g} samples/cycle')
+        else:
+            print(f'{cfg.compensator.spec}: stable at every rate from {r.n_min:g} to '
+                  f'{r.n_max:g} samples/cycle')
+        return 0
+    n = r.samples_per_cycle
+    print(f'{cfg.compensator.spec} (M_Q={cfg.mq:g}, tau/T={cfg.tau_over_t:g}): unstable below '
+          f'{n:.2f} samples/cycle (T = {2 * math.pi / (cfg.wn * n):.5g} s); the crossing roots '
+          f'oscillate at {r.frequency:.3f} rad/s ({r.frequency / cfg.wn:.2f} x wn)')
+    return 0
+
+
+def cmd_bound(args):
+    """Print the accuracy bound in samples per cycle."""
+    cfg = loop_config_from_args(args, need_rate=False)
+    if not 0 < args.tolerance < 1:
+        raise UsageError(f'--tolerance must be between 0 and 1, got {args.tolerance!r}')
+    r = accuracy_bound(cfg, tolerance=args.tolerance)
+    if args.json:
+        print(json.dumps(dict(r.to_dict(), config=cfg.to_dict())))
+        return 0
+    if r.samples_per_cycle is None:
+        msg = (f'accurate at every rate from {r.n_min:g} to {r.n_max:g} samples/cycle'
+               if r.accurate_everywhere
+               else f'not within the tolerance even at {r.n_max:g} samples/cycle')
+        print(f'{cfg.compensator.spec}: {msg}')
+        return 0
+    print(f'{cfg.compensator.spec} (M_Q={cfg.mq:g}, tau/T={cfg.tau_over_t:g}): principal roots '
+          f'within {100 * args.tolerance:g} % in wn and zeta, and stable, from '
+          f'{r.samples_per_cycle:.1f} samples/cycle up')
+    return 0
+
+
+def cmd_locus(args):
+    """Draw root loci for several M_Q to a PNG."""
+    mqs = mq_list(args.mqs)
+    args.mq = mqs[0]
+    cfg = loop_config_from_args(args, need_rate=False)
+    check_png(args.out, '--out')
+    try:
+        locus_figure(cfg, mqs, args.out, plane=args.plane)
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
+    except OSError as e:
+        raise ToolError(f'cannot write {args.out}: {e.strerror or e}') from None
+    print(args.out)
+    return 0
+
+
+def cmd_filter(args):
+    """Print an output filter's frequency response, noise gain and Nyquist gain."""
+    args.mq = -1.0 if args.mq is None else args.mq
+    cfg = loop_config_from_args(args, need_rate=False)
+    if cfg.compensator.kind != 'filter':
+        raise UsageError(f'compensator {cfg.compensator.spec!r} is not an output filter; '
+                         'use delay, linear, quadratic, munroe:... or coeffs:...')
+    if not 2 <= args.points <= 10000:
+        raise UsageError(f'--points must be 2..10000, got {args.points}')
+    c = cfg.coeffs
+    adv = cfg.tau_over_t + 0.5
+    w = np.array([float(v) for v in np.linspace(0, np.pi, args.points)])
+    fr = frequency_response(c, w, advance=adv)
+    res = {'coeffs': [float(v) for v in c], 'advance': adv, 'noise_gain': noise_gain(c),
+           'nyquist_gain': nyquist_gain(c), 'omega_t': w.tolist(),
+           'gain': fr['gain'].tolist(), 'phase': fr['phase'].tolist(),
+           'phase_error': fr['phase_error'].tolist()}
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print(f'{cfg.compensator.spec}: c = [{", ".join(f"{v:.6g}" for v in c)}], ideal advance '
+          f'{adv:g} steps (tau/T + 1/2)')
+    print(f'noise gain sum c^2 = {res["noise_gain"]:.6g}; '
+          f'gain at Nyquist = {res["nyquist_gain"]:.6g}')
+    print(f'{"omega T":>9} {"gain":>10} {"phase (deg)":>12} {"phase error vs advance (deg)":>29}')
+    for wi, g, ph, pe in zip(w, fr['gain'], fr['phase'], fr['phase_error']):
+        print(f'{wi:9.4f} {g:10.5f} {np.degrees(ph):12.3f} {np.degrees(pe):29.3f}')
+    return 0
+
+
+COMPARE = ('ideal', 'delay', 'linear', 'quadratic', 'miura-iwata', 'foh', 'input', 'corrected',
+           'corrected:mq=0,ma=-0.5')
+
+
+def cmd_compare(args):
+    """Print every compensator side by side: stability limit and accuracy bound per damping."""
+    mqs = mq_list(args.mqs)
+    comps = COMPARE
+    if args.compensators:
+        comps = [c.strip() for c in args.compensators.split(',') if c.strip()]
+    if not comps:
+        raise UsageError('--compensators must not be empty')
+    rows = []
+    for comp in comps:
+        for mq in mqs:
+            try:
+                cfg = LoopConfig.make(mq, args.ma, samples_per_cycle=20, compensator=comp,
+                                      tau_over_t=0.0 if comp == 'ideal' else args.tau_over_t)
+            except ConfigError as e:
+                raise UsageError(str(e)) from None
+            lim = stability_limit(cfg)
+            bnd = accuracy_bound(cfg)
+            rows.append({'name': comp, 'compensator': cfg.compensator.spec, 'mq': mq,
+                         'limit': lim.samples_per_cycle, 'frequency': lim.frequency,
+                         'unstable_everywhere': lim.unstable_everywhere,
+                         'bound': bnd.samples_per_cycle,
+                         'accurate_everywhere': bnd.accurate_everywhere})
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    print(f'tau/T = {args.tau_over_t:g} (ideal: 0), M_alpha = {args.ma:g}; samples/cycle below '
+          'which the loop is unstable (crossing frequency) / from which the principal roots '
+          'stay within 10 %')
+    print('| compensator | ' + ' | '.join(f'M_Q = {m:g}: limit | bound' for m in mqs) + ' |')
+    print('|---|' + '---:|---:|' * len(mqs))
+    for comp in dict.fromkeys(r['name'] for r in rows):
+        cells = []
+        for m in mqs:
+            r = next(x for x in rows if x['name'] == comp and x['mq'] == m)
+            if r['limit'] is None:
+                lim = 'unstable > 1000' if r['unstable_everywhere'] else 'stable 2..1000'
+            else:
+                lim = f'{r["limit"]:.1f} ({r["frequency"]:.2f} rad/s)'
+            if r['bound'] is None:
+                bnd = 'all 2..1000' if r['accurate_everywhere'] else '> 1000'
+            else:
+                bnd = f'{r["bound"]:.1f}'
+            cells.append(f'{lim} | {bnd}')
+        print(f'| {comp} | ' + ' | '.join(cells) + ' |')
+    return 0
+
+
+def cmd_paper(args):
+    """Regenerate the paper's claims (and figures) into a directory."""
+    check_out_dir(args.out, '--out')
+    md, rows, secs = write_paper(args.out, figures=not args.no_figures, measured=args.measured)
+    if args.json:
+        print(json.dumps({'rows': rows, 'seconds': secs, 'out': args.out}))
+    else:
+        print(md)
+        print(f'\n{sum(r["agrees"] for r in rows)}/{len(rows)} claims agree; table and figures '
+              f'in {args.out} ({secs:.2f} s)')
+    return 0
+
+
+def register(sub):
+    """Add the exact-analysis commands to the subparsers ``sub``."""
+    s = sub.add_parser('roots', help='every nonzero closed-loop root, principal or extra')
+    add_loop_options(s)
+    s.set_defaults(func=cmd_roots)
+    s = sub.add_parser('limit', help='stability limit in samples per cycle')
+    add_loop_options(s)
+    s.set_defaults(func=cmd_limit)
+    s = sub.add_parser('bound', help='accuracy bound (principal roots within 10 %%)')
+    add_loop_options(s)
+    s.add_argument('--tolerance', type=number('--tolerance'), default=0.10)
+    s.set_defaults(func=cmd_bound)
+    s = sub.add_parser('locus', help='root-locus figure (PNG)')
+    add_loop_options(s, mq_default=-1.0)
+    s.add_argument('--mqs', default='-0.2,-1.0', help='comma-separated M_Q values, one locus each')
+    s.add_argument('--plane', choices=('both', 's', 'z'), default='both')
+    s.add_argument('--out', required=True, help='output PNG file')
+    s.set_defaults(func=cmd_locus)
+    s = sub.add_parser('filter',
+                       help='frequency response of an output filter (gain, phase, noise gain)')
+    add_loop_options(s, mq_default=-1.0)
+    s.add_argument('--points', type=int, default=9,
+                   help='frequencies from 0 to Nyquist (default 9)')
+    s.set_defaults(func=cmd_filter)
+    s = sub.add_parser('compare',
+                       help='every compensator side by side: stability limit and accuracy bound')
+    s.add_argument('--mqs', default='-0.2,-1.0,-2.0',
+                   help='damping derivatives (default -0.2,-1.0,-2.0)')
+    s.add_argument('--compensators', default=None,
+                   help='comma-separated names (default: all kinds)')
+    s.add_argument('--ma', type=number('--ma'), default=-1.0)
+    s.add_argument('--tau-over-t', type=number('--tau-over-t'), default=1.0)
+    s.add_argument('--json', action='store_true')
+    s.set_defaults(func=cmd_compare)
+    s = sub.add_parser('paper', help="regenerate the paper's claims and figures")
+    s.add_argument('--out', default='out/paper', help='output directory (default out/paper)')
+    s.add_argument('--no-figures', action='store_true')
+    s.add_argument('--measured', action='store_true',
+                   help='also locate the stability limits with distributed lockstep runs')
+    s.add_argument('--json', action='store_true')
+    s.set_defaults(func=cmd_paper)

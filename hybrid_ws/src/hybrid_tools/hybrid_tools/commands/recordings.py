@@ -1,0 +1,117 @@
+"""Recording commands: ``analyze`` (no ROS) and ``replay`` (onto ROS)."""
+
+import json
+import math
+
+from hybrid_common.topics import DOMAIN_RANGE
+
+from ..analysis import analyze, is_verdict
+from ..args import check_png
+from ..errors import EXIT_FAILED, ToolError, UsageError
+from ..figures import run_figure
+from ..recording import read_recording
+from ..replay import replay
+
+__all__ = ['register']
+
+
+def cmd_analyze(args):
+    """Print (or give as JSON) the root and error analysis of a recording."""
+    if args.plot:
+        check_png(args.plot, '--plot')
+    rec = read_recording(args.file)
+    res = analyze(rec)
+    code = 0 if is_verdict(res['verdict']) else EXIT_FAILED
+    if args.plot:
+        try:
+            run_figure(rec, res, args.plot)
+        except OSError as e:
+            raise ToolError(f'cannot write {args.plot}: {e.strerror or e}') from None
+    if args.json:
+        print(json.dumps(res))
+        return code
+    cfg = rec.config
+    lp = cfg.loop
+    print(f'{args.file}: {lp.compensator.spec}, M_Q={lp.mq:g} M_alpha={lp.ma:g}, '
+          f'{lp.samples_per_cycle:.4g} samples/cycle, tau/T={lp.tau_over_t:g}, clock {cfg.clock}')
+    if rec.truncated:
+        print(f'TRUNCATED recording: analysed the {rec.messages_used} messages recovered')
+    for p in rec.problems:
+        print(f'file: {p}')
+    tm = res['timing']
+    for name in ('period', 'delay'):
+        s = tm[name]
+        if s:
+            nom = tm[f'nominal_{name}']
+            print(f'realised {name}: mean {s["mean"]:.6g} s (nominal {nom:.6g}), '
+                  f'p50 {s["p50"]:.6g}, '
+                  f'p99 {s["p99"]:.6g}, max {s["max"]:.6g}')
+    print(f'messages lost {tm["lost"]}, reordered {tm["reordered"]}, '
+          f'overruns {tm.get("overruns", 0)}, '
+          f'missed {tm.get("missed", 0)}, stale {tm.get("stale", 0)}')
+    st = res['stretch']
+    where = ('' if st['whole'] else
+             f', the longest clean stretch j = {st["first_j"]}..{st["last_j"]} of '
+             f'{res["samples_recorded"]} recorded')
+    print(f'identified roots (order {res["identified"]["order"]}, from {res["samples"]} samples'
+          f'{where}):')
+    for r in res['identified']['roots']:
+        damping = None if r['damping'] is None else round(r['damping'], 4)
+        print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
+              f'{r["frequency"]:.4f} rad/s   damping {damping}')
+    print('analytic roots:')
+    for r in res['analytic']['roots']:
+        print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
+              f'{"principal" if r["principal"] else "extra"}')
+    if res.get('dominant'):
+        print('dominant root: identified vs analytic relative distance '
+              f'{res["dominant"]["relative"]:.2e}')
+    e = res['error']
+    if e:
+        print(f'error vs ideal continuous solution: alpha RMS {e["rms_alpha"]:.4g} '
+              f'max {e["max_alpha"]:.4g}; '
+              f'Q RMS {e["rms_Q"]:.4g} max {e["max_Q"]:.4g}')
+    if res.get('realised_model_error'):
+        print(res['realised_model_error'])
+    for m in res['mismatch']:
+        print(f'MISMATCH: {m}')
+    for r in res['incomplete']:
+        print(f'INCOMPLETE: {r}')
+    ident = 'stable' if res['stable'] else 'UNSTABLE'
+    if is_verdict(res['verdict']):
+        print(f'verdict: {res["verdict"]}' + (' (overload)' if res['overload'] else ''))
+    else:
+        print(f'verdict: {res["verdict"]} (the identified stretch alone looks {ident}'
+              f'{", overload" if res["overload"] else ""}; not a verdict on the whole run)')
+    return code
+
+
+def cmd_replay(args):
+    """Republish a recording onto ROS, paced by its receipt times."""
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise UsageError(f'--rate must be > 0, got {args.rate!r}')
+    if not (math.isfinite(args.wait) and args.wait >= 0):
+        raise UsageError(f'--wait must be >= 0, got {args.wait!r}')
+    lo, hi = DOMAIN_RANGE
+    if args.domain is not None and not lo <= args.domain <= hi:
+        raise UsageError(f'--domain must be a ROS domain id {lo}..{hi}, got {args.domain}')
+    n = replay(args.file, rate=args.rate, domain=args.domain, wait_subscribers=args.wait)
+    print(f'replayed {n} messages from {args.file}')
+    return 0
+
+
+def register(sub):
+    """Add ``analyze`` and ``replay`` to the subparsers ``sub``."""
+    p = sub.add_parser('analyze', help='root and error analysis of a recording (no ROS needed)')
+    p.add_argument('file', help='RUN.mcap')
+    p.add_argument('--json', action='store_true')
+    p.add_argument('--plot', help='write time histories and the s-plane to this PNG')
+    p.set_defaults(func=cmd_analyze)
+    p = sub.add_parser('replay', help='republish a recording onto ROS (with /clock)')
+    p.add_argument('file')
+    p.add_argument('--rate', type=float, default=1.0,
+                   help='speed factor against the recording (default 1)')
+    p.add_argument('--domain', type=int, default=None, help='ROS domain (default: ROS_DOMAIN_ID)')
+    p.add_argument('--wait', type=float, default=2.0,
+                   help='seconds to wait for a subscriber before the first message (default 2)')
+    p.set_defaults(func=cmd_replay)

@@ -1,0 +1,109 @@
+"""Distributed-run commands: ``run`` (one run) and ``sweep`` (a grid of runs)."""
+
+import json
+import os
+
+from hybrid_common.files import check_output, OutputError
+
+from ..args import (add_grid_options, add_loop_options, add_run_options, check_out_dir,
+                    check_recording_out, parse_grid, run_config_from_args, stall_timeout)
+from ..campaign import interpolated_limit, point_path, run_sweep, sweep_table
+from ..errors import ToolError, UsageError
+from ..figures import sweep_figure
+from ..launch import run_loop
+
+__all__ = ['print_summary', 'register']
+
+
+def print_summary(s):
+    """Print a run's summary (the dict :func:`~hybrid_tools.launch.run_loop` returns)."""
+    print(f'recording: {s["file"]}')
+    print(f'outcome: {s["outcome"]}   wall time {s["wall_seconds"]:.2f} s   '
+          f'ROS domain {s["domain"]}')
+    if s.get('messages'):
+        print('messages: ' + ', '.join(f'{k} {v}' for k, v in sorted(s['messages'].items())))
+    t = s.get('timing') or {}
+    T, tau = s['config']['period'], s['config']['period'] * s['config']['tau_over_t']
+    for name, nom in (('period', T), ('delay', tau)):
+        st = t.get(name)
+        if st:
+            print(f'realised {name}: mean {st["mean"]:.6g} s (nominal {nom:.6g}), '
+                  f'p99 {st["p99"]:.6g}, max {st["max"]:.6g}')
+    if t:
+        print(f'overruns {t.get("overruns", 0)}, missed {t.get("missed", 0)}, '
+              f'stale {t.get("stale", 0)}, messages lost {t.get("lost", 0)}, '
+              f'reordered {t.get("reordered", 0)}')
+    if s.get('overload_at') is not None:
+        print(f'OVERLOAD at problem time {s["overload_at"]:.6g} s')
+
+
+def cmd_run(args):
+    """Run the distributed loop once and print its summary."""
+    run = run_config_from_args(args)
+    check_recording_out(args.out, force=args.force)
+    try:
+        s = run_loop(run, args.out, force=args.force, stall_timeout=stall_timeout(args))
+    except OutputError as e:
+        raise UsageError(f'--out: {e}') from None
+    s.pop('recording', None)
+    if args.json:
+        print(json.dumps(s))
+    else:
+        print_summary(s)
+    return 0
+
+
+def cmd_sweep(args):
+    """Run the loop over a grid of samples per cycle; write table, JSON and figure."""
+    try:
+        grid = parse_grid(args.grid)
+    except ValueError as e:
+        raise UsageError(f'--samples-per-cycle: {e}') from None
+    args.samples_per_cycle, args.period = grid[0], None
+    base = run_config_from_args(args)
+    if args.jobs is not None and not 1 <= args.jobs <= 16:
+        raise UsageError(f'--jobs must be 1..16, got {args.jobs}')
+    out = args.out
+    runs_dir = os.path.join(out, 'runs')
+    check_out_dir(runs_dir, '--out')
+    try:
+        for n in grid:
+            check_output(point_path(runs_dir, n), args.force)
+    except OutputError as e:
+        raise UsageError(f'--out: {e}') from None
+    results, secs = run_sweep(base, grid, runs_dir, jobs=args.jobs, progress=not args.json,
+                              force=args.force, stall_timeout=stall_timeout(args))
+    md, meas, al = sweep_table(base, results)
+    with open(os.path.join(out, 'sweep.md'), 'w') as fh:
+        fh.write(md + '\n')
+    with open(os.path.join(out, 'sweep.json'), 'w') as fh:
+        json.dump({'results': results, 'measured_limit': meas, 'analytic_limit': al,
+                   'measured_limit_interpolated': interpolated_limit(results),
+                   'seconds': secs, 'config': base.to_dict()}, fh)
+    sweep_figure(base, results, os.path.join(out, 'sweep.png'))
+    if args.json:
+        print(json.dumps({'measured_limit': meas, 'analytic_limit': al, 'seconds': secs,
+                          'measured_limit_interpolated': interpolated_limit(results),
+                          'points': len(results), 'out': out}))
+    else:
+        print(md)
+        print(f'\n{len(results)} runs in {secs:.1f} s; table, figure and recordings in {out}')
+    if any(r.get('error') for r in results):
+        raise ToolError(f'{sum(1 for r in results if r.get("error"))} run(s) of the sweep failed')
+    return 0
+
+
+def register(sub):
+    """Add ``run`` and ``sweep`` to the subparsers ``sub``."""
+    p = sub.add_parser('run',
+                       help='run the distributed loop (plant, computer, recorder processes)')
+    add_loop_options(p)
+    add_run_options(p)
+    p.add_argument('--out', required=True, help='MCAP file to write, e.g. runs/case3.mcap')
+    p.set_defaults(func=cmd_run)
+    p = sub.add_parser('sweep', help='distributed runs over a grid of samples per cycle')
+    add_grid_options(p)
+    add_run_options(p)
+    p.add_argument('--out', default='out/sweep', help='output directory (default out/sweep)')
+    p.add_argument('--jobs', type=int, default=None, help='runs at once (default: cores)')
+    p.set_defaults(func=cmd_sweep)
