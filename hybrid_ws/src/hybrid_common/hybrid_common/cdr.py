@@ -69,17 +69,6 @@ class _Cursor:
             raise CdrError('sequence runs past the end')
         return n
 
-    def doubles(self, what):
-        """Return (offset, values) of a float64 sequence."""
-        n = self.u32()
-        if n:
-            self.off = _align(self.off, 8)
-        if self.off + 8 * n > len(self.b):
-            raise CdrError(f'{what} runs past the end')
-        start = self.off
-        self.off += 8 * n
-        return start, struct.unpack_from(f'{self.e}{n}d', self.b, start)
-
     def string(self):
         n = self.u32()
         off = self.off
@@ -132,15 +121,48 @@ class PositionReader:
         return struct.unpack_from(e + 'd', data, self._offset)[0]
 
 
+def _f64_seq(e, b, off, what):
+    """Read a float64 sequence at ``off``: (start of its values, values, offset after it)."""
+    off = _align(off, 4)
+    (n,) = struct.unpack_from(e + 'I', b, off)
+    off += 4
+    if n:
+        off = _align(off, 8)
+    if off + 8 * n > len(b):
+        raise CdrError(f'{what} runs past the end')
+    return off, struct.unpack_from(f'{e}{n}d', b, off), off + 8 * n
+
+
 def _decode(data):
-    c = _Cursor(data)
-    sec, nsec = c.i32(), c.u32()
-    c.string()                                    # header frame_id
-    names = [c.string() for _ in range(c.count())]
-    off, pos = c.doubles('positions')
-    c.doubles('velocity')                         # present, empty in this loop
-    c.doubles('effort')
-    return sec + nsec * 1e-9, names, pos, off
+    # the hot path of the analysis: plain offsets rather than the cursor's method calls
+    e = _endian(data)
+    b = memoryview(data)[4:]
+    u32 = _U32[e].unpack_from
+    try:
+        sec, nsec = struct.unpack_from(e + 'iI', b, 0)
+        (n,) = u32(b, 8)
+        off = _align(12 + n, 4)
+        (cnt,) = u32(b, off)
+        off += 4
+        if cnt > len(b):
+            raise CdrError('name count runs past the end')
+        names = []
+        for _ in range(cnt):
+            off = _align(off, 4)
+            (n,) = u32(b, off)
+            off += 4
+            if n < 1 or off + n > len(b):
+                raise CdrError('name runs past the end')
+            names.append(bytes(b[off:off + n - 1]).decode())
+            off += n
+        start, pos, off = _f64_seq(e, b, off, 'positions')
+        _, _, off = _f64_seq(e, b, off, 'velocity')      # present, empty in this loop
+        _f64_seq(e, b, off, 'effort')
+    except struct.error as ex:
+        raise CdrError(f'truncated message ({ex})') from None
+    except UnicodeDecodeError:
+        raise CdrError('a name is not UTF-8') from None
+    return sec + nsec * 1e-9, names, pos, start
 
 
 def decode_clock(data):
