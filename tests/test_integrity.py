@@ -6,6 +6,7 @@ hand-made sequences for the counters (the CDR decoders are in test_cdr.py).
 """
 
 import os
+import threading
 
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.params import RUN_PARAMETERS
@@ -131,3 +132,25 @@ def test_unwritable_directory_is_refused(tmp_path):
         check_output('/proc/hybrid-test.mcap')
     with pytest.raises(OutputError, match='does not exist'):
         check_output(str(tmp_path / 'no' / 'x.mcap'))
+
+
+def test_many_threads_check_one_directory_at_once(tmp_path):
+    # a sweep starts its runs from a thread pool, all writing into one directory: the
+    # writability probe of one thread must never collide with another's
+    errors = []
+    start = threading.Barrier(16)
+
+    def probe():
+        start.wait()
+        for i in range(200):
+            try:
+                check_output(str(tmp_path / f'{threading.get_ident()}-{i}.mcap'))
+            except OutputError as e:
+                errors.append(str(e))
+    threads = [threading.Thread(target=probe) for _ in range(16)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    assert os.listdir(tmp_path) == []                 # every probe removed

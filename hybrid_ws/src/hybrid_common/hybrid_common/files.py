@@ -10,6 +10,7 @@ that replaces ``<out>`` itself (a symlink there is replaced, its target is left 
 import errno
 import fcntl
 import os
+import tempfile
 
 __all__ = ['check_output', 'finalize', 'open_partial', 'OutputError', 'partial_in_use',
            'partial_path', 'probe_writable']
@@ -60,10 +61,14 @@ def check_output(out, force=False):
 
 
 def probe_writable(directory):
-    """Create and remove a file in ``directory``; OutputError with the reason if it cannot."""
-    probe = os.path.join(directory, f'.hybrid-probe-{os.getpid()}')
+    """
+    Create and remove a file in ``directory``; OutputError with the reason if it cannot.
+
+    The probe's name is unique (``mkstemp``), so that the threads of one process (a sweep's
+    runs) and other processes can probe one directory at the same time.
+    """
     try:
-        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+        fd, probe = tempfile.mkstemp(prefix='.hybrid-probe-', dir=directory)
         os.close(fd)
         os.unlink(probe)
     except OSError as e:
