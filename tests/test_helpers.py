@@ -19,7 +19,7 @@ from hybrid_common.ros import pack, TOPIC_QOS
 from hybrid_recorder.schema import full_definition, qos_yaml
 from hybrid_tools import paper
 from hybrid_tools.args import mq_list, parse_grid
-from hybrid_tools.errors import UsageError
+from hybrid_tools.errors import ToolError, UsageError
 from hybrid_tools.launch import describe_exit
 from mcap_ros2.decoder import DecoderFactory
 import pytest
@@ -134,3 +134,13 @@ def test_exit_descriptions():
     assert describe_exit(tp.EXIT_SIGNAL) == 'exit status 130 (stopped by a signal)'
     assert describe_exit(tp.EXIT_DONE) == 'exit status 0'
     assert describe_exit(77) == 'exit status 77'
+
+
+def test_a_failed_run_ends_a_measurement(monkeypatch, tmp_path):
+    def sweep(base, grid, out_dir, **kw):
+        return [{'n': n, 'stable': None, 'error': 'digital_computer killed by SIGKILL'}
+                if n == grid[1] else {'n': n, 'stable': n > 13, 'dominant': None}
+                for n in grid], 0.0
+    monkeypatch.setattr(paper, 'run_sweep', sweep)
+    with pytest.raises(ToolError, match='the run at .* samples/cycle failed: digital_computer'):
+        paper._measure_limit(-1.0, 'linear', 13, str(tmp_path))

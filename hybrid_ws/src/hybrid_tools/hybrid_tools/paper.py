@@ -15,6 +15,7 @@ from compensators import accuracy_bound, LoopConfig, RunConfig, stability_limit
 import numpy as np
 
 from .campaign import run_sweep
+from .errors import ToolError
 from .figures import locus_figure
 
 __all__ = ['Claim', 'CLAIMS', 'claims', 'paper_table', 'paper_table_measured', 'write_paper']
@@ -145,18 +146,28 @@ def write_paper(out_dir, figures=True, measured=False):
     return md, rows, time.perf_counter() - t0
 
 
+def _no_failed_run(results, comp, mq):
+    """Raise ToolError naming the first failed run: a measurement never skips one."""
+    bad = [r for r in results if r.get('error')]
+    if bad:
+        raise ToolError(f'measuring the {comp} limit at M_Q = {mq:g}: the run at '
+                        f'{bad[0]["n"]:g} samples/cycle failed: {bad[0]["error"]}')
+
+
 def _measure_limit(mq, comp, paper, out_dir, resolution=0.25):
     """
     Locate a stability limit by distributed lockstep runs alone (bracket, then bisect).
 
     The first grid spans the paper's own figure +-40 %; every verdict comes from a
-    recording's identified roots (and overload), never from the model.  Returns
-    (limit, frequency of the identified dominant root there, runs).
+    recording's identified roots (and overload), never from the model, and a failed run
+    ends the measurement (ToolError).  Returns (limit, frequency of the identified dominant
+    root there, runs); the limit is None if the runs do not bracket it.
     """
     base = RunConfig(loop=_cfg(mq, comp), clock='lockstep', cycles=12.0, fine_steps=10)
     grid = sorted({round(v * 4) / 4 for v in np.linspace(0.6 * paper, 1.4 * paper, 5)})
     res, _ = run_sweep(base, grid, out_dir, progress=False, force=True)
-    seen = {r['n']: r for r in res if r.get('stable') is not None}
+    _no_failed_run(res, comp, mq)
+    seen = {r['n']: r for r in res}
 
     def bracket():
         ns = sorted(seen)
@@ -170,8 +181,7 @@ def _measure_limit(mq, comp, paper, out_dir, resolution=0.25):
     while u is not None and s is not None and s - u > resolution:
         mid = 0.5 * (u + s)
         r, _ = run_sweep(base, [mid], out_dir, progress=False, force=True)
-        if r[0].get('stable') is None:
-            break
+        _no_failed_run(r, comp, mq)
         seen[r[0]['n']] = r[0]
         u, s = bracket()
     if u is None or s is None:
