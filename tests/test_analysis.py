@@ -12,7 +12,8 @@ import sys
 import time
 
 from compensators import LoopConfig, roots, RunConfig, stability_limit
-from hybrid_tools.analysis import analyze, identify_modes
+from compensators.identify import identify_modes
+from hybrid_tools.analysis import analyze
 from hybrid_tools.campaign import measured_limit, run_sweep
 from hybrid_tools.launch import run_loop
 from hybrid_tools.recording import read_recording

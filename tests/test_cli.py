@@ -121,6 +121,16 @@ def test_bad_input(args, needle):
 
 
 RUN_BAD = [
+    (['run', '-N', '16', '--schedule', 'mq=0:-0.2,40:-0.2,30:-1', '--out', 'x.mcap'],
+     'times must increase'),
+    (['run', '-N', '16', '--schedule', 'mq=0:-0.2,40:0.3', '--out', 'x.mcap'],
+     'mq (M_Q) (schedule, t = 40) must be <= 0'),
+    (['run', '--mq', '-1', '-N', '16', '--schedule', 'mq=0:-0.2', '--out', 'x.mcap'],
+     'disagrees with the schedule'),
+    (['run', '-N', '16', '--out', 'x.mcap'], 'required: --mq'),
+    (['run', '--mq', '-1', '-N', '16', '--guard', 'panic', '--out', 'x.mcap'], 'guard policy'),
+    (['sweep', '--mq', '-1', '-N', '8:9', '--schedule', 'ma=0:-1,5:-1e9', '--out', 'sw'],
+     'ma (M_alpha) (schedule, t = 5)'),
     (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--fine-steps', '0'], 'fine steps'),
     (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--cycles', '-2'], 'cycles'),
     (['run', '--mq', '-1', '-N', '10', '--out', 'x.mcap', '--time-scale', '0'], 'time scale'),

@@ -35,6 +35,7 @@ ALLOWED = {
     'analog_node': {'compensators', 'hybrid_common'},
     'digital_node': {'compensators', 'hybrid_common'},
     'hybrid_recorder': {'compensators', 'hybrid_common'},
+    'stability_guard': {'compensators', 'hybrid_common'},
     'hybrid_tools': {'compensators', 'hybrid_common'},
 }
 #: Python import name -> the manifest key that provides it (where the two differ)
@@ -197,7 +198,8 @@ def test_node_names_agree(name, module):
     src = open(os.path.join(SRC, pkg, pkg, mod + '.py'), encoding='utf-8').read()
     cls = ''.join(w.capitalize() for w in name.split('_')) + 'Node'
     assert re.search(rf'^class {cls}\(Node\):', src, re.M), f'{module} defines class {cls}'
-    const = {tp.PLANT: 'PLANT', tp.COMPUTER: 'COMPUTER', tp.RECORDER: 'RECORDER'}[name]
+    const = {tp.PLANT: 'PLANT', tp.COMPUTER: 'COMPUTER', tp.RECORDER: 'RECORDER',
+             tp.GUARD: 'GUARD'}[name]
     assert f'super().__init__(tp.{const})' in src        # ROS node name = the same name
 
 

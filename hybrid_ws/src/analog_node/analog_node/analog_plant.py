@@ -28,6 +28,7 @@ from std_msgs.msg import Bool, String
 
 _ACK_STATE = tp.ACK_FIELDS.index('state')
 _ACK_CLOCK = tp.ACK_FIELDS.index('clock')
+_GUARD_J = tp.GUARD_FIELDS.index('j')
 
 
 class PeerTimeout(RuntimeError):
@@ -56,6 +57,11 @@ class AnalogPlantNode(Node):
         self.recorder_ready = not self.wait_for_recorder
         self.sub_ready = self.create_subscription(Bool, tp.READY, self.on_ready, LATCHED_QOS)
         self.sub_ack = self.create_subscription(JointState, tp.ACK, self.on_ack, LATCHED_QOS)
+        # lockstep with a guard: its verdict on sample j is in before sample j + 1 is published
+        self.guarded = bool(self.run.guard) and self.run.clock == 'lockstep'
+        self.guard_done = -1
+        self.sub_guard = (self.create_subscription(JointState, tp.GUARD_STATUS, self.on_guard,
+                                                   LOOP_QOS) if self.guarded else None)
         # lockstep window: states the recorder has taken, last sample state the computer answered
         self.recorder_taken = -1
         self.answered_seq = -1
@@ -88,6 +94,17 @@ class AnalogPlantNode(Node):
             if self.pub_clock is not None:
                 taken = min(taken, msg.position[_ACK_CLOCK])
             self.recorder_taken = max(self.recorder_taken, int(taken) - 1)
+
+    def on_guard(self, msg):
+        self.guard_done = max(self.guard_done, int(msg.position[_GUARD_J]))
+
+    def wait_guard(self, ex, j):
+        """Lockstep with a guard: its verdict on sample ``j`` (waits as long as it takes)."""
+        if self.guarded and self.guard_done < j:
+            self.waiting = f'{tp.GUARD} (verdict on sample {j})'
+            while self.guard_done < j:
+                ex.spin_once(timeout_sec=0.05)
+            self.waiting = None
 
     def on_output(self, msg):
         d = unpack(msg)
@@ -193,7 +210,8 @@ class AnalogPlantNode(Node):
         self.waiting = f'peers at start ({tp.COMPUTER}, {tp.RECORDER})'
         while True:
             ok = (self.pub_state.get_subscription_count() >= need
-                  and self.sub_out.get_publisher_count() >= 1 and self.recorder_ready)
+                  and self.sub_out.get_publisher_count() >= 1 and self.recorder_ready
+                  and (self.sub_guard is None or self.sub_guard.get_publisher_count() >= 1))
             if self.wait_for_recorder:
                 ok = ok and all(p.get_subscription_count() >= 1 for p in
                                 (self.pub_applied, self.pub_status, self.pub_diag)
@@ -219,6 +237,8 @@ class AnalogPlantNode(Node):
             t = self.plant.t
             if t == fine_t(i):
                 is_sample = i % fs == 0
+                if is_sample and i:
+                    self.wait_guard(ex, i // fs - 1)
                 self.wait_window(ex)
                 if self.publish_state(i // fs if is_sample else -1):
                     return self.stop_overload()
@@ -243,6 +263,7 @@ class AnalogPlantNode(Node):
         for j in range(self.next_release, sampled):
             self.wait_output(ex, j)
             self.next_release = j + 1
+        self.wait_guard(ex, sampled - 1)
         self.waiting = None
         self.finished = True
         self.publish_diag()

@@ -12,8 +12,9 @@ import math
 import numpy as np
 
 from .design import munroe, PRESETS
-from .params import (check_value, CLOCKS, finite_number, MAX_STATES, MAX_WALL_SECONDS, param,
-                     STATE_MESSAGE_BYTES)
+from .params import (check_value, CLOCKS, finite_number, GUARD_POLICIES, MAX_STATES,
+                     MAX_WALL_SECONDS, param, STATE_MESSAGE_BYTES)
+from .schedule import Schedule
 
 __all__ = ['ConfigError', 'Compensator', 'LoopConfig', 'RunConfig', 'CLOCKS', 'parse_compensator',
            'COMPENSATOR_HELP', 'KINDS']
@@ -36,6 +37,18 @@ def _finite(name, value, lo=None, hi=None):
 
 def _check(name, value, label=None):
     return check_value(name, value, label=label, error=ConfigError)
+
+
+def _gain(name, value, where=''):
+    """Check a gain (``mq`` <= 0, ``ma`` < 0, both within the table's range)."""
+    v = _finite(name + where, value)
+    if name == 'ma' and v >= 0:
+        raise ConfigError(f'ma (M_alpha){where} must be < 0 for an oscillatory plant, got {v!r}')
+    if name == 'mq' and v > 0:
+        raise ConfigError(f'mq (M_Q){where} must be <= 0 (a stable or undamped plant), '
+                          f'got {v!r}')
+    label = {'mq': 'mq (M_Q)', 'ma': 'ma (M_alpha)'}[name]
+    return _check(name, v, label + where)
 
 
 #: a Munroe advance is in steps; coefficients and analog-model values are bounded so that a
@@ -191,6 +204,11 @@ class LoopConfig:
     compensator : Compensator or str
     q0, alpha0 : float
         Initial state (defaults Q = 0, alpha = 1, as in the paper-style runs).
+    schedule : Schedule or str, optional
+        Gains that change with problem time (:mod:`compensators.schedule`); ``mq``/``ma``
+        must then equal the schedule's values at t = 0.  Every breakpoint is checked like
+        ``mq``/``ma``.  With a schedule, ``corrected`` without an explicit analog model
+        follows the scheduled gains.
 
     """
 
@@ -201,18 +219,24 @@ class LoopConfig:
     compensator: Compensator = field(default_factory=lambda: parse_compensator('delay'))
     q0: float = 0.0
     alpha0: float = 1.0
+    schedule: Schedule = None
 
     def __post_init__(self):
         comp = parse_compensator(self.compensator)
         object.__setattr__(self, 'compensator', comp)
-        ma = _finite('ma', self.ma)
-        if ma >= 0:
-            raise ConfigError(f'ma (M_alpha) must be < 0 for an oscillatory plant, got {ma!r}')
-        ma = _check('ma', ma, 'ma (M_alpha)')
-        mq = _finite('mq', self.mq)
-        if mq > 0:
-            raise ConfigError(f'mq (M_Q) must be <= 0 (a stable or undamped plant), got {mq!r}')
-        mq = _check('mq', mq, 'mq (M_Q)')
+        ma, mq = _gain('ma', self.ma), _gain('mq', self.mq)
+        sched = self.schedule
+        if not isinstance(sched, Schedule):
+            sched = Schedule.parse('' if sched is None else sched, error=ConfigError)
+        if sched is not None:
+            for name, pts in sched.gains:
+                for t, v in pts:
+                    _gain(name, v, f' (schedule, t = {t:g})')
+                at0, own = sched.value(name, 0.0), {'mq': mq, 'ma': ma}[name]
+                if at0 != own:
+                    raise ConfigError(f'{name} = {own!r} disagrees with the schedule, which '
+                                      f'gives {at0!r} at t = 0')
+        object.__setattr__(self, 'schedule', sched)
         if self.period is None:
             raise ConfigError('period T (or samples per cycle) must be given')
         t = _finite('period', self.period)
@@ -233,10 +257,43 @@ class LoopConfig:
         object.__setattr__(self, 'q0', float(_check('q0', self.q0)))
         object.__setattr__(self, 'alpha0', float(_check('alpha0', self.alpha0)))
         if comp.kind == 'corrected':
-            mqh = mq if comp.mq_hat is None else comp.mq_hat
-            mah = ma if comp.ma_hat is None else comp.ma_hat
+            # an omitted analog-model gain is the plant's own; a scheduled one follows the
+            # schedule (left None, resolved at each sample by model_at)
+            follow = sched.names if sched is not None else ()
+            mqh = comp.mq_hat if comp.mq_hat is not None or 'mq' in follow else mq
+            mah = comp.ma_hat if comp.ma_hat is not None or 'ma' in follow else ma
+            kv = ','.join(f'{k}={v!r}' for k, v in (('mq', mqh), ('ma', mah)) if v is not None)
             object.__setattr__(self, 'compensator', Compensator(
-                spec=f'corrected:mq={mqh!r},ma={mah!r}', kind='corrected', mq_hat=mqh, ma_hat=mah))
+                spec='corrected' + (':' + kv if kv else ''), kind='corrected', mq_hat=mqh,
+                ma_hat=mah))
+
+    # ---- the schedule ---------------------------------------------------------------------
+    def gains_at(self, t):
+        """(M_Q, M_alpha) at problem time ``t`` (constant without a schedule)."""
+        if self.schedule is None:
+            return self.mq, self.ma
+        return (self.schedule.value('mq', t, self.mq), self.schedule.value('ma', t, self.ma))
+
+    def model_at(self, t):
+        """Analog model (M_Q_hat, M_alpha_hat) of ``corrected`` at ``t``; None otherwise."""
+        comp = self.compensator
+        if comp.kind != 'corrected':
+            return None
+        mq, ma = self.gains_at(t)
+        return (mq if comp.mq_hat is None else comp.mq_hat,
+                ma if comp.ma_hat is None else comp.ma_hat)
+
+    def at(self, t):
+        """Return the loop with the gains of time ``t`` held (no schedule): the model there."""
+        if self.schedule is None:
+            return self
+        mq, ma = self.gains_at(t)
+        comp = self.compensator
+        if comp.kind == 'corrected':
+            mqh, mah = self.model_at(t)
+            comp = f'corrected:mq={mqh!r},ma={mah!r}'
+        return LoopConfig(mq=mq, ma=ma, period=self.period, tau_over_t=self.tau_over_t,
+                          compensator=comp, q0=self.q0, alpha0=self.alpha0)
 
     # ---- derived quantities -------------------------------------------------------------
     @property
@@ -291,13 +348,27 @@ class LoopConfig:
     def with_samples_per_cycle(self, n):
         """Copy at another sample rate (same tau/T)."""
         return LoopConfig.make(self.mq, self.ma, samples_per_cycle=n, tau_over_t=self.tau_over_t,
-                               compensator=self.compensator, q0=self.q0, alpha0=self.alpha0)
+                               compensator=self.compensator, q0=self.q0, alpha0=self.alpha0,
+                               schedule=self.schedule)
 
     @classmethod
-    def make(cls, mq, ma=-1.0, samples_per_cycle=None, period=None, tau_over_t=None,
-             compensator='delay', q0=0.0, alpha0=1.0):
-        """Build from either a period or samples per cycle; tau/T defaults to 1 (0 for ideal)."""
+    def make(cls, mq=None, ma=None, samples_per_cycle=None, period=None, tau_over_t=None,
+             compensator='delay', q0=0.0, alpha0=1.0, schedule=None):
+        """
+        Build from either a period or samples per cycle; tau/T defaults to 1 (0 for ideal).
+
+        ``mq`` may be omitted when the schedule drives it (its value at t = 0 is taken);
+        ``ma`` likewise, and defaults to -1 otherwise.
+        """
         comp = parse_compensator(compensator)
+        if not isinstance(schedule, Schedule):
+            schedule = Schedule.parse(schedule or '', error=ConfigError)
+        if mq is None:
+            if schedule is None or 'mq' not in schedule.names:
+                raise ConfigError('mq (M_Q) must be given (or scheduled)')
+            mq = schedule.value('mq', 0.0)
+        if ma is None:
+            ma = -1.0 if schedule is None else schedule.value('ma', 0.0, -1.0)
         if (samples_per_cycle is None) == (period is None):
             raise ConfigError('give exactly one of period T or samples per cycle')
         ma_f = _finite('ma', ma)
@@ -316,13 +387,14 @@ class LoopConfig:
         if tau_over_t is None:
             tau_over_t = 0.0 if comp.preset == 'ideal' else 1.0
         return cls(mq=mq, ma=ma_f, period=period, tau_over_t=tau_over_t, compensator=comp,
-                   q0=q0, alpha0=alpha0)
+                   q0=q0, alpha0=alpha0, schedule=schedule)
 
     def to_dict(self):
         """Plain-JSON form (what recordings and node parameters carry)."""
         return {'mq': self.mq, 'ma': self.ma, 'period': self.period,
                 'tau_over_t': self.tau_over_t, 'compensator': self.compensator.spec,
-                'q0': self.q0, 'alpha0': self.alpha0}
+                'q0': self.q0, 'alpha0': self.alpha0,
+                'schedule': '' if self.schedule is None else self.schedule.text()}
 
     @classmethod
     def from_dict(cls, d):
@@ -330,7 +402,7 @@ class LoopConfig:
         try:
             return cls(mq=d['mq'], ma=d['ma'], period=d['period'], tau_over_t=d['tau_over_t'],
                        compensator=d['compensator'], q0=d.get('q0', 0.0),
-                       alpha0=d.get('alpha0', 1.0))
+                       alpha0=d.get('alpha0', 1.0), schedule=d.get('schedule', ''))
         except KeyError as e:
             raise ConfigError(f'loop configuration lacks field {e.args[0]!r}') from None
         except TypeError as e:
@@ -356,6 +428,9 @@ class RunConfig:
         Plant state publications per sample period (the plant's problem-time step is T/fine_steps).
     overload : float
         Overload limit on |Q| and |alpha|; the plant stops when it is exceeded.
+    guard : str
+        The stability guard's policy on ALARM (:data:`~compensators.params.GUARD_POLICIES`);
+        '' runs no guard.
 
     """
 
@@ -365,8 +440,13 @@ class RunConfig:
     cycles: float = 12.0
     fine_steps: int = 50
     overload: float = 1.0e4
+    guard: str = ''
 
     def __post_init__(self):
+        if self.guard not in GUARD_POLICIES:
+            raise ConfigError('guard policy must be one of '
+                              f'{", ".join(p for p in GUARD_POLICIES if p)} (or empty for no '
+                              f'guard), got {self.guard!r}')
         if not isinstance(self.loop, LoopConfig):
             raise ConfigError('run configuration needs a loop configuration')
         if self.clock not in CLOCKS:
@@ -419,7 +499,7 @@ class RunConfig:
     def to_dict(self):
         d = dict(self.loop.to_dict())
         d.update(clock=self.clock, time_scale=self.time_scale, cycles=self.cycles,
-                 fine_steps=self.fine_steps, overload=self.overload)
+                 fine_steps=self.fine_steps, overload=self.overload, guard=self.guard)
         return d
 
     @classmethod
@@ -427,6 +507,7 @@ class RunConfig:
         loop = LoopConfig.from_dict(d)
         try:
             return cls(loop=loop, clock=d['clock'], time_scale=d['time_scale'], cycles=d['cycles'],
-                       fine_steps=d['fine_steps'], overload=d['overload'])
+                       fine_steps=d['fine_steps'], overload=d['overload'],
+                       guard=d.get('guard', ''))
         except KeyError as e:
             raise ConfigError(f'run configuration lacks field {e.args[0]!r}') from None

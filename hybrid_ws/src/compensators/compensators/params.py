@@ -11,10 +11,13 @@ from dataclasses import dataclass
 import math
 
 __all__ = ['Param', 'RUN_PARAMETERS', 'LOOP_FIELDS', 'RUN_FIELDS', 'check_value', 'MAX_STATES',
+           'GUARD_POLICIES',
            'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'param', 'finite_number']
 
 #: clocks a run can use
 CLOCKS = ('lockstep', 'wall')
+#: what the stability guard does on ALARM ('' runs no guard)
+GUARD_POLICIES = ('', 'warn')
 
 #: largest run accepted up front: plant state messages (about 250 bytes each with /clock)
 MAX_STATES = 2_000_000
@@ -73,6 +76,8 @@ RUN_PARAMETERS = (
     Param('compensator', 'str', 'delay', text='compensator name (see hybrid --help)'),
     Param('q0', 'float', 0.0, -1.0e6, 1.0e6, text='initial Q (rad/s)'),
     Param('alpha0', 'float', 1.0, -1.0e6, 1.0e6, text='initial alpha (rad)'),
+    Param('schedule', 'str', '',
+          text="gains against problem time, 'mq=T:V,T:V,...[;ma=...]' ('' for constant gains)"),
     Param('clock', 'str', 'lockstep', choices=CLOCKS,
           text='lockstep (simulated /clock, deterministic) or wall (real timers)'),
     Param('time_scale', 'float', 1.0, 1.0e-3, 1.0e3,
@@ -80,12 +85,14 @@ RUN_PARAMETERS = (
     Param('cycles', 'float', 12.0, 1.0e-3, 1.0e5, text='run length in cycles of wn'),
     Param('fine_steps', 'int', 50, 1, 1000, text='plant steps (state messages) per sample period'),
     Param('overload', 'float', 1.0e4, 1.0e-6, 1.0e12, text='overload limit on |Q| and |alpha|'),
+    Param('guard', 'str', '', choices=GUARD_POLICIES,
+          text="stability guard policy on ALARM: '' (no guard) or warn (log and record)"),
 )
 
 _BY_NAME = {p.name: p for p in RUN_PARAMETERS}
 #: fields of LoopConfig.to_dict / RunConfig.to_dict, in table order
-LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0')
-RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload')
+LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0', 'schedule')
+RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload', 'guard')
 
 
 def param(name):

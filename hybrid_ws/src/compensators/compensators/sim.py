@@ -24,7 +24,8 @@ class AnalogPlant:
     The input law follows the compensator: a staircase (zero-order hold), the first-order
     hold ramp through the last two releases, the corrected-inputs analog model in the
     plant's own feedback, or Miura-Iwata's modified integrator (Q reported as
-    Q_int + k u).
+    Q_int + k u).  A corrected-inputs model that follows a gain schedule takes the gains
+    of each sample instant jT for the period [jT, (j+1)T).
 
     Parameters
     ----------
@@ -38,11 +39,11 @@ class AnalogPlant:
         self.period = cfg.period
         self.foh = comp.kind == 'foh'
         self.k = cfg.k_comp if comp.kind == 'miura-iwata' else 0.0
-        a = np.array([[0.0, 0.0], [1.0, 0.0]])
-        if comp.kind == 'corrected':
-            a[0, 0], a[0, 1] = comp.mq_hat, comp.ma_hat
-        self.mhat = (comp.mq_hat, comp.ma_hat) if comp.kind == 'corrected' else None
-        self.a = a
+        self.mhat = cfg.model_at(0.0)
+        # the model changes at sample instants only when it follows a schedule
+        self.follow = self.mhat is not None and cfg.schedule is not None
+        self.j_model = 0
+        self._set_model(self.mhat)
         self.b = np.array([1.0, self.k])
         self.x = np.array([cfg.q0, cfg.alpha0], dtype=float)   # [Q or Q_int, alpha]
         self.t = 0.0
@@ -50,7 +51,12 @@ class AnalogPlant:
         self.y_prev = 0.0
         self.t_rel = 0.0
         self.releases = 0
-        self._cache = {}
+
+    def _set_model(self, mhat):
+        a = np.array([[0.0, 0.0], [1.0, 0.0]])
+        if mhat is not None:
+            a[0, 0], a[0, 1] = mhat
+        self.mhat, self.a, self._cache = mhat, a, {}
 
     def _maps(self, h):
         m = self._cache.get(h)
@@ -75,9 +81,20 @@ class AnalogPlant:
 
     def advance_to(self, t_new):
         """Integrate exactly from the current time to ``t_new`` (no input change inside)."""
-        h = t_new - self.t
-        if h < 0:
+        if t_new < self.t:
             raise ValueError(f'time must not go backwards ({self.t} -> {t_new})')
+        if self.follow:
+            while True:
+                t_next = self.cfg.sample_time(self.j_model + 1)
+                if t_next > t_new:
+                    break
+                self._advance(t_next)
+                self.j_model += 1
+                self._set_model(self.cfg.model_at(t_next))
+        self._advance(t_new)
+
+    def _advance(self, t_new):
+        h = t_new - self.t
         if h > 0:
             e, f0, f1 = self._maps(h)
             u0 = self.input_at()
@@ -120,15 +137,27 @@ class DigitalComputer:
         self.cfg = cfg
         self.kind = comp.kind
         self.k = cfg.k_comp
-        self.gq, self.ga = cfg.mq, cfg.ma
-        if comp.kind == 'corrected':
-            self.gq, self.ga = cfg.mq - comp.mq_hat, cfg.ma - comp.ma_hat
+        self.gq, self.ga = self._gains(0.0)
         self.c = np.asarray(cfg.coeffs, dtype=float)
         self.hist = np.zeros(self.c.size)        # m_j, m_{j-1}, ...
         self.samples = 0
 
-    def compute(self, q, alpha, u_now=0.0):
-        """Return (m_j, y_j) for a sample; ``u_now`` is the output held at the sample instant."""
+    def _gains(self, t):
+        mq, ma = self.cfg.gains_at(t)
+        mhat = self.cfg.model_at(t)
+        if mhat is not None:                       # corrected inputs: the correction only
+            return mq - mhat[0], ma - mhat[1]
+        return mq, ma
+
+    def compute(self, q, alpha, u_now=0.0, t=0.0):
+        """
+        Return (m_j, y_j) for a sample taken at problem time ``t``.
+
+        ``u_now`` is the output held at the sample instant; ``t`` matters only when the
+        gains follow a schedule.
+        """
+        if self.cfg.schedule is not None:
+            self.gq, self.ga = self._gains(t)
         if self.kind == 'input':
             q_in = q + self.k * u_now
             a_in = alpha + self.k * q
@@ -196,7 +225,7 @@ def simulate(cfg, n_samples, overload=None):
         if overload is not None and (abs(q) > overload or abs(al) > overload):
             over_at = t_s
             break
-        m, y = comp.compute(q, al, plant.input_at())
+        m, y = comp.compute(q, al, plant.input_at(), t_s)
         ts.append(t_s), qs.append(q), als.append(al), ms.append(m), ys.append(y)
         pending.append((cfg.release_time(j), y))
         if r == 0:

@@ -111,7 +111,8 @@ class DigitalComputerNode(Node):
 
     def _wait_outputs_matched(self):
         deadline = time.monotonic() + 10.0
-        while self.pub_out.get_subscription_count() < 2 and time.monotonic() < deadline:
+        need = 3 if self.run.guard else 2         # plant, recorder (and the guard)
+        while self.pub_out.get_subscription_count() < need and time.monotonic() < deadline:
             time.sleep(0.005)
 
     def on_state(self, msg):
@@ -129,7 +130,7 @@ class DigitalComputerNode(Node):
             self.get_logger().error(f'sample states {nxt}..{j - 1} never arrived')
         if self.out_seq == 0:
             self._wait_outputs_matched()
-        m, y = self.computer.compute(d['Q'], d['alpha'], d['u'])
+        m, y = self.computer.compute(d['Q'], d['alpha'], d['u'], d['t'])
         self._publish(j, y, m, d, d['t'], self.cfg.release_time(j))
 
     def start_wall(self):
@@ -225,7 +226,7 @@ class DigitalComputerNode(Node):
         if seq == self.used_seq:
             self.stale += 1
         self.used_seq = seq
-        m, y = self.computer.compute(d['Q'], d['alpha'], d['u'])
+        m, y = self.computer.compute(d['Q'], d['alpha'], d['u'], d['t'])
         return (j, y, m, d, d['t'], now)
 
     def _release(self, j, y, m, d, t_sample, sample_wall, now=None):

@@ -5,7 +5,7 @@ import os
 import sys
 
 from compensators import ConfigError, LoopConfig, RunConfig
-from compensators.params import Param, RUN_PARAMETERS
+from compensators.params import LOOP_FIELDS, Param, RUN_FIELDS, RUN_PARAMETERS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -28,7 +28,7 @@ LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryP
 
 #: QoS of every recorded topic (the recorder subscribes with it, replay publishes with it)
 TOPIC_QOS = {tp.STATE: LOOP_QOS, tp.APPLIED: LOOP_QOS, tp.OUTPUT: LOOP_QOS, tp.CLOCK: LOOP_QOS,
-             tp.DIAGNOSTICS: DIAG_QOS, tp.STATUS: LATCHED_QOS}
+             tp.DIAGNOSTICS: DIAG_QOS, tp.STATUS: LATCHED_QOS, tp.GUARD_STATUS: LOOP_QOS}
 
 #: node-specific parameters (not part of the run configuration)
 NODE_PARAMETERS = {
@@ -93,11 +93,8 @@ def declare_run_config(node):
     """
     values = {p.name: _declare(node, p) for p in RUN_PARAMETERS}
     run_id, progress = declare_node_parameters(node, 'run_id', 'progress_file')
-    loop = LoopConfig(**{k: values[k] for k in ('mq', 'ma', 'period', 'tau_over_t', 'compensator',
-                                                'q0', 'alpha0')})
-    run = RunConfig(loop=loop, clock=values['clock'], time_scale=values['time_scale'],
-                    cycles=values['cycles'], fine_steps=values['fine_steps'],
-                    overload=values['overload'])
+    loop = LoopConfig(**{k: values[k] for k in LOOP_FIELDS})
+    run = RunConfig(loop=loop, **{k: values[k] for k in RUN_FIELDS if k not in LOOP_FIELDS})
     return run, run_id, progress
 
 

@@ -10,6 +10,7 @@ per-publisher counter from which a lost or reordered message is detected.
 PLANT = 'analog_plant'
 COMPUTER = 'digital_computer'
 RECORDER = 'hybrid_recorder'
+GUARD = 'stability_guard'
 
 STATE = '/plant/state'
 APPLIED = '/plant/applied'
@@ -18,6 +19,8 @@ DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 STATUS = '/run/status'
 READY = '/recorder/ready'
+#: the stability guard's verdict on every sample
+GUARD_STATUS = '/guard/status'
 #: the recorder's running count of messages taken per topic (lockstep barrier; not recorded)
 ACK = '/recorder/ack'
 
@@ -28,6 +31,7 @@ TYPES = {
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     CLOCK: 'rosgraph_msgs/msg/Clock',
     STATUS: 'std_msgs/msg/String',
+    GUARD_STATUS: 'sensor_msgs/msg/JointState',
 }
 
 #: plant state: sampled-as-reported Q, alpha; held input u; applied moment; flags
@@ -37,11 +41,17 @@ STATE_FIELDS = ('t', 'Q', 'alpha', 'u', 'moment', 'seq', 'sample', 'overload', '
 OUTPUT_FIELDS = ('j', 'y', 'm', 'Q', 'alpha', 'u_now', 't_sample', 'seq', 'state_seq')
 #: the plant's acknowledgement of an output taking effect
 APPLIED_FIELDS = ('j', 'y', 't_applied', 'seq')
+#: the guard's verdict on sample j: level 0 OK, 1 WARN, 2 ALARM; the model's largest |z| and
+#: margin at the current gains and realised timing; the identified largest |z| and its fit
+#: residual (-1 when the window could not be identified); the realised period and delay
+GUARD_FIELDS = ('j', 't', 'level', 'mq', 'ma', 'period', 'delay', 'delay_spread',
+                'predicted_radius', 'margin', 'identified_radius', 'residual', 'seq')
 #: the recorder's acknowledgement: messages taken per loop topic
 ACK_FIELDS = ('state', 'clock', 'output', 'applied')
 
 #: JointState topics and their field layouts
-LAYOUTS = {STATE: STATE_FIELDS, OUTPUT: OUTPUT_FIELDS, APPLIED: APPLIED_FIELDS}
+LAYOUTS = {STATE: STATE_FIELDS, OUTPUT: OUTPUT_FIELDS, APPLIED: APPLIED_FIELDS,
+           GUARD_STATUS: GUARD_FIELDS}
 
 #: lockstep: the plant publishes at most this many states beyond the last one the recorder has
 #: taken and beyond the last sample the computer has answered (below every loop queue depth,
@@ -82,13 +92,21 @@ def is_computer_final(status):
     return status.get('node') == COMPUTER and status.get('state') == 'final'
 
 
-def sent_counts(plant_final, computer_final, clock):
+def is_guard_final(status):
+    """Tell whether ``status`` is the stability guard's final report."""
+    return status.get('node') == GUARD and status.get('state') == 'final'
+
+
+def sent_counts(plant_final, computer_final, clock, guard_final=None):
     """
     Messages each loop topic's publisher says it sent, from the final statuses.
 
-    Either status may be None (not received); its topics are then left out.
+    Any status may be None (not received, or no guard in the run); its topics are then
+    left out.
     """
     sent = {}
+    if guard_final is not None:
+        sent[GUARD_STATUS] = guard_final.get('reports', 0)
     if plant_final is not None:
         sent[STATE] = plant_final.get('last_state_seq', -1) + 1
         sent[APPLIED] = plant_final.get('last_applied_seq', -1) + 1

@@ -98,6 +98,7 @@ class HybridRecorderNode(Node):
         self.ready = False
         self.final = None
         self.final_digital = None
+        self.final_guard = None
         self.final_at = None
         self.create_timer(0.02, self._check_ready)
         self.create_timer(0.02, self._ack)
@@ -167,6 +168,8 @@ class HybridRecorderNode(Node):
             self.final_at = time.monotonic()
         elif tp.is_computer_final(st):
             self.final_digital = st
+        elif tp.is_guard_final(st):
+            self.final_guard = st
 
     def _check_ready(self):
         if self.ready:
@@ -174,6 +177,8 @@ class HybridRecorderNode(Node):
         need = {tp.STATE: 1, tp.APPLIED: 1, tp.OUTPUT: 1, tp.STATUS: 2, tp.DIAGNOSTICS: 2}
         if self.run.clock == 'lockstep':
             need[tp.CLOCK] = 1
+        if self.run.guard:
+            need.update({tp.GUARD_STATUS: 1, tp.STATUS: 3, tp.DIAGNOSTICS: 3})
         if all(self.subs[t].get_publisher_count() >= n for t, n in need.items()):
             self.ready = True
             self.pub_ready.publish(Bool(data=True))
@@ -188,7 +193,8 @@ class HybridRecorderNode(Node):
 
     def missing(self):
         """Return what the recording still lacks of what the publishers said they sent (dict)."""
-        want = tp.sent_counts(self.final or {}, self.final_digital, self.run.clock)
+        want = tp.sent_counts(self.final or {}, self.final_digital, self.run.clock,
+                              self.final_guard)
         return {topic: n - self.counts.get(topic, 0) for topic, n in want.items()
                 if self.counts.get(topic, 0) < n}
 
@@ -196,7 +202,8 @@ class HybridRecorderNode(Node):
         if self.final is None or self.closed:
             return
         waited = time.monotonic() - self.final_at
-        complete = not self.missing() and self.final_digital is not None
+        complete = not self.missing() and self.final_digital is not None and (
+            self.final_guard is not None or not self.run.guard)
         if (complete and waited > 0.2) or waited > 10.0:
             if not complete:
                 self.get_logger().warning(f'run ended but the recording lacks {self.missing()} '

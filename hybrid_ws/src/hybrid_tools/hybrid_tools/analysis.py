@@ -9,6 +9,7 @@ lockstep, timing jitter for wall runs); the fit is never given the analytic root
 """
 
 from compensators import ConfigError, LoopConfig
+from compensators.identify import IdentificationError, identify_modes
 from compensators.loop import z_to_s
 from compensators.rates import complex_pairs
 from compensators.sim import DigitalComputer, ideal_solution
@@ -19,7 +20,7 @@ from .errors import ToolError
 from .integrity import sequence_check
 
 __all__ = ['AnalysisError', 'analyze', 'clean_stretch', 'completeness', 'consistency',
-           'final_reports', 'identify_modes', 'is_verdict', 'timing', 'VERDICTS']
+           'final_reports', 'guard_events', 'guard_final', 'is_verdict', 'timing', 'VERDICTS']
 
 #: verdicts of an analysis: the loop's stability, or why it cannot be given for the whole run
 VERDICTS = ('stable', 'UNSTABLE', 'INCOMPLETE', 'MISMATCH')
@@ -38,60 +39,6 @@ class AnalysisError(ToolError):
     """The recording does not hold enough of a run to analyse."""
 
 
-def identify_modes(signals, rel_tol=1e-8, max_order=16):
-    """
-    Identify the modes z_i of a multi-channel free response (matrix-pencil method).
-
-    Parameters
-    ----------
-    signals : ndarray (K, C)
-        Equally spaced samples of C channels.
-    rel_tol : float
-        Noise floor: singular values below ``rel_tol`` times the largest are noise.  The
-        model order is where the singular values drop most (largest ratio of neighbours)
-        above that floor.
-    max_order : int
-        Largest model order considered.
-
-    Returns
-    -------
-    z : ndarray of complex
-        Identified modes, sorted by decreasing modulus.
-    sv : ndarray
-        Normalised Hankel singular values (for the order decision).
-
-    """
-    x = np.asarray(signals, dtype=float)
-    if x.ndim == 1:
-        x = x[:, None]
-    scale = np.sqrt(np.mean(x * x, axis=0))
-    keep = scale > 0
-    x = x[:, keep] / scale[keep]
-    k, c = x.shape
-    if k < 8 or c == 0:
-        raise AnalysisError(f'too few samples to identify roots ({k})')
-    rows = min(max(k // 2, 4), 60)
-    cols = k - rows
-    if cols < 4:
-        raise AnalysisError(f'too few samples to identify roots ({k})')
-    idx = np.arange(rows)[:, None] + np.arange(cols - 1)[None, :]
-    h0 = x[idx].transpose(0, 2, 1).reshape(rows * c, cols - 1)
-    h1 = x[idx + 1].transpose(0, 2, 1).reshape(rows * c, cols - 1)
-    u, s, vt = np.linalg.svd(h0, full_matrices=False)
-    sv = s / s[0]
-    # order: the largest gap in the singular values, looking only down to the noise floor
-    top = min(max_order, sv.size - 1)
-    floor_n = int(np.sum(sv > rel_tol))
-    span = max(1, min(top, floor_n))
-    with np.errstate(divide='ignore'):
-        gaps = sv[:span] / np.maximum(sv[1:span + 1], 1e-300)
-    r = int(np.argmax(gaps)) + 1
-    r = max(1, min(r, rows * c, cols - 1))
-    a = (u[:, :r].T @ h1 @ vt[:r].T) / s[:r][None, :]
-    z = np.linalg.eigvals(a)
-    return z[np.argsort(-np.abs(z), kind='stable')], sv
-
-
 def _stats(v):
     v = np.asarray(v, dtype=float)
     if v.size == 0:
@@ -106,6 +53,11 @@ def final_reports(rec):
     plant = next((s for s in reversed(rec.status) if tp.is_plant_final(s)), None)
     comp = next((s for s in reversed(rec.status) if tp.is_computer_final(s)), None)
     return plant, comp
+
+
+def guard_final(rec):
+    """Return the stability guard's final report from the recording, or None."""
+    return next((s for s in reversed(rec.status) if tp.is_guard_final(s)), None)
 
 
 def timing(rec, stretch=None):
@@ -130,9 +82,12 @@ def timing(rec, stretch=None):
     res = {'period': _stats(period), 'delay': _stats(delay),
            'nominal_period': rec.config.loop.period, 'nominal_delay': rec.config.loop.tau}
     plant, comp = final_reports(rec)
-    sent = tp.sent_counts(plant, comp, rec.config.clock)
+    sent = tp.sent_counts(plant, comp, rec.config.clock, guard_final(rec))
     integrity = {}
-    for name, cols in ((tp.STATE, rec.state), (tp.OUTPUT, rec.output), (tp.APPLIED, rec.applied)):
+    topics = [(tp.STATE, rec.state), (tp.OUTPUT, rec.output), (tp.APPLIED, rec.applied)]
+    if rec.config.guard:
+        topics.append((tp.GUARD_STATUS, rec.guard))
+    for name, cols in topics:
         chk = sequence_check(cols['seq'], expected=sent.get(name))
         integrity[name] = dict(chk.to_dict(), sent=sent.get(name))
     res['messages'] = integrity
@@ -257,8 +212,8 @@ def consistency(rec, mask):
                        f'configured T = {loop.period:.4g} s')
     comp = DigitalComputer(loop)
     ms, ys = [], []
-    for q, al, u in zip(o['Q'], o['alpha'], o['u_now']):
-        m, y = comp.compute(q, al, u)
+    for q, al, u, t in zip(o['Q'], o['alpha'], o['u_now'], o['t_sample']):
+        m, y = comp.compute(q, al, u, t)
         ms.append(m)
         ys.append(y)
     ms, ys = np.array(ms), np.array(ys)
@@ -328,7 +283,10 @@ def analyze(rec, rel_tol=None):
     t_real = tm['period']['mean'] if tm['period'] else loop.period
     if rel_tol is None:
         rel_tol = 1e-8 if run.clock == 'lockstep' else 3e-3
-    z_id, sv = identify_modes(sig, rel_tol=rel_tol)
+    try:
+        z_id, sv = identify_modes(sig, rel_tol=rel_tol)
+    except IdentificationError as e:
+        raise AnalysisError(f'{rec.path}: {e}') from None
     # drop modes that carry no measurable energy (|z| tiny: decayed within a sample or two)
     z_id = z_id[np.abs(z_id) > 1e-3]
     s_id, id_info = _root_info(z_id, t_real)
@@ -401,4 +359,30 @@ def analyze(rec, rel_tol=None):
                            'states': int(st['t'].size), 't_end': float(st['t'].max())}
     else:
         result['error'] = None
+    result['guard'] = guard_events(rec)
     return result
+
+
+def guard_events(rec):
+    """
+    Collect the stability guard's events in a recording (None: a run without a guard).
+
+    Returns a dict: ``first_warn_t``, ``first_alarm_t`` (problem time of the first verdict at
+    that level or above; None where it never happened), ``mq_at_warn``, ``mq_at_alarm`` (the
+    scheduled M_Q then), ``fallback_t`` and ``stop_t`` (None: the ``warn`` policy never
+    intervenes), ``verdicts`` and ``levels`` (counts).
+    """
+    if not rec.config.guard:
+        return None
+    g = rec.guard
+    order = np.argsort(g['j'], kind='stable')
+    lv, t, mq = g['level'][order], g['t'][order], g['mq'][order]
+    out = {'policy': rec.config.guard, 'verdicts': int(lv.size),
+           'levels': {name: int(np.sum(lv == i)) for i, name in enumerate(('OK', 'WARN',
+                                                                           'ALARM'))},
+           'fallback_t': None, 'stop_t': None}
+    for key, level in (('warn', 1), ('alarm', 2)):
+        hit = np.nonzero(lv >= level)[0]
+        out[f'first_{key}_t'] = float(t[hit[0]]) if hit.size else None
+        out[f'mq_at_{key}'] = float(mq[hit[0]]) if hit.size else None
+    return out

@@ -48,9 +48,10 @@ def number(name):
 
 def _loop_group(p, mq_default):
     g = p.add_argument_group('loop')
-    g.add_argument('--mq', type=number('--mq'), default=mq_default, required=mq_default is None,
-                   help='damping derivative M_Q (<= 0), e.g. -0.2, -1.0, -2.0')
-    g.add_argument('--ma', type=number('--ma'), default=-1.0, help='M_alpha (< 0), default -1')
+    g.add_argument('--mq', type=number('--mq'), default=mq_default,
+                   help='damping derivative M_Q (<= 0), e.g. -0.2, -1.0, -2.0 (required unless '
+                        '--schedule gives it)')
+    g.add_argument('--ma', type=number('--ma'), default=None, help='M_alpha (< 0), default -1')
     return g
 
 
@@ -60,6 +61,9 @@ def _loop_rest(g):
     g.add_argument('--compensator', '-c', default='delay', help=COMPENSATOR_HELP)
     g.add_argument('--alpha0', type=number('--alpha0'), default=1.0, help='initial alpha (rad)')
     g.add_argument('--q0', type=number('--q0'), default=0.0, help='initial Q (rad/s)')
+    g.add_argument('--schedule', default='',
+                   help="gains against problem time, piecewise linear: 'mq=T:V,T:V,...' "
+                        "(and ';ma=...'), e.g. 'mq=0:-0.2,40:-0.2,80:-1.0'")
     g.add_argument('--json', action='store_true', help='machine-readable output')
 
 
@@ -100,6 +104,9 @@ def add_run_options(p):
     g.add_argument('--stall-timeout', type=number('--stall-timeout'), default=None,
                    help=f'wall seconds a process may go without progress '
                         f'(default {STALL_TIMEOUT:g})')
+    g.add_argument('--guard', nargs='?', const='warn', default='', metavar='POLICY',
+                   help='run the stability guard beside the loop; POLICY on ALARM: warn '
+                        '(default: log and record)')
     g.add_argument('--force', action='store_true',
                    help='replace an existing output (never the target of a symlink)')
 
@@ -111,10 +118,13 @@ def loop_config_from_args(args, need_rate=True, default_n=20.0):
         if need_rate:
             raise UsageError('give --samples-per-cycle N or --period T')
         n = default_n
+    if args.mq is None and 'mq=' not in args.schedule:
+        raise UsageError('the following arguments are required: --mq (or give it in --schedule)')
     try:
         return LoopConfig.make(args.mq, args.ma, samples_per_cycle=n, period=t,
                                tau_over_t=args.tau_over_t, compensator=args.compensator,
-                               q0=args.q0, alpha0=args.alpha0)
+                               q0=args.q0, alpha0=args.alpha0,
+                               schedule=args.schedule)
     except ConfigError as e:
         raise UsageError(str(e)) from None
 
@@ -129,7 +139,8 @@ def run_config_from_args(args):
         cycles = args.problem_time * loop.wn / (2.0 * math.pi)
     try:
         return RunConfig(loop=loop, clock=args.clock, time_scale=args.time_scale,
-                         cycles=cycles, fine_steps=args.fine_steps, overload=args.overload)
+                         cycles=cycles, fine_steps=args.fine_steps, overload=args.overload,
+                         guard=args.guard)
     except ConfigError as e:
         raise UsageError(str(e)) from None
 

@@ -7,6 +7,7 @@ unstable and stable, set against the exact model's.
 """
 
 from concurrent.futures import as_completed, ThreadPoolExecutor
+import dataclasses
 import os
 import sys
 import time
@@ -53,9 +54,7 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
     runs = []
     for n in grid:
         loop = base.loop.with_samples_per_cycle(n)
-        runs.append(RunConfig(loop=loop, clock=base.clock, time_scale=base.time_scale,
-                              cycles=base.cycles, fine_steps=base.fine_steps,
-                              overload=base.overload))
+        runs.append(dataclasses.replace(base, loop=loop))
     results = [None] * len(runs)
     t0 = time.monotonic()
     done = 0

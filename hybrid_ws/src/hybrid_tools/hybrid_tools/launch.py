@@ -29,12 +29,12 @@ from hybrid_common import topics as tp
 from hybrid_common.files import check_output, finalize, OutputError, partial_in_use, partial_path
 from hybrid_common.progress import read_progress
 
-from .analysis import final_reports, timing
+from .analysis import final_reports, guard_final, timing
 from .args import STALL_TIMEOUT
 from .errors import RunFailed, RunIncomplete
 from .recording import read_recording, RecordingError
 
-__all__ = ['check_outcome', 'describe_exit', 'DomainLock', 'node_command', 'NODES',
+__all__ = ['check_outcome', 'describe_exit', 'DomainLock', 'node_command', 'NODES', 'nodes_for',
            'process_state', 'ros_env', 'run_loop', 'RunFailed', 'RunIncomplete', 'start_node',
            'stop_process', 'write_params']
 
@@ -157,8 +157,14 @@ def describe_exit(code):
 
 #: the processes of a run, in start order: ROS node name (= executable = module name), module
 NODES = ((tp.RECORDER, 'hybrid_recorder.hybrid_recorder'),
+         (tp.GUARD, 'stability_guard.stability_guard'),
          (tp.COMPUTER, 'digital_node.digital_computer'),
          (tp.PLANT, 'analog_node.analog_plant'))
+
+
+def nodes_for(run):
+    """Return the processes of ``run`` in start order (the guard only with a policy)."""
+    return tuple((n, m) for n, m in NODES if n != tp.GUARD or run.guard)
 
 
 def write_params(path, run, run_id, output, progress_dir=None, force=False):
@@ -170,7 +176,7 @@ def write_params(path, run, run_id, output, progress_dir=None, force=False):
     lines.append(f'    run_id: {json.dumps(run_id, ensure_ascii=False)}')
     lines.append(f'    output: {json.dumps(output, ensure_ascii=False)}')
     lines.append(f'    force: {"true" if force else "false"}')
-    for node, _ in NODES:
+    for node, _ in nodes_for(run):
         sect = []
         if progress_dir:
             where = os.path.join(progress_dir, node + '.json')
@@ -283,14 +289,14 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
         env = ros_env(lock.domain)
         procs, logs = {}, {}
         try:
-            for name, module in NODES:
+            for name, module in nodes_for(run):
                 logs[name] = open(logs_at.path(name), 'w+')
                 procs[name] = start_node(node_command(module, params), env, logs[name])
             if on_start is not None:
                 on_start(procs)
             outcome = _supervise(procs, logs, tmp, stall_timeout)
         finally:
-            for name in (tp.PLANT, tp.COMPUTER, tp.RECORDER):
+            for name in (tp.PLANT, tp.COMPUTER, tp.GUARD, tp.RECORDER):
                 if name in procs:
                     stop_process(procs[name])
             for fh in logs.values():
@@ -356,8 +362,11 @@ def check_outcome(run, rec, tm=None):
         return problems
     if comp is None:
         problems.append('no final report from the digital computer in the recording')
+    guard = guard_final(rec)
+    if run.guard and guard is None:
+        problems.append('no final report from the stability guard in the recording')
     checked = (tm or timing(rec))['messages']       # sequence counters against what was sent
-    for topic, n in tp.sent_counts(plant, comp, run.clock).items():
+    for topic, n in tp.sent_counts(plant, comp, run.clock, guard).items():
         if topic in checked:
             chk = checked[topic]
             if chk['lost'] or chk['extra']:
@@ -369,6 +378,8 @@ def check_outcome(run, rec, tm=None):
     if comp is None:
         return problems
     outs = comp['outputs']
+    if guard is not None and guard.get('reports') != outs:
+        problems.append(f'the stability guard judged {guard.get("reports")} of {outs} samples')
     if run.clock == 'lockstep':
         if outs != plant.get('samples', outs):
             problems.append(f'the computer answered {outs} of {plant["samples"]} samples')
@@ -432,7 +443,7 @@ class _Watch:
 
 
 def _supervise(procs, logs, tmp, stall_timeout):
-    watches = {name: _Watch(os.path.join(tmp, name + '.json')) for name, _ in NODES}
+    watches = {name: _Watch(os.path.join(tmp, name + '.json')) for name in procs}
     plant = procs[tp.PLANT]
     while True:
         now = time.monotonic()

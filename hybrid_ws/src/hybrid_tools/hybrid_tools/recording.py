@@ -246,8 +246,9 @@ class Recording:
     """
     Decoded content of one run.
 
-    ``state``, ``output`` and ``applied`` are dicts of numpy arrays keyed by field name
-    (see ``hybrid_common.topics``), plus ``log_time`` (wall receipt, s).
+    ``state``, ``output``, ``applied`` and ``guard`` (the stability guard's verdicts, empty
+    without a guard) are dicts of numpy arrays keyed by field name (see
+    ``hybrid_common.topics``), plus ``log_time`` (wall receipt, s).
     """
 
     path: str
@@ -260,6 +261,7 @@ class Recording:
     status: list
     counts: dict
     topics: tuple = ()
+    guard: dict = None
     truncated: bool = False
     index_damaged: bool = False
     problems: list = field(default_factory=list)
@@ -346,6 +348,7 @@ def read_recording(path, scan=None):
     diags, stats = _decode_other(other, problems)
     return Recording(path=path, config=cfg, metadata=scan.metadata['hybrid_run'],
                      state=cols[tp.STATE], output=cols[tp.OUTPUT], applied=cols[tp.APPLIED],
+                     guard=cols[tp.GUARD_STATUS],
                      diagnostics=diags, status=stats, counts=counts,
                      topics=tuple(sorted({c.topic for c in scan.channels.values()})),
                      truncated=scan.truncated or bool(bad), index_damaged=scan.index_damaged,

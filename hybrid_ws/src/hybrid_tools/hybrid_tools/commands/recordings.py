@@ -77,6 +77,14 @@ def cmd_analyze(args):
         print(f'MISMATCH: {m}')
     for r in res['incomplete']:
         print(f'INCOMPLETE: {r}')
+    gd = res.get('guard')
+    if gd:
+        def when(key):
+            t = gd[f'first_{key}_t']
+            return 'never' if t is None else f'{t:.6g} s (M_Q = {gd[f"mq_at_{key}"]:.4g})'
+        print(f'guard ({gd["policy"]}): {gd["verdicts"]} verdicts, ' + ', '.join(
+            f'{k} {v}' for k, v in gd['levels'].items()) + f'; first WARN {when("warn")}, '
+            f'first ALARM {when("alarm")}')
     ident = 'stable' if res['stable'] else 'UNSTABLE'
     if is_verdict(res['verdict']):
         print(f'verdict: {res["verdict"]}' + (' (overload)' if res['overload'] else ''))

@@ -1,0 +1,262 @@
+"""
+The stability guard's judgement, sample by sample (no ROS: the node feeds it messages).
+
+For every digital sample the guard estimates the realised period and delay over a window,
+evaluates the exact z-plane model (:mod:`compensators.loop`) at the current scheduled gains
+and realised timing, and identifies the loop's modes from a sliding window of the sampled
+signals (:mod:`compensators.identify`).  Its level:
+
+* ``ALARM``: the model's largest root has |z| >= 1, or, in ``persist`` windows in a row, an
+  identified mode has |z| >= 1 + ``growth_tolerance`` and the window's fit is trusted
+  (relative residual below ``max_residual``; a window over a gain change fits worse, so it
+  is not trusted);
+* ``WARN``: the margin (samples per cycle now over the stability limit at the current gains
+  and timing) is below ``warn_margin``, or a trusted identified mode that the model does not
+  have (no model root within ``match_tolerance`` of it, relative in s) is growing or nearly
+  undamped (damping ratio below ``undamped_zeta``);
+* ``OK`` otherwise.
+
+A lightly damped principal pair at a high sample rate has |z| close to 1 legitimately; the
+criteria never use |z| alone below 1.
+"""
+
+from dataclasses import asdict, dataclass, field
+import math
+
+import numpy as np
+
+from .config import LoopConfig
+from .identify import fit_residual, IdentificationError, identify_modes
+from .loop import eigenvalues
+
+__all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'StabilityGuard']
+
+#: guard levels, in increasing severity
+LEVELS = ('OK', 'WARN', 'ALARM')
+#: the margin grid spans the current rate divided and multiplied by this
+_MARGIN_SPAN = 4.0
+_MARGIN_POINTS = 61
+
+
+@dataclass(frozen=True)
+class GuardSettings:
+    """
+    What the guard looks at and when it warns.
+
+    Attributes
+    ----------
+    window : int
+        Samples in the timing and identification windows.
+    warn_margin : float
+        WARN when samples per cycle over the stability limit falls below this.
+    max_residual : float
+        An identification is trusted when its relative fit residual is below this.
+    undamped_zeta : float
+        An unexpected identified mode with a damping ratio below this is a WARN.
+    match_tolerance : float
+        An identified mode within this (relative, in s) of a model root is expected.
+    noise_floor : float
+        Relative singular-value floor of the identification (rounding for lockstep runs,
+        timing jitter for wall runs).
+    growth_tolerance : float
+        An identified mode is growing when |z| >= 1 + this.
+    persist : int
+        Identified growth must be seen in this many windows in a row for an ALARM.
+
+    """
+
+    window: int = 32
+    warn_margin: float = 1.15
+    max_residual: float = 1e-6
+    undamped_zeta: float = 0.05
+    match_tolerance: float = 0.10
+    noise_floor: float = 1e-8
+    growth_tolerance: float = 1e-6
+    persist: int = 3
+
+    @classmethod
+    def for_clock(cls, clock, **kw):
+        """Return settings for a lockstep run (exact to rounding) or a wall run (jitter)."""
+        if clock == 'wall':
+            kw = dict({'max_residual': 2e-2, 'noise_floor': 3e-3, 'growth_tolerance': 0.01}, **kw)
+        return cls(**kw)
+
+    def __post_init__(self):
+        if not 12 <= int(self.window) <= 1000:
+            raise ValueError(f'guard window must be 12..1000 samples, got {self.window!r}')
+        if not 1.0 <= float(self.warn_margin) <= 100.0:
+            raise ValueError(f'warn margin must be 1..100, got {self.warn_margin!r}')
+
+
+@dataclass(frozen=True)
+class GuardReport:
+    """The guard's verdict on one sample (``to_dict()`` for messages and recordings)."""
+
+    j: int
+    t: float
+    level: str
+    mq: float
+    ma: float
+    period: float
+    period_spread: float
+    delay: float
+    delay_spread: float
+    delay_min: float
+    delay_max: float
+    samples_per_cycle: float
+    predicted_radius: float
+    margin: float
+    identified_radius: float = None
+    residual: float = None
+    reasons: tuple = field(default_factory=tuple)
+
+    def to_dict(self):
+        """Plain dict (JSON-ready; ``reasons`` as a list)."""
+        d = asdict(self)
+        d['reasons'] = list(self.reasons)
+        return d
+
+
+class StabilityGuard:
+    """
+    Sample-by-sample judgement of one loop.
+
+    Parameters
+    ----------
+    loop : LoopConfig
+        The configured loop (gains and their schedule, compensator, nominal timing).
+    settings : GuardSettings, optional
+    nominal_timing : bool
+        Use (and report) the configured period and delay instead of the realised ones
+        (lockstep runs, whose timing is exact by construction: the applied messages then
+        change nothing, so the verdicts do not depend on when they arrive).
+
+    """
+
+    def __init__(self, loop, settings=None, nominal_timing=False):
+        self.loop = loop
+        self.settings = settings or GuardSettings()
+        self.nominal = nominal_timing
+        self.samples = {}        # j -> (t_sample, Q, alpha, m)
+        self.applied = {}        # j -> t_applied
+        self.growing = 0         # trusted windows in a row with an identified |z| >= 1
+
+    def add_applied(self, j, t_applied):
+        """Note the instant the plant applied output ``j``."""
+        self.applied[int(j)] = float(t_applied)
+        self._trim()
+
+    def _trim(self):
+        keep = 4 * self.settings.window
+        if len(self.samples) > keep:
+            for k in sorted(self.samples)[:-keep]:
+                del self.samples[k]
+        if len(self.applied) > keep:
+            for k in sorted(self.applied)[:-keep]:
+                del self.applied[k]
+
+    def timing(self, j):
+        """Realised (period, spread, delay, spread, min, max) over the window ending at ``j``."""
+        w = self.settings.window
+        ks = [k for k in range(j - w, j + 1) if k in self.samples]
+        t = np.array([self.samples[k][0] for k in ks])
+        per = np.diff(t) / np.maximum(np.diff(ks), 1) if t.size > 1 else np.array([])
+        dl = np.array([self.applied[k] - self.samples[k][0] for k in ks if k in self.applied])
+        loop = self.loop
+        p = (float(per.mean()), float(per.std())) if per.size else (loop.period, 0.0)
+        d = ((float(dl.mean()), float(dl.std()), float(dl.min()), float(dl.max())) if dl.size
+             else (loop.tau, 0.0, loop.tau, loop.tau))
+        return p + d
+
+    def model(self, t, period, delay):
+        """Return the loop at time ``t``'s gains with the given timing (the model there)."""
+        now = self.loop.at(t)
+        if period == now.period and delay == now.tau:
+            return now
+        return LoopConfig(mq=now.mq, ma=now.ma, period=period, tau_over_t=delay / period,
+                          compensator=now.compensator, q0=now.q0, alpha0=now.alpha0)
+
+    def add_sample(self, j, t_sample, q, alpha, m):
+        """Take sample ``j`` (its instant and values) and return the :class:`GuardReport`."""
+        st = self.settings
+        j = int(j)
+        self.samples[j] = (float(t_sample), float(q), float(alpha), float(m))
+        self._trim()
+        if self.nominal:          # exact by construction (and the same every time)
+            per, dl = self.loop.period, self.loop.tau
+            per_sd, dl_sd, dl_lo, dl_hi = 0.0, 0.0, dl, dl
+        else:
+            per, per_sd, dl, dl_sd, dl_lo, dl_hi = self.timing(j)
+        cfg = self.model(t_sample, per, dl)
+        n_now = cfg.samples_per_cycle
+        grid = n_now * np.geomspace(1.0 / _MARGIN_SPAN, _MARGIN_SPAN, _MARGIN_POINTS)
+        periods = np.concatenate([[per], 2.0 * math.pi / (cfg.wn * grid)])
+        z_all = eigenvalues(cfg, periods)
+        z_now = z_all[0][~np.isnan(z_all[0])]
+        radius = float(np.max(np.abs(z_now))) if z_now.size else 0.0
+        margin = _margin(grid, np.nanmax(np.abs(z_all[1:]), axis=1))
+        reasons = []
+        level = 0
+        if radius >= 1.0:
+            level = 2
+            reasons.append(f'model: largest |z| = {radius:.4f} >= 1')
+        if margin < st.warn_margin:
+            level = max(level, 1)
+            reasons.append(f'margin {margin:.3f} < {st.warn_margin:g}')
+        id_radius, resid = self._identify(j, per, z_now, reasons)
+        trusted = id_radius is not None and resid <= st.max_residual
+        grows = trusted and id_radius >= 1.0 + st.growth_tolerance
+        self.growing = self.growing + 1 if grows else 0
+        if self.growing >= st.persist:
+            level = 2
+        elif trusted and any(r.startswith('identified') for r in reasons):
+            level = max(level, 1)
+        return GuardReport(j=j, t=float(t_sample), level=LEVELS[level], mq=cfg.mq, ma=cfg.ma,
+                           period=per, period_spread=per_sd, delay=dl, delay_spread=dl_sd,
+                           delay_min=dl_lo, delay_max=dl_hi, samples_per_cycle=n_now,
+                           predicted_radius=radius, margin=margin, identified_radius=id_radius,
+                           residual=resid, reasons=tuple(reasons))
+
+    def _identify(self, j, period, z_model, reasons):
+        st = self.settings
+        ks = list(range(j - st.window + 1, j + 1))
+        if ks[0] < 0 or any(k not in self.samples for k in ks):
+            return None, None
+        sig = np.array([self.samples[k][1:] for k in ks])
+        try:
+            z, _ = identify_modes(sig, rel_tol=st.noise_floor)
+        except IdentificationError:
+            return None, None
+        resid = fit_residual(sig, z)
+        rad = float(np.max(np.abs(z))) if z.size else None
+        if rad is None or resid > st.max_residual:
+            return rad, resid
+        s_model = np.log(z_model.astype(complex)) / period
+        for zi in z:
+            if abs(zi) == 0:
+                continue
+            si = np.log(complex(zi)) / period
+            expected = s_model.size and np.min(np.abs(s_model - si)) <= (
+                st.match_tolerance * max(abs(si), 1e-12))
+            zeta = -si.real / abs(si) if abs(si) > 0 else 0.0
+            if abs(zi) >= 1.0 + st.growth_tolerance:
+                reasons.append(f'identified mode |z| = {abs(zi):.4f} growing')
+            elif not expected and zeta < st.undamped_zeta:
+                reasons.append(f'identified unexpected mode |z| = {abs(zi):.4f}, '
+                               f'damping {zeta:.3f}')
+        return rad, resid
+
+
+def _margin(grid, radius):
+    """Return samples per cycle now over the highest rate of ``grid`` with |z| >= 1."""
+    n_now = grid[_MARGIN_POINTS // 2]
+    unstable = radius >= 1.0
+    if not unstable.any():
+        return _MARGIN_SPAN               # at least this much
+    if unstable[-1]:
+        return 1.0 / _MARGIN_SPAN         # unstable even at the top of the grid
+    i = int(np.nonzero(unstable)[0].max())    # highest unstable rate; i + 1 is stable
+    r0, r1 = radius[i], radius[i + 1]
+    frac = (r0 - 1.0) / (r0 - r1) if r0 != r1 else 0.0
+    n_lim = grid[i] * (grid[i + 1] / grid[i]) ** frac
+    return float(n_now / n_lim)

@@ -1,0 +1,108 @@
+"""
+Gain schedules: M_Q(t) and M_alpha(t), piecewise linear in problem time.
+
+Text form (the ``--schedule`` option, the ``schedule`` run parameter and the recordings'
+metadata): ``mq=T0:V0,T1:V1,...`` with further gains after ``;``, e.g.
+``mq=0:-0.2,40:-0.2,80:-1.0;ma=0:-1,80:-2``.  Times are problem seconds, strictly
+increasing from ``T0 >= 0``; before the first breakpoint the first value holds, after the
+last the last.  Whether a value is an allowed gain is decided where the gains' rules live
+(:class:`~compensators.config.LoopConfig`), at every breakpoint (a piecewise-linear
+schedule takes its extreme values there).
+"""
+
+from dataclasses import dataclass
+import math
+
+__all__ = ['GAINS', 'MAX_POINTS', 'Schedule']
+
+#: gains a schedule may drive, in canonical order
+GAINS = ('mq', 'ma')
+#: most breakpoints per gain
+MAX_POINTS = 1000
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """
+    Piecewise-linear gains in problem time.
+
+    Attributes
+    ----------
+    gains : tuple of (str, tuple of (float, float))
+        For each scheduled gain (in :data:`GAINS` order) its breakpoints (t, value).
+
+    """
+
+    gains: tuple
+
+    @classmethod
+    def parse(cls, text, error=ValueError):
+        """
+        Read the text form; ``error`` (a ValueError subclass) with one line if it is bad.
+
+        Returns None for empty text (no schedule).
+        """
+        if not isinstance(text, str):
+            raise error(f'schedule must be text, got {text!r}')
+        if not text.strip():
+            return None
+        found = {}
+        for part in text.split(';'):
+            part = part.strip()
+            if not part:
+                continue
+            name, sep, body = part.partition('=')
+            name = name.strip()
+            if not sep or name not in GAINS:
+                raise error(f'schedule {part!r}: expected GAIN=T:V,T:V,... with GAIN one of '
+                            f'{", ".join(GAINS)}')
+            if name in found:
+                raise error(f'schedule gives {name} twice')
+            found[name] = _points(name, body, error)
+        return cls(gains=tuple((g, found[g]) for g in GAINS if g in found))
+
+    @property
+    def names(self):
+        """Return the names of the scheduled gains."""
+        return tuple(g for g, _ in self.gains)
+
+    def points(self, name):
+        """Return the breakpoints of gain ``name`` as (t, value) pairs (empty: not scheduled)."""
+        return dict(self.gains).get(name, ())
+
+    def value(self, name, t, default=None):
+        """Gain ``name`` at problem time ``t`` (``default`` if it is not scheduled)."""
+        pts = self.points(name)
+        if not pts:
+            return default
+        if t <= pts[0][0]:
+            return pts[0][1]
+        for (t0, v0), (t1, v1) in zip(pts, pts[1:]):
+            if t <= t1:
+                return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+        return pts[-1][1]
+
+    def text(self):
+        """Canonical text form (parses back to an equal schedule)."""
+        return ';'.join(f'{g}=' + ','.join(f'{t!r}:{v!r}' for t, v in pts)
+                        for g, pts in self.gains)
+
+
+def _points(name, body, error):
+    pts = []
+    for item in body.split(','):
+        t_text, sep, v_text = item.partition(':')
+        try:
+            t, v = float(t_text), float(v_text)
+        except ValueError:
+            raise error(f'schedule {name}: expected T:V pairs, got {item.strip()!r}') from None
+        if not sep or not (math.isfinite(t) and math.isfinite(v)):
+            raise error(f'schedule {name}: T and V must be finite numbers, got {item.strip()!r}')
+        if t < 0:
+            raise error(f'schedule {name}: times must be >= 0, got {t!r}')
+        if pts and t <= pts[-1][0]:
+            raise error(f'schedule {name}: times must increase, got {t!r} after {pts[-1][0]!r}')
+        pts.append((t, v))
+    if len(pts) > MAX_POINTS:
+        raise error(f'schedule {name}: {len(pts)} breakpoints is more than {MAX_POINTS}')
+    return tuple(pts)

@@ -1,0 +1,158 @@
+"""
+Stability-guard node: the loop's stability judged live, sample by sample.
+
+It takes every digital output (the sampled Q, alpha and the computed m of sample j, its
+instant) and every applied acknowledgement of the plant, and publishes the verdict of
+:class:`compensators.guard.StabilityGuard` on sample j on ``/guard/status`` (a JointState of
+``hybrid_common.topics.GUARD_FIELDS``) and on ``/diagnostics`` (status ``stability_guard``:
+OK, WARN or ERROR for ALARM, with its values as key/value pairs).  All numerics are in
+``compensators``.
+
+In lockstep the timing is exact by construction, so the guard uses the configured period and
+delay and its verdicts are deterministic; the plant does not publish sample j + 1 before the
+verdict on sample j is in (the guard is part of the barrier).  In wall mode the guard runs
+beside the loop on the realised timing and never delays it.  When the computer's final
+report is in and every output it counted has been judged, the guard publishes its own final
+report (``reports``) on ``/run/status``.
+"""
+
+import json
+import math
+import sys
+import time
+
+from compensators import ConfigError
+from compensators.guard import GuardSettings, LEVELS, StabilityGuard
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from hybrid_common import topics as tp
+from hybrid_common.progress import ProgressReporter
+from hybrid_common.ros import (declare_run_config, DIAG_QOS, init_or_report, LATCHED_QOS,
+                               LOOP_QOS, pack, status_json, unpack)
+from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+#: seconds a wall-clock guard waits for outputs still in flight after the computer's final
+_FINAL_WAIT = 2.0
+
+
+class StabilityGuardNode(Node):
+    """The guard: verdicts on every sample, published and recorded."""
+
+    def __init__(self):
+        super().__init__(tp.GUARD)
+        self.run, self.run_id, progress = declare_run_config(self)
+        self.cfg = self.run.loop
+        lockstep = self.run.clock == 'lockstep'
+        self.guard = StabilityGuard(self.cfg, GuardSettings.for_clock(self.run.clock),
+                                    nominal_timing=lockstep)
+        self.pub_status = self.create_publisher(JointState, tp.GUARD_STATUS, LOOP_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
+        self.pub_run = self.create_publisher(String, tp.STATUS, LATCHED_QOS)
+        self.create_subscription(JointState, tp.OUTPUT, self.on_output, LOOP_QOS)
+        self.create_subscription(JointState, tp.APPLIED, self.on_applied, LOOP_QOS)
+        self.create_subscription(String, tp.STATUS, self.on_status, LATCHED_QOS)
+        self.next_j = 0
+        self.seq = 0
+        self.levels = dict.fromkeys(LEVELS, 0)
+        self.first = {}
+        self.compute_s = []
+        self.expected = None
+        self.expected_at = None
+        self.finished = False
+        self.create_timer(0.1, self.check_final)
+        self.progress = ProgressReporter(progress, lambda: (self.seq, None))
+
+    def on_applied(self, msg):
+        d = unpack(msg)
+        self.guard.add_applied(int(d['j']), d['t_applied'])
+
+    def on_output(self, msg):
+        d = unpack(msg)
+        j = int(d['j'])
+        if j < self.next_j:
+            return                        # sent again after a rematch
+        self.next_j = j + 1
+        t0 = time.perf_counter()
+        r = self.guard.add_sample(j, d['t_sample'], d['Q'], d['alpha'], d['m'])
+        self.compute_s.append(time.perf_counter() - t0)
+        self.levels[r.level] += 1
+        self.first.setdefault(r.level, r.t)
+        vals = (j, r.t, LEVELS.index(r.level), r.mq, r.ma, r.period, r.delay, r.delay_spread,
+                r.predicted_radius, r.margin,
+                -1.0 if r.identified_radius is None else r.identified_radius,
+                -1.0 if r.residual is None else r.residual, self.seq)
+        self.pub_status.publish(pack(tp.GUARD_FIELDS, vals, r.t))
+        self.seq += 1
+        self.publish_diag(r)
+        if r.level == 'ALARM' and self.levels['ALARM'] == 1:
+            self.get_logger().warning(f'ALARM at t = {r.t:.6g} (sample {j}, M_Q = {r.mq:.4g}): '
+                                      + '; '.join(r.reasons))
+
+    def publish_diag(self, r):
+        st = DiagnosticStatus(name=tp.GUARD, hardware_id=self.run_id,
+                              message=r.level + (': ' + '; '.join(r.reasons) if r.reasons
+                                                 else ''))
+        st.level = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
+                    'ALARM': DiagnosticStatus.ERROR}[r.level]
+        for k, v in r.to_dict().items():
+            if k != 'reasons':
+                st.values.append(KeyValue(key=k, value=str(v)))
+        arr = DiagnosticArray()
+        arr.header.stamp.sec, arr.header.stamp.nanosec = tp.to_stamp(r.t)
+        arr.status.append(st)
+        self.pub_diag.publish(arr)
+
+    def on_status(self, msg):
+        try:
+            st = json.loads(msg.data)
+        except ValueError:
+            return
+        if tp.is_computer_final(st) and self.expected is None:
+            self.expected = int(st.get('outputs', 0))
+            self.expected_at = time.monotonic()
+            self.check_final()
+
+    def check_final(self):
+        if self.finished or self.expected is None:
+            return
+        lockstep = self.run.clock == 'lockstep'
+        waited = time.monotonic() - self.expected_at
+        if self.next_j >= self.expected or (not lockstep and waited > _FINAL_WAIT):
+            self.finished = True
+            cs = sorted(self.compute_s) or [0.0]
+            p99 = cs[min(len(cs) - 1, math.ceil(0.99 * len(cs)) - 1)]
+            self.pub_run.publish(String(data=status_json(
+                state='final', node=tp.GUARD, run_id=self.run_id, reports=self.seq,
+                levels=self.levels, first=self.first, compute_p50=cs[len(cs) // 2],
+                compute_p99=p99)))
+
+
+def main(args=None):
+    if not init_or_report(tp.GUARD, args):
+        return EXIT_BAD_PARAM
+    node = None
+    code = EXIT_DONE
+    try:
+        node = StabilityGuardNode()
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        ex.spin()
+    except (ConfigError, ValueError) as e:
+        print(f'{tp.GUARD}: error: {e}', file=sys.stderr)
+        code = EXIT_BAD_PARAM
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = EXIT_SIGNAL          # stopped by a signal (the normal end of a run)
+    finally:
+        if node is not None:
+            node.progress.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,95 @@
+"""
+Benchmark of the stability guard (not a test).
+
+Prints, from one invocation:
+
+* the guard node's compute time per sample (p50, p99), as a fraction of the sample period,
+  in a guarded wall-clock run at T = 10 ms wall (aim: p99 under 0.2 T);
+* the helicopter scenario (quadratic prediction, 16 samples/cycle, M_Q from -0.2 to -1.0),
+  as a guarded lockstep run: first WARN and ALARM, the model's crossing, overload, and the
+  warning's lead time before overload in cycles;
+* false alarms: verdicts other than OK over every compensator's stable run (1.5 times its
+  stability limit, M_Q = -0.2 and -1.0, 12 cycles), from the reference simulation fed to the
+  same guard (aim: 0).
+"""
+
+import math
+import os
+import tempfile
+
+from compensators import LoopConfig, roots, RunConfig, stability_limit
+from compensators.guard import StabilityGuard
+from compensators.sim import simulate
+from hybrid_tools.analysis import guard_final
+from hybrid_tools.launch import run_loop
+from hybrid_tools.recording import read_recording
+import numpy as np
+
+HELICOPTER = 'mq=0:-0.2,40:-0.2,80:-1.0'
+COMPENSATORS = ('delay', 'linear', 'quadratic', 'miura-iwata', 'foh', 'input',
+                'munroe:taps=4,degree=2', 'corrected:mq=0,ma=-0.5', 'coeffs:1.8,-0.8')
+
+
+def wall_cost(tmp):
+    base = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
+    scale = base.period / 0.010                           # 10 ms of wall time per period
+    run = RunConfig(loop=base, clock='wall', cycles=10.0, fine_steps=5, time_scale=scale,
+                    guard='warn')
+    rec = read_recording(run_loop(run, os.path.join(tmp, 'wall.mcap'))['file'])
+    g = guard_final(rec)
+    period_wall = base.period / scale
+    return g['compute_p50'] / period_wall, g['compute_p99'] / period_wall, g['reports']
+
+
+def crossing(loop, lo, hi):
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if roots(loop.at(mid)).stable else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def scenario(tmp):
+    loop = LoopConfig.make(samples_per_cycle=16, compensator='quadratic', schedule=HELICOPTER)
+    run = RunConfig(loop=loop, clock='lockstep', cycles=25.0, fine_steps=10, guard='warn')
+    s = run_loop(run, os.path.join(tmp, 'heli.mcap'))
+    g = s['recording'].guard
+    warn = float(g['t'][np.argmax(g['level'] >= 1)])
+    alarm = float(g['t'][np.argmax(g['level'] >= 2)])
+    over = s.get('overload_at')
+    cyc = loop.wn / (2 * math.pi)
+    return warn, alarm, crossing(loop, 40.0, 80.0), over, (over - warn) * cyc, loop
+
+
+def false_alarms():
+    total, bad = 0, 0
+    for comp in COMPENSATORS:
+        for mq in (-0.2, -1.0):
+            base = LoopConfig.make(mq, -1.0, samples_per_cycle=20, compensator=comp)
+            lim = stability_limit(base).samples_per_cycle
+            loop = base.with_samples_per_cycle(1.5 * lim if lim else 20.0)
+            n = int(12 * loop.samples_per_cycle)
+            tr = simulate(loop, n)
+            g = StabilityGuard(loop, nominal_timing=True)
+            for j in range(tr.t.size):
+                total += 1
+                bad += g.add_sample(j, tr.t[j], tr.q[j], tr.alpha[j], tr.m[j]).level != 'OK'
+    return bad, total
+
+
+def main():
+    with tempfile.TemporaryDirectory() as tmp:
+        p50, p99, n = wall_cost(tmp)
+        print(f'guard compute per sample, wall T = 10 ms ({n} samples): p50 {p50:.3f} T, '
+              f'p99 {p99:.3f} T (aim p99 < 0.2 T)')
+        warn, alarm, cross, over, lead, loop = scenario(tmp)
+        print(f'helicopter (quadratic, 16 samples/cycle, {HELICOPTER}): first WARN at '
+              f'{warn:.2f} s (M_Q {loop.gains_at(warn)[0]:.3f}), model crossing at {cross:.2f} s '
+              f'(M_Q {loop.gains_at(cross)[0]:.3f}), first ALARM at {alarm:.2f} s, overload at '
+              f'{over:.2f} s: warning {lead:.1f} cycles before overload')
+    bad, total = false_alarms()
+    print(f'false alarms over {len(COMPENSATORS)} compensators x 2 dampings at 1.5 x their '
+          f'limit: {bad} of {total} verdicts not OK (aim 0)')
+
+
+if __name__ == '__main__':
+    main()
