@@ -3,8 +3,10 @@ Benchmark of the stability guard (not a test).
 
 Prints, from one invocation:
 
-* the guard node's compute time per sample (p50, p99), as a fraction of the sample period,
-  in a guarded wall-clock run at T = 10 ms wall (aim: p99 under 0.2 T);
+* the guard node's compute time per sample (CPU time of the judgement; and the wall time it
+  took, preemption included), p50 and p99, as a fraction of the sample period, in a guarded
+  wall-clock run at T = 10 ms wall (aim: p99 under 0.2 T), and the loop's missed and stale
+  frames with and without the guard;
 * the helicopter scenario (quadratic prediction, 16 samples/cycle, M_Q from -0.2 to -1.0),
   as a guarded lockstep run: first WARN and ALARM, the model's crossing, overload, and the
   warning's lead time before overload in cycles;
@@ -20,7 +22,7 @@ import tempfile
 from compensators import LoopConfig, roots, RunConfig, stability_limit
 from compensators.guard import StabilityGuard
 from compensators.sim import simulate
-from hybrid_tools.analysis import guard_final
+from hybrid_tools.analysis import guard_final, timing
 from hybrid_tools.launch import run_loop
 from hybrid_tools.recording import read_recording
 import numpy as np
@@ -31,14 +33,25 @@ COMPENSATORS = ('delay', 'linear', 'quadratic', 'miura-iwata', 'foh', 'input',
 
 
 def wall_cost(tmp):
+    """Guard cost at T = 10 ms wall, and the loop's missed/stale frames with and without it."""
     base = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
     scale = base.period / 0.010                           # 10 ms of wall time per period
-    run = RunConfig(loop=base, clock='wall', cycles=10.0, fine_steps=5, time_scale=scale,
-                    guard='warn')
-    rec = read_recording(run_loop(run, os.path.join(tmp, 'wall.mcap'))['file'])
-    g = guard_final(rec)
-    period_wall = base.period / scale
-    return g['compute_p50'] / period_wall, g['compute_p99'] / period_wall, g['reports']
+    out = {}
+    for guard in ('', 'warn'):
+        run = RunConfig(loop=base, clock='wall', cycles=10.0, fine_steps=5, time_scale=scale,
+                        guard=guard)
+        path = os.path.join(tmp, f'wall{guard}.mcap')
+        run_loop(run, path, verify=False, force=True)     # the frames are counted, not judged
+        rec = read_recording(path)
+        tm = timing(rec)
+        out[guard or 'none'] = (tm.get('missed', 0), tm.get('stale', 0), rec.output['j'].size)
+        if guard:
+            g = guard_final(rec)
+            period_wall = base.period / scale
+            out['cost'] = tuple(g[k] / period_wall for k in ('compute_p50', 'compute_p99',
+                                                             'latency_p50', 'latency_p99'))
+            out['reports'] = g['reports']
+    return out
 
 
 def crossing(loop, lo, hi):
@@ -78,9 +91,14 @@ def false_alarms():
 
 def main():
     with tempfile.TemporaryDirectory() as tmp:
-        p50, p99, n = wall_cost(tmp)
-        print(f'guard compute per sample, wall T = 10 ms ({n} samples): p50 {p50:.3f} T, '
-              f'p99 {p99:.3f} T (aim p99 < 0.2 T)')
+        w = wall_cost(tmp)
+        p50, p99, l50, l99 = w['cost']
+        print(f'guard compute (CPU) per sample, wall T = 10 ms ({w["reports"]} samples): '
+              f'p50 {p50:.3f} T, p99 {p99:.3f} T (aim p99 < 0.2 T); wall time per judgement '
+              f'(with preemption) p50 {l50:.3f} T, p99 {l99:.3f} T; the loop missed / stale / '
+              'samples: '
+              f'{w["none"][0]} / {w["none"][1]} / {w["none"][2]} without the guard, '
+              f'{w["warn"][0]} / {w["warn"][1]} / {w["warn"][2]} with it')
         warn, alarm, cross, over, lead, loop = scenario(tmp)
         print(f'helicopter (quadratic, 16 samples/cycle, {HELICOPTER}): first WARN at '
               f'{warn:.2f} s (M_Q {loop.gains_at(warn)[0]:.3f}), model crossing at {cross:.2f} s '

@@ -29,13 +29,15 @@ from .config import LoopConfig
 from .identify import fit_residual, IdentificationError, identify_modes
 from .loop import eigenvalues
 
-__all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'StabilityGuard']
+__all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'StabilityGuard', 'TIMING_BIN']
 
 #: guard levels, in increasing severity
 LEVELS = ('OK', 'WARN', 'ALARM')
 #: the margin grid spans the current rate divided and multiplied by this
 _MARGIN_SPAN = 4.0
-_MARGIN_POINTS = 61
+_MARGIN_POINTS = 41
+#: realised timing within this relative bin reuses the model's evaluation
+TIMING_BIN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,7 @@ class StabilityGuard:
         self.samples = {}        # j -> (t_sample, Q, alpha, m)
         self.applied = {}        # j -> t_applied
         self.growing = 0         # trusted windows in a row with an identified |z| >= 1
+        self._cache = {}         # (gains, timing bins) -> the model's evaluation
 
     def add_applied(self, j, t_applied):
         """Note the instant the plant applied output ``j``."""
@@ -187,14 +190,8 @@ class StabilityGuard:
             per_sd, dl_sd, dl_lo, dl_hi = 0.0, 0.0, dl, dl
         else:
             per, per_sd, dl, dl_sd, dl_lo, dl_hi = self.timing(j)
-        cfg = self.model(t_sample, per, dl)
+        cfg, z_now, radius, margin = self._model_now(t_sample, per, dl)
         n_now = cfg.samples_per_cycle
-        grid = n_now * np.geomspace(1.0 / _MARGIN_SPAN, _MARGIN_SPAN, _MARGIN_POINTS)
-        periods = np.concatenate([[per], 2.0 * math.pi / (cfg.wn * grid)])
-        z_all = eigenvalues(cfg, periods)
-        z_now = z_all[0][~np.isnan(z_all[0])]
-        radius = float(np.max(np.abs(z_now))) if z_now.size else 0.0
-        margin = _margin(grid, np.nanmax(np.abs(z_all[1:]), axis=1))
         reasons = []
         level = 0
         if radius >= 1.0:
@@ -216,6 +213,33 @@ class StabilityGuard:
                            delay_min=dl_lo, delay_max=dl_hi, samples_per_cycle=n_now,
                            predicted_radius=radius, margin=margin, identified_radius=id_radius,
                            residual=resid, reasons=tuple(reasons))
+
+    def _model_now(self, t, period, delay):
+        """
+        Return (loop, roots, largest |z|, margin) at time ``t``'s gains and this timing.
+
+        Realised timing that moved by less than :data:`TIMING_BIN` (relative) since an
+        evaluation at the same gains reuses it: the margin's own resolution is coarser, and a
+        wall-clock guard then evaluates the model only when something changed.
+        """
+        mq, ma = self.loop.gains_at(t)
+        key = (mq, ma, round(math.log(period) / math.log1p(TIMING_BIN)),
+               round(math.log(max(delay, 1e-300) / period) / math.log1p(TIMING_BIN)))
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        cfg = self.model(t, period, delay)
+        grid = cfg.samples_per_cycle * np.geomspace(1.0 / _MARGIN_SPAN, _MARGIN_SPAN,
+                                                    _MARGIN_POINTS)
+        periods = np.concatenate([[period], 2.0 * math.pi / (cfg.wn * grid)])
+        z_all = eigenvalues(cfg, periods)
+        z_now = z_all[0][~np.isnan(z_all[0])]
+        radius = float(np.max(np.abs(z_now))) if z_now.size else 0.0
+        out = (cfg, z_now, radius, _margin(grid, np.nanmax(np.abs(z_all[1:]), axis=1)))
+        if len(self._cache) > 4096:
+            self._cache.clear()
+        self._cache[key] = out
+        return out
 
     def _identify(self, j, period, z_model, reasons):
         st = self.settings

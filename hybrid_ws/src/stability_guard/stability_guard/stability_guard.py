@@ -60,6 +60,7 @@ class StabilityGuardNode(Node):
         self.levels = dict.fromkeys(LEVELS, 0)
         self.first = {}
         self.compute_s = []
+        self.latency_s = []
         self.expected = None
         self.expected_at = None
         self.finished = False
@@ -76,9 +77,10 @@ class StabilityGuardNode(Node):
         if j < self.next_j:
             return                        # sent again after a rematch
         self.next_j = j + 1
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         r = self.guard.add_sample(j, d['t_sample'], d['Q'], d['alpha'], d['m'])
-        self.compute_s.append(time.perf_counter() - t0)
+        self.compute_s.append(time.thread_time() - c0)        # CPU time of the judgement
+        self.latency_s.append(time.perf_counter() - t0)       # and the wall time it took
         self.levels[r.level] += 1
         self.first.setdefault(r.level, r.t)
         vals = (j, r.t, LEVELS.index(r.level), r.mq, r.ma, r.period, r.delay, r.delay_spread,
@@ -123,12 +125,16 @@ class StabilityGuardNode(Node):
         waited = time.monotonic() - self.expected_at
         if self.next_j >= self.expected or (not lockstep and waited > _FINAL_WAIT):
             self.finished = True
-            cs = sorted(self.compute_s) or [0.0]
-            p99 = cs[min(len(cs) - 1, math.ceil(0.99 * len(cs)) - 1)]
             self.pub_run.publish(String(data=status_json(
                 state='final', node=tp.GUARD, run_id=self.run_id, reports=self.seq,
-                levels=self.levels, first=self.first, compute_p50=cs[len(cs) // 2],
-                compute_p99=p99)))
+                levels=self.levels, first=self.first, **_percentiles('compute', self.compute_s),
+                **_percentiles('latency', self.latency_s))))
+
+
+def _percentiles(name, values):
+    v = sorted(values) or [0.0]
+    return {f'{name}_p50': v[len(v) // 2],
+            f'{name}_p99': v[min(len(v) - 1, math.ceil(0.99 * len(v)) - 1)]}
 
 
 def main(args=None):
