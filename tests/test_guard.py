@@ -14,7 +14,7 @@ import math
 from compensators import LoopConfig, roots, RunConfig, stability_limit
 from compensators.guard import GuardSettings, StabilityGuard
 from compensators.sim import simulate
-from hybrid_tools.analysis import analyze
+from hybrid_tools.analysis import analyze, guard_events
 from hybrid_tools.launch import run_loop
 from hybrid_tools.recording import read_recording
 import numpy as np
@@ -152,9 +152,39 @@ def test_guarded_wall_run_at_a_safe_rate_raises_nothing(tmp_path):
     base = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
     loop = base.with_samples_per_cycle(1.5 * stability_limit(base).samples_per_cycle)
     s, rec = _guarded(tmp_path, 'w.mcap', loop, clock='wall', cycles=3.0, fine_steps=10,
-                      time_scale=4.0)
+                      time_scale=2.0)
     assert s['outcome'] == 'done'
     assert rec.guard['j'].size == rec.output['j'].size > 20
     assert np.all(rec.guard['level'] == 0), rec.guard['level']
     # realised timing was used: the period is the measured one, not exactly T
     assert np.all(np.abs(rec.guard['period'] / loop.period - 1) < 0.2)
+
+
+@pytest.mark.integration
+def test_stop_policy_ends_the_run_cleanly_at_the_first_alarm(tmp_path):
+    loop = LoopConfig.make(samples_per_cycle=16, compensator='quadratic', schedule=HELICOPTER)
+    run = RunConfig(loop=loop, clock='lockstep', cycles=20.0, fine_steps=5, guard='stop')
+    s = run_loop(run, str(tmp_path / 'stop.mcap'))      # verified: the recording is whole
+    assert s['outcome'] == 'guard_stop' and 'overload_at' not in s
+    rec = read_recording(s['file'])
+    g = rec.guard
+    alarm = int(np.argmax(g['level'] >= 2))
+    assert g['level'][alarm] == 2 and alarm == g['j'].size - 1   # it stops at the first ALARM
+    assert rec.output['j'].size == alarm + 1
+    ev = analyze(rec)['guard']
+    assert ev['first_alarm_t'] == g['t'][alarm]
+    assert ev['stop_t'] == pytest.approx(loop.sample_time(alarm + 1), abs=1e-12)
+
+
+@pytest.mark.integration
+def test_stop_policy_in_a_wall_run(tmp_path):
+    # unstable from the start (quadratic at 16 samples/cycle on M_Q = -1): the model's ALARM
+    # comes with the first sample, and the wall-clock run ends soon after, cleanly
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=16, compensator='quadratic')
+    run = RunConfig(loop=loop, clock='wall', cycles=4.0, fine_steps=10, time_scale=4.0,
+                    guard='stop')
+    s = run_loop(run, str(tmp_path / 'ws.mcap'))
+    assert s['outcome'] == 'guard_stop'
+    rec = read_recording(s['file'])
+    assert rec.guard['level'][0] == 2
+    assert guard_events(rec)['stop_t'] < run.t_end / 2     # (too short for analyze's fit)

@@ -29,6 +29,8 @@ from std_msgs.msg import Bool, String
 _ACK_STATE = tp.ACK_FIELDS.index('state')
 _ACK_CLOCK = tp.ACK_FIELDS.index('clock')
 _GUARD_J = tp.GUARD_FIELDS.index('j')
+_GUARD_T = tp.GUARD_FIELDS.index('t')
+_GUARD_LEVEL = tp.GUARD_FIELDS.index('level')
 
 
 class PeerTimeout(RuntimeError):
@@ -57,11 +59,15 @@ class AnalogPlantNode(Node):
         self.recorder_ready = not self.wait_for_recorder
         self.sub_ready = self.create_subscription(Bool, tp.READY, self.on_ready, LATCHED_QOS)
         self.sub_ack = self.create_subscription(JointState, tp.ACK, self.on_ack, LATCHED_QOS)
-        # lockstep with a guard: its verdict on sample j is in before sample j + 1 is published
+        # lockstep with a guard: its verdict on sample j is in before sample j + 1 is published;
+        # with the stop policy, the first ALARM ends the run at the next sample instant
         self.guarded = bool(self.run.guard) and self.run.clock == 'lockstep'
+        self.stop_on_alarm = self.run.guard == 'stop'
         self.guard_done = -1
+        self.guard_stop = None          # (sample j, problem time) of the first ALARM
         self.sub_guard = (self.create_subscription(JointState, tp.GUARD_STATUS, self.on_guard,
-                                                   LOOP_QOS) if self.guarded else None)
+                                                   LOOP_QOS)
+                          if self.guarded or self.stop_on_alarm else None)
         # lockstep window: states the recorder has taken, last sample state the computer answered
         self.recorder_taken = -1
         self.answered_seq = -1
@@ -96,7 +102,11 @@ class AnalogPlantNode(Node):
             self.recorder_taken = max(self.recorder_taken, int(taken) - 1)
 
     def on_guard(self, msg):
-        self.guard_done = max(self.guard_done, int(msg.position[_GUARD_J]))
+        j = int(msg.position[_GUARD_J])
+        self.guard_done = max(self.guard_done, j)
+        if self.stop_on_alarm and msg.position[_GUARD_LEVEL] >= 2 and (
+                self.guard_stop is None or j < self.guard_stop[0]):
+            self.guard_stop = (j, float(msg.position[_GUARD_T]))
 
     def wait_guard(self, ex, j):
         """Lockstep with a guard: its verdict on sample ``j`` (waits as long as it takes)."""
@@ -239,6 +249,8 @@ class AnalogPlantNode(Node):
                 is_sample = i % fs == 0
                 if is_sample and i:
                     self.wait_guard(ex, i // fs - 1)
+                    if self.guard_stop is not None:
+                        break                 # the guard's ALARM on the sample before
                 self.wait_window(ex)
                 if self.publish_state(i // fs if is_sample else -1):
                     return self.stop_overload()
@@ -265,9 +277,19 @@ class AnalogPlantNode(Node):
             self.next_release = j + 1
         self.wait_guard(ex, sampled - 1)
         self.waiting = None
+        return self.end_run('lockstep')
+
+    def end_run(self, clock):
+        """Report the end of the run (done, or stopped by the guard's ALARM)."""
         self.finished = True
         self.publish_diag()
-        self.publish_status('done', clock='lockstep')
+        if self.guard_stop is not None:
+            j, t = self.guard_stop
+            self.get_logger().warning(f'stopped by the stability guard (ALARM on sample {j} '
+                                      f'at t = {t:.6g})')
+            self.publish_status('guard_stop', clock=clock, alarm_j=j, alarm_t=t)
+            return tp.EXIT_GUARD_STOP
+        self.publish_status('done', clock=clock)
         return EXIT_DONE
 
     def wait_window(self, ex):
@@ -357,11 +379,8 @@ class AnalogPlantNode(Node):
                     if time.monotonic() - last_diag[0] > 1.0:
                         last_diag[0] = time.monotonic()
                         self.publish_diag()
-                    if t >= run.t_end:
-                        self.finished = True
-                        self.publish_diag()
-                        self.publish_status('done', clock='wall')
-                        self.result = EXIT_DONE
+                    if t >= run.t_end or self.guard_stop is not None:
+                        self.result = self.end_run('wall')
                         return
 
         th = threading.Thread(target=ticker, name='analog-ticker', daemon=True)

@@ -17,7 +17,7 @@ __all__ = ['Param', 'RUN_PARAMETERS', 'LOOP_FIELDS', 'RUN_FIELDS', 'check_value'
 #: clocks a run can use
 CLOCKS = ('lockstep', 'wall')
 #: what the stability guard does on ALARM ('' runs no guard)
-GUARD_POLICIES = ('', 'warn')
+GUARD_POLICIES = ('', 'warn', 'stop')
 
 #: largest run accepted up front: plant state messages (about 250 bytes each with /clock)
 MAX_STATES = 2_000_000
@@ -86,7 +86,8 @@ RUN_PARAMETERS = (
     Param('fine_steps', 'int', 50, 1, 1000, text='plant steps (state messages) per sample period'),
     Param('overload', 'float', 1.0e4, 1.0e-6, 1.0e12, text='overload limit on |Q| and |alpha|'),
     Param('guard', 'str', '', choices=GUARD_POLICIES,
-          text="stability guard policy on ALARM: '' (no guard) or warn (log and record)"),
+          text="stability guard policy on ALARM: '' (no guard), warn (log and record) or "
+               'stop (end the run cleanly)'),
 )
 
 _BY_NAME = {p.name: p for p in RUN_PARAMETERS}

@@ -75,16 +75,19 @@ EXIT_FAILED = 1
 EXIT_BAD_PARAM = 2
 EXIT_OVERLOAD = 3
 EXIT_PEER = 4
+EXIT_GUARD_STOP = 5
 EXIT_SIGNAL = 130
 EXIT_MEANING = {EXIT_DONE: 'run complete', EXIT_FAILED: 'failed', EXIT_BAD_PARAM: 'bad parameter',
                 EXIT_OVERLOAD: 'overload', EXIT_PEER: 'peer not responding',
+                EXIT_GUARD_STOP: 'stopped by the stability guard',
                 EXIT_SIGNAL: 'stopped by a signal'}
+#: the plant's end-of-run states and the exit status that goes with each
+PLANT_FINAL = {'done': EXIT_DONE, 'overload': EXIT_OVERLOAD, 'guard_stop': EXIT_GUARD_STOP}
 
 
 def is_plant_final(status):
-    """Tell whether ``status`` is the plant's end-of-run status (``done`` or ``overload``)."""
-    return status.get('node', PLANT) == PLANT and \
-        status.get('state') in ('done', 'overload')
+    """Tell whether ``status`` is the plant's end-of-run status (a :data:`PLANT_FINAL` state)."""
+    return status.get('node', PLANT) == PLANT and status.get('state') in PLANT_FINAL
 
 
 def is_computer_final(status):

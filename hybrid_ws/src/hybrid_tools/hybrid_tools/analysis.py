@@ -369,8 +369,9 @@ def guard_events(rec):
 
     Returns a dict: ``first_warn_t``, ``first_alarm_t`` (problem time of the first verdict at
     that level or above; None where it never happened), ``mq_at_warn``, ``mq_at_alarm`` (the
-    scheduled M_Q then), ``fallback_t`` and ``stop_t`` (None: the ``warn`` policy never
-    intervenes), ``verdicts`` and ``levels`` (counts).
+    scheduled M_Q then), ``stop_t`` (where the ``stop`` policy ended the run; None
+    otherwise), ``fallback_t`` (None: no fallback policy exists yet), ``verdicts`` and
+    ``levels`` (counts).
     """
     if not rec.config.guard:
         return None
@@ -381,6 +382,9 @@ def guard_events(rec):
            'levels': {name: int(np.sum(lv == i)) for i, name in enumerate(('OK', 'WARN',
                                                                            'ALARM'))},
            'fallback_t': None, 'stop_t': None}
+    plant, _ = final_reports(rec)
+    if plant is not None and plant.get('state') == 'guard_stop':
+        out['stop_t'] = plant.get('t')
     for key, level in (('warn', 1), ('alarm', 2)):
         hit = np.nonzero(lv >= level)[0]
         out[f'first_{key}_t'] = float(t[hit[0]]) if hit.size else None

@@ -106,7 +106,7 @@ def add_run_options(p):
                         f'(default {STALL_TIMEOUT:g})')
     g.add_argument('--guard', nargs='?', const='warn', default='', metavar='POLICY',
                    help='run the stability guard beside the loop; POLICY on ALARM: warn '
-                        '(default: log and record)')
+                        '(default: log and record) or stop (end the run cleanly)')
     g.add_argument('--force', action='store_true',
                    help='replace an existing output (never the target of a symlink)')
 

@@ -451,7 +451,7 @@ def _supervise(procs, logs, tmp, stall_timeout):
             code = p.poll()
             if code is None:
                 continue
-            if name == tp.PLANT and code in (tp.EXIT_DONE, tp.EXIT_OVERLOAD):
+            if name == tp.PLANT and code in tp.PLANT_FINAL.values():
                 continue
             if name == tp.RECORDER and code == tp.EXIT_DONE:  # it closes itself at the end
                 continue
@@ -459,14 +459,14 @@ def _supervise(procs, logs, tmp, stall_timeout):
             how = describe_exit(code) + (' before the run finished'
                                          if code in (tp.EXIT_DONE, tp.EXIT_SIGNAL) else '')
             return {'outcome': 'failed', 'reason': f'{name} {how}' + (f': {why}' if why else '')}
-        if plant.poll() in (tp.EXIT_DONE, tp.EXIT_OVERLOAD):
+        if plant.poll() in tp.PLANT_FINAL.values():
             break
         stalled = {n: w.poll(now) for n, w in watches.items() if procs[n].poll() is None}
         if any(v > stall_timeout for v in stalled.values()):
             return {'outcome': 'failed',
                     'reason': _stall_reason(procs, watches, stalled, stall_timeout)}
         time.sleep(0.05)
-    outcome = 'overload' if plant.returncode == tp.EXIT_OVERLOAD else 'done'
+    outcome = {code: state for state, code in tp.PLANT_FINAL.items()}[plant.returncode]
     # the recorder closes the file itself once it has every message of the run
     rec = procs[tp.RECORDER]
     end = time.monotonic() + 15.0

@@ -11,7 +11,8 @@ OK, WARN or ERROR for ALARM, with its values as key/value pairs).  All numerics 
 In lockstep the timing is exact by construction, so the guard uses the configured period and
 delay and its verdicts are deterministic; the plant does not publish sample j + 1 before the
 verdict on sample j is in (the guard is part of the barrier).  In wall mode the guard runs
-beside the loop on the realised timing and never delays it.  When the computer's final
+beside the loop on the realised timing and never delays it.  With the ``stop`` policy the
+plant itself reads the verdicts and ends the run at the first ALARM.  When the computer's final
 report is in and every output it counted has been judged, the guard publishes its own final
 report (``reports``) on ``/run/status``.
 """

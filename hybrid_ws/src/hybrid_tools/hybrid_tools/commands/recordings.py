@@ -84,7 +84,8 @@ def cmd_analyze(args):
             return 'never' if t is None else f'{t:.6g} s (M_Q = {gd[f"mq_at_{key}"]:.4g})'
         print(f'guard ({gd["policy"]}): {gd["verdicts"]} verdicts, ' + ', '.join(
             f'{k} {v}' for k, v in gd['levels'].items()) + f'; first WARN {when("warn")}, '
-            f'first ALARM {when("alarm")}')
+            f'first ALARM {when("alarm")}'
+            + ('' if gd['stop_t'] is None else f'; the run stopped at {gd["stop_t"]:.6g} s'))
     ident = 'stable' if res['stable'] else 'UNSTABLE'
     if is_verdict(res['verdict']):
         print(f'verdict: {res["verdict"]}' + (' (overload)' if res['overload'] else ''))
