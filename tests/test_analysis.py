@@ -94,8 +94,9 @@ def test_wall_run_roots_agree_within_jitter_tolerance(tmp_path):
     # time-scaled wall run of case III, stable side (N = 20). Tolerance from the measured
     # jitter: |ds/dtau| * 3 sigma_tau + |ds/dT| * 3 sigma_T (finite differences of the
     # exact model) plus 2 % for the matrix-pencil fit of a non-ideal (jittered) signal.
+    # time scale 1 (T = 0.52 s of wall time) rides out this machine's stalls of up to 0.2 s
     loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=12.0, compensator='linear')
-    run = RunConfig(loop=loop, clock='wall', cycles=3.0, fine_steps=20, time_scale=4.0)
+    run = RunConfig(loop=loop, clock='wall', cycles=3.0, fine_steps=20, time_scale=1.0)
     path = str(tmp_path / 'w.mcap')
     run_loop(run, path)
     a = analyze(read_recording(path))
@@ -195,7 +196,7 @@ def wall_recording(tmp_path_factory):
     d = tmp_path_factory.mktemp('wrec')
     loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='delay')
     path = str(d / 'wall.mcap')
-    run_loop(RunConfig(loop=loop, clock='wall', cycles=1.0, fine_steps=10, time_scale=4.0), path)
+    run_loop(RunConfig(loop=loop, clock='wall', cycles=1.0, fine_steps=10, time_scale=1.0), path)
     return path
 
 

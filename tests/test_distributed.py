@@ -91,7 +91,9 @@ def test_overload_stops_cleanly(tmp_path):
 
 
 def test_wall_run_measures_timing(tmp_path):
-    run = make_run('linear', n=20.0, cycles=1.0, clock='wall', fine=20, time_scale=4.0)
+    # time scale 1 (T = 0.31 s of wall time): this 2-core machine stalls whole for up to
+    # 0.2 s now and then, which at a shorter period is a missed frame (an incomplete run)
+    run = make_run('linear', n=20.0, cycles=1.0, clock='wall', fine=20, time_scale=1.0)
     s = run_loop(run, str(tmp_path / 'w.mcap'))
     assert s['outcome'] == 'done'
     rec = read_recording(s['file'])

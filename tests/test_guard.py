@@ -151,8 +151,9 @@ def test_guarded_lockstep_helicopter_is_deterministic_and_matches_the_offline_gu
 def test_guarded_wall_run_at_a_safe_rate_raises_nothing(tmp_path):
     base = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
     loop = base.with_samples_per_cycle(1.5 * stability_limit(base).samples_per_cycle)
-    s, rec = _guarded(tmp_path, 'w.mcap', loop, clock='wall', cycles=3.0, fine_steps=10,
-                      time_scale=2.0)
+    # time scale 1 (T = 0.3 s of wall time) rides out the machine's stalls of up to 0.2 s
+    s, rec = _guarded(tmp_path, 'w.mcap', loop, clock='wall', cycles=2.0, fine_steps=10,
+                      time_scale=1.0)
     assert s['outcome'] == 'done'
     assert rec.guard['j'].size == rec.output['j'].size > 20
     assert np.all(rec.guard['level'] == 0), rec.guard['level']

@@ -289,6 +289,7 @@ def main(args=None):
         if node.run.clock == 'wall':
             node.start_wall()
         ex.spin()
+        code = EXIT_SIGNAL          # spin() returns when a signal shut the context down
     except ConfigError as e:
         print(f'{tp.COMPUTER}: error: {e}', file=sys.stderr)
         code = EXIT_BAD_PARAM

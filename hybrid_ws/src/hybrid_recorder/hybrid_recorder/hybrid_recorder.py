@@ -257,6 +257,9 @@ def main(args=None):
         ex = SingleThreadedExecutor()
         ex.add_node(node)
         ex.spin()
+        # spin() also returns (rather than raising) when a signal shut the context down; the
+        # recorder's own end is the SystemExit below, so a return is a signal
+        code = EXIT_SIGNAL
     except ConfigError as e:
         print(f'{tp.RECORDER}: error: {e}', file=sys.stderr)
         code = EXIT_BAD_PARAM

@@ -148,6 +148,7 @@ def main(args=None):
         ex = SingleThreadedExecutor()
         ex.add_node(node)
         ex.spin()
+        code = EXIT_SIGNAL          # spin() returns when a signal shut the context down
     except (ConfigError, ValueError) as e:
         print(f'{tp.GUARD}: error: {e}', file=sys.stderr)
         code = EXIT_BAD_PARAM
