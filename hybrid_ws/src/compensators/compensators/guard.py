@@ -143,20 +143,19 @@ class StabilityGuard:
         self.applied = {}        # j -> t_applied
         self.growing = 0         # trusted windows in a row with an identified |z| >= 1
         self._cache = {}         # (gains, timing bins) -> the model's evaluation
+        self._floor = {}         # per store: the lowest index not yet dropped
 
     def add_applied(self, j, t_applied):
         """Note the instant the plant applied output ``j``."""
         self.applied[int(j)] = float(t_applied)
-        self._trim()
+        self._trim(self.applied, int(j))
 
-    def _trim(self):
-        keep = 4 * self.settings.window
-        if len(self.samples) > keep:
-            for k in sorted(self.samples)[:-keep]:
-                del self.samples[k]
-        if len(self.applied) > keep:
-            for k in sorted(self.applied)[:-keep]:
-                del self.applied[k]
+    def _trim(self, store, j):
+        # drop what fell out of reach (4 windows back), without sorting on every message
+        floor = self._floor.get(id(store), 0)
+        for k in range(floor, j - 4 * self.settings.window + 1):
+            store.pop(k, None)
+        self._floor[id(store)] = max(floor, j - 4 * self.settings.window + 1)
 
     def timing(self, j):
         """Realised (period, spread, delay, spread, min, max) over the window ending at ``j``."""
@@ -184,7 +183,7 @@ class StabilityGuard:
         st = self.settings
         j = int(j)
         self.samples[j] = (float(t_sample), float(q), float(alpha), float(m))
-        self._trim()
+        self._trim(self.samples, j)
         if self.nominal:          # exact by construction (and the same every time)
             per, dl = self.loop.period, self.loop.tau
             per_sd, dl_sd, dl_lo, dl_hi = 0.0, 0.0, dl, dl
