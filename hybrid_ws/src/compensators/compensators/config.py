@@ -17,7 +17,7 @@ from .params import (check_value, CLOCKS, finite_number, GUARD_POLICIES, MAX_STA
 from .schedule import Schedule
 
 __all__ = ['ConfigError', 'Compensator', 'LoopConfig', 'RunConfig', 'CLOCKS', 'parse_compensator',
-           'COMPENSATOR_HELP', 'KINDS']
+           'COMPENSATOR_HELP', 'KINDS', 'GuardPolicy', 'SWITCHABLE_KINDS', 'AUTO_FALLBACKS']
 
 
 class ConfigError(ValueError):
@@ -29,6 +29,12 @@ COMPENSATOR_HELP = ('ideal, delay, linear, quadratic, munroe:taps=N,degree=Q[,ad
 
 #: compensator kinds: where the compensation acts
 KINDS = ('filter', 'miura-iwata', 'foh', 'input', 'corrected')
+#: kinds that act in the digital computer alone (the plant holds a plain staircase), so that a
+#: running loop can switch between them at a sample instant without touching the plant
+SWITCHABLE_KINDS = ('filter', 'input')
+#: what ``fallback:auto`` chooses from (those of them the run's delay allows)
+AUTO_FALLBACKS = ('delay', 'linear', 'quadratic', 'input', 'munroe:taps=3,degree=1',
+                  'munroe:taps=4,degree=1', 'munroe:taps=4,degree=2')
 
 
 def _finite(name, value, lo=None, hi=None):
@@ -295,6 +301,12 @@ class LoopConfig:
         return LoopConfig(mq=mq, ma=ma, period=self.period, tau_over_t=self.tau_over_t,
                           compensator=comp, q0=self.q0, alpha0=self.alpha0)
 
+    def with_compensator(self, compensator):
+        """Return the same loop (gains, schedule, timing, initial state), another compensator."""
+        return LoopConfig(mq=self.mq, ma=self.ma, period=self.period, tau_over_t=self.tau_over_t,
+                          compensator=compensator, q0=self.q0, alpha0=self.alpha0,
+                          schedule=self.schedule)
+
     # ---- derived quantities -------------------------------------------------------------
     @property
     def wn(self):
@@ -410,6 +422,62 @@ class LoopConfig:
 
 
 @dataclass(frozen=True)
+class GuardPolicy:
+    """
+    What the stability guard does on ALARM, as parsed from the ``guard`` run parameter.
+
+    Attributes
+    ----------
+    action : {'warn', 'stop', 'fallback'}
+    target : Compensator or None
+        The compensator of ``fallback:COMPENSATOR``; None for ``fallback:auto`` (and for
+        ``warn``/``stop``).
+
+    """
+
+    action: str
+    target: Compensator = None
+
+    @property
+    def auto(self):
+        """Tell whether the fallback is chosen by the model (``fallback:auto``)."""
+        return self.action == 'fallback' and self.target is None
+
+    @property
+    def text(self):
+        """Canonical text form."""
+        if self.action != 'fallback':
+            return self.action
+        return 'fallback:' + ('auto' if self.target is None else self.target.spec)
+
+    @classmethod
+    def parse(cls, text):
+        """Read the text form; None for '' (no guard); :class:`ConfigError` if it is bad."""
+        allowed = ', '.join(p for p in GUARD_POLICIES if p)
+        if not isinstance(text, str):
+            raise ConfigError(f'guard policy must be text ({allowed}), got {text!r}')
+        t = text.strip()
+        if not t:
+            return None
+        if t in ('warn', 'stop'):
+            return cls(action=t)
+        head, sep, body = t.partition(':')
+        if head.strip() != 'fallback' or not sep:
+            raise ConfigError(f'guard policy must be one of {allowed} (or empty for no guard), '
+                              f'got {text!r}')
+        if not body.strip():
+            raise ConfigError('guard policy fallback needs a compensator or auto, e.g. '
+                              'fallback:linear')
+        if body.strip() == 'auto':
+            return cls(action='fallback')
+        try:
+            comp = parse_compensator(body)
+        except ConfigError as e:
+            raise ConfigError(f'guard fallback: {e}') from None
+        return cls(action='fallback', target=comp)
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """
     One distributed run: the loop plus how it is run and for how long.
@@ -429,8 +497,9 @@ class RunConfig:
     overload : float
         Overload limit on |Q| and |alpha|; the plant stops when it is exceeded.
     guard : str
-        The stability guard's policy on ALARM (:data:`~compensators.params.GUARD_POLICIES`);
-        '' runs no guard.
+        The stability guard's policy on ALARM (:class:`GuardPolicy`; canonical text kept);
+        '' runs no guard.  A fallback needs the run's compensator and the fallback to act in
+        the digital computer alone (:data:`SWITCHABLE_KINDS`).
 
     """
 
@@ -443,12 +512,12 @@ class RunConfig:
     guard: str = ''
 
     def __post_init__(self):
-        if self.guard not in GUARD_POLICIES:
-            raise ConfigError('guard policy must be one of '
-                              f'{", ".join(p for p in GUARD_POLICIES if p)} (or empty for no '
-                              f'guard), got {self.guard!r}')
         if not isinstance(self.loop, LoopConfig):
             raise ConfigError('run configuration needs a loop configuration')
+        policy = GuardPolicy.parse(self.guard)
+        object.__setattr__(self, 'guard', '' if policy is None else policy.text)
+        if policy is not None and policy.action == 'fallback':
+            _check_fallback(self.loop, policy)
         if self.clock not in CLOCKS:
             raise ConfigError(f'clock must be one of {", ".join(CLOCKS)}, got {self.clock!r}')
         ts = _check('time_scale', self.time_scale, 'time scale')
@@ -471,6 +540,32 @@ class RunConfig:
             raise ConfigError(f'run too long: {self.wall_seconds:.3g} wall seconds is beyond '
                               f'the limit of {MAX_WALL_SECONDS:.0f}; use fewer cycles or a '
                               'larger time scale')
+
+    @property
+    def guard_policy(self):
+        """Return the :class:`GuardPolicy` (None: no guard)."""
+        return GuardPolicy.parse(self.guard)
+
+    @property
+    def compensators(self):
+        """
+        Compensators the run may use, the configured one first (index 0).
+
+        A fallback switches the computer to another entry; the computer's outputs carry the
+        index in effect, so a recording says which law produced every sample.
+        """
+        own = self.loop.compensator
+        policy = self.guard_policy
+        if policy is None or policy.action != 'fallback':
+            return (own,)
+        if policy.target is not None:
+            return (own, policy.target)
+        out = [own]
+        for spec in AUTO_FALLBACKS:
+            comp = parse_compensator(spec)
+            if comp.spec != own.spec and _usable(self.loop, comp):
+                out.append(comp)
+        return tuple(out)
 
     @property
     def n_states(self):
@@ -511,3 +606,34 @@ class RunConfig:
                        guard=d.get('guard', ''))
         except KeyError as e:
             raise ConfigError(f'run configuration lacks field {e.args[0]!r}') from None
+
+
+def _usable(loop, comp):
+    try:
+        loop.with_compensator(comp)
+    except ConfigError:
+        return False
+    return True
+
+
+def _check_fallback(loop, policy):
+    own = loop.compensator
+    if own.kind not in SWITCHABLE_KINDS:
+        raise ConfigError(f'guard fallback needs a compensator that acts in the digital computer '
+                          f'alone ({_switchable_text()}); {own.spec} acts in the analog plant')
+    target = policy.target
+    if target is None:
+        return
+    if target.kind not in SWITCHABLE_KINDS:
+        raise ConfigError(f'guard fallback {target.spec} acts in the analog plant; a fallback '
+                          f'must act in the digital computer alone ({_switchable_text()})')
+    if target.spec == own.spec:
+        raise ConfigError(f'guard fallback {target.spec} is the compensator the run already uses')
+    try:
+        loop.with_compensator(target)
+    except ConfigError as e:
+        raise ConfigError(f'guard fallback {target.spec}: {e}') from None
+
+
+def _switchable_text():
+    return 'filters such as delay, linear, quadratic, munroe, coeffs; or input'

@@ -18,6 +18,15 @@ signals (:mod:`compensators.identify`).  Its level:
 
 A lightly damped principal pair at a high sample rate has |z| close to 1 legitimately; the
 criteria never use |z| alone below 1.
+
+With a fallback policy (a table of compensators,
+:attr:`~compensators.config.RunConfig.compensators`) the first ALARM also names a law to
+switch to (``switch_to``): the fallback given, or for ``auto`` the untried law with the
+largest margin at the current gains and timing (the smaller largest |z| on a tie) if the
+model says it is stable.  The verdicts repeat the choice until an output computed by the new
+law arrives; from then on the model is the new law's, and the identification window starts
+again after the switch's transient.  ``auto`` may switch again
+on a later ALARM, never back to a law it has left.
 """
 
 from dataclasses import asdict, dataclass, field
@@ -28,8 +37,10 @@ import numpy as np
 from .config import LoopConfig
 from .identify import fit_residual, IdentificationError, identify_modes
 from .loop import eigenvalues
+from .sim import BUMPLESS_SAMPLES, simulate
 
-__all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'StabilityGuard', 'TIMING_BIN']
+__all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'rank_fallbacks', 'simulate_guarded',
+           'StabilityGuard', 'TIMING_BIN']
 
 #: guard levels, in increasing severity
 LEVELS = ('OK', 'WARN', 'ALARM')
@@ -111,6 +122,8 @@ class GuardReport:
     identified_radius: float = None
     residual: float = None
     reasons: tuple = field(default_factory=tuple)
+    compensator: int = 0
+    switch_to: int = None
 
     def to_dict(self):
         """Plain dict (JSON-ready; ``reasons`` as a list)."""
@@ -132,11 +145,24 @@ class StabilityGuard:
         Use (and report) the configured period and delay instead of the realised ones
         (lockstep runs, whose timing is exact by construction: the applied messages then
         change nothing, so the verdicts do not depend on when they arrive).
+    compensators : sequence of Compensator, optional
+        The run's compensator table (the configured one first); more than one entry means a
+        fallback policy.
+    auto : bool
+        The fallback is chosen by the model (``fallback:auto``).
 
     """
 
-    def __init__(self, loop, settings=None, nominal_timing=False):
-        self.loop = loop
+    def __init__(self, loop, settings=None, nominal_timing=False, compensators=None,
+                 auto=False):
+        self.base = loop
+        self.table = tuple(compensators) if compensators else (loop.compensator,)
+        self._loops = {0: loop}
+        self.active = 0
+        self.pending = None      # the law chosen, until an output computed by it arrives
+        self.tried = {0}
+        self.auto = bool(auto)
+        self.id_floor = 0        # identification windows start here (after a switch)
         self.settings = settings or GuardSettings()
         self.nominal = nominal_timing
         self.samples = {}        # j -> (t_sample, Q, alpha, m)
@@ -144,6 +170,16 @@ class StabilityGuard:
         self.growing = 0         # trusted windows in a row with an identified |z| >= 1
         self._cache = {}         # (gains, timing bins) -> the model's evaluation
         self._floor = {}         # per store: the lowest index not yet dropped
+
+    @property
+    def loop(self):
+        """Return the loop as it runs now (the law in use)."""
+        return self._loop(self.active)
+
+    def _loop(self, i):
+        if i not in self._loops:
+            self._loops[i] = self.base.with_compensator(self.table[i])
+        return self._loops[i]
 
     def add_applied(self, j, t_applied):
         """Note the instant the plant applied output ``j``."""
@@ -170,18 +206,33 @@ class StabilityGuard:
              else (loop.tau, 0.0, loop.tau, loop.tau))
         return p + d
 
-    def model(self, t, period, delay):
+    def model(self, t, period, delay, law=None):
         """Return the loop at time ``t``'s gains with the given timing (the model there)."""
-        now = self.loop.at(t)
+        now = self._loop(self.active if law is None else law).at(t)
         if period == now.period and delay == now.tau:
             return now
         return LoopConfig(mq=now.mq, ma=now.ma, period=period, tau_over_t=delay / period,
                           compensator=now.compensator, q0=now.q0, alpha0=now.alpha0)
 
-    def add_sample(self, j, t_sample, q, alpha, m):
-        """Take sample ``j`` (its instant and values) and return the :class:`GuardReport`."""
+    def add_sample(self, j, t_sample, q, alpha, m, law=0):
+        """
+        Take sample ``j`` and return the :class:`GuardReport`.
+
+        ``law`` is the index in the compensator table of the law that computed it.
+        """
         st = self.settings
         j = int(j)
+        law = int(law)
+        if law != self.active:
+            if not 0 <= law < len(self.table):
+                raise ValueError(f'sample {j} names compensator {law}, which the run does not '
+                                 f'have (it has {len(self.table)})')
+            self.active = law
+            self.tried.add(law)
+            if self.pending == law:
+                self.pending = None
+            self.id_floor = j + BUMPLESS_SAMPLES
+            self.growing = 0
         self.samples[j] = (float(t_sample), float(q), float(alpha), float(m))
         self._trim(self.samples, j)
         if self.nominal:          # exact by construction (and the same every time)
@@ -207,13 +258,33 @@ class StabilityGuard:
             level = 2
         elif trusted and any(r.startswith('identified') for r in reasons):
             level = max(level, 1)
+        if level == 2 and self.pending is None and len(self.table) > 1:
+            self.pending = self._choose(t_sample, per, dl, reasons)
         return GuardReport(j=j, t=float(t_sample), level=LEVELS[level], mq=cfg.mq, ma=cfg.ma,
                            period=per, period_spread=per_sd, delay=dl, delay_spread=dl_sd,
                            delay_min=dl_lo, delay_max=dl_hi, samples_per_cycle=n_now,
                            predicted_radius=radius, margin=margin, identified_radius=id_radius,
-                           residual=resid, reasons=tuple(reasons))
+                           residual=resid, reasons=tuple(reasons), compensator=self.active,
+                           switch_to=self.pending)
 
-    def _model_now(self, t, period, delay):
+    def _choose(self, t, period, delay, reasons):
+        """Return the law to fall back to now (None: none left, or for auto none stable)."""
+        left = [i for i in range(len(self.table)) if i not in self.tried]
+        if not left:
+            return None
+        if not self.auto:
+            reasons.append(f'fallback to {self.table[left[0]].spec}')
+            return left[0]
+        ranked = rank_fallbacks([(i, self._model_now(t, period, delay, i)) for i in left])
+        best, (_, _, radius, margin) = ranked[0]
+        if radius >= 1.0:
+            reasons.append('fallback: no untried compensator is stable here')
+            return None
+        reasons.append(f'fallback to {self.table[best].spec} (margin {margin:.3f}, largest '
+                       f'|z| {radius:.4f})')
+        return best
+
+    def _model_now(self, t, period, delay, law=None):
         """
         Return (loop, roots, largest |z|, margin) at time ``t``'s gains and this timing.
 
@@ -221,13 +292,14 @@ class StabilityGuard:
         evaluation at the same gains reuses it: the margin's own resolution is coarser, and a
         wall-clock guard then evaluates the model only when something changed.
         """
-        mq, ma = self.loop.gains_at(t)
-        key = (mq, ma, round(math.log(period) / math.log1p(TIMING_BIN)),
+        law = self.active if law is None else law
+        mq, ma = self.base.gains_at(t)
+        key = (law, mq, ma, round(math.log(period) / math.log1p(TIMING_BIN)),
                round(math.log(max(delay, 1e-300) / period) / math.log1p(TIMING_BIN)))
         hit = self._cache.get(key)
         if hit is not None:
             return hit
-        cfg = self.model(t, period, delay)
+        cfg = self.model(t, period, delay, law)
         grid = cfg.samples_per_cycle * np.geomspace(1.0 / _MARGIN_SPAN, _MARGIN_SPAN,
                                                     _MARGIN_POINTS)
         periods = np.concatenate([[period], 2.0 * math.pi / (cfg.wn * grid)])
@@ -243,7 +315,7 @@ class StabilityGuard:
     def _identify(self, j, period, z_model, reasons):
         st = self.settings
         ks = list(range(j - st.window + 1, j + 1))
-        if ks[0] < 0 or any(k not in self.samples for k in ks):
+        if ks[0] < self.id_floor or any(k not in self.samples for k in ks):
             return None, None
         sig = np.array([self.samples[k][1:] for k in ks])
         try:
@@ -268,6 +340,53 @@ class StabilityGuard:
                 reasons.append(f'identified unexpected mode |z| = {abs(zi):.4f}, '
                                f'damping {zeta:.3f}')
         return rad, resid
+
+
+def simulate_guarded(run, n_samples=None, settings=None):
+    """
+    Run the reference simulation with the guard in the loop, as a lockstep guarded run does.
+
+    The verdict on sample j is in before sample j + 1 (nominal timing), and a fallback's
+    choice takes effect at sample j + 1.
+
+    Parameters
+    ----------
+    run : RunConfig
+        The run (its loop, guard policy, compensator table, overload limit).
+    n_samples : int, optional
+        Samples to take (default: the run's).
+    settings : GuardSettings, optional
+        The guard's settings (default: those of a lockstep run).
+
+    Returns
+    -------
+    (Trajectory, list of GuardReport)
+
+    """
+    policy = run.guard_policy
+    guard = StabilityGuard(run.loop, settings or GuardSettings.for_clock('lockstep'),
+                           nominal_timing=True, compensators=run.compensators,
+                           auto=policy is not None and policy.auto)
+    reports = []
+
+    def judge(j, t, q, alpha, m, law):
+        r = guard.add_sample(j, t, q, alpha, m, law)
+        reports.append(r)
+        return r.switch_to
+
+    tr = simulate(run.loop, run.n_samples if n_samples is None else n_samples,
+                  overload=run.overload, compensators=run.compensators, on_sample=judge)
+    return tr, reports
+
+
+def rank_fallbacks(evaluated):
+    """
+    Order candidate laws best first: the largest margin, then the smaller largest |z|.
+
+    ``evaluated`` holds (index, (loop, roots, largest |z|, margin)) pairs; the order among
+    exact ties is the given one.
+    """
+    return sorted(evaluated, key=lambda e: (-e[1][3], e[1][2]))
 
 
 def _margin(grid, radius):

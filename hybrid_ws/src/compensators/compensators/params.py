@@ -16,8 +16,9 @@ __all__ = ['Param', 'RUN_PARAMETERS', 'LOOP_FIELDS', 'RUN_FIELDS', 'check_value'
 
 #: clocks a run can use
 CLOCKS = ('lockstep', 'wall')
-#: what the stability guard does on ALARM ('' runs no guard)
-GUARD_POLICIES = ('', 'warn', 'stop')
+#: what the stability guard does on ALARM ('' runs no guard); ``fallback:COMPENSATOR`` and
+#: ``fallback:auto`` switch the computer's compensator (:class:`~compensators.config.GuardPolicy`)
+GUARD_POLICIES = ('', 'warn', 'stop', 'fallback:COMPENSATOR', 'fallback:auto')
 
 #: largest run accepted up front: plant state messages (about 250 bytes each with /clock)
 MAX_STATES = 2_000_000
@@ -85,9 +86,10 @@ RUN_PARAMETERS = (
     Param('cycles', 'float', 12.0, 1.0e-3, 1.0e5, text='run length in cycles of wn'),
     Param('fine_steps', 'int', 50, 1, 1000, text='plant steps (state messages) per sample period'),
     Param('overload', 'float', 1.0e4, 1.0e-6, 1.0e12, text='overload limit on |Q| and |alpha|'),
-    Param('guard', 'str', '', choices=GUARD_POLICIES,
-          text="stability guard policy on ALARM: '' (no guard), warn (log and record) or "
-               'stop (end the run cleanly)'),
+    Param('guard', 'str', '',
+          text="stability guard policy on ALARM: '' (no guard), warn (log and record), "
+               'stop (end the run cleanly), fallback:COMPENSATOR or fallback:auto (switch the '
+               "computer's compensator at the next sample, bumplessly)"),
 )
 
 _BY_NAME = {p.name: p for p in RUN_PARAMETERS}

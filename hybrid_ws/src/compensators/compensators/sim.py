@@ -7,6 +7,7 @@ lockstep distributed run must reproduce it to rounding.
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -14,7 +15,7 @@ from .linalg import expm
 from .loop import loop_model
 
 __all__ = ['AnalogPlant', 'DigitalComputer', 'simulate', 'Trajectory', 'ideal_solution',
-           'iterate_loop']
+           'iterate_loop', 'BUMPLESS_SAMPLES', 'MAX_TAPS']
 
 
 class AnalogPlant:
@@ -122,25 +123,56 @@ class AnalogPlant:
         return float(u)
 
 
+#: a switch of compensator ramps the output's step out over this many samples (bumpless):
+#: the first output after the switch equals the old law's, then the difference falls linearly
+BUMPLESS_SAMPLES = 4
+#: longest filter history the computer keeps (the longest filter a compensator may have)
+MAX_TAPS = 12
+
+
 class DigitalComputer:
     """
     The digital side: m_j from the sampled state, then the output filter.
 
+    The plain values m_j = M_Q Q_j + M_alpha alpha_j are kept whatever the compensator, so a
+    switch (:meth:`switch`) to another digital-side law starts from the true history.  At the
+    switch sample the output is the old law's; the new law's difference from it is ramped out
+    over :data:`BUMPLESS_SAMPLES` samples.  That transient is an input to the loop, not
+    part of its recursion, so the loop's roots after the switch are the new law's.
+
     Parameters
     ----------
     cfg : LoopConfig
+    compensators : sequence of Compensator, optional
+        The laws :meth:`switch` may select by index; the configured one first (the default:
+        only it).
 
     """
 
-    def __init__(self, cfg):
-        comp = cfg.compensator
+    def __init__(self, cfg, compensators=None):
         self.cfg = cfg
-        self.kind = comp.kind
+        self.table = tuple(compensators) if compensators else (cfg.compensator,)
+        if self.table[0].spec != cfg.compensator.spec:
+            raise ValueError('the first compensator of the table must be the configured one')
         self.k = cfg.k_comp
+        self.active = 0
+        self.pending = None
+        self.offset = 0.0
+        self.since_switch = BUMPLESS_SAMPLES
+        self.switches = []                        # (sample j, from index, to index)
+        self._law(0)
         self.gq, self.ga = self._gains(0.0)
-        self.c = np.asarray(cfg.coeffs, dtype=float)
-        self.hist = np.zeros(self.c.size)        # m_j, m_{j-1}, ...
+        self.hist = np.zeros(MAX_TAPS)            # plain m_j, m_{j-1}, ...
         self.samples = 0
+
+    def _law(self, i):
+        comp = self.table[i]
+        if i and comp.kind not in ('filter', 'input'):
+            raise ValueError(f'cannot switch to {comp.spec}: it acts in the analog plant')
+        self.kind = comp.kind
+        self.c = np.asarray(comp.filter_coeffs(self.cfg.tau_over_t), dtype=float)
+        if self.c.size > MAX_TAPS:
+            raise ValueError(f'{comp.spec}: more than {MAX_TAPS} filter taps')
 
     def _gains(self, t):
         mq, ma = self.cfg.gains_at(t)
@@ -148,6 +180,20 @@ class DigitalComputer:
         if mhat is not None:                       # corrected inputs: the correction only
             return mq - mhat[0], ma - mhat[1]
         return mq, ma
+
+    def switch(self, i):
+        """Use law ``i`` of the table from the next sample on (no effect if it is in use)."""
+        i = int(i)
+        if not 0 <= i < len(self.table):
+            raise ValueError(f'no compensator {i} (the table has {len(self.table)})')
+        self.pending = None if i == self.active else i
+
+    def _output(self, q, alpha, u_now, m_plain):
+        """(m_j, y_j) of the law in use (the history already holds m_plain as its newest)."""
+        if self.kind == 'input':
+            m = self.gq * (q + self.k * u_now) + self.ga * (alpha + self.k * q)
+            return m, m
+        return m_plain, float(self.c @ self.hist[:self.c.size])
 
     def compute(self, q, alpha, u_now=0.0, t=0.0):
         """
@@ -158,16 +204,22 @@ class DigitalComputer:
         """
         if self.cfg.schedule is not None:
             self.gq, self.ga = self._gains(t)
-        if self.kind == 'input':
-            q_in = q + self.k * u_now
-            a_in = alpha + self.k * q
-        else:
-            q_in, a_in = q, alpha
-        m = self.gq * q_in + self.ga * a_in
+        m_plain = self.gq * q + self.ga * alpha
         self.hist = np.roll(self.hist, 1)
-        self.hist[0] = m
+        self.hist[0] = m_plain
+        if self.pending is not None:
+            _, y_old = self._output(q, alpha, u_now, m_plain)
+            self.switches.append((self.samples, self.active, self.pending))
+            self.active, self.pending = self.pending, None
+            self._law(self.active)
+            _, y_new = self._output(q, alpha, u_now, m_plain)
+            self.offset, self.since_switch = y_old - y_new, 0
+        m, y = self._output(q, alpha, u_now, m_plain)
+        if self.since_switch < BUMPLESS_SAMPLES:
+            y += self.offset * (1.0 - self.since_switch / BUMPLESS_SAMPLES)
+            self.since_switch += 1
         self.samples += 1
-        return float(m), float(self.c @ self.hist)
+        return float(m), float(y)
 
 
 @dataclass
@@ -176,7 +228,8 @@ class Trajectory:
     Sampled trajectory of a loop run (index j = sample number).
 
     ``q``/``alpha`` are the sampled values the digital side used, ``m`` the computed values,
-    ``y`` the released outputs (released at ``t + tau``).
+    ``y`` the released outputs (released at ``t + tau``); ``switches`` the compensator
+    switches made, (sample j, from index, to index).
     """
 
     t: np.ndarray
@@ -185,9 +238,10 @@ class Trajectory:
     m: np.ndarray
     y: np.ndarray
     overload_at: float = None
+    switches: tuple = ()
 
 
-def simulate(cfg, n_samples, overload=None):
+def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_sample=None):
     """
     Simulate the sampled loop event by event (the reference the distributed runs must match).
 
@@ -202,6 +256,15 @@ def simulate(cfg, n_samples, overload=None):
         Samples to take (fewer when an overload stops the run).
     overload : float, optional
         Stop when |Q| or |alpha| exceeds this (``overload_at`` gives the time).
+    switches : sequence of (int, int)
+        (sample j, compensator index): from sample j on the computer uses that law of
+        ``compensators`` (:meth:`DigitalComputer.switch`), as a guard's fallback does.
+    compensators : sequence of Compensator, optional
+        The laws the switches name (e.g. ``RunConfig.compensators``).
+    on_sample : callable, optional
+        ``on_sample(j, t, q, alpha, m, law)`` after each sample (``law``: the index in use);
+        a returned index is a switch from sample j + 1 on (how a guard in the loop acts,
+        :func:`compensators.guard.simulate_guarded`).
 
     Returns
     -------
@@ -209,7 +272,8 @@ def simulate(cfg, n_samples, overload=None):
 
     """
     plant = AnalogPlant(cfg)
-    comp = DigitalComputer(cfg)
+    comp = DigitalComputer(cfg, compensators)
+    at = dict(switches)
     r = cfg.tau_over_t
     ts, qs, als, ms, ys = [], [], [], [], []
     pending = []                                  # (time, y)
@@ -225,14 +289,20 @@ def simulate(cfg, n_samples, overload=None):
         if overload is not None and (abs(q) > overload or abs(al) > overload):
             over_at = t_s
             break
+        if j in at:
+            comp.switch(at[j])
         m, y = comp.compute(q, al, plant.input_at(), t_s)
         ts.append(t_s), qs.append(q), als.append(al), ms.append(m), ys.append(y)
+        if on_sample is not None:
+            nxt = on_sample(j, t_s, q, al, m, comp.active)
+            if nxt is not None:
+                comp.switch(nxt)
         pending.append((cfg.release_time(j), y))
         if r == 0:
             tr, yv = pending.pop(0)
             plant.release(yv)
     return Trajectory(t=np.array(ts), q=np.array(qs), alpha=np.array(als), m=np.array(ms),
-                      y=np.array(ys), overload_at=over_at)
+                      y=np.array(ys), overload_at=over_at, switches=tuple(comp.switches))
 
 
 def iterate_loop(cfg, n_samples):
@@ -255,12 +325,53 @@ def iterate_loop(cfg, n_samples):
 
 def ideal_solution(cfg, t, q0=None, alpha0=None):
     """
-    Continuous solution x(t) = exp(A t) x0 of dQ/dt = M_Q Q + M_alpha alpha, dalpha/dt = Q.
+    Continuous solution of dQ/dt = M_Q Q + M_alpha alpha, dalpha/dt = Q (no sampling, no delay).
+
+    With constant gains x(t) = exp(A t) x0.  With a gain schedule the gains change with t;
+    the solution is then integrated with the fourth-order Magnus method (two Gauss points) on
+    steps of at most 1/200 of the fastest natural period that never straddle a breakpoint, so
+    its error is far below any sampling effect.  ``t`` must not decrease.
 
     Returns an array (len(t), 2) of (Q, alpha).
     """
     t = np.atleast_1d(np.asarray(t, dtype=float))
-    a = np.array([[cfg.mq, cfg.ma], [1.0, 0.0]])
     x0 = np.array([cfg.q0 if q0 is None else q0, cfg.alpha0 if alpha0 is None else alpha0])
-    e = expm(a[None, :, :] * t[:, None, None])
-    return e @ x0
+    if cfg.schedule is None:
+        a = np.array([[cfg.mq, cfg.ma], [1.0, 0.0]])
+        e = expm(a[None, :, :] * t[:, None, None])
+        return e @ x0
+    if t.size and (np.any(np.diff(t) < 0) or t[0] < 0):
+        raise ValueError('times must be >= 0 and must not decrease')
+    if not t.size:
+        return np.zeros((0, 2))
+    sched = cfg.schedule
+    ma_min = min([cfg.ma] + [v for _, v in sched.points('ma')])
+    h_max = 2.0 * math.pi / math.sqrt(-ma_min) / 200.0
+    breaks = sorted({tb for name in sched.names for tb, _ in sched.points(name)})
+    knots = np.unique(np.concatenate([[0.0], t, [b for b in breaks if 0.0 < b < t[-1]]]))
+    grid = [knots[0]]
+    for lo, hi in zip(knots[:-1], knots[1:]):
+        k = max(1, int(math.ceil((hi - lo) / h_max)))
+        grid.extend(lo + (hi - lo) * np.arange(1, k + 1) / k)
+        grid[-1] = hi
+    grid = np.asarray(grid)
+    lo, h = grid[:-1], np.diff(grid)
+    c = math.sqrt(3.0) / 6.0
+
+    def a_at(tt):
+        mq = np.array([cfg.gains_at(v)[0] for v in tt])
+        ma = np.array([cfg.gains_at(v)[1] for v in tt])
+        a = np.zeros((tt.size, 2, 2))
+        a[:, 0, 0], a[:, 0, 1], a[:, 1, 0] = mq, ma, 1.0
+        return a
+    a1 = a_at(lo + (0.5 - c) * h)
+    a2 = a_at(lo + (0.5 + c) * h)
+    comm = a2 @ a1 - a1 @ a2
+    omega = 0.5 * h[:, None, None] * (a1 + a2) + (math.sqrt(3.0) / 12.0) * (
+        h * h)[:, None, None] * comm
+    steps = expm(omega)
+    xs = np.empty((grid.size, 2))
+    xs[0] = x0
+    for i in range(steps.shape[0]):
+        xs[i + 1] = steps[i] @ xs[i]
+    return xs[np.searchsorted(grid, t)]

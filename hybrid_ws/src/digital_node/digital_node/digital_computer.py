@@ -8,6 +8,13 @@ latest state every T (wall T / time scale, absolute deadlines) and releases each
 later; the
 node measures what it realised (period, delay, overruns, missed and stale samples) and
 publishes it on /diagnostics.
+
+With a guard fallback policy the computer follows the guard's verdicts: a verdict naming a
+compensator to switch to (``switch_to``) takes effect at the next sample the computer takes
+(:meth:`compensators.sim.DigitalComputer.switch`, bumpless), every output carries the index of
+the law that computed it, and the switch is announced on /run/status (``state: switch``).  In
+lockstep sample j + 1 is computed only once the verdict on sample j is in, so a guarded run
+with a fallback is deterministic and equals :func:`compensators.guard.simulate_guarded`.
 """
 
 import heapq
@@ -33,6 +40,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 _SAMPLE = tp.STATE_FIELDS.index('sample')
+_GUARD_J = tp.GUARD_FIELDS.index('j')
+_GUARD_SWITCH = tp.GUARD_FIELDS.index('switch_to')
 
 
 class DigitalComputerNode(Node):
@@ -42,7 +51,15 @@ class DigitalComputerNode(Node):
         super().__init__(tp.COMPUTER)
         self.run, self.run_id, progress = declare_run_config(self)
         self.cfg = self.run.loop
-        self.computer = DigitalComputer(self.cfg)
+        self.table = self.run.compensators
+        self.computer = DigitalComputer(self.cfg, self.table)
+        policy = self.run.guard_policy
+        self.follow_guard = policy is not None and policy.action == 'fallback'
+        self.verdict_done = -1             # the newest sample the guard has judged
+        self.waiting = None                # lockstep: a sample state held for the verdict before
+        self.switches_seen = 0
+        if self.follow_guard:
+            self.create_subscription(JointState, tp.GUARD_STATUS, self.on_guard, LOOP_QOS)
         self.pub_out = self.create_publisher(JointState, tp.OUTPUT, LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
         if self.run.clock == 'lockstep':
@@ -109,6 +126,30 @@ class DigitalComputerNode(Node):
                                                      'duplicates_dropped') if k in tm})
         self.pub_status.publish(out)
 
+    def on_guard(self, msg):
+        """Take a verdict: note that its sample is judged, and follow a fallback's choice."""
+        j = int(msg.position[_GUARD_J])
+        to = int(msg.position[_GUARD_SWITCH])
+        if to >= 0 and to != self.computer.active:
+            self.computer.switch(to)
+        self.verdict_done = max(self.verdict_done, j)
+        held = self.waiting
+        if held is not None and self.verdict_done >= int(held.position[_SAMPLE]) - 1:
+            msg, self.waiting = self.waiting, None
+            self.on_state(msg)
+
+    def _announce_switch(self, j, t):
+        """Log and publish a switch the last computation made (sample ``j`` at time ``t``)."""
+        if self.switches_seen == len(self.computer.switches):
+            return
+        _, a, b = self.computer.switches[-1]
+        self.switches_seen = len(self.computer.switches)
+        self.get_logger().warning(f'switched from {self.table[a].spec} to {self.table[b].spec} '
+                                  f'at sample {j}, t = {t:.6g} (stability guard fallback)')
+        self.pub_status.publish(String(data=status_json(
+            state='switch', node=tp.COMPUTER, run_id=self.run_id, j=j, t=t,
+            from_compensator=self.table[a].spec, to_compensator=self.table[b].spec)))
+
     def _wait_outputs_matched(self):
         deadline = time.monotonic() + 10.0
         need = 3 if self.run.guard else 2         # plant, recorder (and the guard)
@@ -128,10 +169,14 @@ class DigitalComputerNode(Node):
         if j > nxt:
             self.sample_gaps += j - nxt   # cannot happen within the lockstep window; reported
             self.get_logger().error(f'sample states {nxt}..{j - 1} never arrived')
+        if self.follow_guard and self.verdict_done < j - 1:
+            self.waiting = msg            # the verdict on sample j - 1 first (deterministic)
+            return
         if self.out_seq == 0:
             self._wait_outputs_matched()
         m, y = self.computer.compute(d['Q'], d['alpha'], d['u'], d['t'])
-        self._publish(j, y, m, d, d['t'], self.cfg.release_time(j))
+        self._publish(j, y, m, d, d['t'], self.cfg.release_time(j), self.computer.active)
+        self._announce_switch(j, d['t'])
 
     def start_wall(self):
         """Start the frame thread (wall clock)."""
@@ -156,9 +201,9 @@ class DigitalComputerNode(Node):
             self.latest_seq = int(d['seq'])
         return got
 
-    def _publish(self, j, y, m, d, t_sample, t_rel):
+    def _publish(self, j, y, m, d, t_sample, t_rel, law):
         self.pub_out.publish(pack(tp.OUTPUT_FIELDS, (j, y, m, d['Q'], d['alpha'], d['u'], t_sample,
-                                                     self.out_seq, d['seq']), t_rel))
+                                                     self.out_seq, d['seq'], law), t_rel))
         self.out_seq += 1
 
     def _wall_loop(self):
@@ -227,15 +272,16 @@ class DigitalComputerNode(Node):
             self.stale += 1
         self.used_seq = seq
         m, y = self.computer.compute(d['Q'], d['alpha'], d['u'], d['t'])
-        return (j, y, m, d, d['t'], now)
+        self._announce_switch(j, d['t'])
+        return (j, y, m, d, d['t'], now, self.computer.active)
 
-    def _release(self, j, y, m, d, t_sample, sample_wall, now=None):
+    def _release(self, j, y, m, d, t_sample, sample_wall, law, now=None):
         now = time.monotonic() if now is None else now
         delay = (now - sample_wall) * self.run.time_scale
         self.delays.append(delay)
         if delay > self.cfg.tau + 0.5 * self.cfg.period:
             self.late_releases += 1
-        self._publish(j, y, m, d, t_sample, t_sample + delay)
+        self._publish(j, y, m, d, t_sample, t_sample + delay, law)
 
     def timing(self):
         """Realised timing in problem seconds (wall clock) as a dict."""

@@ -37,15 +37,21 @@ TYPES = {
 #: plant state: sampled-as-reported Q, alpha; held input u; applied moment; flags
 STATE_FIELDS = ('t', 'Q', 'alpha', 'u', 'moment', 'seq', 'sample', 'overload', 'held_j')
 #: one digital sample and its output: index j, output y, computed m, the sampled values used,
-#: and the seq of the plant state it sampled (the plant's lockstep window counts from it)
-OUTPUT_FIELDS = ('j', 'y', 'm', 'Q', 'alpha', 'u_now', 't_sample', 'seq', 'state_seq')
+#: the seq of the plant state it sampled (the plant's lockstep window counts from it) and the
+#: compensator that computed it (its index in ``RunConfig.compensators``; 0: the configured one)
+OUTPUT_FIELDS = ('j', 'y', 'm', 'Q', 'alpha', 'u_now', 't_sample', 'seq', 'state_seq',
+                 'compensator')
 #: the plant's acknowledgement of an output taking effect
 APPLIED_FIELDS = ('j', 'y', 't_applied', 'seq')
 #: the guard's verdict on sample j: level 0 OK, 1 WARN, 2 ALARM; the model's largest |z| and
 #: margin at the current gains and realised timing; the identified largest |z| and its fit
-#: residual (-1 when the window could not be identified); the realised period and delay
+#: residual (-1 when the window could not be identified); the realised period and delay; the
+#: compensator the verdict judged and the one a fallback switches to (-1: no switch)
 GUARD_FIELDS = ('j', 't', 'level', 'mq', 'ma', 'period', 'delay', 'delay_spread',
-                'predicted_radius', 'margin', 'identified_radius', 'residual', 'seq')
+                'predicted_radius', 'margin', 'identified_radius', 'residual', 'seq',
+                'compensator', 'switch_to')
+#: fields added to a layout later, and their value in recordings made before
+FIELD_DEFAULTS = {'compensator': 0.0, 'switch_to': -1.0}
 #: the recorder's acknowledgement: messages taken per loop topic
 ACK_FIELDS = ('state', 'clock', 'output', 'applied')
 

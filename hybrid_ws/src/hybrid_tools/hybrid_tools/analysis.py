@@ -9,10 +9,11 @@ lockstep, timing jitter for wall runs); the fit is never given the analytic root
 """
 
 from compensators import ConfigError, LoopConfig
-from compensators.identify import IdentificationError, identify_modes
+from compensators.guard import GuardSettings
+from compensators.identify import fit_residual, IdentificationError, identify_modes
 from compensators.loop import z_to_s
-from compensators.rates import complex_pairs
-from compensators.sim import DigitalComputer, ideal_solution
+from compensators.rates import complex_pairs, roots as analytic_roots
+from compensators.sim import BUMPLESS_SAMPLES, DigitalComputer, ideal_solution
 from hybrid_common import topics as tp
 import numpy as np
 
@@ -20,7 +21,8 @@ from .errors import ToolError
 from .integrity import sequence_check
 
 __all__ = ['AnalysisError', 'analyze', 'clean_stretch', 'completeness', 'consistency',
-           'final_reports', 'guard_events', 'guard_final', 'is_verdict', 'timing', 'VERDICTS']
+           'final_reports', 'guard_events', 'guard_final', 'is_verdict', 'timing', 'VERDICTS',
+           'windowed_roots', 'switches']
 
 #: verdicts of an analysis: the loop's stability, or why it cannot be given for the whole run
 VERDICTS = ('stable', 'UNSTABLE', 'INCOMPLETE', 'MISMATCH')
@@ -210,9 +212,14 @@ def consistency(rec, mask):
         if per.size and not 0.5 * loop.period <= np.median(per) <= 2.0 * loop.period:
             bad.append(f'the realised sample period {np.median(per):.4g} s is far from the '
                        f'configured T = {loop.period:.4g} s')
-    comp = DigitalComputer(loop)
+    comp = DigitalComputer(loop, run.compensators)
     ms, ys = [], []
-    for q, al, u, t in zip(o['Q'], o['alpha'], o['u_now'], o['t_sample']):
+    laws = o['compensator'].astype(int)
+    if laws.size and (laws.min() < 0 or laws.max() >= len(run.compensators)):
+        bad.append(f'outputs name compensator {int(laws.max())}, which the run does not have')
+        return bad
+    for q, al, u, t, law in zip(o['Q'], o['alpha'], o['u_now'], o['t_sample'], laws):
+        comp.switch(law)          # the law the output says computed it (a fallback's switch)
         m, y = comp.compute(q, al, u, t)
         ms.append(m)
         ys.append(y)
@@ -262,7 +269,6 @@ def analyze(rec, rel_tol=None):
     the run; ``MISMATCH`` (with ``mismatch``) when the data contradict the recorded
     configuration.  ``stable`` always gives the identified stretch's answer.
     """
-    from compensators import roots as analytic_roots
     run = rec.config
     loop = run.loop
     mask, stretch_reasons = clean_stretch(rec)
@@ -339,7 +345,18 @@ def analyze(rec, rel_tol=None):
     rho = float(np.max(np.abs(z_id))) if z_id.size else 0.0
     result['identified']['spectral_radius'] = rho
     result['overload'] = overloaded
-    result['stable'] = bool(rho < 1.0 and not overloaded)
+    result['switches'] = switches(rec)
+    varying = loop.schedule is not None or bool(result['switches'])
+    result['windows'] = windowed_roots(rec, o, t_real, rel_tol) if varying else None
+    if varying:
+        # the gains or the law changed: the loop's state at the end is in the last windows
+        last = [r for r, e in zip(result['windows']['identified_radius'],
+                                  result['windows']['residual'])
+                if r is not None and e is not None and e <= 1e-3][-4:]
+        rho_end = max(last) if last else rho
+        result['stable'] = bool(rho_end < 1.0 + 1e-6 and not overloaded)
+    else:
+        result['stable'] = bool(rho < 1.0 and not overloaded)
     result['complete'] = not incomplete
     if mismatch:
         result['verdict'] = 'MISMATCH'
@@ -350,7 +367,7 @@ def analyze(rec, rel_tol=None):
     # error against the ideal continuous solution from the same initial state
     st = rec.state
     if st['t'].size:
-        ideal = ideal_solution(loop, st['t'])
+        ideal = ideal_solution(loop, np.sort(st['t']))[np.argsort(np.argsort(st['t']))]
         eq, ea = st['Q'] - ideal[:, 0], st['alpha'] - ideal[:, 1]
         result['error'] = {'rms_alpha': float(np.sqrt(np.mean(ea ** 2))),
                            'max_alpha': float(np.max(np.abs(ea))),
@@ -363,6 +380,85 @@ def analyze(rec, rel_tol=None):
     return result
 
 
+def switches(rec):
+    """
+    List the compensator switches in a recording, from the laws its outputs name.
+
+    Returns a list of dicts: ``j`` and ``t`` (the first sample computed by the new law),
+    ``from``/``to`` (compensator names), ``mq`` (the scheduled M_Q then).
+    """
+    out = rec.output
+    if not out['j'].size:
+        return []
+    order = np.argsort(out['j'], kind='stable')
+    laws = out['compensator'][order].astype(int)
+    table = rec.config.compensators
+    where = np.nonzero(np.diff(laws))[0] + 1
+    res = []
+    for k in where:
+        a, b = int(laws[k - 1]), int(laws[k])
+        if not (0 <= a < len(table) and 0 <= b < len(table)):
+            continue               # a mismatch (reported by the consistency check)
+        t = float(out['t_sample'][order][k])
+        res.append({'j': int(out['j'][order][k]), 't': t, 'from': table[a].spec,
+                    'to': table[b].spec, 'mq': float(rec.config.loop.gains_at(t)[0])})
+    return res
+
+
+def windowed_roots(rec, o, period, rel_tol, window=None):
+    """
+    Largest identified and predicted |z| over sliding windows of the clean stretch.
+
+    For a run whose gains follow a schedule or whose compensator switched: each window of
+    ``window`` samples (default the guard's) is identified on its own (the same matrix-pencil
+    fit as the whole run, on Q and alpha), and compared with the exact model at the gains and
+    law of its last sample.  Windows over a switch's transient are left out.  Returns a dict
+    of lists: ``j``, ``t`` (the window's last sample), ``mq``, ``compensator``,
+    ``identified_radius`` and ``residual`` (None where the window could not be identified),
+    ``predicted_radius``.
+    """
+    w = window or GuardSettings().window
+    run, loop = rec.config, rec.config.loop
+    n = o['j'].size
+    out = {k: [] for k in ('j', 't', 'mq', 'compensator', 'identified_radius', 'residual',
+                           'predicted_radius')}
+    out['window'] = w
+    if n < w:
+        return out
+    sig = np.c_[o['Q'], o['alpha']]
+    laws = o['compensator'].astype(int)
+    floor = 0
+    step = max(1, (n - w + 1) // 2000)
+    models = {}
+    for k in range(w - 1, n, step):
+        if k and laws[k] != laws[k - 1]:
+            floor = k + BUMPLESS_SAMPLES
+        if k - w + 1 < floor:
+            continue
+        t = float(o['t_sample'][k])
+        mq, ma = loop.gains_at(t)
+        key = (int(laws[k]), mq, ma)
+        if key not in models:
+            here = loop.with_compensator(run.compensators[key[0]]).at(t)
+            if period != loop.period:
+                here = LoopConfig(mq=here.mq, ma=here.ma, period=period,
+                                  tau_over_t=here.tau_over_t, compensator=here.compensator,
+                                  q0=here.q0, alpha0=here.alpha0)
+            models[key] = analytic_roots(here).spectral_radius
+        seg = sig[k - w + 1:k + 1]
+        try:
+            z, _ = identify_modes(seg, rel_tol=rel_tol)
+            rad = float(np.max(np.abs(z))) if z.size else None
+            res = float(fit_residual(seg, z)) if z.size else None
+        except IdentificationError:
+            rad = res = None
+        for name, v in (('j', int(o['j'][k])), ('t', t), ('mq', float(mq)),
+                        ('compensator', int(laws[k])), ('identified_radius', rad),
+                        ('residual', res), ('predicted_radius', float(models[key]))):
+            out[name].append(v)
+    return out
+
+
 def guard_events(rec):
     """
     Collect the stability guard's events in a recording (None: a run without a guard).
@@ -370,8 +466,8 @@ def guard_events(rec):
     Returns a dict: ``first_warn_t``, ``first_alarm_t`` (problem time of the first verdict at
     that level or above; None where it never happened), ``mq_at_warn``, ``mq_at_alarm`` (the
     scheduled M_Q then), ``stop_t`` (where the ``stop`` policy ended the run; None
-    otherwise), ``fallback_t`` (None: no fallback policy exists yet), ``verdicts`` and
-    ``levels`` (counts).
+    otherwise), ``fallback_t`` and ``fallback_to`` (the first sample a fallback's law
+    computed, and that law; None without a switch), ``verdicts`` and ``levels`` (counts).
     """
     if not rec.config.guard:
         return None
@@ -381,7 +477,10 @@ def guard_events(rec):
     out = {'policy': rec.config.guard, 'verdicts': int(lv.size),
            'levels': {name: int(np.sum(lv == i)) for i, name in enumerate(('OK', 'WARN',
                                                                            'ALARM'))},
-           'fallback_t': None, 'stop_t': None}
+           'fallback_t': None, 'fallback_to': None, 'mq_at_fallback': None, 'stop_t': None}
+    sw = switches(rec)
+    if sw:
+        out.update(fallback_t=sw[0]['t'], fallback_to=sw[0]['to'], mq_at_fallback=sw[0]['mq'])
     plant, _ = final_reports(rec)
     if plant is not None and plant.get('state') == 'guard_stop':
         out['stop_t'] = plant.get('t')

@@ -106,7 +106,10 @@ def add_run_options(p):
                         f'(default {STALL_TIMEOUT:g})')
     g.add_argument('--guard', nargs='?', const='warn', default='', metavar='POLICY',
                    help='run the stability guard beside the loop; POLICY on ALARM: warn '
-                        '(default: log and record) or stop (end the run cleanly)')
+                        '(default: log and record), stop (end the run cleanly), '
+                        'fallback:COMPENSATOR or fallback:auto (switch the computer to that '
+                        'compensator, or to the one the exact model gives the largest margin, '
+                        'at the next sample, bumplessly)')
     g.add_argument('--force', action='store_true',
                    help='replace an existing output (never the target of a symlink)')
 

@@ -120,8 +120,10 @@ def run_figure(rec, result, path):
     plt = _plt()
     loop = rec.config.loop
     st = rec.state
-    fig = plt.figure(figsize=(13, 5.5))
-    ax1 = fig.add_subplot(1, 2, 1)
+    win = result.get('windows')
+    cols = 3 if win else 2
+    fig = plt.figure(figsize=(6.5 * cols, 5.5))
+    ax1 = fig.add_subplot(1, cols, 1)
     t = st['t']
     ax1.plot(t, st['alpha'], label='alpha (rad)')
     ax1.plot(t, st['Q'], label='Q (rad/s)')
@@ -134,7 +136,7 @@ def run_figure(rec, result, path):
                   f'tau/T={loop.tau_over_t:g} ({rec.config.clock})', fontsize=9)
     ax1.legend(fontsize=8)
     ax1.grid(True, lw=0.3)
-    ax2 = fig.add_subplot(1, 2, 2)
+    ax2 = fig.add_subplot(1, cols, 2)
     ns = np.geomspace(400, 3, 300)
     loc = locus(loop, ns)
     pr = loc.principal
@@ -157,9 +159,46 @@ def run_figure(rec, result, path):
     ax2.set_title('s-plane: ' + ('stable' if result['stable'] else 'UNSTABLE'), fontsize=9)
     ax2.legend(fontsize=7)
     ax2.grid(True, lw=0.3)
+    if win:
+        radius_panel(fig.add_subplot(1, cols, 3), rec, result)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def radius_panel(ax, rec, result):
+    """Largest |z| against time: predicted, identified over windows, the guard's; M_Q(t)."""
+    win = result['windows']
+    ax.plot(win['t'], win['predicted_radius'], '-', color='k', lw=1.0,
+            label='predicted (exact model, gains now)')
+    ident = np.array([np.nan if v is None else v for v in win['identified_radius']], float)
+    ax.plot(win['t'], ident, '.', ms=3, color='tab:red',
+            label=f'identified ({win["window"]}-sample windows)')
+    g = rec.guard
+    if g is not None and g['t'].size:
+        live = np.where(g['identified_radius'] >= 0, g['identified_radius'], np.nan)
+        ax.plot(g['t'], live, '-', lw=0.6, color='tab:orange', alpha=0.8,
+                label='identified live by the guard')
+    ax.axhline(1.0, color='tab:gray', lw=0.8, ls=':')
+    events = result.get('guard') or {}
+    for key, style in (('first_warn_t', ('tab:olive', 'first WARN')),
+                       ('first_alarm_t', ('tab:red', 'first ALARM')),
+                       ('fallback_t', ('tab:green', 'fallback')), ('stop_t', ('k', 'stop'))):
+        if events.get(key) is not None:
+            ax.axvline(events[key], color=style[0], lw=0.9, ls='--', label=style[1])
+    top = max(1.2, float(np.nanmax(np.r_[win['predicted_radius'], ident, 0.0])) * 1.05)
+    ax.set_ylim(0.0, min(top, 3.0))
+    ax.set_xlabel('problem time (s)')
+    ax.set_ylabel('largest |z|')
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7, loc='lower left')
+    loop = rec.config.loop
+    if loop.schedule is not None:
+        tw = ax.twinx()
+        t = np.linspace(0.0, rec.config.t_end, 400)
+        tw.plot(t, [loop.gains_at(v)[0] for v in t], color='tab:purple', lw=0.8)
+        tw.set_ylabel('M_Q(t)', color='tab:purple')
+    ax.set_title('largest root against time', fontsize=9)
 
 
 def sweep_figure(base, results, path):
@@ -215,3 +254,75 @@ def sweep_figure(base, results, path):
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return True
+
+
+def scenario_figure(scenario, results, path):
+    """
+    Draw a scenario's runs side by side (one column each).
+
+    Rows: alpha with the ideal solution, M_Q(t), the guard's level, the largest |z|
+    (predicted by the exact model at the gains and law in use, identified over windows).
+    ``results`` holds (label, RunConfig, summary, Recording, analysis) per run.
+    """
+    plt = _plt()
+    cols = len(results)
+    fig, axes = plt.subplots(4, cols, figsize=(5.2 * cols, 10.5), sharex=True,
+                             gridspec_kw={'height_ratios': [3, 1.2, 1, 2.2]}, squeeze=False)
+    for c, (label, run, summary, rec, res) in enumerate(results):
+        loop = run.loop
+        st = rec.state
+        ax = axes[0, c]
+        if st['t'].size:
+            order = np.argsort(st['t'], kind='stable')
+            t = st['t'][order]
+            ax.plot(t, st['alpha'][order], lw=0.9, label='alpha (run)')
+            ax.plot(t, ideal_solution(loop, t)[:, 1], 'k--', lw=0.7, label='ideal alpha')
+        ax.set_yscale('symlog', linthresh=1e-3)
+        ax.set_title(f'{label}: {summary["outcome"]}', fontsize=10)
+        ax.set_ylabel('alpha (rad, symlog)')
+        ax.legend(fontsize=7, loc='upper left')
+        ax.grid(True, lw=0.3)
+        t_all = np.linspace(0.0, run.t_end, 400)
+        axes[1, c].plot(t_all, [loop.gains_at(v)[0] for v in t_all], color='tab:purple')
+        axes[1, c].set_ylabel('M_Q(t)')
+        axes[1, c].grid(True, lw=0.3)
+        ax = axes[2, c]
+        g = rec.guard
+        if run.guard and g['t'].size:
+            order = np.argsort(g['j'], kind='stable')
+            ax.step(g['t'][order], g['level'][order], where='post', color='tab:red', lw=0.9)
+        else:
+            ax.text(0.5, 0.5, 'no guard', transform=ax.transAxes, ha='center', va='center',
+                    fontsize=9, color='tab:gray')
+        ax.set_yticks([0, 1, 2])
+        ax.set_yticklabels(['OK', 'WARN', 'ALARM'], fontsize=7)
+        ax.set_ylim(-0.3, 2.3)
+        ax.grid(True, lw=0.3)
+        ax = axes[3, c]
+        win = res.get('windows') or {}
+        if win.get('t'):
+            ax.plot(win['t'], win['predicted_radius'], 'k-', lw=1.0, label='predicted')
+            ident = np.array([np.nan if v is None else v for v in win['identified_radius']],
+                             float)
+            ax.plot(win['t'], ident, '.', ms=2.5, color='tab:red', label='identified')
+        ax.axhline(1.0, color='tab:gray', lw=0.8, ls=':')
+        ev = res.get('guard') or {}
+        for key, colour in (('first_warn_t', 'tab:olive'), ('first_alarm_t', 'tab:red'),
+                            ('fallback_t', 'tab:green')):
+            if ev.get(key) is not None:
+                for row in range(4):
+                    axes[row, c].axvline(ev[key], color=colour, lw=0.8, ls='--')
+        if ev.get('fallback_to'):
+            ax.text(ev['fallback_t'], 0.05, f' -> {ev["fallback_to"]}', fontsize=7,
+                    color='tab:green')
+        ax.set_ylim(0.0, 1.6)
+        ax.set_ylabel('largest |z|')
+        ax.set_xlabel('problem time (s)')
+        ax.legend(fontsize=7, loc='lower left')
+        ax.grid(True, lw=0.3)
+    fig.suptitle(f'{scenario.name}: {scenario.text}\n(dashed: first WARN olive, first ALARM '
+                 'red, fallback green)', fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

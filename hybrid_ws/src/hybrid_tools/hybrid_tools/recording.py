@@ -324,11 +324,12 @@ def read_recording(path, scan=None):
                 bad[(m.topic, 'undecodable')] = bad.get((m.topic, 'undecodable'), 0) + 1
                 continue
             if tuple(names) != layout:
-                if len(names) != len(pos) or not set(layout) <= set(names):
+                if len(names) != len(pos) or not set(layout) <= set(names) | set(
+                        tp.FIELD_DEFAULTS):
                     raise RecordingError(
                         f'{path}: {m.topic} has a layout this project does not write '
                         f'(fields {list(names)[:12]}, {len(pos)} values; expected {list(layout)})')
-                d = dict(zip(names, pos))
+                d = dict(tp.FIELD_DEFAULTS, **dict(zip(names, pos)))
                 pos = [d[k] for k in layout]
             if not all(math.isfinite(v) for v in pos):
                 key = (m.topic, 'non-finite values')

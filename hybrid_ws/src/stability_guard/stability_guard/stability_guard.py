@@ -12,7 +12,9 @@ In lockstep the timing is exact by construction, so the guard uses the configure
 delay and its verdicts are deterministic; the plant does not publish sample j + 1 before the
 verdict on sample j is in (the guard is part of the barrier).  In wall mode the guard runs
 beside the loop on the realised timing and never delays it.  With the ``stop`` policy the
-plant itself reads the verdicts and ends the run at the first ALARM.  When the computer's final
+plant itself reads the verdicts and ends the run at the first ALARM; with a fallback policy the
+verdicts name the compensator to switch to (``switch_to``) and the computer follows them.  When
+the computer's final
 report is in and every output it counted has been judged, the guard publishes its own final
 report (``reports``) on ``/run/status``.
 """
@@ -48,8 +50,12 @@ class StabilityGuardNode(Node):
         self.run, self.run_id, progress = declare_run_config(self)
         self.cfg = self.run.loop
         lockstep = self.run.clock == 'lockstep'
+        policy = self.run.guard_policy
+        self.table = self.run.compensators
         self.guard = StabilityGuard(self.cfg, GuardSettings.for_clock(self.run.clock),
-                                    nominal_timing=lockstep)
+                                    nominal_timing=lockstep, compensators=self.table,
+                                    auto=policy is not None and policy.auto)
+        self.announced = None
         self.pub_status = self.create_publisher(JointState, tp.GUARD_STATUS, LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
         self.pub_run = self.create_publisher(String, tp.STATUS, LATCHED_QOS)
@@ -79,7 +85,8 @@ class StabilityGuardNode(Node):
             return                        # sent again after a rematch
         self.next_j = j + 1
         t0, c0 = time.perf_counter(), time.thread_time()
-        r = self.guard.add_sample(j, d['t_sample'], d['Q'], d['alpha'], d['m'])
+        r = self.guard.add_sample(j, d['t_sample'], d['Q'], d['alpha'], d['m'],
+                                  int(d['compensator']))
         self.compute_s.append(time.thread_time() - c0)        # CPU time of the judgement
         self.latency_s.append(time.perf_counter() - t0)       # and the wall time it took
         self.levels[r.level] += 1
@@ -87,13 +94,19 @@ class StabilityGuardNode(Node):
         vals = (j, r.t, LEVELS.index(r.level), r.mq, r.ma, r.period, r.delay, r.delay_spread,
                 r.predicted_radius, r.margin,
                 -1.0 if r.identified_radius is None else r.identified_radius,
-                -1.0 if r.residual is None else r.residual, self.seq)
+                -1.0 if r.residual is None else r.residual, self.seq, r.compensator,
+                -1 if r.switch_to is None else r.switch_to)
         self.pub_status.publish(pack(tp.GUARD_FIELDS, vals, r.t))
         self.seq += 1
         self.publish_diag(r)
         if r.level == 'ALARM' and self.levels['ALARM'] == 1:
             self.get_logger().warning(f'ALARM at t = {r.t:.6g} (sample {j}, M_Q = {r.mq:.4g}): '
                                       + '; '.join(r.reasons))
+        if r.switch_to is not None and r.switch_to != self.announced:
+            self.announced = r.switch_to
+            self.get_logger().warning(f'fallback: the computer is to switch from '
+                                      f'{self.table[r.compensator].spec} to '
+                                      f'{self.table[r.switch_to].spec} after sample {j}')
 
     def publish_diag(self, r):
         st = DiagnosticStatus(name=tp.GUARD, hardware_id=self.run_id,

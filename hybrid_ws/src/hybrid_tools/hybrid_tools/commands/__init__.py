@@ -2,12 +2,13 @@
 The ``hybrid`` subcommands, one module per group; each module has ``register(sub)``.
 
 ``model`` (exact analysis, no ROS: roots, limit, bound, locus, filter, compare, paper),
-``runs`` (distributed runs: run, sweep) and ``recordings`` (analyze, replay).
+``runs`` (distributed runs: run, sweep), ``scenarios`` (scenario) and ``recordings``
+(analyze, replay).
 """
 
-from . import model, recordings, runs
+from . import model, recordings, runs, scenarios
 
 #: the command groups in the order of ``hybrid --help``
-GROUPS = (model, runs, recordings)
+GROUPS = (model, runs, scenarios, recordings)
 
 __all__ = ['GROUPS']

@@ -4,6 +4,7 @@ import json
 import math
 
 from hybrid_common.topics import DOMAIN_RANGE
+import numpy as np
 
 from ..analysis import analyze, is_verdict
 from ..args import check_png
@@ -86,6 +87,18 @@ def cmd_analyze(args):
             f'{k} {v}' for k, v in gd['levels'].items()) + f'; first WARN {when("warn")}, '
             f'first ALARM {when("alarm")}'
             + ('' if gd['stop_t'] is None else f'; the run stopped at {gd["stop_t"]:.6g} s'))
+    for sw in res.get('switches') or []:
+        print(f'switch: {sw["from"]} -> {sw["to"]} from sample {sw["j"]}, t = {sw["t"]:.6g} s '
+              f'(M_Q = {sw["mq"]:.4g})')
+    win = res.get('windows')
+    if win and win['t']:
+        print(f'windowed roots ({win["window"]} samples, {len(win["t"])} windows): largest |z| '
+              'identified / predicted')
+        for k in np.linspace(0, len(win['t']) - 1, min(8, len(win['t']))).astype(int):
+            ident = win['identified_radius'][k]
+            print(f'  t = {win["t"][k]:9.4f} s  M_Q = {win["mq"][k]:+.4f}  '
+                  f'{"-" if ident is None else f"{ident:.5f}":>8} / '
+                  f'{win["predicted_radius"][k]:.5f}')
     ident = 'stable' if res['stable'] else 'UNSTABLE'
     if is_verdict(res['verdict']):
         print(f'verdict: {res["verdict"]}' + (' (overload)' if res['overload'] else ''))
