@@ -41,7 +41,7 @@ ALLOWED = {
 #: Python import name -> the manifest key that provides it (where the two differ)
 MANIFEST_KEY = {'numpy': 'python3-numpy', 'matplotlib': 'python3-matplotlib',
                 'mcap': 'python3-mcap', 'mcap_ros2': 'python3-mcap-ros2-support',
-                'zstandard': 'python3-zstandard',
+                'zstandard': 'python3-zstandard', 'yaml': 'python3-yaml',
                 'pytest': 'python3-pytest'}
 
 

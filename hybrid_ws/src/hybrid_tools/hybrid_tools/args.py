@@ -11,6 +11,7 @@ import os
 
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.config import COMPENSATOR_HELP
+from compensators.params import CLOCKS
 from hybrid_common.files import check_output, OutputError, probe_writable
 
 from .errors import UsageError
@@ -89,12 +90,15 @@ def add_grid_options(p):
 def add_run_options(p):
     """Add the options of a distributed run (length, clock, fine steps, supervision, output)."""
     g = p.add_argument_group('run')
+    g.add_argument('--config', metavar='RUN.yaml',
+                   help='read the options of the run from a YAML file (keys: the long options '
+                        'without dashes; options given here win)')
     length = g.add_mutually_exclusive_group()
     length.add_argument('--cycles', type=number('--cycles'), default=None,
                         help='run length in cycles of wn (default 12)')
     length.add_argument('--problem-time', type=number('--problem-time'), default=None,
                         help='run length in problem seconds (instead of --cycles)')
-    g.add_argument('--clock', choices=('lockstep', 'wall'), default='lockstep')
+    g.add_argument('--clock', choices=CLOCKS, default='lockstep')
     g.add_argument('--time-scale', type=number('--time-scale'), default=1.0,
                    help='problem seconds per wall second (wall clock)')
     g.add_argument('--fine-steps', type=int, default=50,

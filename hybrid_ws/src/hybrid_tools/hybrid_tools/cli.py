@@ -11,6 +11,7 @@ import sys
 from .args import Parser
 from .commands import GROUPS
 from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, ToolError, UsageError
+from .runfile import expand_config
 
 __all__ = ['build_parser', 'main']
 
@@ -29,7 +30,8 @@ def build_parser():
 def main(argv=None):
     """Run one ``hybrid`` command; return its exit status."""
     try:
-        args = build_parser().parse_args(argv)
+        argv = sys.argv[1:] if argv is None else argv
+        args = build_parser().parse_args(expand_config(argv))
         return int(args.func(args) or 0)
     except UsageError as e:
         print(f'hybrid: error: {e}', file=sys.stderr)

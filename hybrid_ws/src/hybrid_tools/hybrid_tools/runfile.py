@@ -1,0 +1,121 @@
+"""
+Run files: a run's options in YAML (``hybrid run --config RUN.yaml``).
+
+A run file is a mapping whose keys are the long options of ``hybrid run`` and ``hybrid
+sweep`` without the dashes, ``-`` or ``_`` alike (``samples_per_cycle: 16``, ``guard:
+fallback:auto``).  The schedule may be given as text or as a mapping of gains to [t, value]
+pairs::
+
+    samples_per_cycle: 16
+    compensator: quadratic
+    schedule:
+      mq: [[0, -0.2], [40, -0.2], [80, -1.0]]
+    guard: fallback:auto
+
+The file's options are placed before those on the command line, so an option given there
+wins; everything is then checked exactly as if typed (same messages, exit 2).
+"""
+
+import math
+
+import yaml
+
+from .errors import UsageError
+
+__all__ = ['expand_config', 'FILE_OPTIONS', 'load_run_file']
+
+#: keys a run file may hold (the long options of run and sweep that describe a run)
+FILE_OPTIONS = ('mq', 'ma', 'samples-per-cycle', 'period', 'tau-over-t', 'compensator', 'alpha0',
+                'q0', 'schedule', 'cycles', 'problem-time', 'clock', 'time-scale', 'fine-steps',
+                'overload', 'stall-timeout', 'guard')
+#: commands that take ``--config``
+COMMANDS = ('run', 'sweep')
+#: a run file larger than this is not a run file
+MAX_BYTES = 1 << 20
+
+
+def _scalar(path, key, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+        raise UsageError(f'{path}: {key} must be a number or text, got {v!r}')
+    if isinstance(v, float) and not math.isfinite(v):
+        raise UsageError(f'{path}: {key} must be finite, got {v!r}')
+    return v if isinstance(v, str) else repr(v)
+
+
+def _schedule(path, v):
+    if isinstance(v, str):
+        return v
+    if not isinstance(v, dict):
+        raise UsageError(f'{path}: schedule must be text or a mapping of gains to [t, value] '
+                         'pairs')
+    parts = []
+    for gain, pts in v.items():
+        if not isinstance(pts, list) or not all(isinstance(p, list) and len(p) == 2
+                                                for p in pts):
+            raise UsageError(f'{path}: schedule {gain}: expected a list of [t, value] pairs')
+        parts.append(f'{gain}=' + ','.join(f'{_scalar(path, "schedule", t)}:'
+                                           f'{_scalar(path, "schedule", x)}' for t, x in pts))
+    return ';'.join(parts)
+
+
+def load_run_file(path):
+    """Read a run file; return the options it gives as command-line words."""
+    try:
+        with open(path, 'rb') as fh:
+            raw = fh.read(MAX_BYTES + 1)
+    except OSError as e:
+        raise UsageError(f'--config {path}: {e.strerror or e}') from None
+    if len(raw) > MAX_BYTES:
+        raise UsageError(f'--config {path}: larger than {MAX_BYTES} bytes; not a run file')
+    try:
+        data = yaml.safe_load(raw.decode('utf-8'))
+    except (yaml.YAMLError, UnicodeDecodeError) as e:
+        first = ' '.join(str(e).split())[:200]
+        raise UsageError(f'--config {path}: not valid YAML ({first})') from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise UsageError(f'--config {path}: expected a mapping of options, got '
+                         f'{type(data).__name__}')
+    words = []
+    for key, v in data.items():
+        opt = str(key).replace('_', '-')
+        if opt not in FILE_OPTIONS:
+            raise UsageError(f'--config {path}: unknown key {key!r} (allowed: '
+                             f'{", ".join(FILE_OPTIONS)})')
+        text = _schedule(path, v) if opt == 'schedule' else _scalar(path, key, v)
+        words.append(f'--{opt}={text}')
+    return words
+
+
+def expand_config(argv):
+    """
+    Replace ``--config FILE`` in a run or sweep command line by the file's options.
+
+    They go right after the command name, so options typed after them win.
+    """
+    argv = list(argv)
+    if not argv or argv[0] not in COMMANDS:
+        return argv
+    out, files, i = [argv[0]], [], 1
+    while i < len(argv):
+        a = argv[i]
+        if a == '--':
+            out.extend(argv[i:])
+            break
+        if a == '--config':
+            if i + 1 >= len(argv):
+                raise UsageError('--config needs a file, e.g. --config run.yaml')
+            files.append(argv[i + 1])
+            i += 2
+            continue
+        if a.startswith('--config='):
+            files.append(a.split('=', 1)[1])
+        else:
+            out.append(a)
+        i += 1
+    if len(files) > 1:
+        raise UsageError('give --config once')
+    if files:
+        out[1:1] = load_run_file(files[0])
+    return out
