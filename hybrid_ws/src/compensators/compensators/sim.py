@@ -207,11 +207,12 @@ class DigitalComputer:
         m_plain = self.gq * q + self.ga * alpha
         self.hist = np.roll(self.hist, 1)
         self.hist[0] = m_plain
-        if self.pending is not None:
+        nxt = self.pending        # read once: a node may set it from another thread
+        if nxt is not None:
             _, y_old = self._output(q, alpha, u_now, m_plain)
-            self.switches.append((self.samples, self.active, self.pending))
-            self.active, self.pending = self.pending, None
-            self._law(self.active)
+            self.switches.append((self.samples, self.active, nxt))
+            self.active, self.pending = nxt, None
+            self._law(nxt)
             _, y_new = self._output(q, alpha, u_now, m_plain)
             self.offset, self.since_switch = y_old - y_new, 0
         m, y = self._output(q, alpha, u_now, m_plain)
