@@ -6,7 +6,9 @@ Prints, from one invocation:
 * the guard node's compute time per sample (CPU time of the judgement; and the wall time it
   took, preemption included), p50 and p99, as a fraction of the sample period, in a guarded
   wall-clock run at T = 10 ms wall (aim: p99 under 0.2 T), and the loop's missed and stale
-  frames with and without the guard;
+  frames with and without the guard; then the same judgements replayed in one process from
+  that run's recording (the cost of the judgement itself, without the other three processes
+  on the two cores);
 * the helicopter scenario (quadratic prediction, 16 samples/cycle, M_Q from -0.2 to -1.0),
   as a guarded lockstep run: first WARN and ALARM, the model's crossing, overload, and the
   warning's lead time before overload in cycles;
@@ -18,9 +20,10 @@ Prints, from one invocation:
 import math
 import os
 import tempfile
+import time
 
 from compensators import LoopConfig, roots, RunConfig, stability_limit
-from compensators.guard import StabilityGuard
+from compensators.guard import GuardSettings, StabilityGuard
 from compensators.sim import simulate
 from hybrid_tools.analysis import guard_final, timing
 from hybrid_tools.launch import run_loop
@@ -38,7 +41,7 @@ def wall_cost(tmp):
     scale = base.period / 0.010                           # 10 ms of wall time per period
     out = {}
     for guard in ('', 'warn'):
-        run = RunConfig(loop=base, clock='wall', cycles=10.0, fine_steps=5, time_scale=scale,
+        run = RunConfig(loop=base, clock='wall', cycles=30.0, fine_steps=5, time_scale=scale,
                         guard=guard)
         path = os.path.join(tmp, f'wall{guard}.mcap')
         run_loop(run, path, verify=False, force=True)     # the frames are counted, not judged
@@ -51,7 +54,25 @@ def wall_cost(tmp):
             out['cost'] = tuple(g[k] / period_wall for k in ('compute_p50', 'compute_p99',
                                                              'latency_p50', 'latency_p99'))
             out['reports'] = g['reports']
+            out['replay'] = tuple(v / period_wall for v in replay_cost(rec))
     return out
+
+
+def replay_cost(rec):
+    """CPU time per judgement (p50, p99) of the recorded run's samples, judged in this process."""
+    g = StabilityGuard(rec.config.loop, GuardSettings.for_clock('wall'))
+    g.warm_up()
+    o, ap = rec.output, rec.applied
+    applied = dict(zip(ap['j'].astype(int), ap['t_applied']))
+    cost = []
+    for k in np.argsort(o['j'], kind='stable'):
+        j = int(o['j'][k])
+        if j - 1 in applied:
+            g.add_applied(j - 1, applied[j - 1])
+        c0 = time.thread_time()
+        g.add_sample(j, o['t_sample'][k], o['Q'][k], o['alpha'][k], o['m'][k])
+        cost.append(time.thread_time() - c0)
+    return float(np.percentile(cost, 50)), float(np.percentile(cost, 99))
 
 
 def crossing(loop, lo, hi):
@@ -98,7 +119,8 @@ def main():
               f'(with preemption) p50 {l50:.3f} T, p99 {l99:.3f} T; the loop missed / stale / '
               'samples: '
               f'{w["none"][0]} / {w["none"][1]} / {w["none"][2]} without the guard, '
-              f'{w["warn"][0]} / {w["warn"][1]} / {w["warn"][2]} with it')
+              f'{w["warn"][0]} / {w["warn"][1]} / {w["warn"][2]} with it; the same judgements '
+              f'replayed in one process: p50 {w["replay"][0]:.3f} T, p99 {w["replay"][1]:.3f} T')
         warn, alarm, cross, over, lead, loop = scenario(tmp)
         print(f'helicopter (quadratic, 16 samples/cycle, {HELICOPTER}): first WARN at '
               f'{warn:.2f} s (M_Q {loop.gains_at(warn)[0]:.3f}), model crossing at {cross:.2f} s '

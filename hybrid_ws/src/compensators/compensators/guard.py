@@ -40,15 +40,19 @@ from .loop import eigenvalues
 from .sim import BUMPLESS_SAMPLES, simulate
 
 __all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'rank_fallbacks', 'simulate_guarded',
-           'StabilityGuard', 'TIMING_BIN']
+           'StabilityGuard', 'TIMING_BIN', 'LIMIT_BIN']
 
 #: guard levels, in increasing severity
 LEVELS = ('OK', 'WARN', 'ALARM')
 #: the margin grid spans the current rate divided and multiplied by this
 _MARGIN_SPAN = 4.0
 _MARGIN_POINTS = 41
-#: realised timing within this relative bin reuses the model's evaluation
-TIMING_BIN = 1e-3
+#: realised period and delay within this (relative) of the last evaluation reuse the model's
+#: roots: far inside the window mean's own standard error under wall-clock jitter
+TIMING_BIN = 2e-3
+#: tau/T within this (relative) of the last evaluation reuses the stability limit (the margin
+#: moves by about as much, comparable to the margin grid's own 0.4 %)
+LIMIT_BIN = 5e-3
 
 
 @dataclass(frozen=True)
@@ -168,8 +172,25 @@ class StabilityGuard:
         self.samples = {}        # j -> (t_sample, Q, alpha, m)
         self.applied = {}        # j -> t_applied
         self.growing = 0         # trusted windows in a row with an identified |z| >= 1
-        self._cache = {}         # (gains, timing bins) -> the model's evaluation
+        self._cache = {}         # (law, gains) -> (timing, the model's roots there)
+        self._limits = {}        # (law, gains) -> (tau/T, rate, stability limit there)
         self._floor = {}         # per store: the lowest index not yet dropped
+
+    def warm_up(self):
+        """
+        Run every numeric path once on a synthetic response, apart from this guard's state.
+
+        The first calls of numpy's linear algebra cost tens of milliseconds; a live guard
+        pays that before the run instead of on its first samples.
+        """
+        spare = StabilityGuard(self.base, self.settings, nominal_timing=self.nominal,
+                               compensators=self.table, auto=self.auto)
+        per = self.base.period
+        z = 0.97 * np.exp(1j * 2.0 * math.pi / max(self.base.samples_per_cycle, 3.0))
+        for j in range(self.settings.window + 2):
+            v = z ** j
+            spare.add_applied(j, j * per + self.base.tau)
+            spare.add_sample(j, j * per, v.imag, v.real, -v.real)
 
     @property
     def loop(self):
@@ -240,7 +261,10 @@ class StabilityGuard:
             per_sd, dl_sd, dl_lo, dl_hi = 0.0, 0.0, dl, dl
         else:
             per, per_sd, dl, dl_sd, dl_lo, dl_hi = self.timing(j)
-        cfg, z_now, radius, margin = self._model_now(t_sample, per, dl)
+        # re-evaluate the model only when the timing moved by more than half the standard
+        # error of its own estimate (the window mean's), and never by less than the bins
+        se = 0.5 * max(per_sd / per, dl_sd / max(dl, 1e-300)) / math.sqrt(st.window)
+        cfg, z_now, radius, margin = self._model_now(t_sample, per, dl, tol=se)
         n_now = cfg.samples_per_cycle
         reasons = []
         level = 0
@@ -284,33 +308,53 @@ class StabilityGuard:
                        f'|z| {radius:.4f})')
         return best
 
-    def _model_now(self, t, period, delay, law=None):
+    def _model_now(self, t, period, delay, law=None, tol=0.0):
         """
         Return (loop, roots, largest |z|, margin) at time ``t``'s gains and this timing.
 
-        Realised timing that moved by less than :data:`TIMING_BIN` (relative) since an
-        evaluation at the same gains reuses it: the margin's own resolution is coarser, and a
-        wall-clock guard then evaluates the model only when something changed.
+        The roots are evaluated again when the realised period or delay has moved by more
+        than :data:`TIMING_BIN` or ``tol`` (relative) since they were last evaluated at the
+        same gains and law.  The margin is samples per cycle now over the stability limit, and
+        the limit (in samples per cycle) depends on the gains and tau/T only: it is evaluated
+        again when tau/T has moved by more than :data:`LIMIT_BIN` or ``tol``, or the rate by
+        more than a factor 1.5, so period jitter alone never re-evaluates it.  (A lockstep
+        guard's timing is nominal: every evaluation after the first at given gains is reused.)
         """
         law = self.active if law is None else law
         mq, ma = self.base.gains_at(t)
-        key = (law, mq, ma, round(math.log(period) / math.log1p(TIMING_BIN)),
-               round(math.log(max(delay, 1e-300) / period) / math.log1p(TIMING_BIN)))
+        ratio = max(delay, 0.0) / period
+        key = (law, mq, ma)
         hit = self._cache.get(key)
-        if hit is not None:
-            return hit
-        cfg = self.model(t, period, delay, law)
-        grid = cfg.samples_per_cycle * np.geomspace(1.0 / _MARGIN_SPAN, _MARGIN_SPAN,
-                                                    _MARGIN_POINTS)
-        periods = np.concatenate([[period], 2.0 * math.pi / (cfg.wn * grid)])
-        z_all = eigenvalues(cfg, periods)
-        z_now = z_all[0][~np.isnan(z_all[0])]
-        radius = float(np.max(np.abs(z_now))) if z_now.size else 0.0
-        out = (cfg, z_now, radius, _margin(grid, np.nanmax(np.abs(z_all[1:]), axis=1)))
-        if len(self._cache) > 4096:
-            self._cache.clear()
-        self._cache[key] = out
-        return out
+        tol_now = max(TIMING_BIN, tol)
+        if hit is None or not (_near(period, hit[0], tol_now) and
+                               _near(delay, hit[1], tol_now)):
+            cfg = self.model(t, period, delay, law)
+            z = eigenvalues(cfg, np.array([period]))[0]
+            z = z[~np.isnan(z)]
+            hit = (period, delay, cfg, z, float(np.max(np.abs(z))) if z.size else 0.0)
+            if len(self._cache) > 4096:
+                self._cache.clear()
+            self._cache[key] = hit
+        _, _, cfg, z_now, radius = hit
+        return cfg, z_now, radius, self._margin_at(key, ratio, cfg, max(LIMIT_BIN, tol))
+
+    def _margin_at(self, key, ratio, cfg, tol):
+        n_now = cfg.samples_per_cycle
+        lim = self._limits.get(key)
+        if lim is None or not (_near(ratio, lim[0], tol) and
+                               lim[1] / 1.5 <= n_now <= lim[1] * 1.5):
+            grid = n_now * np.geomspace(1.0 / _MARGIN_SPAN, _MARGIN_SPAN, _MARGIN_POINTS)
+            z_all = eigenvalues(cfg, 2.0 * math.pi / (cfg.wn * grid))
+            lim = (ratio, n_now, _limit(grid, np.nanmax(np.abs(z_all), axis=1)))
+            if len(self._limits) > 4096:
+                self._limits.clear()
+            self._limits[key] = lim
+        n_lim = lim[2]
+        if n_lim == 0.0:
+            return _MARGIN_SPAN                # stable over the whole grid: at least this
+        if math.isinf(n_lim):
+            return 1.0 / _MARGIN_SPAN          # unstable even at the top of the grid
+        return float(n_now / n_lim)
 
     def _identify(self, j, period, z_model, reasons):
         st = self.settings
@@ -389,16 +433,24 @@ def rank_fallbacks(evaluated):
     return sorted(evaluated, key=lambda e: (-e[1][3], e[1][2]))
 
 
-def _margin(grid, radius):
-    """Return samples per cycle now over the highest rate of ``grid`` with |z| >= 1."""
-    n_now = grid[_MARGIN_POINTS // 2]
+def _near(x, ref, tol):
+    """Tell whether ``x`` is within ``tol`` (relative) of ``ref``."""
+    return abs(x - ref) <= tol * abs(ref)
+
+
+def _limit(grid, radius):
+    """
+    Return the stability limit in samples per cycle from radii over ``grid``.
+
+    The highest rate of the grid with |z| >= 1, interpolated towards the next (stable) one;
+    0.0 when the whole grid is stable, infinity when even its top is unstable.
+    """
     unstable = radius >= 1.0
     if not unstable.any():
-        return _MARGIN_SPAN               # at least this much
+        return 0.0
     if unstable[-1]:
-        return 1.0 / _MARGIN_SPAN         # unstable even at the top of the grid
+        return math.inf
     i = int(np.nonzero(unstable)[0].max())    # highest unstable rate; i + 1 is stable
     r0, r1 = radius[i], radius[i + 1]
     frac = (r0 - 1.0) / (r0 - r1) if r0 != r1 else 0.0
-    n_lim = grid[i] * (grid[i + 1] / grid[i]) ** frac
-    return float(n_now / n_lim)
+    return float(grid[i] * (grid[i + 1] / grid[i]) ** frac)

@@ -55,6 +55,7 @@ class StabilityGuardNode(Node):
         self.guard = StabilityGuard(self.cfg, GuardSettings.for_clock(self.run.clock),
                                     nominal_timing=lockstep, compensators=self.table,
                                     auto=policy is not None and policy.auto)
+        self.guard.warm_up()              # numpy's first calls are slow: pay before the run
         self.announced = None
         self.pub_status = self.create_publisher(JointState, tp.GUARD_STATUS, LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
@@ -142,6 +143,8 @@ class StabilityGuardNode(Node):
             self.pub_run.publish(String(data=status_json(
                 state='final', node=tp.GUARD, run_id=self.run_id, reports=self.seq,
                 levels=self.levels, first=self.first, **_percentiles('compute', self.compute_s),
+                compute_top=sorted(((round(c, 6), k) for k, c in enumerate(self.compute_s)),
+                                   reverse=True)[:5],
                 **_percentiles('latency', self.latency_s))))
 
 
