@@ -183,8 +183,12 @@ def good(tmp_path_factory):
     return path
 
 
-def rewrite(src, dst, config=None, drop=None):
-    """Copy a recording, optionally with another run configuration or without some messages."""
+def rewrite(src, dst, config=None, drop=None, edit=None):
+    """
+    Copy a recording, optionally with another run configuration or without some messages.
+
+    ``edit(message)`` may return other CDR bytes for a message.
+    """
     from mcap.writer import Writer
     scan = McapScan(src)
     meta = dict(scan.metadata['hybrid_run'])
@@ -204,8 +208,9 @@ def rewrite(src, dst, config=None, drop=None):
         for i, m in enumerate(scan.messages):
             if drop is not None and drop(m, i):
                 continue
+            data = m.data if edit is None else edit(m)
             w.add_message(cids[m.topic], log_time=m.log_time, publish_time=m.log_time,
-                          data=m.data, sequence=m.sequence)
+                          data=data, sequence=m.sequence)
         w.finish()
 
 
@@ -284,6 +289,29 @@ def test_index_damage_is_reported_as_such(good, tmp_path):
     assert rec.index_damaged and not rec.truncated and rec.messages_used == n
     assert any(f'all {n} messages read' in p for p in rec.problems), rec.problems
     assert analyze(rec)['verdict'] == 'stable'
+
+
+def test_recordings_from_before_the_compensator_field_still_read(good, tmp_path):
+    # outputs written before the fallback existed had no 'compensator' entry: the law is 0
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+
+    def strip(m):
+        if m.topic != '/computer/output':
+            return m.data
+        msg = deserialize_message(m.data, JointState)
+        keep = [i for i, n in enumerate(msg.name) if n != 'compensator']
+        assert len(keep) == len(msg.name) - 1
+        msg.name = [msg.name[i] for i in keep]
+        msg.position = [msg.position[i] for i in keep]
+        return serialize_message(msg)
+    path = str(tmp_path / 'old.mcap')
+    rewrite(good, path, edit=strip)
+    old, new = read_recording(path), read_recording(good)
+    assert np.array_equal(old.output['compensator'], np.zeros(new.output['j'].size))
+    a, b = analyze(old), analyze(new)
+    assert a['verdict'] == b['verdict'] == 'stable' and a['mismatch'] == []
+    assert a['identified']['z'] == b['identified']['z']
 
 
 def test_foreign_joint_state_layout_is_one_line(good, tmp_path):
