@@ -25,7 +25,8 @@ class ConfigError(ValueError):
 
 
 COMPENSATOR_HELP = ('ideal, delay, linear, quadratic, munroe:taps=N,degree=Q[,advance=A], '
-                    'coeffs:C0,C1,..., miura-iwata, foh, input, corrected:mq=X,ma=Y')
+                    'coeffs:C0,C1,..., miura-iwata[:lead=L], foh, input[:lead=L], '
+                    'corrected:mq=X,ma=Y')
 
 #: compensator kinds: where the compensation acts
 KINDS = ('filter', 'miura-iwata', 'foh', 'input', 'corrected')
@@ -60,6 +61,8 @@ def _gain(name, value, where=''):
 #: a Munroe advance is in steps; coefficients and analog-model values are bounded so that a
 #: loop's values stay finite up to the overload limit
 ADVANCE_RANGE = (-10.0, 100.0)
+#: a Miura-Iwata or input-compensation lead, in sample periods
+LEAD_RANGE = (0.0, 100.0)
 COEFF_LIMIT = 1.0e6
 
 
@@ -85,6 +88,9 @@ class Compensator:
         Explicit filter taps for ``coeffs:``.
     mq_hat, ma_hat : float or None
         Analog model of ``corrected`` (None: the plant's own value).
+    lead : float or None
+        The lead k / T of ``miura-iwata`` and ``input`` in sample periods; None means
+        tau/T + 1/2 (the design for the configured delay).
 
     """
 
@@ -97,6 +103,7 @@ class Compensator:
     coeffs: tuple = None
     mq_hat: float = None
     ma_hat: float = None
+    lead: float = None
 
     def filter_coeffs(self, tau_over_t):
         """Filter taps for a given tau/T (the output filter of the digital side)."""
@@ -177,8 +184,16 @@ def parse_compensator(spec):
         if all(v == 0.0 for v in c):
             raise ConfigError(f'compensator {s!r}: coefficients must not all be zero')
         return Compensator(spec='coeffs:' + ','.join(repr(v) for v in c), coeffs=tuple(c))
-    if name in ('miura-iwata', 'foh', 'input') and not body:
+    if name == 'foh' and not body:
         return Compensator(spec=name, kind=name)
+    if name in ('miura-iwata', 'input'):
+        if not body:
+            return Compensator(spec=name, kind=name)
+        kv = _kv(body, ('lead',), s)
+        if 'lead' not in kv:
+            raise ConfigError(f'compensator {s!r}: {name} takes lead=L')
+        lead = _finite(f'{name} lead', kv['lead'], *LEAD_RANGE)
+        return Compensator(spec=f'{name}:lead={lead!r}', kind=name, lead=lead)
     if name == 'corrected':
         kv = _kv(body, ('mq', 'ma'), s) if body else {}
         mq_p, ma_p = param('mq'), param('ma')
@@ -329,9 +344,35 @@ class LoopConfig:
         return self.tau_over_t * self.period
 
     @property
+    def lead(self):
+        """Lead k / T of Miura-Iwata and input compensation: as given, or tau/T + 1/2."""
+        lead = self.compensator.lead
+        return self.tau_over_t + 0.5 if lead is None else lead
+
+    @property
     def k_comp(self):
-        """Compensation lead k = tau + T/2 used by Miura-Iwata and input compensation."""
-        return self.tau + 0.5 * self.period
+        """Compensation lead k = lead T (tau + T/2 unless the compensator pins it)."""
+        return self.lead * self.period
+
+    def with_design_pinned(self, tau_over_t, period=None):
+        """
+        Return the loop with another delay (and period) and the compensator as designed here.
+
+        A filter keeps its taps (``coeffs:``), Miura-Iwata and input compensation their lead
+        k in seconds; ``ideal`` (no delay) becomes the plain ``c = [1]``.  What a link's extra
+        delay, or a realised timing, does to a loop designed for the nominal one.
+        """
+        comp = self.compensator
+        period = self.period if period is None else period
+        if comp.kind == 'filter':
+            spec = 'coeffs:' + ','.join(repr(float(v)) for v in self.coeffs)
+        elif comp.kind in ('miura-iwata', 'input'):
+            spec = f'{comp.kind}:lead={self.k_comp / period!r}'
+        else:
+            spec = comp
+        return LoopConfig(mq=self.mq, ma=self.ma, period=period, tau_over_t=tau_over_t,
+                          compensator=spec, q0=self.q0, alpha0=self.alpha0,
+                          schedule=self.schedule)
 
     def sample_time(self, j):
         """Problem time of sample j, j T."""

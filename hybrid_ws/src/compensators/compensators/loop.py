@@ -48,7 +48,7 @@ def _plant_ab(cfg, periods):
     b = np.zeros((p, 2))
     b[:, 0] = 1.0
     if comp.kind == 'miura-iwata':
-        b[:, 1] = periods * (cfg.tau_over_t + 0.5)
+        b[:, 1] = periods * cfg.lead
     return a, b
 
 
@@ -71,7 +71,7 @@ def _digital_gains(cfg, periods):
     """Kx (P, 2) and the coefficient h (P,) of u_now = y_{j-d-1} in m_j."""
     comp = cfg.compensator
     p = periods.shape[0]
-    k = periods * (cfg.tau_over_t + 0.5)
+    k = periods * cfg.lead
     kx = np.empty((p, 2))
     kx[:, 0] = cfg.mq
     kx[:, 1] = cfg.ma
@@ -222,7 +222,7 @@ def loop_model(cfg, periods=None):
     meas[:, 0, 0] = 1.0
     meas[:, 1, 1] = 1.0
     if cfg.compensator.kind == 'miura-iwata':
-        meas[:, 0, iy(lag_now)] += periods * (cfg.tau_over_t + 0.5)
+        meas[:, 0, iy(lag_now)] += periods * cfg.lead
     return LoopModel(periods=periods, matrix=mat, m_row=m_row, y_row=y_row, meas_rows=meas,
                      ny=ny, nm=nm)
 

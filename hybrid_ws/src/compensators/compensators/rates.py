@@ -12,8 +12,9 @@ import numpy as np
 
 from .loop import eigenvalues, z_to_s
 
-__all__ = ['AccuracyBound', 'accuracy_bound', 'complex_pairs', 'Locus', 'locus', 'N_MAX', 'N_MIN',
-           'principal_measures', 'Roots', 'roots', 'stability_limit', 'StabilityLimit']
+__all__ = ['AccuracyBound', 'accuracy_bound', 'complex_pairs', 'delay_margin', 'DelayMargin',
+           'Locus', 'locus', 'MAX_EXTRA_DELAY', 'N_MAX', 'N_MIN', 'principal_measures', 'Roots',
+           'roots', 'stability_limit', 'StabilityLimit']
 
 N_MIN, N_MAX = 2.0, 1000.0
 _TRACK_TOP = 4000.0
@@ -322,3 +323,84 @@ def roots(cfg):
     order = np.argsort(-np.abs(z), kind='stable')
     z, pr = z[order], pr[order]
     return Roots(z=z, s=z_to_s(z, cfg.period), principal=pr, period=cfg.period)
+
+
+#: the largest extra delay (in sample periods) a delay margin searches
+MAX_EXTRA_DELAY = 20.0
+
+
+@dataclass(frozen=True)
+class DelayMargin:
+    """
+    How much delay a loop takes on top of its own before it turns unstable.
+
+    Attributes
+    ----------
+    extra_delay_over_t : float or None
+        The smallest extra delay (sample periods, on top of tau) at which the loop, its
+        compensator kept as designed for tau, has a root with |z| >= 1; 0.0 when it is
+        unstable already; None when no extra delay up to ``max_extra`` destabilises it.
+    extra_delay_s : float or None
+        The same in seconds.
+    frequency : float or None
+        Oscillation (rad/s) of the root that crosses |z| = 1 there.
+    nominal_stable : bool
+    max_extra : float
+        The range searched (sample periods).
+
+    """
+
+    extra_delay_over_t: float = None
+    extra_delay_s: float = None
+    frequency: float = None
+    nominal_stable: bool = True
+    max_extra: float = MAX_EXTRA_DELAY
+
+    def to_dict(self):
+        """Plain dict of the fields (JSON-ready)."""
+        return asdict(self)
+
+
+def delay_margin(cfg, max_extra=MAX_EXTRA_DELAY, step=0.02, tol=1e-5):
+    """
+    Find the extra delay that makes the loop unstable, its design kept for the nominal delay.
+
+    The delay is tau + x T with any fractional x (the exact model splits it into whole and
+    fractional periods); the compensator's taps or lead stay those designed for tau
+    (:meth:`~compensators.config.LoopConfig.with_design_pinned`).  Scans x upwards in
+    ``step`` and bisects the first crossing to ``tol`` periods.
+
+    Returns
+    -------
+    DelayMargin
+
+    """
+    def radius(x):
+        z = eigenvalues(cfg.with_design_pinned(cfg.tau_over_t + x), np.array([cfg.period]))[0]
+        z = z[~np.isnan(z)]
+        return (float(np.max(np.abs(z))) if z.size else 0.0), z
+
+    if radius(0.0)[0] >= 1.0:
+        return DelayMargin(extra_delay_over_t=0.0, extra_delay_s=0.0, nominal_stable=False,
+                           max_extra=float(max_extra))
+    lo = 0.0
+    hi = None
+    for x in np.arange(step, max_extra + step / 2, step):
+        if radius(float(x))[0] >= 1.0:
+            hi = float(x)
+            break
+        lo = float(x)
+    if hi is None:
+        return DelayMargin(max_extra=float(max_extra))
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if radius(mid)[0] >= 1.0:
+            hi = mid
+        else:
+            lo = mid
+    x = 0.5 * (lo + hi)
+    _, z = radius(hi)
+    zc = z[int(np.argmax(np.abs(z)))]
+    return DelayMargin(extra_delay_over_t=x, extra_delay_s=x * cfg.period,
+                       frequency=float(abs(np.angle(zc)) / cfg.period),
+                       max_extra=float(max_extra))

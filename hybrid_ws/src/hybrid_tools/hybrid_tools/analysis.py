@@ -12,7 +12,7 @@ from compensators import ConfigError, LoopConfig
 from compensators.guard import GuardSettings
 from compensators.identify import fit_residual, IdentificationError, identify_modes
 from compensators.loop import z_to_s
-from compensators.rates import complex_pairs, roots as analytic_roots
+from compensators.rates import complex_pairs, delay_margin, roots as analytic_roots
 from compensators.sim import BUMPLESS_SAMPLES, DigitalComputer, ideal_solution
 from hybrid_common import topics as tp
 import numpy as np
@@ -319,9 +319,10 @@ def analyze(rec, rel_tol=None):
     real = None
     if run.clock == 'wall' and tm['period'] and tm['delay']:
         try:
-            real = LoopConfig(mq=loop.mq, ma=loop.ma, period=t_real,
-                              tau_over_t=max(tm['delay']['mean'], 0.0) / t_real,
-                              compensator=loop.compensator.spec, q0=loop.q0, alpha0=loop.alpha0)
+            # the realised timing, the compensator as designed for the nominal one (the
+            # computer's taps and lead do not follow the realised delay)
+            real = loop.at(0.0).with_design_pinned(max(tm['delay']['mean'], 0.0) / t_real,
+                                                   period=t_real)
         except ConfigError as e:
             result['realised_model_error'] = f'no analytic model at the realised timing: {e}'
     if real is not None:
@@ -377,7 +378,19 @@ def analyze(rec, rel_tol=None):
     else:
         result['error'] = None
     result['guard'] = guard_events(rec)
+    result['delay_margin'] = _delay_margin(rec, tm)
     return result
+
+
+def _delay_margin(rec, tm):
+    """Return the delay margin (gains of t = 0) and whether the realised delay used it up."""
+    loop = rec.config.loop.at(0.0)
+    m = delay_margin(loop).to_dict()
+    extra = (tm['delay']['mean'] - loop.tau) if tm.get('delay') else 0.0
+    m['realised_extra_s'] = float(extra)
+    m['exceeded'] = bool(m['nominal_stable'] and m['extra_delay_s'] is not None and
+                         extra >= m['extra_delay_s'])
+    return m
 
 
 def switches(rec):

@@ -1,10 +1,11 @@
-"""Exact-analysis commands (no ROS): roots, limit, bound, locus, filter, compare, paper."""
+"""Exact-analysis commands (no ROS): roots, limit, bound, margin, locus, filter, compare, paper."""
 
 import json
 import math
 
 from compensators import (accuracy_bound, ConfigError, frequency_response, LoopConfig, noise_gain,
                           nyquist_gain, roots, stability_limit)
+from compensators.rates import delay_margin, MAX_EXTRA_DELAY
 import numpy as np
 
 from ..args import (add_loop_options, check_out_dir, check_png, loop_config_from_args, mq_list,
@@ -59,6 +60,53 @@ def cmd_limit(args):
     print(f'{cfg.compensator.spec} (M_Q={cfg.mq:g}, tau/T={cfg.tau_over_t:g}): unstable below '
           f'{n:.2f} samples/cycle (T = {2 * math.pi / (cfg.wn * n):.5g} s); the crossing roots '
           f'oscillate at {r.frequency:.3f} rad/s ({r.frequency / cfg.wn:.2f} x wn)')
+    return 0
+
+
+def _margin_row(cfg):
+    r = delay_margin(cfg)
+    return dict(r.to_dict(), compensator=cfg.compensator.spec, tau_over_t=cfg.tau_over_t,
+                period=cfg.period)
+
+
+def _margin_text(r):
+    if not r['nominal_stable']:
+        return 'unstable already at its own delay'
+    if r['extra_delay_over_t'] is None:
+        return f'stable for every extra delay up to {r["max_extra"]:g} T'
+    return (f'{r["extra_delay_over_t"]:.4f} T = {r["extra_delay_s"]:.5g} s of extra delay '
+            f'(crossing at {r["frequency"]:.3f} rad/s)')
+
+
+def cmd_margin(args):
+    """Print the delay margin: the extra link delay the loop takes before it turns unstable."""
+    cfg = loop_config_from_args(args)
+    if args.all:
+        rows = []
+        for comp in COMPARE:
+            try:
+                one = LoopConfig(mq=cfg.mq, ma=cfg.ma, period=cfg.period,
+                                 tau_over_t=0.0 if comp == 'ideal' else cfg.tau_over_t,
+                                 compensator=comp, q0=cfg.q0, alpha0=cfg.alpha0)
+            except ConfigError as e:
+                raise UsageError(str(e)) from None
+            rows.append(_margin_row(one))
+        if args.json:
+            print(json.dumps({'margins': rows, 'config': cfg.to_dict()}))
+            return 0
+        print(f'M_Q = {cfg.mq:g}, M_alpha = {cfg.ma:g}, {cfg.samples_per_cycle:.4g} '
+              'samples/cycle, '
+              f'tau/T = {cfg.tau_over_t:g} (ideal: 0); each compensator as designed for its '
+              'delay:')
+        for r in rows:
+            print(f'  {r["compensator"]:<24} {_margin_text(r)}')
+        return 0
+    r = _margin_row(cfg)
+    if args.json:
+        print(json.dumps(dict(r, config=cfg.to_dict())))
+        return 0
+    print(f'{cfg.compensator.spec} (M_Q={cfg.mq:g}, {cfg.samples_per_cycle:.4g} samples/cycle, '
+          f'tau/T={cfg.tau_over_t:g}): {_margin_text(r)}')
     return 0
 
 
@@ -206,6 +254,12 @@ def register(sub):
     add_loop_options(s)
     s.add_argument('--tolerance', type=number('--tolerance'), default=0.10)
     s.set_defaults(func=cmd_bound)
+    s = sub.add_parser('margin', help='delay margin: the extra link delay (on top of tau) before '
+                       'the loop turns unstable, its compensator kept as designed for tau')
+    add_loop_options(s)
+    s.add_argument('--all', action='store_true',
+                   help='every compensator of `hybrid compare` at this rate and delay')
+    s.set_defaults(func=cmd_margin, max_extra=MAX_EXTRA_DELAY)
     s = sub.add_parser('locus', help='root-locus figure (PNG)')
     add_loop_options(s, mq_default=-1.0)
     s.add_argument('--mqs', default='-0.2,-1.0', help='comma-separated M_Q values, one locus each')

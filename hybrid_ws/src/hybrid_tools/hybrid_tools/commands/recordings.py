@@ -74,6 +74,12 @@ def cmd_analyze(args):
               f'Q RMS {e["rms_Q"]:.4g} max {e["max_Q"]:.4g}')
     if res.get('realised_model_error'):
         print(res['realised_model_error'])
+    dm = res.get('delay_margin')
+    if dm and dm['nominal_stable']:
+        room = ('no extra delay up to 20 T destabilises it' if dm['extra_delay_s'] is None else
+                f'{dm["extra_delay_s"]:.4g} s ({dm["extra_delay_over_t"]:.3f} T)')
+        print(f'delay margin: {room}; realised extra delay {dm["realised_extra_s"]:.4g} s'
+              + ('  DELAY MARGIN EXCEEDED' if dm['exceeded'] else ''))
     for m in res['mismatch']:
         print(f'MISMATCH: {m}')
     for r in res['incomplete']:
