@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from .design import munroe, PRESETS
+from .link import LinkFaults
 from .params import (check_value, CLOCKS, finite_number, GUARD_POLICIES, MAX_STATES,
                      MAX_WALL_SECONDS, param, STATE_MESSAGE_BYTES)
 from .schedule import Schedule
@@ -541,6 +542,11 @@ class RunConfig:
         The stability guard's policy on ALARM (:class:`GuardPolicy`; canonical text kept);
         '' runs no guard.  A fallback needs the run's compensator and the fallback to act in
         the digital computer alone (:data:`SWITCHABLE_KINDS`).
+    hosts : {'local', 'netns'}
+        Every node on this host, or each in a network namespace of its own.
+    link : str
+        Faults of the computer-plant link (:class:`~compensators.link.LinkFaults`; canonical
+        text kept); needs ``hosts='netns'``.
 
     """
 
@@ -551,12 +557,19 @@ class RunConfig:
     fine_steps: int = 50
     overload: float = 1.0e4
     guard: str = ''
+    hosts: str = 'local'
+    link: str = ''
 
     def __post_init__(self):
         if not isinstance(self.loop, LoopConfig):
             raise ConfigError('run configuration needs a loop configuration')
         policy = GuardPolicy.parse(self.guard)
         object.__setattr__(self, 'guard', '' if policy is None else policy.text)
+        _check('hosts', self.hosts, 'hosts')
+        faults = LinkFaults.parse(self.link, error=ConfigError)
+        if faults is not None and self.hosts != 'netns':
+            raise ConfigError('link faults need the nodes on separate hosts (hosts netns)')
+        object.__setattr__(self, 'link', '' if faults is None else faults.text())
         if policy is not None and policy.action == 'fallback':
             _check_fallback(self.loop, policy)
         if self.clock not in CLOCKS:
@@ -581,6 +594,11 @@ class RunConfig:
             raise ConfigError(f'run too long: {self.wall_seconds:.3g} wall seconds is beyond '
                               f'the limit of {MAX_WALL_SECONDS:.0f}; use fewer cycles or a '
                               'larger time scale')
+
+    @property
+    def link_faults(self):
+        """Return the :class:`~compensators.link.LinkFaults` (None: a clean link)."""
+        return LinkFaults.parse(self.link, error=ConfigError)
 
     @property
     def guard_policy(self):
@@ -635,7 +653,8 @@ class RunConfig:
     def to_dict(self):
         d = dict(self.loop.to_dict())
         d.update(clock=self.clock, time_scale=self.time_scale, cycles=self.cycles,
-                 fine_steps=self.fine_steps, overload=self.overload, guard=self.guard)
+                 fine_steps=self.fine_steps, overload=self.overload, guard=self.guard,
+                 hosts=self.hosts, link=self.link)
         return d
 
     @classmethod
@@ -644,7 +663,8 @@ class RunConfig:
         try:
             return cls(loop=loop, clock=d['clock'], time_scale=d['time_scale'], cycles=d['cycles'],
                        fine_steps=d['fine_steps'], overload=d['overload'],
-                       guard=d.get('guard', ''))
+                       guard=d.get('guard', ''), hosts=d.get('hosts', 'local'),
+                       link=d.get('link', ''))
         except KeyError as e:
             raise ConfigError(f'run configuration lacks field {e.args[0]!r}') from None
 

@@ -12,10 +12,13 @@ import math
 
 __all__ = ['Param', 'RUN_PARAMETERS', 'LOOP_FIELDS', 'RUN_FIELDS', 'check_value', 'MAX_STATES',
            'GUARD_POLICIES',
-           'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'param', 'finite_number']
+           'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'HOSTS', 'param',
+           'finite_number']
 
 #: clocks a run can use
 CLOCKS = ('lockstep', 'wall')
+#: where a run's nodes run: all on this host, or each in a network namespace of its own
+HOSTS = ('local', 'netns')
 #: what the stability guard does on ALARM ('' runs no guard); ``fallback:COMPENSATOR`` and
 #: ``fallback:auto`` switch the computer's compensator (:class:`~compensators.config.GuardPolicy`)
 GUARD_POLICIES = ('', 'warn', 'stop', 'fallback:COMPENSATOR', 'fallback:auto')
@@ -90,12 +93,19 @@ RUN_PARAMETERS = (
           text="stability guard policy on ALARM: '' (no guard), warn (log and record), "
                'stop (end the run cleanly), fallback:COMPENSATOR or fallback:auto (switch the '
                "computer's compensator at the next sample, bumplessly)"),
+    Param('hosts', 'str', 'local', choices=HOSTS,
+          text='local (every node on this host) or netns (each node in a network namespace of '
+               'its own, joined by a bridge: the multi-host path)'),
+    Param('link', 'str', '',
+          text="faults of the computer-plant link, 'loss=P,outage=T:D,rate=R,dir=D' ('' for "
+               'none; needs hosts netns)'),
 )
 
 _BY_NAME = {p.name: p for p in RUN_PARAMETERS}
 #: fields of LoopConfig.to_dict / RunConfig.to_dict, in table order
 LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0', 'schedule')
-RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload', 'guard')
+RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload', 'guard',
+                            'hosts', 'link')
 
 
 def param(name):

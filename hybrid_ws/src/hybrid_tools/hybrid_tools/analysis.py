@@ -81,8 +81,13 @@ def timing(rec, stretch=None):
         ts_by_j = dict(zip(j_s.astype(int), t_s))
         delay = [ta - ts_by_j[int(j)] for j, ta in zip(ap['j'], ap['t_applied'])
                  if int(j) in ts_by_j]
+    loop = rec.config.loop
     res = {'period': _stats(period), 'delay': _stats(delay),
-           'nominal_period': rec.config.loop.period, 'nominal_delay': rec.config.loop.tau}
+           'nominal_period': loop.period, 'nominal_delay': loop.tau,
+           # outputs that took effect more than half a period after their due instant: the
+           # plant held the one before for that long (a late or lost-and-resent output)
+           'late_holds': int(np.sum(np.asarray(delay) > loop.tau + 0.5 * loop.period))
+           if rec.config.clock == 'wall' else 0}
     plant, comp = final_reports(rec)
     sent = tp.sent_counts(plant, comp, rec.config.clock, guard_final(rec))
     integrity = {}

@@ -11,10 +11,11 @@ import os
 
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.config import COMPENSATOR_HELP
-from compensators.params import CLOCKS
+from compensators.params import CLOCKS, HOSTS
 from hybrid_common.files import check_output, OutputError, probe_writable
 
 from .errors import UsageError
+from .netns import require_netns
 
 __all__ = ['add_grid_options', 'add_loop_options', 'add_run_options', 'check_out_dir',
            'check_png', 'check_recording_out', 'loop_config_from_args', 'mq_list', 'number',
@@ -114,6 +115,14 @@ def add_run_options(p):
                         'fallback:COMPENSATOR or fallback:auto (switch the computer to that '
                         'compensator, or to the one the exact model gives the largest margin, '
                         'at the next sample, bumplessly)')
+    g.add_argument('--hosts', choices=HOSTS, default='local',
+                   help='local (default: every node on this host) or netns (each node in a '
+                        'network namespace of its own, joined by a bridge; needs root)')
+    g.add_argument('--link', default='', metavar='FAULTS',
+                   help="faults of the computer-plant link with --hosts netns: 'loss=P' "
+                        "(percent), 'outage=T:D' (down at T s after the first state, for D s), "
+                        "'rate=R' (bits/s, kbit/mbit), 'dir=both|to_plant|to_computer'; "
+                        'comma-separated')
     g.add_argument('--force', action='store_true',
                    help='replace an existing output (never the target of a symlink)')
 
@@ -145,11 +154,14 @@ def run_config_from_args(args):
             raise UsageError(f'--problem-time must be > 0, got {args.problem_time!r}')
         cycles = args.problem_time * loop.wn / (2.0 * math.pi)
     try:
-        return RunConfig(loop=loop, clock=args.clock, time_scale=args.time_scale,
-                         cycles=cycles, fine_steps=args.fine_steps, overload=args.overload,
-                         guard=args.guard)
+        run = RunConfig(loop=loop, clock=args.clock, time_scale=args.time_scale,
+                        cycles=cycles, fine_steps=args.fine_steps, overload=args.overload,
+                        guard=args.guard, hosts=args.hosts, link=args.link)
     except ConfigError as e:
         raise UsageError(str(e)) from None
+    if run.hosts == 'netns':
+        require_netns()
+    return run
 
 
 def stall_timeout(args):

@@ -11,6 +11,7 @@ publisher's final counters.  A run is ``done`` (or ``overload``) only when all o
 No ROS import here: the nodes are plain subprocesses.
 """
 
+import contextlib
 import fcntl
 import json
 import math
@@ -26,12 +27,15 @@ import time
 
 from compensators import RunConfig
 from hybrid_common import topics as tp
+from hybrid_common.dds import PROFILE_ENV, write_profile
 from hybrid_common.files import check_output, finalize, OutputError, partial_in_use, partial_path
 from hybrid_common.progress import read_progress
 
 from .analysis import final_reports, guard_final, timing
 from .args import STALL_TIMEOUT
 from .errors import RunFailed, RunIncomplete
+from .faults import LinkFaultsApplied
+from .netns import Netns
 from .recording import read_recording, RecordingError
 
 __all__ = ['check_outcome', 'describe_exit', 'DomainLock', 'node_command', 'NODES', 'nodes_for',
@@ -284,16 +288,47 @@ def _term_as_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+#: host (network namespace) of each node with ``hosts='netns'``
+HOST_OF = {tp.PLANT: 'plant', tp.COMPUTER: 'computer', tp.RECORDER: 'recorder',
+           tp.GUARD: 'guard'}
+
+
+def netns_env(env, folder, fast_repair=True):
+    """
+    Environment for nodes on separate hosts: discovery on the subnet, DDS over UDP only.
+
+    With ``fast_repair`` the Fast DDS profile of :mod:`hybrid_common.dds` (written into
+    ``folder``) makes reliable topics repair a lost packet within milliseconds.
+    """
+    env = dict(env)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
+    # same machine, so Fast DDS would otherwise take shared memory past the network
+    env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
+    if fast_repair:
+        env[PROFILE_ENV] = write_profile(folder)
+    return env
+
+
 def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall_timeout, verify):
-    with DomainLock(domain) as lock:
+    with DomainLock(domain) as lock, contextlib.ExitStack() as stack:
         env = ros_env(lock.domain)
+        net = None
+        if run.hosts == 'netns':
+            net = stack.enter_context(Netns(lock.domain, [HOST_OF[n] for n, _ in nodes_for(run)]))
+            env = netns_env(env, tmp)
+            faults = stack.enter_context(LinkFaultsApplied(net, run.link_faults))
         procs, logs = {}, {}
         try:
             for name, module in nodes_for(run):
                 logs[name] = open(logs_at.path(name), 'w+')
-                procs[name] = start_node(node_command(module, params), env, logs[name])
+                cmd = node_command(module, params)
+                if net is not None:
+                    cmd = net.prefix(HOST_OF[name]) + cmd
+                procs[name] = start_node(cmd, env, logs[name])
             if on_start is not None:
                 on_start(procs)
+            if net is not None:
+                faults.start(tmp)
             outcome = _supervise(procs, logs, tmp, stall_timeout)
         finally:
             for name in (tp.PLANT, tp.COMPUTER, tp.GUARD, tp.RECORDER):
@@ -329,8 +364,10 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
         except RecordingError as e:
             raise RunIncomplete(f'run incomplete: {e}{logs_at.note()}') from None
         tm = timing(rec)
-        problems = check_outcome(run, rec, tm)
-        summary.update(problems=problems, timing=tm, messages=rec.counts, recording=rec)
+        effects = []
+        problems = check_outcome(run, rec, tm, effects)
+        summary.update(problems=problems, timing=tm, messages=rec.counts, recording=rec,
+                       fault_effects=effects)
         for st in rec.status:
             if st.get('state') == 'overload':
                 summary['overload_at'] = st.get('t')
@@ -340,7 +377,7 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
     return summary
 
 
-def check_outcome(run, rec, tm=None):
+def check_outcome(run, rec, tm=None, effects=None):
     """
     List what the recording of a finished run lacks (one-line problems; empty: complete).
 
@@ -348,7 +385,10 @@ def check_outcome(run, rec, tm=None):
     ``analysis.timing`` when the caller has it).  Compares the
     recording with the publishers' final counters (the plant's done/overload status, the
     computer's final report), the computer's outputs with the samples taken, and (wall clock)
-    the frames the computer missed or sampled without a fresh state.
+    the frames the computer missed or sampled without a fresh state.  A run with link faults
+    misses frames and samples stale states by design: those go to ``effects`` (a list the
+    caller passes) instead, counted, while a message missing from the recording is still a
+    problem.
     """
     if isinstance(rec, str):
         try:
@@ -390,12 +430,17 @@ def check_outcome(run, rec, tm=None):
     t_end = min(plant.get('t', run.t_end), run.t_end)
     t_first = float(rec.output['t_sample'].min()) if rec.output['t_sample'].size else 0.0
     expected = int(math.floor((t_end - t_first - loop.tau) / loop.period + 1e-9)) + 1
+    timing_problems = []
     if outs < expected - 1:
-        problems.append(f'the computer released {outs} of about {expected} outputs')
+        timing_problems.append(f'the computer released {outs} of about {expected} outputs')
     if comp.get('missed', 0):
-        problems.append(f'the computer missed {comp["missed"]} sample frames')
+        timing_problems.append(f'the computer missed {comp["missed"]} sample frames')
     if comp.get('stale', 0):
-        problems.append(f'the computer sampled a stale plant state {comp["stale"]} times')
+        timing_problems.append(f'the computer sampled a stale plant state {comp["stale"]} times')
+    if run.link_faults is not None and effects is not None:
+        effects.extend(timing_problems)
+    else:
+        problems.extend(timing_problems)
     return problems
 
 

@@ -49,7 +49,8 @@ def cmd_analyze(args):
                   f'p99 {s["p99"]:.6g}, max {s["max"]:.6g}')
     print(f'messages lost {tm["lost"]}, reordered {tm["reordered"]}, '
           f'overruns {tm.get("overruns", 0)}, '
-          f'missed {tm.get("missed", 0)}, stale {tm.get("stale", 0)}')
+          f'missed {tm.get("missed", 0)}, stale {tm.get("stale", 0)}, '
+          f'late holds {tm.get("late_holds", 0)}')
     st = res['stretch']
     where = ('' if st['whole'] else
              f', the longest clean stretch j = {st["first_j"]}..{st["last_j"]} of '

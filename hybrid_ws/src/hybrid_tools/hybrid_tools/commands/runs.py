@@ -31,8 +31,10 @@ def print_summary(s):
                   f'p99 {st["p99"]:.6g}, max {st["max"]:.6g}')
     if t:
         print(f'overruns {t.get("overruns", 0)}, missed {t.get("missed", 0)}, '
-              f'stale {t.get("stale", 0)}, messages lost {t.get("lost", 0)}, '
-              f'reordered {t.get("reordered", 0)}')
+              f'stale {t.get("stale", 0)}, late holds {t.get("late_holds", 0)}, '
+              f'messages lost {t.get("lost", 0)}, reordered {t.get("reordered", 0)}')
+    for e in s.get('fault_effects') or []:
+        print(f'link faults: {e}')
     if s.get('overload_at') is not None:
         print(f'OVERLOAD at problem time {s["overload_at"]:.6g} s')
 

@@ -1,0 +1,126 @@
+"""
+Link faults between the computer's host and the plant's host (``--link``), as run settings.
+
+Text form: comma-separated ``key=value`` items, e.g. ``loss=5,outage=20:0.5,rate=2mbit``:
+
+* ``loss=P``: drop P % of the packets (0 < P < 100) on the link, in the directions given;
+* ``outage=T:D``: the link goes down at T wall seconds after the plant's first state, for D
+  seconds;
+* ``rate=R``: limit the link to R bits/s (``kbit``, ``mbit`` suffixes), a token bucket;
+* ``dir=both|to_plant|to_computer``: the directions that ``loss`` and ``rate`` act in
+  (default both; an outage takes the whole link down).
+
+What applies them (namespaces, nftables, tc) is the launcher's; this module only says what is
+allowed, with one line for anything else.
+"""
+
+from dataclasses import dataclass
+import math
+import re
+
+__all__ = ['DIRECTIONS', 'LinkFaults']
+
+#: the directions a fault may act in
+DIRECTIONS = ('both', 'to_plant', 'to_computer')
+_RATE = re.compile(r'^\s*([0-9.]+(?:[eE][-+]?[0-9]+)?)\s*(bit|kbit|mbit|gbit)?\s*$')
+_UNITS = {None: 1.0, 'bit': 1.0, 'kbit': 1e3, 'mbit': 1e6, 'gbit': 1e9}
+
+
+@dataclass(frozen=True)
+class LinkFaults:
+    """
+    Faults of the computer-plant link.
+
+    Attributes
+    ----------
+    loss : float
+        Packets dropped, percent (0: none).
+    outage_at, outage_for : float or None
+        The link is down from ``outage_at`` wall seconds after the plant's first state, for
+        ``outage_for`` seconds.
+    rate : float or None
+        Bits per second the link carries at most (None: unlimited).
+    direction : str
+        One of :data:`DIRECTIONS`, for ``loss`` and ``rate``.
+
+    """
+
+    loss: float = 0.0
+    outage_at: float = None
+    outage_for: float = None
+    rate: float = None
+    direction: str = 'both'
+
+    @classmethod
+    def parse(cls, text, error=ValueError):
+        """Read the text form (None for ''); ``error`` with one line if it is bad."""
+        if not isinstance(text, str):
+            raise error(f'link faults must be text, got {text!r}')
+        if not text.strip():
+            return None
+        kw = {}
+        for item in text.split(','):
+            key, sep, val = item.partition('=')
+            key, val = key.strip(), val.strip()
+            if not sep:
+                raise error(f'link fault {item.strip()!r}: expected key=value (loss=P, '
+                            'outage=T:D, rate=R, dir=D)')
+            if key in kw or (key == 'outage' and 'outage_at' in kw):
+                raise error(f'link fault {key} given twice')
+            if key == 'loss':
+                v = _number(error, 'loss', val)
+                if not 0.0 < v < 100.0:
+                    raise error(f'link loss must be between 0 and 100 percent, got {val!r}')
+                kw['loss'] = v
+            elif key == 'outage':
+                at, sep2, dur = val.partition(':')
+                if not sep2:
+                    raise error(f'link outage must be T:D (down at T s for D s), got {val!r}')
+                kw['outage_at'] = _number(error, 'outage time', at)
+                kw['outage_for'] = _number(error, 'outage duration', dur)
+                if kw['outage_at'] < 0 or not 0 < kw['outage_for'] <= 3600:
+                    raise error('link outage needs T >= 0 and 0 < D <= 3600 s, '
+                                f'got {val!r}')
+            elif key == 'rate':
+                m = _RATE.match(val)
+                if not m:
+                    raise error(f'link rate must be a number of bits/s with an optional kbit, '
+                                f'mbit or gbit suffix, got {val!r}')
+                v = float(m.group(1)) * _UNITS[m.group(2)]
+                if not math.isfinite(v) or not 8e3 <= v <= 1e11:
+                    raise error(f'link rate must be 8kbit .. 100gbit, got {val!r}')
+                kw['rate'] = v
+            elif key == 'dir':
+                if val not in DIRECTIONS:
+                    raise error(f'link dir must be one of {", ".join(DIRECTIONS)}, got {val!r}')
+                kw['direction'] = val
+            elif key in ('delay', 'jitter'):
+                raise error(f'link {key}: added delay and jitter need a link emulator this '
+                            'project does not have yet (this kernel has no netem); use loss, '
+                            'outage or rate')
+            else:
+                raise error(f'unknown link fault {key!r} (allowed: loss, outage, rate, dir)')
+        return cls(**kw)
+
+    def text(self):
+        """Canonical text form (parses back to an equal value)."""
+        parts = []
+        if self.loss:
+            parts.append(f'loss={self.loss!r}')
+        if self.outage_at is not None:
+            parts.append(f'outage={self.outage_at!r}:{self.outage_for!r}')
+        if self.rate is not None:
+            parts.append(f'rate={self.rate!r}')
+        if self.direction != 'both':
+            parts.append(f'dir={self.direction}')
+        return ','.join(parts)
+
+
+def _number(error, label, text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise error(f'link {label} must be a number, got {text!r}') from None
+    if not math.isfinite(v):
+        raise error(f'link {label} must be finite, got {text!r}')
+    return v

@@ -1,0 +1,46 @@
+"""
+The Fast DDS profile of runs across hosts: reliable repair within milliseconds.
+
+A reliable DataWriter repairs a lost sample when a reader answers its heartbeat with a NACK;
+Fast DDS's default heartbeat period is 3 s, so on a link that drops 5 % of the packets a
+request-reply exchange falls from about 1 300 to about 1.3 round trips per second
+(``scripts/bench_link``).  This profile, the default for every DataWriter and DataReader of
+a ``--hosts netns`` run, sends heartbeats every 2 ms while samples are unacknowledged and
+answers heartbeats and NACKs at once: at 5 % loss about 860 round trips per second, against
+1 040 on the clean link with it.  The ROS QoS of each topic (reliability, durability,
+history) still comes from ``hybrid_common.ros``; the profile sets only the protocol's timers.
+"""
+
+import os
+
+__all__ = ['PROFILE_ENV', 'write_profile', 'FAST_REPAIR']
+
+#: the environment variable Fast DDS reads its XML profiles from
+PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+#: heartbeat period of the profile (nanoseconds)
+HEARTBEAT_NS = 2_000_000
+
+FAST_REPAIR = f"""<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="hybrid_fast_repair_writer" is_default_profile="true">
+    <times>
+      <initialHeartbeatDelay><sec>0</sec><nanosec>1000000</nanosec></initialHeartbeatDelay>
+      <heartbeatPeriod><sec>0</sec><nanosec>{HEARTBEAT_NS}</nanosec></heartbeatPeriod>
+      <nackResponseDelay><sec>0</sec><nanosec>0</nanosec></nackResponseDelay>
+    </times>
+  </data_writer>
+  <data_reader profile_name="hybrid_fast_repair_reader" is_default_profile="true">
+    <times>
+      <heartbeatResponseDelay><sec>0</sec><nanosec>0</nanosec></heartbeatResponseDelay>
+    </times>
+  </data_reader>
+</profiles>
+"""
+
+
+def write_profile(folder):
+    """Write the profile into ``folder``; return its path (for :data:`PROFILE_ENV`)."""
+    path = os.path.join(folder, 'fastdds_profile.xml')
+    with open(path, 'w') as fh:
+        fh.write(FAST_REPAIR)
+    return path

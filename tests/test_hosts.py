@@ -1,0 +1,119 @@
+"""
+Runs across hosts: every node in a network namespace of its own (``--hosts netns``).
+
+Needs root and iproute2 (skipped with the reason otherwise).  The reference is the same as for
+one host: a lockstep run equals ``compensators.sim.simulate`` to 1e-9, whatever the link does
+(it waits, so faults cost time, not truth).  After every test no namespace of this project is
+left, a killed run included.
+"""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+from compensators import LoopConfig, RunConfig
+from compensators.sim import simulate
+from hybrid_tools.launch import run_loop
+from hybrid_tools.netns import our_namespaces, sweep_stale
+from hybrid_tools.recording import read_recording
+import numpy as np
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+pytestmark = [
+    pytest.mark.integration,
+    pytest.mark.skipif(os.geteuid() != 0, reason='network namespaces need root'),
+    pytest.mark.skipif(shutil.which('ip') is None, reason='iproute2 (ip) is not installed'),
+]
+
+
+@pytest.fixture(autouse=True)
+def nothing_left():
+    before = set(our_namespaces())
+    yield
+    left = set(our_namespaces()) - before
+    assert not left, f'namespaces left behind: {sorted(left)}'
+
+
+def _run(clock='lockstep', cycles=2.0, **kw):
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=12, compensator='linear')
+    return RunConfig(loop=loop, clock=clock, cycles=cycles, fine_steps=10, hosts='netns', **kw)
+
+
+def _matches_reference(rec, loop):
+    out = rec.output
+    nj = out['j'].size
+    assert nj > 5
+    np.testing.assert_array_equal(out['j'], np.arange(nj))
+    ref = simulate(loop, nj)
+    for ours, theirs in ((out['Q'], ref.q), (out['alpha'], ref.alpha), (out['y'], ref.y)):
+        assert np.max(np.abs(ours - theirs)) <= 1e-9 * max(np.max(np.abs(theirs)), 1e-300)
+
+
+def test_lockstep_across_namespaces_equals_the_reference(tmp_path):
+    run = _run()
+    s = run_loop(run, str(tmp_path / 'h.mcap'))
+    assert s['outcome'] == 'done'
+    rec = read_recording(s['file'])
+    assert rec.config.hosts == 'netns'
+    _matches_reference(rec, run.loop)
+
+
+@pytest.mark.skipif(shutil.which('nft') is None, reason='nftables (nft) is not installed')
+def test_lockstep_with_loss_both_ways_is_still_exact(tmp_path):
+    run = _run(link='loss=5')
+    s = run_loop(run, str(tmp_path / 'l.mcap'))
+    assert s['outcome'] == 'done'
+    rec = read_recording(s['file'])
+    assert rec.config.link == 'loss=5.0'
+    _matches_reference(rec, run.loop)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGKILL])
+def test_a_stopped_or_killed_run_leaves_no_namespace(tmp_path, sig):
+    out = tmp_path / 'k.mcap'
+    p = subprocess.Popen([sys.executable, '-m', 'hybrid_tools', 'run', '--mq', '-1', '-N', '12',
+                          '-c', 'linear', '--cycles', '200', '--fine-steps', '10', '--hosts',
+                          'netns', '--out', str(out)], cwd=REPO, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not [n for n, pid in our_namespaces() if pid == p.pid]:
+        assert p.poll() is None and time.monotonic() < deadline, p.stderr.read()
+        time.sleep(0.1)
+    time.sleep(2.0)
+    p.send_signal(sig)
+    p.wait(timeout=60)
+    if sig == signal.SIGKILL:
+        # nothing can clean up after SIGKILL; the next run (or this sweep) removes them
+        assert [n for n, pid in our_namespaces() if pid == p.pid]
+        sweep_stale()
+        deadline = time.monotonic() + 15          # the nodes die with their parent
+        while subprocess.run(['pgrep', '-f', str(out)], capture_output=True).returncode == 0:
+            assert time.monotonic() < deadline
+            time.sleep(0.1)
+    assert not [n for n, pid in our_namespaces() if pid == p.pid]
+
+
+@pytest.mark.skipif(shutil.which('nft') is None, reason='nftables (nft) is not installed')
+def test_wall_run_across_hosts_with_loss_both_ways_completes(tmp_path):
+    # the fast-repair profile (hybrid_common.dds) resends a lost sample within milliseconds
+    run = _run(clock='wall', cycles=2.0, link='loss=5')
+    s = run_loop(run, str(tmp_path / 'w.mcap'))
+    assert s['outcome'] == 'done' and s['timing']['lost'] == 0
+    tm = s['timing']
+    # a lost packet costs a resend, not a period: the realised delay stays within T of tau
+    assert tm['delay']['p50'] < run.loop.tau + 0.25 * run.loop.period
+    assert tm['delay']['max'] < run.loop.tau + 1.0 * run.loop.period
+
+
+def test_an_outage_mid_run_is_survived_and_counted(tmp_path):
+    run = _run(clock='wall', cycles=2.5, link='outage=4:0.5')
+    s = run_loop(run, str(tmp_path / 'o.mcap'))       # verified: nothing missing from it
+    assert s['outcome'] == 'done' and s['timing']['lost'] == 0
+    tm = s['timing']
+    # the outputs due during the outage took effect late: the plant held the one before
+    assert tm['late_holds'] >= 1
+    assert tm['delay']['max'] > run.loop.tau + 0.5 * run.loop.period
