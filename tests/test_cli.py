@@ -164,3 +164,27 @@ def test_bad_run_sweep_replay_input(args, needle):
     err = p.stderr.strip()
     assert 'Traceback' not in p.stderr and len(err.splitlines()) == 1, err
     assert needle.lower() in err.lower()
+
+
+def test_hosts_netns_without_root_is_one_line_exit_2(monkeypatch, capsys, tmp_path):
+    from hybrid_tools.cli import main
+    monkeypatch.setattr(os, 'geteuid', lambda: 1000)
+    out = tmp_path / 'x.mcap'
+    assert main(['run', '--mq', '-1', '-N', '12', '--hosts', 'netns', '--out', str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and 'needs root' in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize('link,needle', [('loss=150', 'between 0 and 100'),
+                                         ('delay=2', 'link emulator'),
+                                         ('outage=3', 'T:D'), ('rate=fast', 'bits/s'),
+                                         ('dir=up', 'link dir'), ('bogus=1', 'unknown link'),
+                                         ('loss=1,loss=2', 'twice')])
+def test_bad_link_faults(link, needle):
+    p = hybrid('run', '--mq', '-1', '-N', '12', '--hosts', 'netns', '--link', link, '--out',
+               'x.mcap')
+    assert p.returncode == 2 and needle in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    p = hybrid('run', '--mq', '-1', '-N', '12', '--link', 'loss=5', '--out', 'x.mcap')
+    assert p.returncode == 2 and 'hosts netns' in p.stderr
