@@ -117,3 +117,38 @@ def test_an_outage_mid_run_is_survived_and_counted(tmp_path):
     # the outputs due during the outage took effect late: the plant held the one before
     assert tm['late_holds'] >= 1
     assert tm['delay']['max'] > run.loop.tau + 0.5 * run.loop.period
+
+
+def test_a_session_of_nodes_started_on_their_own_hosts(tmp_path):
+    # the two-machine recipe of the README, with namespaces for the machines: hybrid params
+    # writes the file, start-node runs each node on its host, the recording is the reference
+    from hybrid_tools.netns import Netns
+    params, record = tmp_path / 'run.yaml', tmp_path / 'session.mcap'
+    p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'params', '--mq', '-1', '-N', '12',
+                        '-c', 'linear', '--cycles', '2', '--fine-steps', '10', '--out',
+                        str(params), '--record', str(record)], capture_output=True, text=True,
+                       cwd=REPO, timeout=60)
+    assert p.returncode == 0, p.stderr
+    procs = {}
+    with Netns(233, ['plant', 'computer', 'recorder']) as net:
+        try:
+            for role in ('recorder', 'computer', 'plant'):
+                procs[role] = subprocess.Popen(
+                    net.prefix(role) + [os.path.join(REPO, 'scripts', 'start-node'), role,
+                                        '--params', str(params), '--domain', '231'],
+                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            deadline = time.monotonic() + 120
+            while any(q.poll() is None for q in procs.values()):
+                assert time.monotonic() < deadline, {r: q.poll() for r, q in procs.items()}
+                time.sleep(0.2)
+        finally:
+            for q in procs.values():
+                if q.poll() is None:
+                    q.kill()
+                    q.wait()
+    # every node ended by itself, with success
+    assert {r: q.returncode for r, q in procs.items()} == dict.fromkeys(procs, 0)
+    rec = read_recording(str(record))
+    from hybrid_tools.launch import check_outcome
+    assert check_outcome(rec.config, rec) == []
+    _matches_reference(rec, rec.config.loop)

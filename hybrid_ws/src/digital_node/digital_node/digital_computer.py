@@ -28,9 +28,9 @@ from compensators.sim import DigitalComputer
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_run_config, DIAG_QOS, init_or_report, LATCHED_QOS,
-                               LATEST_QOS, LOOP_QOS, make_thread_realtime, pack, status_json,
-                               unpack)
+from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone,
+                               init_or_report, LATCHED_QOS, LATEST_QOS, LOOP_QOS,
+                               make_thread_realtime, pack, status_json, unpack)
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
 import numpy as np
 import rclpy
@@ -99,6 +99,7 @@ class DigitalComputerNode(Node):
         self.progress = ProgressReporter(
             progress, lambda: (self.computer.samples + self.out_seq,
                                None if self.stopped else 'plant states'))
+        exit_when_done_alone(self, lambda: self.finished)
 
     def on_status(self, msg):
         try:
@@ -335,7 +336,9 @@ def main(args=None):
         if node.run.clock == 'wall':
             node.start_wall()
         ex.spin()
-        code = EXIT_SIGNAL          # spin() returns when a signal shut the context down
+        # spin() returns when a signal shut the context down, or when a node started
+        # without a supervisor ended itself after the run
+        code = EXIT_DONE if node.exited_alone else EXIT_SIGNAL
     except ConfigError as e:
         print(f'{tp.COMPUTER}: error: {e}', file=sys.stderr)
         code = EXIT_BAD_PARAM

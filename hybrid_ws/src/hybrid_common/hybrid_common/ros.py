@@ -3,10 +3,12 @@
 import json
 import os
 import sys
+import time
 
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.params import LOOP_FIELDS, Param, RUN_FIELDS, RUN_PARAMETERS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -172,3 +174,34 @@ def make_thread_realtime(priority=20):
         return True
     except (AttributeError, OSError):
         return False
+
+
+#: seconds a node started without a supervisor stays up after its final report
+STANDALONE_GRACE = 5.0
+
+
+def exit_when_done_alone(node, finished, grace=STANDALONE_GRACE):
+    """
+    Let a node that no supervisor started end itself once its part of the run is over.
+
+    ``finished()`` tells whether the node has published its final report; ``grace`` seconds
+    later (time for every host to take that report) the node's context is shut down, so
+    ``spin()`` returns, and ``node.exited_alone`` is True (exit status 0).  Under ``hybrid
+    run`` (which stops the nodes itself) nothing happens.
+    """
+    node.exited_alone = False
+    if os.environ.get(tp.PARENT_ENV):
+        return
+    since = []
+
+    def check():
+        if not finished():
+            return
+        now = time.monotonic()
+        if not since:
+            since.append(now)
+        elif now - since[0] >= grace:
+            node.exited_alone = True
+            node.context.try_shutdown()
+    # a steady clock: in lockstep the node's own clock is the plant's /clock, which stops
+    node.create_timer(0.2, check, clock=Clock(clock_type=ClockType.STEADY_TIME))

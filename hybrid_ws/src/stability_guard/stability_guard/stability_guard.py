@@ -29,8 +29,8 @@ from compensators.guard import GuardSettings, LEVELS, StabilityGuard
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_run_config, DIAG_QOS, init_or_report, LATCHED_QOS,
-                               LOOP_QOS, pack, status_json, unpack)
+from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone,
+                               init_or_report, LATCHED_QOS, LOOP_QOS, pack, status_json, unpack)
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -74,6 +74,7 @@ class StabilityGuardNode(Node):
         self.finished = False
         self.create_timer(0.1, self.check_final)
         self.progress = ProgressReporter(progress, lambda: (self.seq, None))
+        exit_when_done_alone(self, lambda: self.finished)
 
     def on_applied(self, msg):
         d = unpack(msg)
@@ -164,7 +165,9 @@ def main(args=None):
         ex = SingleThreadedExecutor()
         ex.add_node(node)
         ex.spin()
-        code = EXIT_SIGNAL          # spin() returns when a signal shut the context down
+        # spin() returns when a signal shut the context down, or when a node started
+        # without a supervisor ended itself after the run
+        code = EXIT_DONE if node.exited_alone else EXIT_SIGNAL
     except (ConfigError, ValueError) as e:
         print(f'{tp.GUARD}: error: {e}', file=sys.stderr)
         code = EXIT_BAD_PARAM

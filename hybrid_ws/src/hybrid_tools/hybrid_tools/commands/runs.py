@@ -1,4 +1,4 @@
-"""Distributed-run commands: ``run`` (one run) and ``sweep`` (a grid of runs)."""
+"""Distributed-run commands: ``run`` (one run), ``sweep`` (a grid of runs), ``params``."""
 
 import json
 import os
@@ -10,7 +10,7 @@ from ..args import (add_grid_options, add_loop_options, add_run_options, check_o
 from ..campaign import interpolated_limit, point_path, run_sweep, sweep_table
 from ..errors import ToolError, UsageError
 from ..figures import sweep_figure
-from ..launch import run_loop
+from ..launch import run_loop, write_params
 
 __all__ = ['print_summary', 'register']
 
@@ -95,6 +95,30 @@ def cmd_sweep(args):
     return 0
 
 
+def cmd_params(args):
+    """Write a run's parameters file for nodes started on hosts of their own."""
+    run = run_config_from_args(args)
+    if run.hosts != 'local':
+        raise UsageError('--hosts netns makes namespaces on this machine; for nodes on '
+                         'machines of their own write the file with the default --hosts')
+    check_recording_out(args.record, force=args.force, option='--record')
+    if not args.out.endswith(('.yaml', '.yml')):
+        raise UsageError(f'--out must name a .yaml file, got {args.out!r}')
+    try:
+        check_output(args.out, args.force)
+    except OutputError as e:
+        raise UsageError(f'--out: {e}') from None
+    record = os.path.abspath(args.record)
+    write_params(args.out, run, os.path.basename(record), record, force=args.force)
+    print(f'parameters: {args.out} (the recorder writes {record})')
+    print('on each host, with one ROS domain id N for all of them:')
+    for role in ('recorder', 'guard' if run.guard else None, 'computer', 'plant'):
+        if role:
+            print(f'  scripts/start-node {role} --params {args.out} --domain N')
+    print(f'then: scripts/hybrid analyze {record}')
+    return 0
+
+
 def register(sub):
     """Add ``run`` and ``sweep`` to the subparsers ``sub``."""
     p = sub.add_parser('run',
@@ -109,3 +133,11 @@ def register(sub):
     p.add_argument('--out', default='out/sweep', help='output directory (default out/sweep)')
     p.add_argument('--jobs', type=int, default=None, help='runs at once (default: cores)')
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser('params', help="write a run's parameters file for nodes started on hosts "
+                       'of their own (scripts/start-node)')
+    add_loop_options(p)
+    add_run_options(p)
+    p.add_argument('--out', required=True, help='the parameters file to write, e.g. run.yaml')
+    p.add_argument('--record', required=True,
+                   help="the MCAP file the recorder writes (a path on the recorder's host)")
+    p.set_defaults(func=cmd_params)
