@@ -177,7 +177,7 @@ def test_hosts_netns_without_root_is_one_line_exit_2(monkeypatch, capsys, tmp_pa
 
 
 @pytest.mark.parametrize('link,needle', [('loss=150', 'between 0 and 100'),
-                                         ('delay=2', 'link emulator'),
+                                         ('delay=20', '0 .. 10 s'),
                                          ('outage=3', 'T:D'), ('rate=fast', 'bits/s'),
                                          ('dir=up', 'link dir'), ('bogus=1', 'unknown link'),
                                          ('loss=1,loss=2', 'twice')])

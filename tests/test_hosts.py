@@ -152,3 +152,29 @@ def test_a_session_of_nodes_started_on_their_own_hosts(tmp_path):
     from hybrid_tools.launch import check_outcome
     assert check_outcome(rec.config, rec) == []
     _matches_reference(rec, rec.config.loop)
+
+
+def test_added_delay_beyond_the_margin_destabilises_as_predicted(tmp_path):
+    # linear prediction on M_Q = -1 at 20 samples/cycle: stable, with a delay margin of 1.58 T
+    # (hybrid margin); the link emulator adds 2.5 T (wall time scale 2: T = 0.157 s of wall
+    # time) and the loop grows, while 0.3 T of added delay leaves it stable
+    from compensators.rates import delay_margin
+    from hybrid_tools.analysis import analyze
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
+    margin = delay_margin(loop).extra_delay_over_t
+    assert 1.5 < margin < 1.7
+    wall_t = loop.period / 2.0
+    out = {}
+    for name, extra in (('small', 0.3), ('large', 2.5)):
+        run = RunConfig(loop=loop, clock='wall', time_scale=2.0, cycles=4.0, fine_steps=10,
+                        hosts='netns', link=f'delay={extra * wall_t!r},dir=to_plant')
+        s = run_loop(run, str(tmp_path / f'{name}.mcap'))
+        assert s['outcome'] in ('done', 'overload') and s['timing']['lost'] == 0
+        res = analyze(read_recording(s['file']))
+        realised = (res['timing']['delay']['mean'] - loop.tau) / loop.period
+        assert extra <= realised < extra + 0.5           # the emulator's delay, and a little
+        out[name] = res
+    small, large = out['small'], out['large']
+    assert not small['delay_margin']['exceeded'] and large['delay_margin']['exceeded']
+    assert small['analytic_realised']['stable'] and not large['analytic_realised']['stable']
+    assert small['identified']['spectral_radius'] < 1.0 < large['identified']['spectral_radius']

@@ -36,6 +36,7 @@ ALLOWED = {
     'digital_node': {'compensators', 'hybrid_common'},
     'hybrid_recorder': {'compensators', 'hybrid_common'},
     'stability_guard': {'compensators', 'hybrid_common'},
+    'link_emulator': {'compensators', 'hybrid_common'},
     'hybrid_tools': {'compensators', 'hybrid_common'},
 }
 #: Python import name -> the manifest key that provides it (where the two differ)
@@ -199,7 +200,7 @@ def test_node_names_agree(name, module):
     cls = ''.join(w.capitalize() for w in name.split('_')) + 'Node'
     assert re.search(rf'^class {cls}\(Node\):', src, re.M), f'{module} defines class {cls}'
     const = {tp.PLANT: 'PLANT', tp.COMPUTER: 'COMPUTER', tp.RECORDER: 'RECORDER',
-             tp.GUARD: 'GUARD'}[name]
+             tp.GUARD: 'GUARD', tp.LINK: 'LINK'}[name]
     assert f'super().__init__(tp.{const})' in src        # ROS node name = the same name
 
 

@@ -7,21 +7,29 @@ Text form: comma-separated ``key=value`` items, e.g. ``loss=5,outage=20:0.5,rate
 * ``outage=T:D``: the link goes down at T wall seconds after the plant's first state, for D
   seconds;
 * ``rate=R``: limit the link to R bits/s (``kbit``, ``mbit`` suffixes), a token bucket;
-* ``dir=both|to_plant|to_computer``: the directions that ``loss`` and ``rate`` act in
-  (default both; an outage takes the whole link down).
+* ``delay=D``, ``jitter=J``, ``dist=normal|uniform``, ``seed=S``: every message between the
+  two is held D wall seconds (``ms`` suffix allowed) plus a jitter of scale J (normal: standard
+  deviation J; uniform: within +-J), never below zero and never out of order, drawn from a
+  generator seeded with S (default 0) by the project's link emulator;
+* ``dir=both|to_plant|to_computer``: the directions that ``loss``, ``rate``, ``delay`` and
+  ``jitter`` act in (default both; an outage takes the whole link down).
 
-What applies them (namespaces, nftables, tc) is the launcher's; this module only says what is
-allowed, with one line for anything else.
+What applies them (namespaces, nftables, tc, the link emulator node) is the launcher's; this
+module only says what is allowed, with one line for anything else.
 """
 
 from dataclasses import dataclass
 import math
 import re
 
-__all__ = ['DIRECTIONS', 'LinkFaults']
+__all__ = ['DIRECTIONS', 'DISTRIBUTIONS', 'LinkFaults', 'MAX_DELAY']
 
 #: the directions a fault may act in
 DIRECTIONS = ('both', 'to_plant', 'to_computer')
+#: jitter distributions of the link emulator
+DISTRIBUTIONS = ('normal', 'uniform')
+#: the largest added delay or jitter (wall seconds)
+MAX_DELAY = 10.0
 _RATE = re.compile(r'^\s*([0-9.]+(?:[eE][-+]?[0-9]+)?)\s*(bit|kbit|mbit|gbit)?\s*$')
 _UNITS = {None: 1.0, 'bit': 1.0, 'kbit': 1e3, 'mbit': 1e6, 'gbit': 1e9}
 
@@ -41,7 +49,13 @@ class LinkFaults:
     rate : float or None
         Bits per second the link carries at most (None: unlimited).
     direction : str
-        One of :data:`DIRECTIONS`, for ``loss`` and ``rate``.
+        One of :data:`DIRECTIONS`, for ``loss``, ``rate``, ``delay`` and ``jitter``.
+    delay, jitter : float
+        Added delay and its jitter scale (wall seconds; 0: none).
+    distribution : str
+        One of :data:`DISTRIBUTIONS`.
+    seed : int
+        Seed of the jitter's generator.
 
     """
 
@@ -50,6 +64,15 @@ class LinkFaults:
     outage_for: float = None
     rate: float = None
     direction: str = 'both'
+    delay: float = 0.0
+    jitter: float = 0.0
+    distribution: str = 'normal'
+    seed: int = 0
+
+    @property
+    def emulated(self):
+        """Tell whether the link emulator is needed (an added delay or jitter)."""
+        return self.delay > 0 or self.jitter > 0
 
     @classmethod
     def parse(cls, text, error=ValueError):
@@ -65,7 +88,8 @@ class LinkFaults:
             if not sep:
                 raise error(f'link fault {item.strip()!r}: expected key=value (loss=P, '
                             'outage=T:D, rate=R, dir=D)')
-            if key in kw or (key == 'outage' and 'outage_at' in kw):
+            if key in kw or (key == 'outage' and 'outage_at' in kw) or (
+                    key == 'dist' and 'distribution' in kw):
                 raise error(f'link fault {key} given twice')
             if key == 'loss':
                 v = _number(error, 'loss', val)
@@ -95,11 +119,27 @@ class LinkFaults:
                     raise error(f'link dir must be one of {", ".join(DIRECTIONS)}, got {val!r}')
                 kw['direction'] = val
             elif key in ('delay', 'jitter'):
-                raise error(f'link {key}: added delay and jitter need a link emulator this '
-                            'project does not have yet (this kernel has no netem); use loss, '
-                            'outage or rate')
+                scale = 1e-3 if val.endswith('ms') else 1.0
+                v = _number(error, key, val[:-2] if val.endswith('ms') else
+                            val[:-1] if val.endswith('s') else val) * scale
+                if not 0 <= v <= MAX_DELAY:
+                    raise error(f'link {key} must be 0 .. {MAX_DELAY:g} s, got {val!r}')
+                kw[key] = v
+            elif key == 'dist':
+                if val not in DISTRIBUTIONS:
+                    raise error(f'link dist must be one of {", ".join(DISTRIBUTIONS)}, '
+                                f'got {val!r}')
+                kw['distribution'] = val
+            elif key == 'seed':
+                try:
+                    kw['seed'] = int(val)
+                except ValueError:
+                    raise error(f'link seed must be an integer, got {val!r}') from None
+                if not 0 <= kw['seed'] < 2 ** 32:
+                    raise error(f'link seed must be 0 .. 2^32 - 1, got {val!r}')
             else:
-                raise error(f'unknown link fault {key!r} (allowed: loss, outage, rate, dir)')
+                raise error(f'unknown link fault {key!r} (allowed: loss, outage, rate, delay, '
+                            'jitter, dist, seed, dir)')
         return cls(**kw)
 
     def text(self):
@@ -111,6 +151,14 @@ class LinkFaults:
             parts.append(f'outage={self.outage_at!r}:{self.outage_for!r}')
         if self.rate is not None:
             parts.append(f'rate={self.rate!r}')
+        if self.delay:
+            parts.append(f'delay={self.delay!r}')
+        if self.jitter:
+            parts.append(f'jitter={self.jitter!r}')
+        if self.distribution != 'normal':
+            parts.append(f'dist={self.distribution}')
+        if self.seed:
+            parts.append(f'seed={self.seed}')
         if self.direction != 'both':
             parts.append(f'dir={self.direction}')
         return ','.join(parts)

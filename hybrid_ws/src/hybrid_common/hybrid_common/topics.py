@@ -11,6 +11,7 @@ PLANT = 'analog_plant'
 COMPUTER = 'digital_computer'
 RECORDER = 'hybrid_recorder'
 GUARD = 'stability_guard'
+LINK = 'link_emulator'
 
 STATE = '/plant/state'
 APPLIED = '/plant/applied'
@@ -23,6 +24,10 @@ READY = '/recorder/ready'
 GUARD_STATUS = '/guard/status'
 #: the recorder's running count of messages taken per topic (lockstep barrier; not recorded)
 ACK = '/recorder/ack'
+#: where the link emulator republishes the topics it delays, and the direction of each (the
+#: receiving node is remapped onto the delayed copy; the recorder keeps the original)
+LINKED = {OUTPUT: '/link/computer/output', STATE: '/link/plant/state'}
+LINK_DIRECTION = {OUTPUT: 'to_plant', STATE: 'to_computer'}
 
 TYPES = {
     STATE: 'sensor_msgs/msg/JointState',

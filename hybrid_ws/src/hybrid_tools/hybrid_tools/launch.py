@@ -162,13 +162,34 @@ def describe_exit(code):
 #: the processes of a run, in start order: ROS node name (= executable = module name), module
 NODES = ((tp.RECORDER, 'hybrid_recorder.hybrid_recorder'),
          (tp.GUARD, 'stability_guard.stability_guard'),
+         (tp.LINK, 'link_emulator.link_emulator'),
          (tp.COMPUTER, 'digital_node.digital_computer'),
          (tp.PLANT, 'analog_node.analog_plant'))
 
 
 def nodes_for(run):
-    """Return the processes of ``run`` in start order (the guard only with a policy)."""
-    return tuple((n, m) for n, m in NODES if n != tp.GUARD or run.guard)
+    """
+    Return the processes of ``run`` in start order.
+
+    The guard only with a policy, the link emulator only with an added delay or jitter.
+    """
+    faults = run.link_faults
+    emulated = faults is not None and faults.emulated
+    return tuple((n, m) for n, m in NODES
+                 if (n != tp.GUARD or run.guard) and (n != tp.LINK or emulated))
+
+
+def remaps(run, name):
+    """ROS arguments that put node ``name`` on the link emulator's delayed copies."""
+    faults = run.link_faults
+    if faults is None or not faults.emulated:
+        return []
+    receiver = {tp.OUTPUT: tp.PLANT, tp.STATE: tp.COMPUTER}
+    out = []
+    for topic, direction in tp.LINK_DIRECTION.items():
+        if receiver[topic] == name and faults.direction in ('both', direction):
+            out += ['-r', f'{topic}:={tp.LINKED[topic]}']
+    return out
 
 
 def write_params(path, run, run_id, output, progress_dir=None, force=False):
@@ -290,7 +311,7 @@ def _term_as_interrupt(signum, frame):
 
 #: host (network namespace) of each node with ``hosts='netns'``
 HOST_OF = {tp.PLANT: 'plant', tp.COMPUTER: 'computer', tp.RECORDER: 'recorder',
-           tp.GUARD: 'guard'}
+           tp.GUARD: 'guard', tp.LINK: 'link'}
 
 
 def netns_env(env, folder, fast_repair=True):
@@ -321,7 +342,7 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
         try:
             for name, module in nodes_for(run):
                 logs[name] = open(logs_at.path(name), 'w+')
-                cmd = node_command(module, params)
+                cmd = node_command(module, params, remaps(run, name))
                 if net is not None:
                     cmd = net.prefix(HOST_OF[name]) + cmd
                 procs[name] = start_node(cmd, env, logs[name])
@@ -331,7 +352,7 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
                 faults.start(tmp)
             outcome = _supervise(procs, logs, tmp, stall_timeout)
         finally:
-            for name in (tp.PLANT, tp.COMPUTER, tp.GUARD, tp.RECORDER):
+            for name in (tp.PLANT, tp.COMPUTER, tp.LINK, tp.GUARD, tp.RECORDER):
                 if name in procs:
                     stop_process(procs[name])
             for fh in logs.values():

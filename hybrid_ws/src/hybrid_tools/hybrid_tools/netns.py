@@ -27,7 +27,7 @@ SUBNET = '198.18.0.0/15'
 PREFIX = 'hyb-'
 _NAME = re.compile(r'^hyb-(\d+)-([a-z]+)$')
 #: host names in address order (k = index + 1)
-HOST_NAMES = ('plant', 'computer', 'recorder', 'guard')
+HOST_NAMES = ('plant', 'computer', 'recorder', 'guard', 'link')
 
 
 class NetnsError(RunFailed):
