@@ -8,7 +8,11 @@ Prints, from one invocation:
   DDS's default protocol timers and with this project's fast-repair profile
   (``hybrid_common.dds``; aim: at 5 % loss at least half the loss-free rate);
 * the realised release delay (p50, p99, max) and the late holds of a wall-clock run at
-  T = 20 ms across hosts, without a fault and with 5 % loss both ways.
+  T = 20 ms across hosts, without a fault and with 5 % loss both ways;
+* the QoS table: wall runs across hosts at T = 100 ms wall, for each fault (none, 5 % loss,
+  a 0.5 s outage) and each loop reader (reliable with the fast-repair timers, reliable with
+  Fast DDS's default timers, best effort): realised delay p50 / p99, late holds, outputs the
+  plant never applied, and the outcome.
 """
 
 import json
@@ -69,6 +73,26 @@ def wall_delay(tmp, link):
             tm['late_holds'], d['n'])
 
 
+def qos_row(tmp, link, reader, fast_repair):
+    """One wall run across hosts at T = 100 ms wall; the QoS table's row."""
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
+    run = RunConfig(loop=loop, clock='wall', time_scale=loop.period / 0.1, cycles=10.0,
+                    fine_steps=10, hosts='netns', link=link, loop_reader=reader)
+    from hybrid_tools.analysis import timing
+    from hybrid_tools.errors import RunFailed
+    from hybrid_tools.recording import read_recording
+    path = os.path.join(tmp, 'qos.mcap')
+    try:
+        s = run_loop(run, path, force=True, fast_repair=fast_repair)
+        outcome = s['outcome']
+    except RunFailed as e:
+        outcome = 'FAILED: ' + str(e).split(' (logs')[0][:60]
+    tm = timing(read_recording(path))
+    d = tm['delay']
+    return (d['p50'] / loop.period, d['p99'] / loop.period, tm['late_holds'], tm['not_applied'],
+            d['n'], outcome)
+
+
 def main():
     if os.geteuid() != 0:
         print('bench_link: needs root (network namespaces)', file=sys.stderr)
@@ -87,6 +111,15 @@ def main():
             print(f'wall run across hosts at T = 20 ms, {link or "no fault"}: realised delay '
                   f'p50 {p50:.3f} T, p99 {p99:.3f} T, max {mx:.3f} T (nominal 1 T), late holds '
                   f'{holds} of {n} outputs')
+        print('| fault | loop reader | delay p50 / p99 (T) | late holds | not applied | outcome |')
+        print('|---|---|---|---:|---:|---|')
+        for link in ('', 'loss=5', 'outage=5:0.5'):
+            for reader, fast in (('reliable', True), ('reliable', False), ('best_effort', True)):
+                p50, p99, holds, lost, n, outcome = qos_row(tmp, link, reader, fast)
+                name = reader + (' (fast repair)' if fast and reader == 'reliable' else
+                                 ' (default timers)' if reader == 'reliable' else '')
+                print(f'| {link or "none"} | {name} | {p50:.3f} / {p99:.3f} | {holds} | {lost} '
+                      f'of {n} | {outcome} |', flush=True)
     return 0
 
 

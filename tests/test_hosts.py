@@ -178,3 +178,24 @@ def test_added_delay_beyond_the_margin_destabilises_as_predicted(tmp_path):
     assert not small['delay_margin']['exceeded'] and large['delay_margin']['exceeded']
     assert small['analytic_realised']['stable'] and not large['analytic_realised']['stable']
     assert small['identified']['spectral_radius'] < 1.0 < large['identified']['spectral_radius']
+
+
+def test_lockstep_through_the_link_emulator_with_jitter_is_exact(tmp_path):
+    run = _run(link='delay=5ms,jitter=5ms,seed=7')
+    s = run_loop(run, str(tmp_path / 'j.mcap'))
+    assert s['outcome'] == 'done'
+    rec = read_recording(s['file'])
+    assert rec.config.link == 'delay=0.005,jitter=0.005,seed=7'
+    _matches_reference(rec, run.loop)
+
+
+@pytest.mark.skipif(shutil.which('nft') is None, reason='nftables (nft) is not installed')
+def test_best_effort_loop_readers_under_loss(tmp_path):
+    # the plant takes what arrives and never waits for a resend; the recorder still reads
+    # every message reliably, so the recording is whole and says what the plant missed
+    run = _run(clock='wall', cycles=2.0, link='loss=5', loop_reader='best_effort')
+    s = run_loop(run, str(tmp_path / 'b.mcap'))
+    assert s['outcome'] == 'done' and s['timing']['lost'] == 0
+    tm = s['timing']
+    assert tm['delay']['max'] < run.loop.tau + 0.5 * run.loop.period   # never a late hold
+    assert tm['late_holds'] == 0

@@ -547,6 +547,9 @@ class RunConfig:
     link : str
         Faults of the computer-plant link (:class:`~compensators.link.LinkFaults`; canonical
         text kept); needs ``hosts='netns'``.
+    loop_reader : {'reliable', 'best_effort'}
+        How the plant reads the outputs and the computer the states in a wall run (lockstep
+        needs ``reliable``: it waits for every message).
 
     """
 
@@ -559,6 +562,7 @@ class RunConfig:
     guard: str = ''
     hosts: str = 'local'
     link: str = ''
+    loop_reader: str = 'reliable'
 
     def __post_init__(self):
         if not isinstance(self.loop, LoopConfig):
@@ -570,6 +574,10 @@ class RunConfig:
         if faults is not None and self.hosts != 'netns':
             raise ConfigError('link faults need the nodes on separate hosts (hosts netns)')
         object.__setattr__(self, 'link', '' if faults is None else faults.text())
+        _check('loop_reader', self.loop_reader, 'loop reader')
+        if self.loop_reader != 'reliable' and self.clock == 'lockstep':
+            raise ConfigError('a lockstep run waits for every message: its loop readers must be '
+                              'reliable (best_effort is for wall runs)')
         if policy is not None and policy.action == 'fallback':
             _check_fallback(self.loop, policy)
         if self.clock not in CLOCKS:
@@ -654,7 +662,7 @@ class RunConfig:
         d = dict(self.loop.to_dict())
         d.update(clock=self.clock, time_scale=self.time_scale, cycles=self.cycles,
                  fine_steps=self.fine_steps, overload=self.overload, guard=self.guard,
-                 hosts=self.hosts, link=self.link)
+                 hosts=self.hosts, link=self.link, loop_reader=self.loop_reader)
         return d
 
     @classmethod
@@ -664,7 +672,7 @@ class RunConfig:
             return cls(loop=loop, clock=d['clock'], time_scale=d['time_scale'], cycles=d['cycles'],
                        fine_steps=d['fine_steps'], overload=d['overload'],
                        guard=d.get('guard', ''), hosts=d.get('hosts', 'local'),
-                       link=d.get('link', ''))
+                       link=d.get('link', ''), loop_reader=d.get('loop_reader', 'reliable'))
         except KeyError as e:
             raise ConfigError(f'run configuration lacks field {e.args[0]!r}') from None
 

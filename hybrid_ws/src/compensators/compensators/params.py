@@ -12,13 +12,17 @@ import math
 
 __all__ = ['Param', 'RUN_PARAMETERS', 'LOOP_FIELDS', 'RUN_FIELDS', 'check_value', 'MAX_STATES',
            'GUARD_POLICIES',
-           'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'HOSTS', 'param',
-           'finite_number']
+           'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'HOSTS', 'LOOP_READERS',
+           'param', 'finite_number']
 
 #: clocks a run can use
 CLOCKS = ('lockstep', 'wall')
 #: where a run's nodes run: all on this host, or each in a network namespace of its own
 HOSTS = ('local', 'netns')
+#: how the loop's receivers (the plant's outputs, the computer's states) read in a wall run:
+#: every message, repaired when lost, or the newest that arrives (what is lost stays lost);
+#: the recorder always reads reliably
+LOOP_READERS = ('reliable', 'best_effort')
 #: what the stability guard does on ALARM ('' runs no guard); ``fallback:COMPENSATOR`` and
 #: ``fallback:auto`` switch the computer's compensator (:class:`~compensators.config.GuardPolicy`)
 GUARD_POLICIES = ('', 'warn', 'stop', 'fallback:COMPENSATOR', 'fallback:auto')
@@ -99,13 +103,16 @@ RUN_PARAMETERS = (
     Param('link', 'str', '',
           text="faults of the computer-plant link, 'loss=P,outage=T:D,rate=R,dir=D' ('' for "
                'none; needs hosts netns)'),
+    Param('loop_reader', 'str', 'reliable', choices=LOOP_READERS,
+          text="how the plant reads outputs and the computer states in a wall run: reliable "
+               '(every message, repaired when lost) or best_effort (what is lost stays lost)'),
 )
 
 _BY_NAME = {p.name: p for p in RUN_PARAMETERS}
 #: fields of LoopConfig.to_dict / RunConfig.to_dict, in table order
 LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0', 'schedule')
 RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload', 'guard',
-                            'hosts', 'link')
+                            'hosts', 'link', 'loop_reader')
 
 
 def param(name):

@@ -28,6 +28,15 @@ DIAG_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPol
 LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         depth=1, durability=DurabilityPolicy.VOLATILE)
 
+#: the loop's receivers in a wall run with best-effort readers: the newest that arrives, a lost
+#: message is not waited for (the writers stay reliable, so the recorder still gets all)
+BEST_EFFORT_LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                                  history=HistoryPolicy.KEEP_LAST, depth=tp.LOOP_DEPTH,
+                                  durability=DurabilityPolicy.VOLATILE)
+BEST_EFFORT_LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                                    history=HistoryPolicy.KEEP_LAST, depth=1,
+                                    durability=DurabilityPolicy.VOLATILE)
+
 #: QoS of every recorded topic (the recorder subscribes with it, replay publishes with it)
 TOPIC_QOS = {tp.STATE: LOOP_QOS, tp.APPLIED: LOOP_QOS, tp.OUTPUT: LOOP_QOS, tp.CLOCK: LOOP_QOS,
              tp.DIAGNOSTICS: DIAG_QOS, tp.STATUS: LATCHED_QOS, tp.GUARD_STATUS: LOOP_QOS}

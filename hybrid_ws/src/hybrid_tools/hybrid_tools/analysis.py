@@ -87,7 +87,10 @@ def timing(rec, stretch=None):
            # outputs that took effect more than half a period after their due instant: the
            # plant held the one before for that long (a late or lost-and-resent output)
            'late_holds': int(np.sum(np.asarray(delay) > loop.tau + 0.5 * loop.period))
-           if rec.config.clock == 'wall' else 0}
+           if rec.config.clock == 'wall' else 0,
+           # outputs the plant never applied (a best-effort reader does not wait for a resend)
+           'not_applied': len(set(out['j'].astype(int).tolist()) -
+                              set(ap['j'].astype(int).tolist()))}
     plant, comp = final_reports(rec)
     sent = tp.sent_counts(plant, comp, rec.config.clock, guard_final(rec))
     integrity = {}

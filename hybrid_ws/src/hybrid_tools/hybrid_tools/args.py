@@ -11,7 +11,7 @@ import os
 
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.config import COMPENSATOR_HELP
-from compensators.params import CLOCKS, HOSTS
+from compensators.params import CLOCKS, HOSTS, LOOP_READERS
 from hybrid_common.files import check_output, OutputError, probe_writable
 
 from .errors import UsageError
@@ -123,6 +123,10 @@ def add_run_options(p):
                         "(percent), 'outage=T:D' (down at T s after the first state, for D s), "
                         "'rate=R' (bits/s, kbit/mbit), 'dir=both|to_plant|to_computer'; "
                         'comma-separated')
+    g.add_argument('--loop-reader', choices=LOOP_READERS, default='reliable',
+                   help='wall clock: how the plant reads outputs and the computer states: '
+                        'reliable (default: every message, repaired when lost) or best_effort '
+                        '(what is lost stays lost; the recorder still reads reliably)')
     g.add_argument('--force', action='store_true',
                    help='replace an existing output (never the target of a symlink)')
 
@@ -156,7 +160,8 @@ def run_config_from_args(args):
     try:
         run = RunConfig(loop=loop, clock=args.clock, time_scale=args.time_scale,
                         cycles=cycles, fine_steps=args.fine_steps, overload=args.overload,
-                        guard=args.guard, hosts=args.hosts, link=args.link)
+                        guard=args.guard, hosts=args.hosts, link=args.link,
+                        loop_reader=args.loop_reader)
     except ConfigError as e:
         raise UsageError(str(e)) from None
     if run.hosts == 'netns':

@@ -216,7 +216,7 @@ def write_params(path, run, run_id, output, progress_dir=None, force=False):
 
 
 def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, force=False,
-             stall_timeout=STALL_TIMEOUT, verify=True):
+             stall_timeout=STALL_TIMEOUT, verify=True, fast_repair=True):
     """
     Run the distributed loop once and return a summary dict.
 
@@ -241,6 +241,9 @@ def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, forc
         Called with the dict of Popen objects once all are started (used by kill tests).
     verify : bool
         Check the recording against the publishers' final counters (default).
+    fast_repair : bool
+        Across hosts, the Fast DDS profile of :mod:`hybrid_common.dds` (default; False: Fast
+        DDS's own timers, for comparison).
 
     Raises
     ------
@@ -265,7 +268,7 @@ def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, forc
     ok = False
     try:
         s = _run(run, out, logs, tmp, params, t_start, domain, on_start, force, stall_timeout,
-                 verify)
+                 verify, fast_repair)
         ok = True
         return s
     finally:
@@ -330,13 +333,14 @@ def netns_env(env, folder, fast_repair=True):
     return env
 
 
-def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall_timeout, verify):
+def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall_timeout, verify,
+         fast_repair=True):
     with DomainLock(domain) as lock, contextlib.ExitStack() as stack:
         env = ros_env(lock.domain)
         net = None
         if run.hosts == 'netns':
             net = stack.enter_context(Netns(lock.domain, [HOST_OF[n] for n, _ in nodes_for(run)]))
-            env = netns_env(env, tmp)
+            env = netns_env(env, tmp, fast_repair)
             faults = stack.enter_context(LinkFaultsApplied(net, run.link_faults))
         procs, logs = {}, {}
         try:

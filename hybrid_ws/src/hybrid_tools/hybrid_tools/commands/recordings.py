@@ -50,7 +50,7 @@ def cmd_analyze(args):
     print(f'messages lost {tm["lost"]}, reordered {tm["reordered"]}, '
           f'overruns {tm.get("overruns", 0)}, '
           f'missed {tm.get("missed", 0)}, stale {tm.get("stale", 0)}, '
-          f'late holds {tm.get("late_holds", 0)}')
+          f'late holds {tm.get("late_holds", 0)}, not applied {tm.get("not_applied", 0)}')
     st = res['stretch']
     where = ('' if st['whole'] else
              f', the longest clean stretch j = {st["first_j"]}..{st["last_j"]} of '

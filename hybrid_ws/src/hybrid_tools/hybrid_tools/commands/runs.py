@@ -32,6 +32,7 @@ def print_summary(s):
     if t:
         print(f'overruns {t.get("overruns", 0)}, missed {t.get("missed", 0)}, '
               f'stale {t.get("stale", 0)}, late holds {t.get("late_holds", 0)}, '
+              f'not applied {t.get("not_applied", 0)}, '
               f'messages lost {t.get("lost", 0)}, reordered {t.get("reordered", 0)}')
     for e in s.get('fault_effects') or []:
         print(f'link faults: {e}')
