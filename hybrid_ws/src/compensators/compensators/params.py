@@ -104,7 +104,7 @@ RUN_PARAMETERS = (
           text="faults of the computer-plant link, 'loss=P,outage=T:D,rate=R,dir=D' ('' for "
                'none; needs hosts netns)'),
     Param('loop_reader', 'str', 'reliable', choices=LOOP_READERS,
-          text="how the plant reads outputs and the computer states in a wall run: reliable "
+          text='how the plant reads outputs and the computer states in a wall run: reliable '
                '(every message, repaired when lost) or best_effort (what is lost stays lost)'),
 )
 
