@@ -32,10 +32,11 @@ pytestmark = [
 
 @pytest.fixture(autouse=True)
 def nothing_left():
-    before = set(our_namespaces())
+    # this process's runs name their namespaces after it (other runs on the machine are not
+    # ours to judge); the tests of a separate supervisor check that one's by its pid
     yield
-    left = set(our_namespaces()) - before
-    assert not left, f'namespaces left behind: {sorted(left)}'
+    left = [name for name, pid in our_namespaces() if pid == os.getpid()]
+    assert not left, f'namespaces left behind: {left}'
 
 
 def _run(clock='lockstep', cycles=2.0, **kw):
