@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+HAVE_NFT = shutil.which('nft') is not None
 pytestmark = [
     pytest.mark.integration,
     pytest.mark.skipif(os.geteuid() != 0, reason='network namespaces need root'),
@@ -54,30 +55,29 @@ def _matches_reference(rec, loop):
         assert np.max(np.abs(ours - theirs)) <= 1e-9 * max(np.max(np.abs(theirs)), 1e-300)
 
 
-def test_lockstep_across_namespaces_equals_the_reference(tmp_path):
-    run = _run()
+@pytest.mark.parametrize('link,canonical', [
+    ('', ''),
+    pytest.param('loss=5', 'loss=5.0',
+                 marks=pytest.mark.skipif(not HAVE_NFT, reason='nftables (nft) is not installed')),
+    ('delay=5ms,jitter=5ms,seed=7', 'delay=0.005,jitter=0.005,seed=7'),
+])
+def test_lockstep_across_namespaces_equals_the_reference(tmp_path, link, canonical):
+    # a clean link, 5 % loss both ways, the link emulator's delay and jitter: lockstep waits,
+    # so the link costs time and never changes a value
+    run = _run(link=link)
     s = run_loop(run, str(tmp_path / 'h.mcap'))
     assert s['outcome'] == 'done'
     rec = read_recording(s['file'])
-    assert rec.config.hosts == 'netns'
-    _matches_reference(rec, run.loop)
-
-
-@pytest.mark.skipif(shutil.which('nft') is None, reason='nftables (nft) is not installed')
-def test_lockstep_with_loss_both_ways_is_still_exact(tmp_path):
-    run = _run(link='loss=5')
-    s = run_loop(run, str(tmp_path / 'l.mcap'))
-    assert s['outcome'] == 'done'
-    rec = read_recording(s['file'])
-    assert rec.config.link == 'loss=5.0'
+    assert (rec.config.hosts, rec.config.link) == ('netns', canonical)
     _matches_reference(rec, run.loop)
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGKILL])
 def test_a_stopped_or_killed_run_leaves_no_namespace(tmp_path, sig):
     out = tmp_path / 'k.mcap'
-    p = subprocess.Popen([sys.executable, '-m', 'hybrid_tools', 'run', '--mq', '-1', '-N', '12',
-                          '-c', 'linear', '--cycles', '200', '--fine-steps', '10', '--hosts',
+    # a stable loop and a long run, so that it is still going when the signal comes
+    p = subprocess.Popen([sys.executable, '-m', 'hybrid_tools', 'run', '--mq', '-1', '-N', '20',
+                          '-c', 'linear', '--cycles', '2000', '--fine-steps', '10', '--hosts',
                           'netns', '--out', str(out)], cwd=REPO, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
@@ -85,6 +85,7 @@ def test_a_stopped_or_killed_run_leaves_no_namespace(tmp_path, sig):
         assert p.poll() is None and time.monotonic() < deadline, p.stderr.read()
         time.sleep(0.1)
     time.sleep(2.0)
+    assert p.poll() is None, p.stderr.read()
     p.send_signal(sig)
     p.wait(timeout=60)
     if sig == signal.SIGKILL:
@@ -98,7 +99,7 @@ def test_a_stopped_or_killed_run_leaves_no_namespace(tmp_path, sig):
     assert not [n for n, pid in our_namespaces() if pid == p.pid]
 
 
-@pytest.mark.skipif(shutil.which('nft') is None, reason='nftables (nft) is not installed')
+@pytest.mark.skipif(not HAVE_NFT, reason='nftables (nft) is not installed')
 def test_wall_run_across_hosts_with_loss_both_ways_completes(tmp_path):
     # the fast-repair profile (hybrid_common.dds) resends a lost sample within milliseconds
     run = _run(clock='wall', cycles=2.0, link='loss=5')
@@ -108,6 +109,26 @@ def test_wall_run_across_hosts_with_loss_both_ways_completes(tmp_path):
     # a lost packet costs a resend, not a period: the realised delay stays within T of tau
     assert tm['delay']['p50'] < run.loop.tau + 0.25 * run.loop.period
     assert tm['delay']['max'] < run.loop.tau + 1.0 * run.loop.period
+    # the identified dominant root agrees with the exact model at the realised mean delay,
+    # within what the delay's own spread moves that root (three standard deviations of the
+    # delay, through the model's sensitivity, plus 2 % for the fit over a short window)
+    from compensators import roots
+    from hybrid_tools.analysis import analyze
+    res = analyze(read_recording(s['file']))
+    loop, d = run.loop, res['timing']['delay']
+    t_real = res['timing']['period']['mean']
+
+    def upper(s):                                   # the upper one of a conjugate pair
+        return complex(s.real, abs(s.imag))
+
+    def dominant(delay):
+        r = roots(loop.with_design_pinned(delay / t_real, period=t_real))
+        return upper(r.s[int(np.argmax(np.abs(r.z)))])
+    s0 = dominant(d['mean'])
+    h = max(3.0 * d['std'], 1e-4)
+    sens = max(abs(dominant(d['mean'] + h) - s0), abs(dominant(max(d['mean'] - h, 0.0)) - s0))
+    ident = upper(complex(*res['dominant']['identified']))
+    assert abs(ident - s0) <= sens + 0.02 * abs(s0), (ident, s0, sens)
 
 
 def test_an_outage_mid_run_is_survived_and_counted(tmp_path):
@@ -181,16 +202,7 @@ def test_added_delay_beyond_the_margin_destabilises_as_predicted(tmp_path):
     assert small['identified']['spectral_radius'] < 1.0 < large['identified']['spectral_radius']
 
 
-def test_lockstep_through_the_link_emulator_with_jitter_is_exact(tmp_path):
-    run = _run(link='delay=5ms,jitter=5ms,seed=7')
-    s = run_loop(run, str(tmp_path / 'j.mcap'))
-    assert s['outcome'] == 'done'
-    rec = read_recording(s['file'])
-    assert rec.config.link == 'delay=0.005,jitter=0.005,seed=7'
-    _matches_reference(rec, run.loop)
-
-
-@pytest.mark.skipif(shutil.which('nft') is None, reason='nftables (nft) is not installed')
+@pytest.mark.skipif(not HAVE_NFT, reason='nftables (nft) is not installed')
 def test_best_effort_loop_readers_under_loss(tmp_path):
     # the plant takes what arrives and never waits for a resend; the recorder still reads
     # every message reliably, so the recording is whole and says what the plant missed
