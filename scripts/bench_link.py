@@ -10,9 +10,9 @@ Prints, from one invocation:
 * the realised release delay (p50, p99, max) and the late holds of a wall-clock run at
   T = 20 ms across hosts, without a fault and with 5 % loss both ways;
 * the QoS table: wall runs across hosts at T = 100 ms wall, for each fault (none, 5 % loss,
-  a 0.5 s outage) and each loop reader (reliable with the fast-repair timers, reliable with
-  Fast DDS's default timers, best effort): realised delay p50 / p99, late holds, outputs the
-  plant never applied, and the outcome.
+  a 0.5 s outage) and each loop reader (reliable, history 5 000, with the fast-repair timers
+  and with Fast DDS's default timers; reliable with a history of one; best effort): realised
+  delay p50 / p99, late holds, outputs the plant never applied, and the outcome.
 """
 
 import json
@@ -114,10 +114,11 @@ def main():
         print('| fault | loop reader | delay p50 / p99 (T) | late holds | not applied | outcome |')
         print('|---|---|---|---:|---:|---|')
         for link in ('', 'loss=5', 'outage=5:0.5'):
-            for reader, fast in (('reliable', True), ('reliable', False), ('best_effort', True)):
+            for reader, fast in (('reliable', True), ('reliable', False),
+                                 ('reliable_newest', True), ('best_effort', True)):
                 p50, p99, holds, lost, n, outcome = qos_row(tmp, link, reader, fast)
-                name = reader + (' (fast repair)' if fast and reader == 'reliable' else
-                                 ' (default timers)' if reader == 'reliable' else '')
+                name = reader + ('' if reader == 'best_effort' else
+                                 ' (fast repair)' if fast else ' (default timers)')
                 print(f'| {link or "none"} | {name} | {p50:.3f} / {p99:.3f} | {holds} | {lost} '
                       f'of {n} | {outcome} |', flush=True)
     return 0

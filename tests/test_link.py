@@ -37,3 +37,12 @@ def test_values():
 def test_bad_settings(kw, needle):
     with pytest.raises(ConfigError, match=needle):
         RunConfig(loop=LOOP, **kw)
+
+
+@pytest.mark.parametrize('reader', ['reliable', 'reliable_newest', 'best_effort'])
+def test_loop_readers_of_wall_runs(reader):
+    run = RunConfig(loop=LOOP, clock='wall', loop_reader=reader)
+    assert RunConfig.from_dict(run.to_dict()).loop_reader == reader
+    if reader != 'reliable':
+        with pytest.raises(ConfigError, match='lockstep run waits'):
+            RunConfig(loop=LOOP, clock='lockstep', loop_reader=reader)

@@ -15,9 +15,9 @@ from compensators.sim import AnalogPlant
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (BEST_EFFORT_LOOP_QOS, declare_node_parameters,
-                               declare_run_config, DIAG_QOS, init_or_report, LATCHED_QOS,
-                               LOOP_QOS, make_thread_realtime, pack, status_json, unpack)
+from hybrid_common.ros import (declare_node_parameters, declare_run_config, DIAG_QOS,
+                               init_or_report, LATCHED_QOS, LOOP_QOS, loop_reader_qos,
+                               make_thread_realtime, pack, status_json, unpack)
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER, EXIT_SIGNAL
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -55,8 +55,8 @@ class AnalogPlantNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
         self.pub_clock = (self.create_publisher(Clock, tp.CLOCK, LOOP_QOS)
                           if self.run.clock == 'lockstep' else None)
-        reader = BEST_EFFORT_LOOP_QOS if self.run.loop_reader == 'best_effort' else LOOP_QOS
-        self.sub_out = self.create_subscription(JointState, tp.OUTPUT, self.on_output, reader)
+        self.sub_out = self.create_subscription(JointState, tp.OUTPUT, self.on_output,
+                                                loop_reader_qos(self.run))
         self.recorder_ready = not self.wait_for_recorder
         self.sub_ready = self.create_subscription(Bool, tp.READY, self.on_ready, LATCHED_QOS)
         self.sub_ack = self.create_subscription(JointState, tp.ACK, self.on_ack, LATCHED_QOS)

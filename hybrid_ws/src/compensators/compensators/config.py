@@ -547,7 +547,7 @@ class RunConfig:
     link : str
         Faults of the computer-plant link (:class:`~compensators.link.LinkFaults`; canonical
         text kept); needs ``hosts='netns'``.
-    loop_reader : {'reliable', 'best_effort'}
+    loop_reader : {'reliable', 'reliable_newest', 'best_effort'}
         How the plant reads the outputs and the computer the states in a wall run (lockstep
         needs ``reliable``: it waits for every message).
 

@@ -20,9 +20,10 @@ CLOCKS = ('lockstep', 'wall')
 #: where a run's nodes run: all on this host, or each in a network namespace of its own
 HOSTS = ('local', 'netns')
 #: how the loop's receivers (the plant's outputs, the computer's states) read in a wall run:
-#: every message, repaired when lost, or the newest that arrives (what is lost stays lost);
-#: the recorder always reads reliably
-LOOP_READERS = ('reliable', 'best_effort')
+#: every message, repaired when lost (history depth 5 000); reliable with a history of one (a
+#: repair older than what has arrived is not kept); or the newest that arrives (what is lost
+#: stays lost); the recorder always reads reliably
+LOOP_READERS = ('reliable', 'reliable_newest', 'best_effort')
 #: what the stability guard does on ALARM ('' runs no guard); ``fallback:COMPENSATOR`` and
 #: ``fallback:auto`` switch the computer's compensator (:class:`~compensators.config.GuardPolicy`)
 GUARD_POLICIES = ('', 'warn', 'stop', 'fallback:COMPENSATOR', 'fallback:auto')
@@ -105,7 +106,8 @@ RUN_PARAMETERS = (
                'none; needs hosts netns)'),
     Param('loop_reader', 'str', 'reliable', choices=LOOP_READERS,
           text='how the plant reads outputs and the computer states in a wall run: reliable '
-               '(every message, repaired when lost) or best_effort (what is lost stays lost)'),
+               '(every message, repaired when lost), reliable_newest (reliable, history depth '
+               '1) or best_effort (what is lost stays lost)'),
 )
 
 _BY_NAME = {p.name: p for p in RUN_PARAMETERS}

@@ -28,9 +28,9 @@ from compensators.sim import DigitalComputer
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (BEST_EFFORT_LATEST_QOS, declare_run_config, DIAG_QOS,
-                               exit_when_done_alone, init_or_report, LATCHED_QOS, LATEST_QOS,
-                               LOOP_QOS, make_thread_realtime, pack, status_json, unpack)
+from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone,
+                               init_or_report, LATCHED_QOS, LOOP_QOS, loop_reader_qos,
+                               make_thread_realtime, pack, status_json, unpack)
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
 import numpy as np
 import rclpy
@@ -73,8 +73,7 @@ class DigitalComputerNode(Node):
             self.io_node = rclpy.create_node(tp.COMPUTER + '_io',
                                              context=self.context)
             self.sub_state = self.io_node.create_subscription(
-                JointState, tp.STATE, lambda m: None,
-                BEST_EFFORT_LATEST_QOS if self.run.loop_reader == 'best_effort' else LATEST_QOS)
+                JointState, tp.STATE, lambda m: None, loop_reader_qos(self.run, latest=True))
         self.sub_status = self.create_subscription(String, tp.STATUS, self.on_status, LATCHED_QOS)
         self.pub_status = self.create_publisher(String, tp.STATUS, LATCHED_QOS)
         self.latest = None

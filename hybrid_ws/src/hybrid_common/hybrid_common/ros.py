@@ -36,6 +36,21 @@ BEST_EFFORT_LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
 BEST_EFFORT_LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                                     history=HistoryPolicy.KEEP_LAST, depth=1,
                                     durability=DurabilityPolicy.VOLATILE)
+#: the plant's output reader with ``loop_reader='reliable_newest'``: reliable, history of one
+NEWEST_LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                             history=HistoryPolicy.KEEP_LAST, depth=1,
+                             durability=DurabilityPolicy.VOLATILE)
+
+
+def loop_reader_qos(run, latest=False):
+    """Return the profile of a loop receiver (``latest``: the computer's newest-state reader)."""
+    mode = run.loop_reader
+    if mode == 'best_effort':
+        return BEST_EFFORT_LATEST_QOS if latest else BEST_EFFORT_LOOP_QOS
+    if mode == 'reliable_newest':
+        return LATEST_QOS if latest else NEWEST_LOOP_QOS
+    return LATEST_QOS if latest else LOOP_QOS
+
 
 #: QoS of every recorded topic (the recorder subscribes with it, replay publishes with it)
 TOPIC_QOS = {tp.STATE: LOOP_QOS, tp.APPLIED: LOOP_QOS, tp.OUTPUT: LOOP_QOS, tp.CLOCK: LOOP_QOS,
