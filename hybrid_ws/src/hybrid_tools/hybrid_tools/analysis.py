@@ -8,7 +8,7 @@ Hankel singular values drop most above a noise floor set by the clock (rounding 
 lockstep, timing jitter for wall runs); the fit is never given the analytic roots.
 """
 
-from compensators import ConfigError, LoopConfig
+from compensators import ConfigError
 from compensators.guard import GuardSettings
 from compensators.identify import fit_residual, IdentificationError, identify_modes
 from compensators.loop import z_to_s
@@ -461,10 +461,8 @@ def windowed_roots(rec, o, period, rel_tol, window=None):
         key = (int(laws[k]), mq, ma)
         if key not in models:
             here = loop.with_compensator(run.compensators[key[0]]).at(t)
-            if period != loop.period:
-                here = LoopConfig(mq=here.mq, ma=here.ma, period=period,
-                                  tau_over_t=here.tau_over_t, compensator=here.compensator,
-                                  q0=here.q0, alpha0=here.alpha0)
+            if period != loop.period:      # the realised period, the design kept
+                here = here.with_design_pinned(here.tau_over_t, period=period)
             models[key] = analytic_roots(here).spectral_radius
         seg = sig[k - w + 1:k + 1]
         try:

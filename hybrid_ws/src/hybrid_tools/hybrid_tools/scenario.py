@@ -17,9 +17,11 @@ import os
 
 from compensators import LoopConfig, RunConfig
 from compensators.guard import simulate_guarded
+from compensators.sim import simulate
 import numpy as np
 
 from .analysis import analyze
+from .figures import scenario_figure
 from .launch import run_loop
 from .recording import read_recording
 
@@ -107,7 +109,6 @@ def run_scenario(name, out_dir, clock='lockstep', time_scale=1.0, force=False,
         res = analyze(rec)
         results.append((label, run, s, rec, res))
     summary = _summarise(sc, results)
-    from .figures import scenario_figure
     scenario_figure(sc, results, png)
     summary.update(figure=png, recordings=recs)
     with open(js, 'w') as fh:
@@ -133,10 +134,8 @@ def _summarise(sc, results):
                 'mq_at_fallback': g.get('mq_at_fallback'), 'verdict': res['verdict'],
                 'error': res['error'], 'wall_seconds': s['wall_seconds']}
         if run.clock == 'lockstep':
-            tr, _ = simulate_guarded(run) if run.guard else (None, None)
-            if tr is None:
-                from compensators.sim import simulate
-                tr = simulate(loop, run.n_samples, overload=run.overload)
+            tr = (simulate_guarded(run)[0] if run.guard else
+                  simulate(loop, run.n_samples, overload=run.overload))
             alpha = rec.output['alpha'][np.argsort(rec.output['j'], kind='stable')]
             n = min(alpha.size, tr.alpha.size)
             scale = max(float(np.max(np.abs(tr.alpha[:n]))), 1e-300)
