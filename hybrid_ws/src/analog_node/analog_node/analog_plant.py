@@ -49,6 +49,8 @@ class AnalogPlantNode(Node):
         cfg = self.run.loop
         self.cfg = cfg
         self.plant = AnalogPlant(cfg)
+        self.state_names = cfg.model.states
+        self.state_layout = tp.state_fields(self.state_names)
         self.pub_state = self.create_publisher(JointState, tp.STATE, LOOP_QOS)
         self.pub_applied = self.create_publisher(JointState, tp.APPLIED, LOOP_QOS)
         self.pub_status = self.create_publisher(String, tp.STATUS, LATCHED_QOS)
@@ -75,7 +77,7 @@ class AnalogPlantNode(Node):
         self.waiting = None
         self.received = {}
         self.next_release = 0           # lockstep: the next output to apply
-        self._last_finite = (cfg.q0, cfg.alpha0)
+        self._last_finite = tuple(float(v) for v in cfg.x0)
         self.seq = 0
         self.applied_seq = 0
         self.outputs_received = 0
@@ -141,18 +143,18 @@ class AnalogPlantNode(Node):
                 self._apply(j, d['y'], t)
 
     def publish_state(self, sample_j):
-        q, al = self.plant.measured()
+        x = self.plant.measured()
         u, mom = self.plant.input_at(), self.plant.applied_moment()
-        if all(map(math.isfinite, (q, al, u, mom))):
-            self._last_finite = (q, al)
-            over = not (abs(q) <= self.run.overload and abs(al) <= self.run.overload)
+        if all(map(math.isfinite, x + (u, mom))):
+            self._last_finite = x
+            over = not all(abs(v) <= self.run.overload for v in x)
         else:
             # never publish a non-finite value: it is an overload at the last finite state
             self.nonfinite, over = True, True
-            (q, al), u, mom = self._last_finite, 0.0, 0.0
+            x, u, mom = self._last_finite, 0.0, 0.0
         t = self.plant.t
-        self.pub_state.publish(pack(tp.STATE_FIELDS, (
-            t, q, al, u, mom, self.seq, sample_j, 1.0 if over else 0.0, self.held_j), t))
+        self.pub_state.publish(pack(self.state_layout, (t,) + x + (
+            u, mom, self.seq, sample_j, 1.0 if over else 0.0, self.held_j), t))
         self.seq += 1
         if sample_j >= 0:
             self.samples_flagged += 1
@@ -327,11 +329,12 @@ class AnalogPlantNode(Node):
 
     def stop_overload(self):
         self.finished = True
-        q, al = self.plant.measured()
-        self.get_logger().error(f'OVERLOAD at t = {self.plant.t:.6g}: Q = {q:.4g}, '
-                                f'alpha = {al:.4g} (limit {self.run.overload:g}); stopping')
+        x = dict(zip(self.state_names, self.plant.measured()))
+        where = ', '.join(f'{k} = {v:.4g}' for k, v in x.items())
+        self.get_logger().error(f'OVERLOAD at t = {self.plant.t:.6g}: {where} '
+                                f'(limit {self.run.overload:g}); stopping')
         self.publish_diag()
-        self.publish_status('overload', q=q, alpha=al)
+        self.publish_status('overload', x=x)
         return EXIT_OVERLOAD
 
     # ---- wall clock --------------------------------------------------------------------

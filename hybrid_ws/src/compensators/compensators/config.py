@@ -7,6 +7,7 @@ is simulated is exactly what is analysed.
 """
 
 from dataclasses import dataclass, field
+import json
 import math
 
 import numpy as np
@@ -15,10 +16,12 @@ from .design import munroe, PRESETS
 from .link import LinkFaults
 from .params import (check_value, CLOCKS, finite_number, GUARD_POLICIES, MAX_STATES,
                      MAX_WALL_SECONDS, param, STATE_MESSAGE_BYTES)
+from .plant import PITCH, plant_spec, PlantError
 from .schedule import Schedule
 
 __all__ = ['ConfigError', 'Compensator', 'LoopConfig', 'RunConfig', 'CLOCKS', 'parse_compensator',
-           'COMPENSATOR_HELP', 'KINDS', 'GuardPolicy', 'SWITCHABLE_KINDS', 'AUTO_FALLBACKS']
+           'COMPENSATOR_HELP', 'KINDS', 'GuardPolicy', 'SWITCHABLE_KINDS', 'AUTO_FALLBACKS',
+           'STANDARD_COMPENSATORS', 'standard_compensators']
 
 
 class ConfigError(ValueError):
@@ -37,6 +40,24 @@ SWITCHABLE_KINDS = ('filter', 'input')
 #: what ``fallback:auto`` chooses from (those of them the run's delay allows)
 AUTO_FALLBACKS = ('delay', 'linear', 'quadratic', 'input', 'munroe:taps=3,degree=1',
                   'munroe:taps=4,degree=1', 'munroe:taps=4,degree=2')
+
+
+#: the compensators a side-by-side comparison (compare, margin --all, atlas, advise) covers
+STANDARD_COMPENSATORS = ('ideal', 'delay', 'linear', 'quadratic', 'miura-iwata', 'foh', 'input',
+                         'corrected', 'corrected:mq=0,ma=-0.5')
+
+
+def standard_compensators(loop):
+    """Those of :data:`STANDARD_COMPENSATORS` the loop's plant takes (canonical names)."""
+    out = []
+    for spec in STANDARD_COMPENSATORS:
+        try:
+            loop.replace(compensator=spec, schedule=None,
+                         tau_over_t=0.0 if spec == 'ideal' else loop.tau_over_t)
+        except ConfigError:
+            continue
+        out.append(spec)
+    return tuple(out)
 
 
 def _finite(name, value, lo=None, hi=None):
@@ -216,36 +237,60 @@ class LoopConfig:
     Parameters
     ----------
     mq : float
-        Damping derivative M_Q (1/s), ``<= 0``.
+        Damping derivative M_Q (1/s), ``<= 0`` (the pitch plant's; None for another plant).
     ma : float
-        Stiffness derivative M_alpha (1/s^2), ``< 0``.
+        Stiffness derivative M_alpha (1/s^2), ``< 0`` (the pitch plant's; default -1).
     period : float
         Sample period T (problem seconds), ``> 0``.
     tau_over_t : float
         Computation delay as a multiple of T, ``>= 0`` (fractional and several samples allowed).
     compensator : Compensator or str
     q0, alpha0 : float
-        Initial state (defaults Q = 0, alpha = 1, as in the paper-style runs).
+        Initial state of the pitch plant (defaults Q = 0, alpha = 1, as in the paper-style
+        runs); another plant starts from its document's ``initial``.
     schedule : Schedule or str, optional
         Gains that change with problem time (:mod:`compensators.schedule`); ``mq``/``ma``
         must then equal the schedule's values at t = 0.  Every breakpoint is checked like
         ``mq``/``ma``.  With a schedule, ``corrected`` without an explicit analog model
-        follows the scheduled gains.
+        follows the scheduled gains.  Pitch plant only.
+    plant : PlantSpec or str, optional
+        The plant (:mod:`compensators.plant`): None or ``pitch`` for the paper's loop, whose
+        parameters are ``mq`` and ``ma``; a preset name, a document or its canonical text
+        otherwise.
+    plant_params : mapping or tuple of (name, value), optional
+        Values of the plant document's parameters (another plant than pitch).
 
     """
 
-    mq: float
-    ma: float = -1.0
+    mq: float = None
+    ma: float = None
     period: float = None
     tau_over_t: float = 1.0
     compensator: Compensator = field(default_factory=lambda: parse_compensator('delay'))
-    q0: float = 0.0
-    alpha0: float = 1.0
+    q0: float = None
+    alpha0: float = None
     schedule: Schedule = None
+    plant: object = None
+    plant_params: tuple = ()
 
     def __post_init__(self):
         comp = parse_compensator(self.compensator)
         object.__setattr__(self, 'compensator', comp)
+        try:
+            spec = plant_spec(self.plant)
+        except PlantError as e:
+            raise ConfigError(str(e)) from None
+        object.__setattr__(self, 'plant', spec)
+        if not spec.is_pitch:
+            self._init_general(spec, comp)
+            return
+        if self.plant_params:
+            raise ConfigError("the pitch plant's parameters are mq (M_Q) and ma (M_alpha)")
+        if self.mq is None:
+            raise ConfigError('mq (M_Q) must be given')
+        object.__setattr__(self, 'ma', -1.0 if self.ma is None else self.ma)
+        object.__setattr__(self, 'q0', 0.0 if self.q0 is None else self.q0)
+        object.__setattr__(self, 'alpha0', 1.0 if self.alpha0 is None else self.alpha0)
         ma, mq = _gain('ma', self.ma), _gain('mq', self.mq)
         sched = self.schedule
         if not isinstance(sched, Schedule):
@@ -289,6 +334,90 @@ class LoopConfig:
                 spec='corrected' + (':' + kv if kv else ''), kind='corrected', mq_hat=mqh,
                 ma_hat=mah))
 
+    def _init_general(self, spec, comp):
+        """Validate a loop of a plant other than pitch (its parameters, no pitch fields)."""
+        name = spec.name
+        for field_name in ('mq', 'ma', 'q0', 'alpha0'):
+            if getattr(self, field_name) is not None:
+                raise ConfigError(f'{field_name} belongs to the pitch plant; plant {name} takes '
+                                  f'its own parameters ({", ".join(spec.parameter_names)})')
+        if self.schedule:
+            raise ConfigError(f'gain schedules are for the pitch plant; plant {name} has none')
+        object.__setattr__(self, 'schedule', None)
+        raw = self.plant_params
+        pairs = raw.items() if isinstance(raw, dict) else raw
+        try:
+            params = spec.params(dict(pairs))
+            model = spec.resolve(params)
+        except (PlantError, TypeError, ValueError) as e:
+            raise ConfigError(str(e)) from None
+        object.__setattr__(self, 'plant_params', tuple(
+            (k, v) for k, v in params.items() if v != dict(spec.defaults)[k]))
+        object.__setattr__(self, '_model', model)
+        if comp.kind == 'corrected' and (comp.mq_hat is not None or comp.ma_hat is not None):
+            raise ConfigError(f"corrected:mq=,ma= name the pitch plant's gains; plant {name} "
+                              'takes plain corrected (its analog model is its own law)')
+        if comp.kind == 'corrected' and model.dynamic_law:
+            raise ConfigError(f'corrected needs a static law m = K y; plant {name} has a '
+                              'discrete law with states of its own')
+        if self.period is None:
+            raise ConfigError('period T (or samples per cycle) must be given')
+        t = _check('period', _finite('period', self.period), 'period T')
+        if t <= 0:
+            raise ConfigError(f'period T must be > 0, got {t!r}')
+        r = _finite('tau/T', self.tau_over_t)
+        if r < 0:
+            raise ConfigError(f'tau/T must be >= 0, got {r!r}')
+        r = _check('tau_over_t', r, 'tau/T')
+        if comp.preset == 'ideal' and r != 0:
+            raise ConfigError('compensator ideal means no computation delay; tau/T must be 0, '
+                              f'got {r!r}')
+        object.__setattr__(self, 'period', t)
+        object.__setattr__(self, 'tau_over_t', r)
+
+    @property
+    def model(self):
+        """Return the plant at this loop's parameters (:class:`~compensators.plant.Plant`)."""
+        m = getattr(self, '_model', None)
+        if m is None:
+            m = PITCH.resolve({'mq': self.mq, 'ma': self.ma})
+            object.__setattr__(self, '_model', m)
+        return m
+
+    @property
+    def is_pitch(self):
+        """Tell whether the plant is the paper's pitch loop."""
+        return self.plant.is_pitch
+
+    @property
+    def plant_text(self):
+        """Short label of the plant and its parameters (pitch: 'M_Q=-1 M_alpha=-1')."""
+        if self.is_pitch:
+            return f'M_Q={self.mq:g} M_alpha={self.ma:g}'
+        changed = ', '.join(f'{k}={v:g}' for k, v in self.plant_params)
+        return f'plant {self.plant.name}' + (f' ({changed})' if changed else '')
+
+    @property
+    def short_label(self):
+        """Return the plant in a few characters (pitch: 'M_Q=-1'; else :attr:`plant_text`)."""
+        return f'M_Q={self.mq:g}' if self.is_pitch else self.plant_text
+
+    @property
+    def x0(self):
+        """Return the initial plant state (pitch: (q0, alpha0))."""
+        if self.is_pitch:
+            return np.array([self.q0, self.alpha0], dtype=float)
+        return self.model.x0.copy()
+
+    def replace(self, **changes):
+        """Return the same loop with some constructor fields changed."""
+        kw = {'mq': self.mq, 'ma': self.ma, 'period': self.period,
+              'tau_over_t': self.tau_over_t, 'compensator': self.compensator, 'q0': self.q0,
+              'alpha0': self.alpha0, 'schedule': self.schedule, 'plant': self.plant,
+              'plant_params': self.plant_params}
+        kw.update(changes)
+        return LoopConfig(**kw)
+
     # ---- the schedule ---------------------------------------------------------------------
     def gains_at(self, t):
         """(M_Q, M_alpha) at problem time ``t`` (constant without a schedule)."""
@@ -319,19 +448,19 @@ class LoopConfig:
 
     def with_compensator(self, compensator):
         """Return the same loop (gains, schedule, timing, initial state), another compensator."""
-        return LoopConfig(mq=self.mq, ma=self.ma, period=self.period, tau_over_t=self.tau_over_t,
-                          compensator=compensator, q0=self.q0, alpha0=self.alpha0,
-                          schedule=self.schedule)
+        return self.replace(compensator=compensator)
 
     # ---- derived quantities -------------------------------------------------------------
     @property
     def wn(self):
-        """Continuous natural frequency sqrt(-M_alpha) (rad/s)."""
-        return math.sqrt(-self.ma)
+        """Natural frequency samples per cycle count: sqrt(-M_alpha) for pitch (rad/s)."""
+        if self.is_pitch:
+            return math.sqrt(-self.ma)
+        return self.model.wn
 
     @property
     def zeta(self):
-        """Continuous damping ratio -M_Q / (2 wn)."""
+        """Continuous damping ratio -M_Q / (2 wn) (pitch plant)."""
         return -self.mq / (2.0 * self.wn)
 
     @property
@@ -371,9 +500,7 @@ class LoopConfig:
             spec = f'{comp.kind}:lead={self.k_comp / period!r}'
         else:
             spec = comp
-        return LoopConfig(mq=self.mq, ma=self.ma, period=period, tau_over_t=tau_over_t,
-                          compensator=spec, q0=self.q0, alpha0=self.alpha0,
-                          schedule=self.schedule)
+        return self.replace(period=period, tau_over_t=tau_over_t, compensator=spec)
 
     def sample_time(self, j):
         """Problem time of sample j, j T."""
@@ -394,27 +521,71 @@ class LoopConfig:
         return self.compensator.filter_coeffs(self.tau_over_t)
 
     def continuous_roots(self):
-        """Continuous roots M_Q/2 +- sqrt(M_alpha + M_Q^2/4) (complex array of 2)."""
+        """
+        Roots of the ideal continuous loop (complex array).
+
+        Pitch: M_Q/2 +- sqrt(M_alpha + M_Q^2/4); another plant: the eigenvalues of A + B K C.
+        """
+        if not self.is_pitch:
+            return self.model.continuous_roots()
         disc = complex(self.ma + self.mq * self.mq / 4.0)
         r = np.sqrt(disc)
         return np.array([self.mq / 2.0 + r, self.mq / 2.0 - r])
 
     def with_samples_per_cycle(self, n):
         """Copy at another sample rate (same tau/T)."""
+        if not self.is_pitch:
+            return self.replace(period=_period_for(self.wn, n))
         return LoopConfig.make(self.mq, self.ma, samples_per_cycle=n, tau_over_t=self.tau_over_t,
                                compensator=self.compensator, q0=self.q0, alpha0=self.alpha0,
                                schedule=self.schedule)
 
+    def with_plant_params(self, **params):
+        """Copy with plant parameters changed (pitch: mq, ma), the period kept."""
+        if self.is_pitch:
+            return self.replace(**params)
+        return self.replace(plant_params=dict(self.plant_params, **params))
+
     @classmethod
     def make(cls, mq=None, ma=None, samples_per_cycle=None, period=None, tau_over_t=None,
-             compensator='delay', q0=0.0, alpha0=1.0, schedule=None):
+             compensator='delay', q0=None, alpha0=None, schedule=None, plant=None,
+             plant_params=None):
         """
         Build from either a period or samples per cycle; tau/T defaults to 1 (0 for ideal).
 
         ``mq`` may be omitted when the schedule drives it (its value at t = 0 is taken);
-        ``ma`` likewise, and defaults to -1 otherwise.
+        ``ma`` likewise, and defaults to -1 otherwise.  Another plant than pitch takes its
+        parameters in ``plant_params``; without a period or samples per cycle it runs at its
+        document's period, if it gives one.
         """
         comp = parse_compensator(compensator)
+        try:
+            spec = plant_spec(plant)
+        except PlantError as e:
+            raise ConfigError(str(e)) from None
+        if not spec.is_pitch:
+            if (samples_per_cycle is not None) and (period is not None):
+                raise ConfigError('give exactly one of period T or samples per cycle')
+            cfg_t = cls(plant=spec, plant_params=plant_params or (), mq=mq, ma=ma,
+                        compensator=comp, q0=q0, alpha0=alpha0, schedule=schedule,
+                        period=1.0 if period is None else period,
+                        tau_over_t=0.0 if comp.preset == 'ideal' else 1.0)
+            if samples_per_cycle is not None:
+                n = _finite('samples per cycle', samples_per_cycle)
+                if n < 2:
+                    raise ConfigError(f'samples per cycle must be >= 2, got {n!r}')
+                period = _period_for(cfg_t.wn, n)
+            elif period is None:
+                period = cfg_t.model.period
+                if period is None:
+                    raise ConfigError('give exactly one of period T or samples per cycle')
+            if tau_over_t is None:
+                tau_over_t = 0.0 if comp.preset == 'ideal' else 1.0
+            return cfg_t.replace(period=period, tau_over_t=tau_over_t)
+        if plant_params:
+            raise ConfigError("the pitch plant's parameters are mq (M_Q) and ma (M_alpha)")
+        q0 = 0.0 if q0 is None else q0
+        alpha0 = 1.0 if alpha0 is None else alpha0
         if not isinstance(schedule, Schedule):
             schedule = Schedule.parse(schedule or '', error=ConfigError)
         if mq is None:
@@ -444,16 +615,38 @@ class LoopConfig:
                    q0=q0, alpha0=alpha0, schedule=schedule)
 
     def to_dict(self):
-        """Plain-JSON form (what recordings and node parameters carry)."""
+        """
+        Plain-JSON form (what recordings and node parameters carry).
+
+        The pitch plant is written as before (``plant`` ''); another plant carries its
+        document's canonical text and its parameters, and no pitch fields.
+        """
+        if not self.is_pitch:
+            return {'plant': self.plant.text, 'plant_params': json.dumps(
+                        dict(self.plant_params), sort_keys=True) if self.plant_params else '',
+                    'period': self.period, 'tau_over_t': self.tau_over_t,
+                    'compensator': self.compensator.spec, 'schedule': ''}
         return {'mq': self.mq, 'ma': self.ma, 'period': self.period,
                 'tau_over_t': self.tau_over_t, 'compensator': self.compensator.spec,
                 'q0': self.q0, 'alpha0': self.alpha0,
-                'schedule': '' if self.schedule is None else self.schedule.text()}
+                'schedule': '' if self.schedule is None else self.schedule.text(),
+                'plant': '', 'plant_params': ''}
 
     @classmethod
     def from_dict(cls, d):
         """Inverse of :meth:`to_dict`; raises :class:`ConfigError` on a missing or bad field."""
         try:
+            plant = d.get('plant', '')
+            if plant:
+                raw = d.get('plant_params', '')
+                try:
+                    params = json.loads(raw) if raw else {}
+                except ValueError:
+                    raise ConfigError(f'plant parameters are not JSON: {raw!r}') from None
+                if not isinstance(params, dict):
+                    raise ConfigError(f'plant parameters must be a mapping, got {raw!r}')
+                return cls(plant=plant, plant_params=params, period=d['period'],
+                           tau_over_t=d['tau_over_t'], compensator=d['compensator'])
             return cls(mq=d['mq'], ma=d['ma'], period=d['period'], tau_over_t=d['tau_over_t'],
                        compensator=d['compensator'], q0=d.get('q0', 0.0),
                        alpha0=d.get('alpha0', 1.0), schedule=d.get('schedule', ''))
@@ -578,6 +771,9 @@ class RunConfig:
         if self.loop_reader != 'reliable' and self.clock == 'lockstep':
             raise ConfigError('a lockstep run waits for every message: its loop readers must be '
                               'reliable (best_effort is for wall runs)')
+        if policy is not None and not self.loop.is_pitch:
+            raise ConfigError(f'the stability guard models the pitch plant only; plant '
+                              f'{self.loop.plant.name} runs without a guard')
         if policy is not None and policy.action == 'fallback':
             _check_fallback(self.loop, policy)
         if self.clock not in CLOCKS:
@@ -675,6 +871,16 @@ class RunConfig:
                        link=d.get('link', ''), loop_reader=d.get('loop_reader', 'reliable'))
         except KeyError as e:
             raise ConfigError(f'run configuration lacks field {e.args[0]!r}') from None
+
+
+def _period_for(wn, n):
+    """Sample period of ``n`` samples per cycle of ``wn``, checked against the table."""
+    period = 2.0 * math.pi / (wn * n)
+    p = param('period')
+    if not p.lo <= period <= p.hi:
+        raise ConfigError(f'samples per cycle {n:g} gives T = {period:.3g} s, outside the '
+                          f'allowed period {p.describe_range()} s')
+    return period
 
 
 def _usable(loop, comp):

@@ -413,8 +413,8 @@ def simulate_guarded(run, n_samples=None, settings=None):
                            auto=policy is not None and policy.auto)
     reports = []
 
-    def judge(j, t, q, alpha, m, law):
-        r = guard.add_sample(j, t, q, alpha, m, law)
+    def judge(j, t, x, m, law):
+        r = guard.add_sample(j, t, x[0], x[1], m, law)      # the pitch plant's (Q, alpha)
         reports.append(r)
         return r.switch_to
 

@@ -9,11 +9,13 @@ release instant of an output (tau = d T + f T, 0 <= f < 1):
 
 Each segment is integrated exactly (matrix exponential of the plant augmented with a
 constant-plus-ramp input), which gives ``x_{j+1} = Phi x_j + sum_l G_l y_{j-l}``.  With
-the digital side ``m_j = Kx x_j + h y_{j-d-1}`` and ``y_j = sum_k c_k m_{j-k}`` the loop is
-a linear recursion on the state
+the digital side ``m_j = Kx x_j + h y_{j-d-1} (+ the law's states)`` and
+``y_j = sum_k c_k m_{j-k}`` the loop is a linear recursion on the state
 
-    s_j = [Q_j, alpha_j, y_{j-1}, ..., y_{j-Ly}, m_{j-1}, ..., m_{j-n+1}]
+    s_j = [x_j, w_j, y_{j-1}, ..., y_{j-Ly}, m_{j-1}, ..., m_{j-n+1}]
 
+(x the plant state, w the digital law's own states if it has any; for the pitch plant
+x = (Q, alpha)),
 whose matrix (the loop matrix) has the closed-loop roots as eigenvalues.  Only the
 history actually used enters the state, so the loop matrix has no spurious zero roots.
 For tau = T and a filter it reproduces the paper's polynomial
@@ -31,25 +33,51 @@ import numpy as np
 from .linalg import expm
 
 __all__ = ['LoopModel', 'loop_model', 'loop_matrix', 'eigenvalues', 'z_to_s', 'delay_split',
-           'segment_maps', 'ZERO_TOL']
+           'segment_maps', 'ZERO_TOL', 'plant_ab', 'measurement', 'law_gains', 'analog_model']
 
 #: eigenvalues with modulus below this are treated as the structural zero roots
 ZERO_TOL = 1e-8
 
 
-def _plant_ab(cfg, periods):
-    p = periods.shape[0]
-    a = np.zeros((p, 2, 2))
-    a[:, 1, 0] = 1.0
+def analog_model(cfg):
+    """
+    Gains of the analog model of the law that ``corrected`` puts in the plant (p,), or None.
+
+    The pitch plant's ``corrected:mq=,ma=`` give it; otherwise it is the plant's own law.
+    """
     comp = cfg.compensator
-    if comp.kind == 'corrected':
-        a[:, 0, 0] = comp.mq_hat
-        a[:, 0, 1] = comp.ma_hat
-    b = np.zeros((p, 2))
-    b[:, 0] = 1.0
-    if comp.kind == 'miura-iwata':
-        b[:, 1] = periods * cfg.lead
+    if comp.kind != 'corrected':
+        return None
+    if cfg.is_pitch:
+        return np.array([comp.mq_hat, comp.ma_hat], dtype=float)
+    return cfg.model.k.copy()
+
+
+def plant_ab(cfg, periods):
+    """
+    Return (A, B) the analog side integrates, (P, n, n) and (P, n), for the compensator.
+
+    ``corrected`` adds the analog model of the law, A + B K_hat C; Miura-Iwata's modified
+    integrator takes B + k A B (its state is x + k A x, reported as C (x + k B u)).
+    """
+    model = cfg.model
+    p = periods.shape[0]
+    a = np.broadcast_to(model.a, (p,) + model.a.shape).copy()
+    khat = analog_model(cfg)
+    if khat is not None:
+        a = a + np.outer(model.b, _row(khat, model.c))[None, :, :]
+    b = np.broadcast_to(model.b, (p, model.n)).copy()
+    if cfg.compensator.kind == 'miura-iwata':
+        b = b + (periods * cfg.lead)[:, None] * (model.a @ model.b)[None, :]
     return a, b
+
+
+def _row(weights, rows):
+    """sum_i weights[i] * rows[i] over the first axis of ``rows`` (term by term, in order)."""
+    out = weights[0] * rows[0]
+    for i in range(1, len(weights)):
+        out = out + weights[i] * rows[i]
+    return out
 
 
 def segment_maps(a, b, h):
@@ -58,33 +86,49 @@ def segment_maps(a, b, h):
 
     Returns E, F0, F1 with x(h) = E x(0) + F0 u0 + F1 u1 (batched over the first axis).
     """
-    p = a.shape[0]
-    aug = np.zeros((p, 4, 4))
-    aug[:, :2, :2] = a
-    aug[:, :2, 2] = b
-    aug[:, 2, 3] = 1.0
+    p, n = a.shape[0], a.shape[-1]
+    aug = np.zeros((p, n + 2, n + 2))
+    aug[:, :n, :n] = a
+    aug[:, :n, n] = b
+    aug[:, n, n + 1] = 1.0
     e = expm(aug * h[:, None, None])
-    return e[:, :2, :2], e[:, :2, 2], e[:, :2, 3]
+    return e[:, :n, :n], e[:, :n, n], e[:, :n, n + 1]
+
+
+def measurement(cfg, periods):
+    """
+    Return how the digital law sees the sampled outputs: y_j = Cm x_j + dm u_now.
+
+    Returns Cm (P, p, n) and dm (P, p).  Input compensation extrapolates in the computer,
+    y + k C (A x + B u); Miura-Iwata's plant reports C (x + k B u) of its modified state.
+    """
+    model = cfg.model
+    p = periods.shape[0]
+    k = periods * cfg.lead
+    cm = np.broadcast_to(model.c, (p,) + model.c.shape).copy()
+    dm = np.zeros((p, model.c.shape[0]))
+    kind = cfg.compensator.kind
+    if kind == 'input':
+        cm = cm + k[:, None, None] * (model.c @ model.a)[None, :, :]
+    if kind in ('input', 'miura-iwata'):
+        dm = k[:, None] * (model.c @ model.b)[None, :]
+    return cm, dm
+
+
+def law_gains(cfg):
+    """Gains of the digital law on the sampled outputs (corrected: the law less its model)."""
+    khat = analog_model(cfg)
+    k = cfg.model.k
+    return k if khat is None else k - khat
 
 
 def _digital_gains(cfg, periods):
-    """Kx (P, 2) and the coefficient h (P,) of u_now = y_{j-d-1} in m_j."""
-    comp = cfg.compensator
-    p = periods.shape[0]
-    k = periods * cfg.lead
-    kx = np.empty((p, 2))
-    kx[:, 0] = cfg.mq
-    kx[:, 1] = cfg.ma
-    h = np.zeros(p)
-    if comp.kind == 'input':
-        kx[:, 0] = cfg.mq + cfg.ma * k
-        h = cfg.mq * k
-    elif comp.kind == 'miura-iwata':
-        h = cfg.mq * k                  # sampled Q is Q_int + k u_now
-    elif comp.kind == 'corrected':
-        kx[:, 0] = cfg.mq - comp.mq_hat
-        kx[:, 1] = cfg.ma - comp.ma_hat
-    return kx, h
+    """Kx (P, n) and the coefficient h (P,) of u_now = y_{j-d-1} in m_j, and Cm, dm."""
+    cm, dm = measurement(cfg, periods)
+    kv = law_gains(cfg)
+    kx = _row(kv, np.moveaxis(cm, 1, 0))
+    h = _row(kv, dm.T)
+    return kx, h, cm, dm
 
 
 def delay_split(tau_over_t):
@@ -105,10 +149,12 @@ class LoopModel:
         Loop matrix: s_{j+1} = matrix @ s_j.
     m_row, y_row : ndarray (P, S)
         m_j and y_j as rows on s_j.
-    meas_rows : ndarray (P, 2, S)
-        Sampled (Q, alpha) as seen by the digital side (Miura-Iwata reports Q_int + k u).
+    meas_rows : ndarray (P, n, S)
+        The plant state as the plant reports it at the sample (Miura-Iwata: x + k B u).
     ny, nm : int
         Lengths of the output and computed-value histories in the state.
+    n, nw : int
+        Plant states and the digital law's own states (the first n + nw entries of s).
 
     """
 
@@ -119,6 +165,8 @@ class LoopModel:
     meas_rows: np.ndarray
     ny: int
     nm: int
+    n: int = 2
+    nw: int = 0
 
     @property
     def size(self):
@@ -127,8 +175,7 @@ class LoopModel:
     def initial_state(self, cfg):
         """s_0 for the configured initial state with all histories zero."""
         s0 = np.zeros(self.size)
-        s0[0] = cfg.q0      # held input is zero before the first release, so Q_int = Q
-        s0[1] = cfg.alpha0
+        s0[:self.n] = cfg.x0    # the held input is zero before the first release
         return s0
 
 
@@ -151,7 +198,8 @@ def loop_model(cfg, periods=None):
     periods = np.atleast_1d(np.asarray(cfg.period if periods is None else periods, dtype=float))
     p = periods.shape[0]
     d, f = delay_split(cfg.tau_over_t)
-    a, b = _plant_ab(cfg, periods)
+    a, b = plant_ab(cfg, periods)
+    n = a.shape[-1]
     foh = cfg.compensator.kind == 'foh'
     c = np.asarray(cfg.coeffs, dtype=float)
 
@@ -161,8 +209,8 @@ def loop_model(cfg, periods=None):
         segs.append((f, d + 1, 1.0 - f))
     segs.append((1.0 - f, d, 0.0))
 
-    phi = np.broadcast_to(np.eye(2), (p, 2, 2)).copy()
-    g = {}                                            # lag -> (P, 2)
+    phi = np.broadcast_to(np.eye(n), (p, n, n)).copy()
+    g = {}                                            # lag -> (P, n)
     for frac, lag, sigma0 in segs:
         e, f0, f1 = segment_maps(a, b, periods * frac)
         phi = e @ phi
@@ -179,23 +227,28 @@ def loop_model(cfg, periods=None):
         for key, coef in u1.items():
             g[key] = g.get(key, 0.0) + f1 * (coef / periods)[:, None]
 
-    kx, hcoef = _digital_gains(cfg, periods)
+    kx, hcoef, cm, dm = _digital_gains(cfg, periods)
+    model = cfg.model
+    nw = model.n_law
     lag_now = d + 1
     lags = [key for key in g if key >= 1]
-    if np.any(hcoef != 0):
-        lags.append(lag_now)
+    if np.any(hcoef != 0) or (nw and np.any(dm != 0)) or cfg.compensator.kind == 'miura-iwata':
+        lags.append(lag_now)          # u_now enters m, the law's state or the report
     ny = max(lags) if lags else 0
     nm = c.size - 1
-    s = 2 + ny + nm
+    nx = n + nw
+    s = nx + ny + nm
 
     def iy(i):                        # column of y_{j-i}, i >= 1
-        return 1 + i
+        return nx - 1 + i
 
     def im(i):                        # column of m_{j-i}, i >= 1
-        return 1 + ny + i
+        return nx - 1 + ny + i
 
     m_row = np.zeros((p, s))
-    m_row[:, :2] = kx
+    m_row[:, :n] = kx
+    if nw:
+        m_row[:, n:nx] = model.law_c
     if ny >= lag_now:
         m_row[:, iy(lag_now)] += hcoef
     y_row = c[0] * m_row
@@ -203,12 +256,17 @@ def loop_model(cfg, periods=None):
         y_row[:, im(i)] += c[i]
 
     mat = np.zeros((p, s, s))
-    mat[:, :2, :2] = phi
+    mat[:, :n, :n] = phi
     for key, gl in g.items():
         if key == 0:
-            mat[:, :2, :] += gl[:, :, None] * y_row[:, None, :]
+            mat[:, :n, :] += gl[:, :, None] * y_row[:, None, :]
         else:
-            mat[:, :2, iy(key)] += gl
+            mat[:, :n, iy(key)] += gl
+    if nw:                            # w_{j+1} = law_a w_j + law_b (Cm x_j + dm u_now)
+        mat[:, n:nx, n:nx] = model.law_a
+        mat[:, n:nx, :n] = np.einsum('wi,pin->pwn', model.law_b, cm)
+        if ny >= lag_now:
+            mat[:, n:nx, iy(lag_now)] += np.einsum('wi,pi->pw', model.law_b, dm)
     if ny >= 1:
         mat[:, iy(1), :] = y_row
         for i in range(2, ny + 1):
@@ -218,13 +276,12 @@ def loop_model(cfg, periods=None):
         for i in range(2, nm + 1):
             mat[:, im(i), im(i - 1)] = 1.0
 
-    meas = np.zeros((p, 2, s))
-    meas[:, 0, 0] = 1.0
-    meas[:, 1, 1] = 1.0
+    meas = np.zeros((p, n, s))
+    meas[:, :, :n] = np.eye(n)
     if cfg.compensator.kind == 'miura-iwata':
-        meas[:, 0, iy(lag_now)] += periods * cfg.lead
+        meas[:, :, iy(lag_now)] += (periods * cfg.lead)[:, None] * model.b[None, :]
     return LoopModel(periods=periods, matrix=mat, m_row=m_row, y_row=y_row, meas_rows=meas,
-                     ny=ny, nm=nm)
+                     ny=ny, nm=nm, n=n, nw=nw)
 
 
 def loop_matrix(cfg):

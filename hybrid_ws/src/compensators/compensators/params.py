@@ -87,6 +87,11 @@ RUN_PARAMETERS = (
     Param('alpha0', 'float', 1.0, -1.0e6, 1.0e6, text='initial alpha (rad)'),
     Param('schedule', 'str', '',
           text="gains against problem time, 'mq=T:V,T:V,...[;ma=...]' ('' for constant gains)"),
+    Param('plant', 'str', '',
+          text="the plant document as canonical JSON ('' for the paper's pitch loop; see "
+               'compensators.plant)'),
+    Param('plant_params', 'str', '',
+          text="the plant's parameters as a JSON object ('' for the document's values)"),
     Param('clock', 'str', 'lockstep', choices=CLOCKS,
           text='lockstep (simulated /clock, deterministic) or wall (real timers)'),
     Param('time_scale', 'float', 1.0, 1.0e-3, 1.0e3,
@@ -112,7 +117,8 @@ RUN_PARAMETERS = (
 
 _BY_NAME = {p.name: p for p in RUN_PARAMETERS}
 #: fields of LoopConfig.to_dict / RunConfig.to_dict, in table order
-LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0', 'schedule')
+LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0', 'schedule',
+               'plant', 'plant_params')
 RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload', 'guard',
                             'hosts', 'link', 'loop_reader')
 

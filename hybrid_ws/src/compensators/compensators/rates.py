@@ -43,6 +43,9 @@ class Locus:
     z, s : ndarray (P, S) complex
         Roots (NaN where a structural zero root was dropped).
     principal : ndarray (P, S) bool
+    tracked : ndarray (P, R) int
+        For each continuous root (``continuous``), the index of the root that continues it.
+    continuous : ndarray (R,) complex
 
     """
 
@@ -51,6 +54,8 @@ class Locus:
     z: np.ndarray
     s: np.ndarray
     principal: np.ndarray
+    tracked: np.ndarray = None
+    continuous: np.ndarray = None
 
     @property
     def spectral_radius(self):
@@ -59,24 +64,41 @@ class Locus:
 
 def _track(z, z_start):
     """
-    Principal mask (P, S) following the two roots that start nearest ``z_start``.
+    Principal roots followed by continuation: an index array (P, R), root of each start.
 
-    ``z`` is ordered from the highest rate to the lowest; each step keeps the pair of
-    distinct roots closest to the previous principal pair.
+    ``z`` is ordered from the highest rate to the lowest; ``z_start`` (P, R) are where the
+    R continuous roots sit at each rate (exp(s_c T)).  Each step keeps, for every continuous
+    root, the distinct root closest to its previous principal root: for two roots the best
+    pair, for more the closest pairs taken first.
     """
     p, s = z.shape
-    mask = np.zeros((p, s), dtype=bool)
+    r = z_start.shape[1]
+    idx = np.zeros((p, r), dtype=int)
     zz = np.where(np.isnan(z), 1e9, z)
     prev = None
     off = ~np.eye(s, dtype=bool)
     for i in range(p):
         ref = z_start[i] if prev is None else prev
-        d0 = np.abs(zz[i] - ref[0])
-        d1 = np.abs(zz[i] - ref[1])
-        cost = np.where(off, d0[:, None] + d1[None, :], np.inf)
-        a, b = np.unravel_index(np.argmin(cost), cost.shape)
-        mask[i, a] = mask[i, b] = True
-        prev = (z[i, a], z[i, b])
+        if r == 2:
+            d0 = np.abs(zz[i] - ref[0])
+            d1 = np.abs(zz[i] - ref[1])
+            cost = np.where(off, d0[:, None] + d1[None, :], np.inf)
+            a, b = np.unravel_index(np.argmin(cost), cost.shape)
+            idx[i] = (a, b)
+        else:
+            dist = np.abs(ref[:, None] - zz[i][None, :])
+            for _ in range(min(r, s)):
+                a, b = np.unravel_index(np.argmin(dist), dist.shape)
+                idx[i, a] = b
+                dist[a, :] = np.inf
+                dist[:, b] = np.inf
+        prev = z[i, idx[i]]
+    return idx
+
+
+def _mask(idx, s):
+    mask = np.zeros((idx.shape[0], s), dtype=bool)
+    np.put_along_axis(mask, idx, True, axis=1)
     return mask
 
 
@@ -100,14 +122,19 @@ def locus(cfg, samples_per_cycle):
     periods = _periods(cfg, n_sorted)
     z = eigenvalues(cfg, periods)
     sc = cfg.continuous_roots()
+    if cfg.model.dynamic_law:
+        raise ValueError(f'plant {cfg.model.name} has a discrete law: its roots have no '
+                         'continuous counterparts to follow')
     z_start = np.exp(np.outer(periods, sc))
-    mask = _track(z, z_start)
+    idx = _track(z, z_start)
+    mask = _mask(idx, z.shape[1])
     # positions of the requested points in the sorted arrays
     inv = np.empty_like(order)
     inv[order] = np.arange(order.size)
     sel = inv[grid.size:]
     zr, mr, pr = z[sel], mask[sel], periods[sel]
-    return Locus(n=n_req, periods=pr, z=zr, s=z_to_s(zr, pr[:, None]), principal=mr)
+    return Locus(n=n_req, periods=pr, z=zr, s=z_to_s(zr, pr[:, None]), principal=mr,
+                 tracked=idx[sel], continuous=sc)
 
 
 def principal_measures(loc):
@@ -120,12 +147,7 @@ def principal_measures(loc):
     """
     s = np.where(loc.principal, loc.s, np.nan)
     pairs = np.array([row[m] for row, m in zip(s, loc.principal)])
-    prod = (pairs[:, 0] * pairs[:, 1]).real
-    ssum = (pairs[:, 0] + pairs[:, 1]).real
-    with np.errstate(invalid='ignore', divide='ignore'):
-        wn = np.where(prod > 0, np.sqrt(np.abs(prod)), np.nan)
-        zeta = -ssum / (2.0 * wn)
-    return wn, zeta
+    return _pair_measures(pairs[:, 0], pairs[:, 1])
 
 
 def _radius(cfg, n):
@@ -249,18 +271,7 @@ def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX):
     rng = {'tolerance': float(tolerance), 'n_min': float(n_min), 'n_max': float(n_max)}
     grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.001)) + 2)
     loc = locus(cfg, grid)
-    wn, zeta = principal_measures(loc)
-    wn_err = np.abs(wn / cfg.wn - 1.0)
-    if cfg.zeta > 0:
-        z_err = np.abs(zeta / cfg.zeta - 1.0)
-        z_tol = tolerance
-    else:
-        z_err = np.abs(zeta - cfg.zeta)
-        z_tol = tolerance / 10.0
-    rad = loc.spectral_radius
-    # worst normalised violation: <= 1 is accurate
-    score = np.fmax(np.fmax(wn_err / tolerance, z_err / z_tol), np.where(rad >= 1.0, np.inf, 0.0))
-    score = np.where(np.isnan(score), np.inf, score)
+    wn_err, z_err, score = accuracy_scores(cfg, loc, tolerance)
     bad = score > 1.0
     if not bad.any():
         return AccuracyBound(accurate_everywhere=True, **rng)
@@ -276,6 +287,79 @@ def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX):
         n_b = grid[i - 1]
     return AccuracyBound(samples_per_cycle=float(n_b), wn_error=float(wn_err[i - 1]),
                          zeta_error=float(z_err[i - 1]), **rng)
+
+
+def _modes(sc):
+    """
+    Group the continuous roots into modes: [(kind, indices)], kind 'pair' or 'real'.
+
+    Complex roots pair with their conjugates; the accuracy of a plant with oscillatory modes
+    is judged on those (its fast real roots, an actuator lag, say, are left out); a plant
+    without any is judged on its real roots.
+    """
+    used, modes = set(), []
+    for i, v in enumerate(sc):
+        if i in used or v.imag <= 0 or abs(v.imag) <= 1e-12 * max(1.0, abs(v)):
+            continue
+        j = min((k for k in range(len(sc)) if k != i and k not in used),
+                key=lambda k: abs(sc[k] - np.conj(v)))
+        used.update((i, j))
+        modes.append(('pair', (i, j)))
+    if not modes:
+        modes = [('real', (i,)) for i in range(len(sc))]
+    return modes
+
+
+def _pair_measures(s1, s2):
+    """Natural frequency and damping ratio of a root pair: wn^2 = s1 s2, 2 zeta wn = -(s1+s2)."""
+    prod, ssum = (s1 * s2).real, (s1 + s2).real
+    with np.errstate(invalid='ignore', divide='ignore'):
+        wn = np.where(prod > 0, np.sqrt(np.abs(prod)), np.nan)
+        zeta = -ssum / (2.0 * wn)
+    return wn, zeta
+
+
+def _mode_errors(wn, zeta, wn_c, zeta_c, tolerance):
+    """(wn error, zeta error, normalised score) of one mode against its continuous values."""
+    wn_err = np.abs(wn / wn_c - 1.0)
+    if zeta_c > 0:
+        z_err, z_tol = np.abs(zeta / zeta_c - 1.0), tolerance
+    else:
+        z_err, z_tol = np.abs(zeta - zeta_c), tolerance / 10.0
+    return wn_err, z_err, np.fmax(wn_err / tolerance, z_err / z_tol)
+
+
+def accuracy_scores(cfg, loc, tolerance):
+    """
+    Errors of the principal roots at each locus point: (wn error, zeta error, score).
+
+    The pitch plant: its principal pair's natural frequency and damping ratio against the
+    continuous ones.  Another plant: every oscillatory mode the same way (a plant without
+    one: each real root's relative error), the worst mode counting.  ``score`` <= 1 is
+    accurate (np.inf where unstable or undefined); errors are relative, for an undamped mode
+    the damping ratio's absolute error against ``tolerance / 10``.
+    """
+    if cfg.is_pitch:
+        wn, zeta = principal_measures(loc)
+        errs = [_mode_errors(wn, zeta, cfg.wn, cfg.zeta, tolerance)]
+    else:
+        sc = loc.continuous
+        s_tr = np.take_along_axis(loc.s, loc.tracked, axis=1)
+        errs = []
+        for kind, ii in _modes(sc):
+            c = sc[ii[0]]
+            if kind == 'pair':
+                wn, zeta = _pair_measures(s_tr[:, ii[0]], s_tr[:, ii[1]])
+                errs.append(_mode_errors(wn, zeta, abs(c), -c.real / abs(c), tolerance))
+            else:
+                e = np.abs(s_tr[:, ii[0]] / c - 1.0)
+                errs.append((e, np.zeros_like(e), e / tolerance))
+    wn_err, z_err, per_mode = (np.array(v).T for v in zip(*errs))
+    per_mode = np.where(np.isnan(per_mode), np.inf, per_mode)
+    rows = np.arange(per_mode.shape[0])
+    worst = np.argmax(per_mode, axis=1)
+    score = np.fmax(per_mode[rows, worst], np.where(loc.spectral_radius >= 1.0, np.inf, 0.0))
+    return wn_err[rows, worst], z_err[rows, worst], score
 
 
 @dataclass(frozen=True)

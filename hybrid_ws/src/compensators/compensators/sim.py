@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .linalg import expm
-from .loop import loop_model
+from .loop import _row, analog_model, law_gains, loop_model, plant_ab
 
 __all__ = ['AnalogPlant', 'DigitalComputer', 'simulate', 'Trajectory', 'ideal_solution',
            'iterate_loop', 'BUMPLESS_SAMPLES', 'MAX_TAPS']
@@ -23,10 +23,11 @@ class AnalogPlant:
     The analog side: exact integration of the plant for the input it holds.
 
     The input law follows the compensator: a staircase (zero-order hold), the first-order
-    hold ramp through the last two releases, the corrected-inputs analog model in the
-    plant's own feedback, or Miura-Iwata's modified integrator (Q reported as
-    Q_int + k u).  A corrected-inputs model that follows a gain schedule takes the gains
-    of each sample instant jT for the period [jT, (j+1)T).
+    hold ramp through the last two releases, the corrected-inputs analog model of the law in
+    the plant's own feedback (A + B K_hat C), or Miura-Iwata's modified integrator (its state
+    x' = x + k A x integrates with B + k A B and is reported as x' + k B u; for the pitch
+    plant Q_int + k u).  A corrected-inputs model that follows a gain schedule takes the
+    gains of each sample instant jT for the period [jT, (j+1)T).
 
     Parameters
     ----------
@@ -37,16 +38,18 @@ class AnalogPlant:
     def __init__(self, cfg):
         comp = cfg.compensator
         self.cfg = cfg
+        self.model = cfg.model
         self.period = cfg.period
         self.foh = comp.kind == 'foh'
         self.k = cfg.k_comp if comp.kind == 'miura-iwata' else 0.0
-        self.mhat = cfg.model_at(0.0)
+        self.mhat = cfg.model_at(0.0) if cfg.is_pitch else analog_model(cfg)
         # the model changes at sample instants only when it follows a schedule
         self.follow = self.mhat is not None and cfg.schedule is not None
         self.j_model = 0
+        self.b = plant_ab(cfg, np.array([cfg.period]))[1][0]
         self._set_model(self.mhat)
-        self.b = np.array([1.0, self.k])
-        self.x = np.array([cfg.q0, cfg.alpha0], dtype=float)   # [Q or Q_int, alpha]
+        self.x = np.array(cfg.x0, dtype=float)   # the plant state (Miura-Iwata: x + k A x)
+        self.kb = self.k * self.model.b          # what Miura-Iwata adds to the report per u
         self.t = 0.0
         self.y_cur = 0.0
         self.y_prev = 0.0
@@ -54,20 +57,23 @@ class AnalogPlant:
         self.releases = 0
 
     def _set_model(self, mhat):
-        a = np.array([[0.0, 0.0], [1.0, 0.0]])
+        model = self.model
+        a = model.a.copy()
         if mhat is not None:
-            a[0, 0], a[0, 1] = mhat
+            mhat = np.asarray(mhat, dtype=float)
+            a = a + np.outer(model.b, _row(mhat, model.c))
         self.mhat, self.a, self._cache = mhat, a, {}
 
     def _maps(self, h):
         m = self._cache.get(h)
         if m is None:
-            aug = np.zeros((4, 4))
-            aug[:2, :2] = self.a
-            aug[:2, 2] = self.b
-            aug[2, 3] = 1.0
+            n = self.a.shape[0]
+            aug = np.zeros((n + 2, n + 2))
+            aug[:n, :n] = self.a
+            aug[:n, n] = self.b
+            aug[n, n + 1] = 1.0
             e = expm(aug * h)
-            m = (e[:2, :2].copy(), e[:2, 2].copy(), e[:2, 3].copy())
+            m = (e[:n, :n].copy(), e[:n, n].copy(), e[:n, n + 1].copy())
             if len(self._cache) > 256:
                 self._cache.clear()
             self._cache[h] = m
@@ -111,15 +117,21 @@ class AnalogPlant:
         self.releases += 1
 
     def measured(self):
-        """(Q, alpha) as the analog side reports them (Miura-Iwata: Q_int + k u)."""
-        return float(self.x[0] + self.k * self.input_at()), float(self.x[1])
+        """
+        Return the state as the analog side reports it, a tuple of floats (pitch: (Q, alpha)).
+
+        Miura-Iwata reports x' + k B u (for the pitch plant Q_int + k u and alpha).
+        """
+        if self.k == 0.0:
+            return tuple(float(v) for v in self.x)
+        u = self.input_at()
+        return tuple(float(v + kb * u) for v, kb in zip(self.x, self.kb))
 
     def applied_moment(self):
-        """Moment acting on the plant now (model plus correction for corrected inputs)."""
+        """Input acting on the plant now (model plus correction for corrected inputs)."""
         u = self.input_at()
         if self.mhat is not None:
-            q, al = self.x
-            return float(self.mhat[0] * q + self.mhat[1] * al + u)
+            return float(_dot(self.mhat, _outputs(self.model, self.x)) + u)
         return float(u)
 
 
@@ -130,15 +142,33 @@ BUMPLESS_SAMPLES = 4
 MAX_TAPS = 12
 
 
+def _dot(w, v):
+    """Sum of w[i] * v[i] in order, in Python floats (the same rounding on every platform)."""
+    acc = w[0] * v[0]
+    for i in range(1, len(w)):
+        acc = acc + w[i] * v[i]
+    return acc
+
+
+def _outputs(model, x):
+    """C x as a tuple of floats (the state itself when C is the identity)."""
+    if model.identity_c:
+        return tuple(float(v) for v in x)
+    return tuple(float(_dot(row, x)) for row in model.c)
+
+
 class DigitalComputer:
     """
-    The digital side: m_j from the sampled state, then the output filter.
+    The digital side: m_j from the sampled outputs by the plant's law, then the output filter.
 
-    The plain values m_j = M_Q Q_j + M_alpha alpha_j are kept whatever the compensator, so a
-    switch (:meth:`switch`) to another digital-side law starts from the true history.  At the
-    switch sample the output is the old law's; the new law's difference from it is ramped out
-    over :data:`BUMPLESS_SAMPLES` samples.  That transient is an input to the loop, not
-    part of its recursion, so the loop's roots after the switch are the new law's.
+    The plain values m_j = K y_j (pitch: M_Q Q_j + M_alpha alpha_j) are kept whatever the
+    compensator, so a switch (:meth:`switch`) to another digital-side law starts from the true
+    history.  At the switch sample the output is the old law's; the new law's difference from
+    it is ramped out over :data:`BUMPLESS_SAMPLES` samples.  That transient is an input to the
+    loop, not part of its recursion, so the loop's roots after the switch are the new law's.
+    Input compensation extrapolates the outputs, C (x + k (A x + B u)), from the reported
+    state.  A discrete law (``law`` of the plant document) keeps a state of its own, advanced
+    with the outputs the law in use was given.
 
     Parameters
     ----------
@@ -151,6 +181,7 @@ class DigitalComputer:
 
     def __init__(self, cfg, compensators=None):
         self.cfg = cfg
+        self.model = cfg.model
         self.table = tuple(compensators) if compensators else (cfg.compensator,)
         if self.table[0].spec != cfg.compensator.spec:
             raise ValueError('the first compensator of the table must be the configured one')
@@ -161,7 +192,8 @@ class DigitalComputer:
         self.since_switch = BUMPLESS_SAMPLES
         self.switches = []                        # (sample j, from index, to index)
         self._law(0)
-        self.gq, self.ga = self._gains(0.0)
+        self.gains = self._gains(0.0)
+        self.w = np.zeros(self.model.n_law)       # the discrete law's own state
         self.hist = np.zeros(MAX_TAPS)            # plain m_j, m_{j-1}, ...
         self.samples = 0
 
@@ -175,6 +207,8 @@ class DigitalComputer:
             raise ValueError(f'{comp.spec}: more than {MAX_TAPS} filter taps')
 
     def _gains(self, t):
+        if not self.cfg.is_pitch:
+            return tuple(float(v) for v in law_gains(self.cfg))
         mq, ma = self.cfg.gains_at(t)
         mhat = self.cfg.model_at(t)
         if mhat is not None:                       # corrected inputs: the correction only
@@ -188,39 +222,57 @@ class DigitalComputer:
             raise ValueError(f'no compensator {i} (the table has {len(self.table)})')
         self.pending = None if i == self.active else i
 
-    def _output(self, q, alpha, u_now, m_plain):
+    def _extrapolated(self, x, u_now):
+        """Input compensation's outputs C (x + k (A x + B u))."""
+        a, b, k = self.model.a, self.model.b, self.k
+        xe = tuple(x[i] + k * (_dot(a[i], x) + b[i] * u_now) for i in range(len(x)))
+        return _outputs(self.model, xe)
+
+    def _law_out(self, y):
+        """Return m of the plant's law for outputs ``y`` at the law's present state."""
+        m = _dot(self.gains, y)
+        if self.model.dynamic_law:
+            m = float(self.model.law_c @ self.w) + m
+        return m
+
+    def _output(self, x, y, u_now, m_plain):
         """(m_j, y_j) of the law in use (the history already holds m_plain as its newest)."""
         if self.kind == 'input':
-            m = self.gq * (q + self.k * u_now) + self.ga * (alpha + self.k * q)
+            m = self._law_out(self._extrapolated(x, u_now))
             return m, m
         return m_plain, float(self.c @ self.hist[:self.c.size])
 
-    def compute(self, q, alpha, u_now=0.0, t=0.0):
+    def compute(self, x, u_now=0.0, t=0.0):
         """
-        Return (m_j, y_j) for a sample taken at problem time ``t``.
+        Return (m_j, y_j) for a sample of the reported state ``x`` taken at problem time ``t``.
 
         ``u_now`` is the output held at the sample instant; ``t`` matters only when the
         gains follow a schedule.
         """
         if self.cfg.schedule is not None:
-            self.gq, self.ga = self._gains(t)
-        m_plain = self.gq * q + self.ga * alpha
+            self.gains = self._gains(t)
+        x = tuple(float(v) for v in x)
+        y = _outputs(self.model, x)
+        m_plain = self._law_out(y)
         self.hist = np.roll(self.hist, 1)
         self.hist[0] = m_plain
         nxt = self.pending        # read once: a node may set it from another thread
         if nxt is not None:
-            _, y_old = self._output(q, alpha, u_now, m_plain)
+            _, y_old = self._output(x, y, u_now, m_plain)
             self.switches.append((self.samples, self.active, nxt))
             self.active, self.pending = nxt, None
             self._law(nxt)
-            _, y_new = self._output(q, alpha, u_now, m_plain)
+            _, y_new = self._output(x, y, u_now, m_plain)
             self.offset, self.since_switch = y_old - y_new, 0
-        m, y = self._output(q, alpha, u_now, m_plain)
+        m, out = self._output(x, y, u_now, m_plain)
+        if self.model.dynamic_law:
+            seen = self._extrapolated(x, u_now) if self.kind == 'input' else y
+            self.w = self.model.law_a @ self.w + self.model.law_b @ np.asarray(seen)
         if self.since_switch < BUMPLESS_SAMPLES:
-            y += self.offset * (1.0 - self.since_switch / BUMPLESS_SAMPLES)
+            out += self.offset * (1.0 - self.since_switch / BUMPLESS_SAMPLES)
             self.since_switch += 1
         self.samples += 1
-        return float(m), float(y)
+        return float(m), float(out)
 
 
 @dataclass
@@ -228,18 +280,33 @@ class Trajectory:
     """
     Sampled trajectory of a loop run (index j = sample number).
 
-    ``q``/``alpha`` are the sampled values the digital side used, ``m`` the computed values,
-    ``y`` the released outputs (released at ``t + tau``); ``switches`` the compensator
-    switches made, (sample j, from index, to index).
+    ``x`` holds the sampled states as the digital side received them (one column per state of
+    the plant, ``names``), ``m`` the computed values, ``y`` the released outputs (released at
+    ``t + tau``); ``switches`` the compensator switches made, (sample j, from index, to
+    index).  ``q`` and ``alpha`` are the pitch plant's two columns.
     """
 
     t: np.ndarray
-    q: np.ndarray
-    alpha: np.ndarray
+    x: np.ndarray
     m: np.ndarray
     y: np.ndarray
     overload_at: float = None
     switches: tuple = ()
+    names: tuple = ('Q', 'alpha')
+
+    @property
+    def q(self):
+        """Return the sampled Q (the pitch plant's first state)."""
+        return self.x[:, 0]
+
+    @property
+    def alpha(self):
+        """Return the pitch plant's second state, the sampled angle of attack."""
+        return self.x[:, 1]
+
+    def state(self, name):
+        """Return the column of the state called ``name``."""
+        return self.x[:, self.names.index(name)]
 
 
 def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_sample=None):
@@ -256,14 +323,15 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
     n_samples : int
         Samples to take (fewer when an overload stops the run).
     overload : float, optional
-        Stop when |Q| or |alpha| exceeds this (``overload_at`` gives the time).
+        Stop when a reported state's magnitude exceeds this (``overload_at`` gives the time).
     switches : sequence of (int, int)
         (sample j, compensator index): from sample j on the computer uses that law of
         ``compensators`` (:meth:`DigitalComputer.switch`), as a guard's fallback does.
     compensators : sequence of Compensator, optional
         The laws the switches name (e.g. ``RunConfig.compensators``).
     on_sample : callable, optional
-        ``on_sample(j, t, q, alpha, m, law)`` after each sample (``law``: the index in use);
+        ``on_sample(j, t, x, m, law)`` after each sample (``x``: the sampled state as a
+        tuple; ``law``: the index in use);
         a returned index is a switch from sample j + 1 on (how a guard in the loop acts,
         :func:`compensators.guard.simulate_guarded`).
 
@@ -276,7 +344,7 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
     comp = DigitalComputer(cfg, compensators)
     at = dict(switches)
     r = cfg.tau_over_t
-    ts, qs, als, ms, ys = [], [], [], [], []
+    ts, xs, ms, ys = [], [], [], []
     pending = []                                  # (time, y)
     over_at = None
     for j in range(n_samples):
@@ -286,56 +354,67 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
             plant.advance_to(tr)
             plant.release(y)
         plant.advance_to(t_s)
-        q, al = plant.measured()
-        if overload is not None and (abs(q) > overload or abs(al) > overload):
+        x = plant.measured()
+        if overload is not None and max(abs(v) for v in x) > overload:
             over_at = t_s
             break
         if j in at:
             comp.switch(at[j])
-        m, y = comp.compute(q, al, plant.input_at(), t_s)
-        ts.append(t_s), qs.append(q), als.append(al), ms.append(m), ys.append(y)
+        m, y = comp.compute(x, plant.input_at(), t_s)
+        ts.append(t_s), xs.append(x), ms.append(m), ys.append(y)
         if on_sample is not None:
-            nxt = on_sample(j, t_s, q, al, m, comp.active)
+            nxt = on_sample(j, t_s, x, m, comp.active)
             if nxt is not None:
                 comp.switch(nxt)
         pending.append((cfg.release_time(j), y))
         if r == 0:
             tr, yv = pending.pop(0)
             plant.release(yv)
-    return Trajectory(t=np.array(ts), q=np.array(qs), alpha=np.array(als), m=np.array(ms),
-                      y=np.array(ys), overload_at=over_at, switches=tuple(comp.switches))
+    n = cfg.model.n
+    return Trajectory(t=np.array(ts), x=np.array(xs, dtype=float).reshape(len(xs), n),
+                      m=np.array(ms), y=np.array(ys), overload_at=over_at,
+                      switches=tuple(comp.switches), names=cfg.model.states)
 
 
 def iterate_loop(cfg, n_samples):
     """
-    Compute the sampled (Q, alpha, m, y) by iterating the loop matrix.
+    Compute the sampled (x..., m, y) by iterating the loop matrix (pitch: Q, alpha, m, y).
 
-    An independent path to :func:`simulate`'s samples.
+    An independent path to :func:`simulate`'s samples: an array (n_samples, n + 2).
     """
     lm = loop_model(cfg)
     mat, meas = lm.matrix[0], lm.meas_rows[0]
     s = lm.initial_state(cfg)
-    out = np.empty((n_samples, 4))
+    n = lm.n
+    out = np.empty((n_samples, n + 2))
     for j in range(n_samples):
-        out[j, :2] = meas @ s
-        out[j, 2] = lm.m_row[0] @ s
-        out[j, 3] = lm.y_row[0] @ s
+        out[j, :n] = meas @ s
+        out[j, n] = lm.m_row[0] @ s
+        out[j, n + 1] = lm.y_row[0] @ s
         s = mat @ s
     return out
 
 
 def ideal_solution(cfg, t, q0=None, alpha0=None):
     """
-    Continuous solution of dQ/dt = M_Q Q + M_alpha alpha, dalpha/dt = Q (no sampling, no delay).
+    Continuous solution of the ideal loop (no sampling, no delay): dx/dt = (A + B K C) x.
 
-    With constant gains x(t) = exp(A t) x0.  With a gain schedule the gains change with t;
-    the solution is then integrated with the fourth-order Magnus method (two Gauss points) on
-    steps of at most 1/200 of the fastest natural period that never straddle a breakpoint, so
-    its error is far below any sampling effect.  ``t`` must not decrease.
+    For the pitch plant dQ/dt = M_Q Q + M_alpha alpha, dalpha/dt = Q; ``q0``/``alpha0``
+    override its initial state.  With constant gains x(t) = exp(A t) x0.  With a gain
+    schedule (pitch only) the gains change with t; the solution is then integrated with the
+    fourth-order Magnus method (two Gauss points) on steps of at most 1/200 of the fastest
+    natural period that never straddle a breakpoint, so its error is far below any sampling
+    effect.  ``t`` must not decrease.
 
-    Returns an array (len(t), 2) of (Q, alpha).
+    Returns an array (len(t), n) (pitch: (Q, alpha)).
     """
     t = np.atleast_1d(np.asarray(t, dtype=float))
+    if not cfg.is_pitch:
+        if cfg.model.dynamic_law:
+            raise ValueError(f'plant {cfg.model.name} has a discrete law: its loop has no '
+                             'continuous ideal')
+        e = expm(cfg.model.closed_loop()[None, :, :] * t[:, None, None])
+        return e @ cfg.x0
     x0 = np.array([cfg.q0 if q0 is None else q0, cfg.alpha0 if alpha0 is None else alpha0])
     if cfg.schedule is None:
         a = np.array([[cfg.mq, cfg.ma], [1.0, 0.0]])

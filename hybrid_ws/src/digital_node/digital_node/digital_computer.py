@@ -39,7 +39,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-_SAMPLE = tp.STATE_FIELDS.index('sample')
 _GUARD_J = tp.GUARD_FIELDS.index('j')
 _GUARD_SWITCH = tp.GUARD_FIELDS.index('switch_to')
 
@@ -53,6 +52,9 @@ class DigitalComputerNode(Node):
         self.cfg = self.run.loop
         self.table = self.run.compensators
         self.computer = DigitalComputer(self.cfg, self.table)
+        self.state_names = self.cfg.model.states
+        self.out_layout = tp.output_fields(self.state_names)
+        self.sample_at = tp.state_fields(self.state_names).index('sample')
         policy = self.run.guard_policy
         self.follow_guard = policy is not None and policy.action == 'fallback'
         self.verdict_done = -1             # the newest sample the guard has judged
@@ -135,7 +137,7 @@ class DigitalComputerNode(Node):
             self.computer.switch(to)
         self.verdict_done = max(self.verdict_done, j)
         held = self.waiting
-        if held is not None and self.verdict_done >= int(held.position[_SAMPLE]) - 1:
+        if held is not None and self.verdict_done >= int(held.position[self.sample_at]) - 1:
             msg, self.waiting = self.waiting, None
             self.on_state(msg)
 
@@ -159,7 +161,7 @@ class DigitalComputerNode(Node):
 
     def on_state(self, msg):
         """Lockstep: compute the sample states the plant flags; skip the fine steps between."""
-        if self.stopped or msg.position[_SAMPLE] < 0:
+        if self.stopped or msg.position[self.sample_at] < 0:
             return
         d = unpack(msg)
         j = int(d['sample'])
@@ -175,7 +177,7 @@ class DigitalComputerNode(Node):
             return
         if self.out_seq == 0:
             self._wait_outputs_matched()
-        m, y = self.computer.compute(d['Q'], d['alpha'], d['u'], d['t'])
+        m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'])
         self._publish(j, y, m, d, d['t'], self.cfg.release_time(j), self.computer.active)
         self._announce_switch(j, d['t'])
 
@@ -203,8 +205,9 @@ class DigitalComputerNode(Node):
         return got
 
     def _publish(self, j, y, m, d, t_sample, t_rel, law):
-        self.pub_out.publish(pack(tp.OUTPUT_FIELDS, (j, y, m, d['Q'], d['alpha'], d['u'], t_sample,
-                                                     self.out_seq, d['seq'], law), t_rel))
+        x = tuple(d[k] for k in self.state_names)
+        self.pub_out.publish(pack(self.out_layout, (j, y, m) + x + (
+            d['u'], t_sample, self.out_seq, d['seq'], law), t_rel))
         self.out_seq += 1
 
     def _wall_loop(self):
@@ -272,7 +275,7 @@ class DigitalComputerNode(Node):
         if seq == self.used_seq:
             self.stale += 1
         self.used_seq = seq
-        m, y = self.computer.compute(d['Q'], d['alpha'], d['u'], d['t'])
+        m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'])
         self._announce_switch(j, d['t'])
         return (j, y, m, d, d['t'], now, self.computer.active)
 

@@ -119,7 +119,7 @@ def declare_run_config(node):
     """
     values = {p.name: _declare(node, p) for p in RUN_PARAMETERS}
     run_id, progress = declare_node_parameters(node, 'run_id', 'progress_file')
-    loop = LoopConfig(**{k: values[k] for k in LOOP_FIELDS})
+    loop = LoopConfig.from_dict({k: values[k] for k in LOOP_FIELDS})
     run = RunConfig(loop=loop, **{k: values[k] for k in RUN_FIELDS if k not in LOOP_FIELDS})
     return run, run_id, progress
 

@@ -39,13 +39,30 @@ TYPES = {
     GUARD_STATUS: 'sensor_msgs/msg/JointState',
 }
 
-#: plant state: sampled-as-reported Q, alpha; held input u; applied moment; flags
-STATE_FIELDS = ('t', 'Q', 'alpha', 'u', 'moment', 'seq', 'sample', 'overload', 'held_j')
-#: one digital sample and its output: index j, output y, computed m, the sampled values used,
-#: the seq of the plant state it sampled (the plant's lockstep window counts from it) and the
-#: compensator that computed it (its index in ``RunConfig.compensators``; 0: the configured one)
-OUTPUT_FIELDS = ('j', 'y', 'm', 'Q', 'alpha', 'u_now', 't_sample', 'seq', 'state_seq',
-                 'compensator')
+#: the pitch plant's state names (the layouts of every recording made before other plants)
+PITCH_STATES = ('Q', 'alpha')
+#: plant state: t, then the state as reported (one entry per named state of the plant; pitch:
+#: Q, alpha), held input u, applied input ("moment"), flags
+STATE_TAIL = ('u', 'moment', 'seq', 'sample', 'overload', 'held_j')
+#: one digital sample and its output: index j, output y, computed m, the sampled state used
+#: (one entry per state), the held input, the seq of the plant state it sampled (the plant's
+#: lockstep window counts from it) and the compensator that computed it (its index in
+#: ``RunConfig.compensators``; 0: the configured one)
+OUTPUT_TAIL = ('u_now', 't_sample', 'seq', 'state_seq', 'compensator')
+
+
+def state_fields(states=PITCH_STATES):
+    """Field layout of ``/plant/state`` for a plant with the named states."""
+    return ('t',) + tuple(states) + STATE_TAIL
+
+
+def output_fields(states=PITCH_STATES):
+    """Field layout of ``/computer/output`` for a plant with the named states."""
+    return ('j', 'y', 'm') + tuple(states) + OUTPUT_TAIL
+
+
+STATE_FIELDS = state_fields()
+OUTPUT_FIELDS = output_fields()
 #: the plant's acknowledgement of an output taking effect
 APPLIED_FIELDS = ('j', 'y', 't_applied', 'seq')
 #: the guard's verdict on sample j: level 0 OK, 1 WARN, 2 ALARM; the model's largest |z| and
@@ -60,9 +77,15 @@ FIELD_DEFAULTS = {'compensator': 0.0, 'switch_to': -1.0}
 #: the recorder's acknowledgement: messages taken per loop topic
 ACK_FIELDS = ('state', 'clock', 'output', 'applied')
 
-#: JointState topics and their field layouts
-LAYOUTS = {STATE: STATE_FIELDS, OUTPUT: OUTPUT_FIELDS, APPLIED: APPLIED_FIELDS,
-           GUARD_STATUS: GUARD_FIELDS}
+
+def layouts(states=PITCH_STATES):
+    """Return the JointState topics and their field layouts for a plant with the named states."""
+    return {STATE: state_fields(states), OUTPUT: output_fields(states), APPLIED: APPLIED_FIELDS,
+            GUARD_STATUS: GUARD_FIELDS}
+
+
+#: the layouts of the pitch plant
+LAYOUTS = layouts()
 
 #: lockstep: the plant publishes at most this many states beyond the last one the recorder has
 #: taken and beyond the last sample the computer has answered (below every loop queue depth,

@@ -42,7 +42,6 @@ from .schema import full_definition, qos_yaml
 _MSG = {'sensor_msgs/msg/JointState': JointState,
         'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray,
         'rosgraph_msgs/msg/Clock': Clock, 'std_msgs/msg/String': String}
-_SEQ = {topic: fields.index('seq') for topic, fields in tp.LAYOUTS.items()}
 #: acknowledge at least every this many state messages (and on a timer)
 _ACK_EVERY = 200
 
@@ -57,6 +56,8 @@ class HybridRecorderNode(Node):
     def __init__(self):
         super().__init__(tp.RECORDER)
         self.run, self.run_id, progress = declare_run_config(self)
+        self.seq_at = {topic: fields.index('seq')
+                       for topic, fields in tp.layouts(self.run.loop.model.states).items()}
         self.path, self.force, self.flush_period = declare_node_parameters(
             self, 'output', 'force', 'flush_period')
         if not self.path:
@@ -77,8 +78,8 @@ class HybridRecorderNode(Node):
             'format': 'hybrid-loop/2', 'topics': json.dumps(tp.TYPES, sort_keys=True)})
         self.topics = [t for t in tp.TYPES if t != tp.CLOCK or self.run.clock == 'lockstep']
         self.channels, self.counts, self.subs = {}, {}, {}
-        self.next_seq = dict.fromkeys(_SEQ, 0)
-        self.gaps = dict.fromkeys(_SEQ, 0)
+        self.next_seq = dict.fromkeys(self.seq_at, 0)
+        self.gaps = dict.fromkeys(self.seq_at, 0)
         self.duplicates = dict.fromkeys(self.topics, 0)
         self.last_clock = None
         self.status_seen = set()
@@ -108,7 +109,7 @@ class HybridRecorderNode(Node):
 
     def _make_cb(self, topic):
         cid = self.channels[topic]
-        seq_reader = PositionReader(_SEQ[topic]) if topic in _SEQ else None
+        seq_reader = PositionReader(self.seq_at[topic]) if topic in self.seq_at else None
 
         def cb(data):
             if self.closed or self.failed:

@@ -226,21 +226,44 @@ def consistency(rec, mask):
     if laws.size and (laws.min() < 0 or laws.max() >= len(run.compensators)):
         bad.append(f'outputs name compensator {int(laws.max())}, which the run does not have')
         return bad
-    for q, al, u, t, law in zip(o['Q'], o['alpha'], o['u_now'], o['t_sample'], laws):
+    xs = np.c_[tuple(o[k] for k in loop.model.states)]
+    for x, u, t, law in zip(xs, o['u_now'], o['t_sample'], laws):
         comp.switch(law)          # the law the output says computed it (a fallback's switch)
-        m, y = comp.compute(q, al, u, t)
+        m, y = comp.compute(x, u, t)
         ms.append(m)
         ys.append(y)
     ms, ys = np.array(ms), np.array(ys)
     skip = 0 if j[0] == 0 else len(loop.coeffs) - 1      # the filter history before the stretch
     scale = max(np.max(np.abs(o['m'])), np.max(np.abs(o['y'])), 1e-300)
     if np.max(np.abs(ms - o['m'])) > CONSISTENCY_TOL * scale:
-        bad.append(f'the recorded m is not what the configured gains M_Q = {loop.mq:g}, '
-                   f'M_alpha = {loop.ma:g} ({loop.compensator.spec}) give')
+        if loop.is_pitch:
+            gains = f'gains M_Q = {loop.mq:g}, M_alpha = {loop.ma:g}'
+        else:
+            gains = f'law of plant {loop.model.name} ({_params_text(loop)})'
+        bad.append(f'the recorded m is not what the configured {gains} '
+                   f'({loop.compensator.spec}) give')
     elif ys.size > skip and np.max(np.abs(ys[skip:] - o['y'][skip:])) > CONSISTENCY_TOL * scale:
         bad.append(f'the recorded outputs are not what the configured compensator '
                    f'{loop.compensator.spec} gives')
     return bad
+
+
+def _params_text(loop):
+    return ', '.join(f'{k} = {v:g}' for k, v in loop.model.params.items())
+
+
+def state_signals(o, loop):
+    """
+    Return the sampled states as identification channels (K, n).
+
+    The pitch plant's (Q, alpha) as recorded; another plant's states each scaled to its largest
+    magnitude, so that a state in metres and one in newtons weigh alike in the fit.
+    """
+    sig = np.c_[tuple(o[k] for k in loop.model.states)]
+    if not loop.is_pitch:
+        scale = np.max(np.abs(sig), axis=0)
+        sig = sig / np.where(scale > 0, scale, 1.0)
+    return sig
 
 
 def _root_info(z, period):
@@ -290,7 +313,9 @@ def analyze(rec, rel_tol=None):
                             f'(of {n_all}); at least 8 are needed{extra}{why}')
     order = np.argsort(rec.output['j'], kind='stable')
     o = {k: v[order][mask] for k, v in rec.output.items()}
-    sig = np.c_[o['Q'], o['alpha'], o['m'], o['y']]
+    sig = np.c_[state_signals(o, loop), o['m'], o['y']]
+    if not loop.is_pitch:
+        sig[:, -2:] /= max(np.max(np.abs(sig[:, -2:])), 1e-300)
     tm = timing(rec, stretch=mask)
     incomplete = completeness(rec, tm) + stretch_reasons
     mismatch = consistency(rec, mask)
@@ -375,16 +400,15 @@ def analyze(rec, rel_tol=None):
         result['verdict'] = 'stable' if result['stable'] else 'UNSTABLE'
     # error against the ideal continuous solution from the same initial state
     st = rec.state
-    if st['t'].size:
+    result['error'] = None
+    if st['t'].size and not loop.model.dynamic_law:
         ideal = ideal_solution(loop, np.sort(st['t']))[np.argsort(np.argsort(st['t']))]
-        eq, ea = st['Q'] - ideal[:, 0], st['alpha'] - ideal[:, 1]
-        result['error'] = {'rms_alpha': float(np.sqrt(np.mean(ea ** 2))),
-                           'max_alpha': float(np.max(np.abs(ea))),
-                           'rms_Q': float(np.sqrt(np.mean(eq ** 2))),
-                           'max_Q': float(np.max(np.abs(eq))),
-                           'states': int(st['t'].size), 't_end': float(st['t'].max())}
-    else:
-        result['error'] = None
+        err = {}
+        for i, name in enumerate(loop.model.states):
+            e = st[name] - ideal[:, i]
+            err[f'rms_{name}'] = float(np.sqrt(np.mean(e ** 2)))
+            err[f'max_{name}'] = float(np.max(np.abs(e)))
+        result['error'] = dict(err, states=int(st['t'].size), t_end=float(st['t'].max()))
     result['guard'] = guard_events(rec)
     result['delay_margin'] = _delay_margin(rec, tm)
     return result
@@ -446,7 +470,7 @@ def windowed_roots(rec, o, period, rel_tol, window=None):
     out['window'] = w
     if n < w:
         return out
-    sig = np.c_[o['Q'], o['alpha']]
+    sig = state_signals(o, loop)
     laws = o['compensator'].astype(int)
     floor = 0
     step = max(1, (n - w + 1) // 2000)

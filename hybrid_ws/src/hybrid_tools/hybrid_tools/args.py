@@ -12,10 +12,12 @@ import os
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.config import COMPENSATOR_HELP
 from compensators.params import CLOCKS, HOSTS, LOOP_READERS
+from compensators.plant import PRESETS
 from hybrid_common.files import check_output, OutputError, probe_writable
 
 from .errors import UsageError
 from .netns import require_netns
+from .plantfile import load_plant, parse_sets
 
 __all__ = ['add_grid_options', 'add_loop_options', 'add_run_options', 'check_out_dir',
            'check_png', 'check_recording_out', 'loop_config_from_args', 'mq_list', 'number',
@@ -50,9 +52,14 @@ def number(name):
 
 def _loop_group(p, mq_default):
     g = p.add_argument_group('loop')
+    g.add_argument('--plant', default=None, metavar='NAME|FILE',
+                   help=f'the plant: a preset ({", ".join(PRESETS)}; default pitch, the '
+                        "paper's loop) or a YAML plant file")
+    g.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='a plant parameter (another plant than pitch; repeatable)')
     g.add_argument('--mq', type=number('--mq'), default=mq_default,
-                   help='damping derivative M_Q (<= 0), e.g. -0.2, -1.0, -2.0 (required unless '
-                        '--schedule gives it)')
+                   help='damping derivative M_Q (<= 0), e.g. -0.2, -1.0, -2.0 (the pitch '
+                        'plant; required unless --schedule gives it)')
     g.add_argument('--ma', type=number('--ma'), default=None, help='M_alpha (< 0), default -1')
     return g
 
@@ -61,8 +68,10 @@ def _loop_rest(g):
     g.add_argument('--tau-over-t', type=number('--tau-over-t'), default=None,
                    help='computation delay tau/T (default 1, or 0 for ideal)')
     g.add_argument('--compensator', '-c', default='delay', help=COMPENSATOR_HELP)
-    g.add_argument('--alpha0', type=number('--alpha0'), default=1.0, help='initial alpha (rad)')
-    g.add_argument('--q0', type=number('--q0'), default=0.0, help='initial Q (rad/s)')
+    g.add_argument('--alpha0', type=number('--alpha0'), default=None,
+                   help='initial alpha (rad; pitch, default 1)')
+    g.add_argument('--q0', type=number('--q0'), default=None,
+                   help='initial Q (rad/s; pitch, default 0)')
     g.add_argument('--schedule', default='',
                    help="gains against problem time, piecewise linear: 'mq=T:V,T:V,...' "
                         "(and ';ma=...'), e.g. 'mq=0:-0.2,40:-0.2,80:-1.0'")
@@ -138,6 +147,18 @@ def loop_config_from_args(args, need_rate=True, default_n=20.0):
         if need_rate:
             raise UsageError('give --samples-per-cycle N or --period T')
         n = default_n
+    spec = load_plant(getattr(args, 'plant', None))
+    params = parse_sets(getattr(args, 'set', None))
+    if not spec.is_pitch:
+        try:
+            return LoopConfig.make(args.mq, args.ma, samples_per_cycle=n, period=t,
+                                   tau_over_t=args.tau_over_t, compensator=args.compensator,
+                                   q0=args.q0, alpha0=args.alpha0, schedule=args.schedule,
+                                   plant=spec, plant_params=params)
+        except ConfigError as e:
+            raise UsageError(str(e)) from None
+    if params:
+        raise UsageError('--set is for plant parameters; the pitch plant takes --mq and --ma')
     if args.mq is None and 'mq=' not in args.schedule:
         raise UsageError('the following arguments are required: --mq (or give it in --schedule)')
     try:

@@ -125,7 +125,7 @@ def sweep_table(base, results):
     """
     lim = stability_limit(base.loop)
     meas = measured_limit(results)
-    lines = [f'Sweep: {base.loop.compensator.spec}, M_Q = {base.loop.mq:g}, tau/T = '
+    lines = [f'Sweep: {base.loop.compensator.spec}, {base.loop.plant_text}, tau/T = '
              f'{base.loop.tau_over_t:g}, clock {base.clock}', '',
              '| samples/cycle | measured | analytic | identified max abs z | analytic max abs z '
              '| dominant root rel. error |',

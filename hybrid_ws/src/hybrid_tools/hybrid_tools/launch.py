@@ -421,6 +421,12 @@ def check_outcome(run, rec, tm=None, effects=None):
         except RecordingError as e:
             return [str(e)]
     problems = list(rec.damage)
+    mine, theirs = run.to_dict(), rec.config.to_dict()
+    if mine != theirs:
+        key = next(k for k in sorted(set(mine) | set(theirs)) if mine.get(k) != theirs.get(k))
+        got, want = str(theirs.get(key))[:60], str(mine.get(key))[:60]
+        problems.append(f"the recording's run configuration is not the one started ({key}: "
+                        f'{got!r}, started with {want!r})')
     plant, comp = final_reports(rec)
     if plant is None:
         problems.append('no done/overload status from the plant in the recording')

@@ -309,7 +309,8 @@ def read_recording(path, scan=None):
         raise RecordingError(f'{path}: run configuration in the metadata is unusable: '
                              f'{" ".join(str(e).split())}') from None
     problems = list(scan.problems)
-    rows = {t: [] for t in tp.LAYOUTS}
+    layouts = tp.layouts(cfg.loop.model.states)
+    rows = {t: [] for t in layouts}
     other = {tp.DIAGNOSTICS: [], tp.STATUS: []}
     counts = {}
     bad = {}
@@ -317,7 +318,7 @@ def read_recording(path, scan=None):
     for m in msgs:
         counts[m.topic] = counts.get(m.topic, 0) + 1
         if m.topic in rows:
-            layout = tp.LAYOUTS[m.topic]
+            layout = layouts[m.topic]
             try:
                 _, names, pos = decode_joint_state(m.data)
             except CdrError:
@@ -341,7 +342,7 @@ def read_recording(path, scan=None):
     for (topic, what), n in sorted(bad.items()):
         problems.append(f'{n} {what} message(s) on {topic} skipped')
         counts[topic] -= n
-    cols = {t: _columns(rows[t], tp.LAYOUTS[t]) for t in rows}
+    cols = {t: _columns(rows[t], layouts[t]) for t in rows}
     t_state = cols[tp.STATE]['t']
     if t_state.size > 1 and np.any(np.diff(t_state) <= 0):
         problems.append(f'{tp.STATE}: problem time does not increase at '

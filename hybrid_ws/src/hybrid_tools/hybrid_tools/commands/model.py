@@ -5,6 +5,7 @@ import math
 
 from compensators import (accuracy_bound, ConfigError, frequency_response, LoopConfig, noise_gain,
                           nyquist_gain, roots, stability_limit)
+from compensators.config import STANDARD_COMPENSATORS, standard_compensators
 from compensators.rates import delay_margin, MAX_EXTRA_DELAY
 import numpy as np
 
@@ -28,7 +29,7 @@ def cmd_roots(args):
                               samples_per_cycle=cfg.samples_per_cycle,
                               coeffs=[float(c) for c in cfg.coeffs])))
         return 0
-    print(f'{cfg.compensator.spec}: M_Q={cfg.mq:g} M_alpha={cfg.ma:g} '
+    print(f'{cfg.compensator.spec}: {cfg.plant_text} '
           f'N={cfg.samples_per_cycle:.4g} samples/cycle (T={cfg.period:.6g} s) '
           f'tau/T={cfg.tau_over_t:g} c=[{", ".join(f"{c:.6g}" for c in cfg.coeffs)}]')
     print(f'{"kind":9} {"z":>26} {"|z|":>9} {"s":>28} {"wn":>9} {"zeta":>8}')
@@ -36,9 +37,8 @@ def cmd_roots(args):
         print(f'{"principal" if p else "extra":9} {z.real:12.6f}{z.imag:+12.6f}j {abs(z):9.6f} '
               f'{s.real:13.6f}{s.imag:+13.6f}j {w:9.5f} {zt:8.4f}')
     sc = cfg.continuous_roots()
-    print(f'continuous roots: {sc[0].real:.6f}{sc[0].imag:+.6f}j, '
-          f'{sc[1].real:.6f}{sc[1].imag:+.6f}j; '
-          f'{"stable" if r.stable else "UNSTABLE"} (largest |z| = {r.spectral_radius:.6f})')
+    print('continuous roots: ' + ', '.join(f'{v.real:.6f}{v.imag:+.6f}j' for v in sc) +
+          f'; {"stable" if r.stable else "UNSTABLE"} (largest |z| = {r.spectral_radius:.6f})')
     return 0
 
 
@@ -57,7 +57,7 @@ def cmd_limit(args):
                   f'{r.n_max:g} samples/cycle')
         return 0
     n = r.samples_per_cycle
-    print(f'{cfg.compensator.spec} (M_Q={cfg.mq:g}, tau/T={cfg.tau_over_t:g}): unstable below '
+    print(f'{cfg.compensator.spec} ({cfg.short_label}, tau/T={cfg.tau_over_t:g}): unstable below '
           f'{n:.2f} samples/cycle (T = {2 * math.pi / (cfg.wn * n):.5g} s); the crossing roots '
           f'oscillate at {r.frequency:.3f} rad/s ({r.frequency / cfg.wn:.2f} x wn)')
     return 0
@@ -83,18 +83,17 @@ def cmd_margin(args):
     cfg = loop_config_from_args(args)
     if args.all:
         rows = []
-        for comp in COMPARE:
+        for comp in standard_compensators(cfg):
             try:
-                one = LoopConfig(mq=cfg.mq, ma=cfg.ma, period=cfg.period,
-                                 tau_over_t=0.0 if comp == 'ideal' else cfg.tau_over_t,
-                                 compensator=comp, q0=cfg.q0, alpha0=cfg.alpha0)
+                one = cfg.replace(tau_over_t=0.0 if comp == 'ideal' else cfg.tau_over_t,
+                                  compensator=comp, schedule=None)
             except ConfigError as e:
                 raise UsageError(str(e)) from None
             rows.append(_margin_row(one))
         if args.json:
             print(json.dumps({'margins': rows, 'config': cfg.to_dict()}))
             return 0
-        print(f'M_Q = {cfg.mq:g}, M_alpha = {cfg.ma:g}, {cfg.samples_per_cycle:.4g} '
+        print(f'{cfg.plant_text}, {cfg.samples_per_cycle:.4g} '
               'samples/cycle, '
               f'tau/T = {cfg.tau_over_t:g} (ideal: 0); each compensator as designed for its '
               'delay:')
@@ -105,7 +104,7 @@ def cmd_margin(args):
     if args.json:
         print(json.dumps(dict(r, config=cfg.to_dict())))
         return 0
-    print(f'{cfg.compensator.spec} (M_Q={cfg.mq:g}, {cfg.samples_per_cycle:.4g} samples/cycle, '
+    print(f'{cfg.compensator.spec} ({cfg.short_label}, {cfg.samples_per_cycle:.4g} samples/cycle, '
           f'tau/T={cfg.tau_over_t:g}): {_margin_text(r)}')
     return 0
 
@@ -125,7 +124,7 @@ def cmd_bound(args):
                else f'not within the tolerance even at {r.n_max:g} samples/cycle')
         print(f'{cfg.compensator.spec}: {msg}')
         return 0
-    print(f'{cfg.compensator.spec} (M_Q={cfg.mq:g}, tau/T={cfg.tau_over_t:g}): principal roots '
+    print(f'{cfg.compensator.spec} ({cfg.short_label}, tau/T={cfg.tau_over_t:g}): principal roots '
           f'within {100 * args.tolerance:g} % in wn and zeta, and stable, from '
           f'{r.samples_per_cycle:.1f} samples/cycle up')
     return 0
@@ -177,8 +176,7 @@ def cmd_filter(args):
     return 0
 
 
-COMPARE = ('ideal', 'delay', 'linear', 'quadratic', 'miura-iwata', 'foh', 'input', 'corrected',
-           'corrected:mq=0,ma=-0.5')
+COMPARE = STANDARD_COMPENSATORS
 
 
 def cmd_compare(args):

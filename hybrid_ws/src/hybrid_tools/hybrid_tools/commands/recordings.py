@@ -33,7 +33,7 @@ def cmd_analyze(args):
         return code
     cfg = rec.config
     lp = cfg.loop
-    print(f'{args.file}: {lp.compensator.spec}, M_Q={lp.mq:g} M_alpha={lp.ma:g}, '
+    print(f'{args.file}: {lp.compensator.spec}, {lp.plant_text}, '
           f'{lp.samples_per_cycle:.4g} samples/cycle, tau/T={lp.tau_over_t:g}, clock {cfg.clock}')
     if rec.truncated:
         print(f'TRUNCATED recording: analysed the {rec.messages_used} messages recovered')
@@ -70,9 +70,9 @@ def cmd_analyze(args):
               f'{res["dominant"]["relative"]:.2e}')
     e = res['error']
     if e:
-        print(f'error vs ideal continuous solution: alpha RMS {e["rms_alpha"]:.4g} '
-              f'max {e["max_alpha"]:.4g}; '
-              f'Q RMS {e["rms_Q"]:.4g} max {e["max_Q"]:.4g}')
+        names = lp.model.states[::-1] if lp.is_pitch else lp.model.states
+        print('error vs ideal continuous solution: ' + '; '.join(
+            f'{k} RMS {e["rms_" + k]:.4g} max {e["max_" + k]:.4g}' for k in names))
     if res.get('realised_model_error'):
         print(res['realised_model_error'])
     dm = res.get('delay_margin')

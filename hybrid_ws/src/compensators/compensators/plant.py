@@ -1,0 +1,516 @@
+"""
+Any linear plant: ``dx/dt = A x + B u``, sampled ``y = C x``, digital law ``m = K y``.
+
+A plant is described by a document (a mapping, as read from YAML or JSON) whose matrix
+entries are numbers or arithmetic in the plant's named parameters, so that one document is a
+family of plants (the atlas and the advisor vary a parameter over a range)::
+
+    name: sdof-actuator
+    parameters: {mass: 1.0, ...}
+    states: [x, v, f]          # names of the state entries
+    input: command             # the one input u (the held digital output)
+    outputs: [x, v]            # names of the sampled outputs (default: every state)
+    A: [[0, 1, 0], ['-k/mass', ...], ...]
+    B: [0, 0, '1/ta']
+    C: [[1, 0, 0], [0, 1, 0]]  # default: identity (outputs are the states)
+    K: ['-kn', '-cn']          # the static law m = K y; or
+    law: {A: .., B: .., C: .., D: ..}   # a discrete state-space law on the samples
+    natural_frequency: 'sqrt((k + kn)/mass)'   # rad/s: what "samples per cycle" counts
+    initial: [0.01, 0, 0]
+
+:class:`PlantSpec` is the validated document (canonical JSON text kept, so a recording and a
+node carry the very same plant); :meth:`PlantSpec.resolve` gives a :class:`Plant`: the
+numbers at one choice of parameters.  :data:`PRESETS` are the built-in documents; ``pitch``
+(the paper's loop, parameters ``mq`` and ``ma``) is the default.
+"""
+
+import ast
+from dataclasses import dataclass
+import json
+import math
+import operator
+
+import numpy as np
+
+__all__ = ['Plant', 'PlantError', 'PlantSpec', 'PRESETS', 'PITCH', 'plant_spec', 'RESERVED_NAMES',
+           'MAX_PLANT_STATES']
+
+
+class PlantError(ValueError):
+    """A plant document is malformed or gives an unusable plant; the message says which part."""
+
+
+#: names a state or output may not take (they are fields of the loop's messages)
+RESERVED_NAMES = frozenset(('t', 'u', 'y', 'm', 'j', 'seq', 'sample', 'overload', 'held_j',
+                            'moment', 'u_now', 't_sample', 'state_seq', 'compensator'))
+#: the largest plant (states plus law states) accepted
+MAX_PLANT_STATES = 12
+#: documents' top-level keys
+_KEYS = ('name', 'description', 'source', 'parameters', 'states', 'input', 'outputs', 'A', 'B',
+         'C', 'K', 'law', 'natural_frequency', 'period', 'initial', 'allow_unstable')
+
+_BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
+           ast.Div: operator.truediv, ast.Pow: operator.pow}
+_UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
+_FUNCS = {'sqrt': math.sqrt, 'exp': math.exp, 'log': math.log, 'sin': math.sin,
+          'cos': math.cos, 'abs': abs}
+_CONSTS = {'pi': math.pi}
+
+
+def _expr(text, env, where):
+    """Evaluate an arithmetic expression in the parameters (numbers, + - * / **, sqrt, ...)."""
+    if isinstance(text, bool):
+        raise PlantError(f'{where}: expected a number or an expression, got {text!r}')
+    if isinstance(text, (int, float)):
+        return float(text)
+    if not isinstance(text, str):
+        raise PlantError(f'{where}: expected a number or an expression, got {text!r}')
+    try:
+        tree = ast.parse(text.strip(), mode='eval')
+    except SyntaxError:
+        raise PlantError(f'{where}: cannot read expression {text!r}') from None
+
+    def ev(node):
+        if isinstance(node, ast.Expression):
+            return ev(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
+                and not isinstance(node.value, bool):
+            return float(node.value)
+        if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+            return _BINARY[type(node.op)](ev(node.left), ev(node.right))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
+            return _UNARY[type(node.op)](ev(node.operand))
+        if isinstance(node, ast.Name):
+            if node.id in env:
+                return env[node.id]
+            if node.id in _CONSTS:
+                return _CONSTS[node.id]
+            raise PlantError(f'{where}: unknown name {node.id!r} in {text!r} (parameters: '
+                             f'{", ".join(sorted(env)) or "none"})')
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) \
+                and node.func.id in _FUNCS and len(node.args) == 1 and not node.keywords:
+            return _FUNCS[node.func.id](ev(node.args[0]))
+        raise PlantError(f'{where}: {text!r} is not plain arithmetic (numbers, parameters, '
+                         f'+ - * / **, {", ".join(_FUNCS)})')
+    try:
+        v = ev(tree)
+    except (ZeroDivisionError, OverflowError, ValueError) as e:
+        if isinstance(e, PlantError):
+            raise
+        raise PlantError(f'{where}: {text!r} cannot be evaluated ({e})') from None
+    if not math.isfinite(v):
+        raise PlantError(f'{where}: {text!r} is not finite')
+    return v
+
+
+def _names(doc, key, required=True):
+    v = doc.get(key)
+    if v is None:
+        if required:
+            raise PlantError(f'plant {doc.get("name", "?")!r}: {key} (a list of names) is missing')
+        return None
+    if isinstance(v, str):
+        v = [v]
+    if not isinstance(v, (list, tuple)) or not v:
+        raise PlantError(f'plant: {key} must be a non-empty list of names, got {v!r}')
+    out = []
+    for name in v:
+        if not isinstance(name, str) or not name.isidentifier():
+            raise PlantError(f'plant: {key} entry {name!r} is not a name (letters, digits, _)')
+        if name in RESERVED_NAMES:
+            raise PlantError(f'plant: {key} entry {name!r} is a reserved field name '
+                             f'({", ".join(sorted(RESERVED_NAMES))})')
+        if name in out:
+            raise PlantError(f'plant: {key} names {name!r} twice')
+        out.append(name)
+    return tuple(out)
+
+
+def _matrix(v, rows, cols, env, where):
+    """Read a rows x cols matrix; a vector is accepted where rows or cols is 1."""
+    if not isinstance(v, (list, tuple)):
+        raise PlantError(f'{where} must be a list (of rows), got {v!r}')
+    if v and all(not isinstance(r, (list, tuple)) for r in v):      # a plain vector
+        if rows == 1:
+            v = [list(v)]
+        elif cols == 1:
+            v = [[e] for e in v]
+    if len(v) != rows or any(not isinstance(r, (list, tuple)) or len(r) != cols for r in v):
+        shape = f'{len(v)} rows' if isinstance(v, (list, tuple)) else '?'
+        raise PlantError(f'{where} must be {rows} x {cols}, got {shape} '
+                         f'({[len(r) if isinstance(r, (list, tuple)) else 1 for r in v]} '
+                         'entries per row)')
+    return np.array([[_expr(e, env, f'{where}[{i}][{k}]') for k, e in enumerate(r)]
+                     for i, r in enumerate(v)], dtype=float).reshape(rows, cols)
+
+
+@dataclass(frozen=True)
+class Plant:
+    """
+    A plant and its digital law at one choice of parameters (numbers only).
+
+    Attributes
+    ----------
+    name : str
+    states, outputs : tuple of str
+    input : str
+    a : ndarray (n, n)
+    b : ndarray (n,)
+    c : ndarray (p, n)
+    k : ndarray (p,)
+        The law's direct gains (``D`` of a dynamic law).
+    law_a, law_b, law_c : ndarray (w, w), (w, p), (w,)
+        A discrete law's state-space matrices (``w = 0``: the static law ``m = K y``):
+        ``m_j = law_c . w_j + k . y_j``, ``w_{j+1} = law_a w_j + law_b y_j``.
+    wn : float
+        The natural frequency samples per cycle count (rad/s).
+    period : float or None
+        The document's explicit period, if it gives one.
+    x0 : ndarray (n,)
+    identity_c : bool
+        The outputs are the states (``C`` the identity).
+    params : dict
+
+    """
+
+    name: str
+    states: tuple
+    outputs: tuple
+    input: str  # noqa: A003 (the document's key)
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    k: np.ndarray
+    law_a: np.ndarray
+    law_b: np.ndarray
+    law_c: np.ndarray
+    wn: float
+    period: float
+    x0: np.ndarray
+    identity_c: bool
+    params: dict
+
+    @property
+    def n(self):
+        """Return the number of plant states."""
+        return self.a.shape[0]
+
+    @property
+    def n_law(self):
+        """Return the number of the digital law's own states (0: static law)."""
+        return self.law_a.shape[0]
+
+    @property
+    def dynamic_law(self):
+        """Tell whether the law has states of its own."""
+        return self.n_law > 0
+
+    def closed_loop(self):
+        """Continuous closed loop A + B K C (the ideal: no sampling, no delay; static law)."""
+        return self.a + np.outer(self.b, self.k @ self.c)
+
+    def continuous_roots(self):
+        """Roots of the ideal continuous loop, sorted by increasing |s| (complex)."""
+        s = np.linalg.eigvals(self.closed_loop()).astype(complex)
+        return s[np.lexsort((s.imag, np.abs(s)))]
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """
+    A validated plant document: a family of plants over its named parameters.
+
+    Attributes
+    ----------
+    name : str
+    text : str
+        Canonical JSON of the document (what a run configuration and a recording carry).
+    defaults : tuple of (name, value)
+        The parameters' values when not set otherwise, sorted by name.
+
+    """
+
+    name: str
+    text: str
+    defaults: tuple
+
+    @property
+    def doc(self):
+        """Return the document as a dict."""
+        return json.loads(self.text)
+
+    @property
+    def is_pitch(self):
+        """Tell whether this is the paper's pitch loop (the preset, unchanged)."""
+        return self.text == PITCH.text
+
+    @property
+    def parameter_names(self):
+        """Names of the document's parameters."""
+        return tuple(k for k, _ in self.defaults)
+
+    @property
+    def description(self):
+        """Return the document's description, '' if it has none."""
+        return self.doc.get('description', '')
+
+    def params(self, overrides=None):
+        """Return the parameters with ``overrides`` ({name: value}) applied, each checked."""
+        env = dict(self.defaults)
+        for k, v in dict(overrides or {}).items():
+            if k not in env:
+                raise PlantError(f'plant {self.name}: no parameter {k!r} (parameters: '
+                                 f'{", ".join(env) or "none"})')
+            env[k] = _expr(v, {}, f'plant {self.name}: parameter {k}')
+        return env
+
+    def resolve(self, overrides=None):
+        """Return the :class:`Plant` at the given parameter values (:class:`PlantError`)."""
+        env = self.params(overrides)
+        return _build(self.doc, env)
+
+    @classmethod
+    def from_doc(cls, doc):
+        """Validate a document (a mapping) and return the spec; :class:`PlantError` if bad."""
+        if isinstance(doc, PlantSpec):
+            return doc
+        if not isinstance(doc, dict):
+            raise PlantError('a plant document must be a mapping of keys, got '
+                             f'{type(doc).__name__}')
+        unknown = [k for k in doc if k not in _KEYS]
+        if unknown:
+            raise PlantError(f'plant: unknown key {unknown[0]!r} (allowed: {", ".join(_KEYS)})')
+        name = doc.get('name')
+        if not isinstance(name, str) or not name.strip():
+            raise PlantError('plant: name (text) is missing')
+        params = doc.get('parameters') or {}
+        if not isinstance(params, dict):
+            raise PlantError(f'plant {name}: parameters must be a mapping name: value')
+        defaults = []
+        for k, v in params.items():
+            if not isinstance(k, str) or not k.isidentifier() or k in _FUNCS or k in _CONSTS:
+                raise PlantError(f'plant {name}: parameter name {k!r} is not usable')
+            defaults.append((k, _expr(v, {}, f'plant {name}: parameter {k}')))
+        defaults.sort()
+        clean = {k: doc[k] for k in _KEYS if k in doc}
+        clean['parameters'] = dict(defaults)
+        try:
+            text = json.dumps(clean, sort_keys=True, separators=(',', ':'))
+        except (TypeError, ValueError) as e:
+            raise PlantError(f'plant {name}: the document holds a value that is not plain data '
+                             f'({e})') from None
+        spec = cls(name=name.strip(), text=text, defaults=tuple(defaults))
+        spec.resolve()                               # the defaults must give a usable plant
+        return spec
+
+    @classmethod
+    def from_text(cls, text):
+        """Inverse of :attr:`text` (JSON)."""
+        try:
+            doc = json.loads(text)
+        except (TypeError, ValueError) as e:
+            raise PlantError(f'plant document is not valid JSON ({e})') from None
+        return cls.from_doc(doc)
+
+
+def _build(doc, env):
+    name = doc['name']
+    states = _names(doc, 'states')
+    n = len(states)
+    inp = doc.get('input')
+    if isinstance(inp, list):
+        if len(inp) != 1:
+            raise PlantError(f'plant {name}: one input is supported (the held digital output), '
+                             f'got {len(inp)}')
+        inp = inp[0]
+    if not isinstance(inp, str) or not inp.isidentifier():
+        raise PlantError(f'plant {name}: input (the name of the one input) is missing or bad')
+    outputs = _names(doc, 'outputs', required=False)
+    for key in ('A', 'B'):
+        if key not in doc:
+            raise PlantError(f'plant {name}: {key} is missing')
+    a = _matrix(doc['A'], n, n, env, f'plant {name}: A')
+    b = _matrix(doc['B'], n, 1, env, f'plant {name}: B')[:, 0]
+    if 'C' in doc:
+        p = len(outputs) if outputs else None
+        cv = doc['C']
+        if p is None:
+            p = len(cv) if isinstance(cv, (list, tuple)) and cv and isinstance(
+                cv[0], (list, tuple)) else 1
+        c = _matrix(cv, p, n, env, f'plant {name}: C')
+        if outputs is None:
+            raise PlantError(f'plant {name}: with C, outputs (their names) must be given')
+    else:
+        if outputs is not None and outputs != states:
+            raise PlantError(f'plant {name}: outputs differ from the states, so C must be given')
+        c = np.eye(n)
+        outputs = states
+    p = c.shape[0]
+    law = doc.get('law')
+    if law is not None and 'K' in doc:
+        raise PlantError(f'plant {name}: give either K (a static law) or law (a discrete one)')
+    if law is None:
+        if 'K' not in doc:
+            raise PlantError(f'plant {name}: the digital law is missing (K, or law: A, B, C, D)')
+        k = _matrix(doc['K'], 1, p, env, f'plant {name}: K')[0]
+        la, lb, lc = np.zeros((0, 0)), np.zeros((0, p)), np.zeros(0)
+    else:
+        if not isinstance(law, dict) or set(law) - {'A', 'B', 'C', 'D'} or 'A' not in law:
+            raise PlantError(f'plant {name}: law must be a mapping with A, B, C, D')
+        la_raw = law['A']
+        w = len(la_raw) if isinstance(la_raw, (list, tuple)) else 0
+        if w < 1:
+            raise PlantError(f'plant {name}: law A must be a square matrix with at least one row')
+        la = _matrix(la_raw, w, w, env, f'plant {name}: law A')
+        lb = _matrix(law.get('B', []), w, p, env, f'plant {name}: law B')
+        lc = _matrix(law.get('C', []), 1, w, env, f'plant {name}: law C')[0]
+        k = _matrix(law.get('D', [0.0] * p), 1, p, env, f'plant {name}: law D')[0]
+    if n + la.shape[0] > MAX_PLANT_STATES:
+        raise PlantError(f"plant {name}: {n + la.shape[0]} states with the law's; at most "
+                         f'{MAX_PLANT_STATES}')
+    if 'initial' in doc:
+        x0 = _matrix(doc['initial'], n, 1, env, f'plant {name}: initial')[:, 0]
+    else:
+        raise PlantError(f'plant {name}: initial (the initial state, {n} numbers) is missing')
+    period = None
+    if doc.get('period') is not None:
+        period = _expr(doc['period'], env, f'plant {name}: period')
+        if period <= 0:
+            raise PlantError(f'plant {name}: period must be > 0, got {period!r}')
+    allow = doc.get('allow_unstable', False)
+    if not isinstance(allow, bool):
+        raise PlantError(f'plant {name}: allow_unstable must be true or false')
+    cl = a + np.outer(b, k @ c)
+    s = np.linalg.eigvals(cl)
+    if la.shape[0] == 0 and not allow:
+        worst = float(np.max(s.real))
+        scale = max(1.0, float(np.max(np.abs(s))))
+        if worst > 1e-9 * scale:
+            raise PlantError(f'plant {name}: the continuous loop A + B K C is unstable (a root '
+                             f'with real part {worst:.4g} 1/s); set allow_unstable: true if '
+                             'that is intended')
+    if doc.get('natural_frequency') is not None:
+        wn = _expr(doc['natural_frequency'], env, f'plant {name}: natural_frequency')
+    elif period is not None:
+        # the slowest oscillatory root of the continuous loop (else the slowest nonzero one)
+        osc = np.abs(s[np.abs(s.imag) > 1e-12])
+        nonzero = np.abs(s[np.abs(s) > 0])
+        if osc.size:
+            wn = float(np.min(osc))
+        else:
+            wn = float(np.min(nonzero)) if nonzero.size else 0.0
+    else:
+        raise PlantError(f'plant {name}: natural_frequency (rad/s, what samples per cycle count) '
+                         'or an explicit period must be given')
+    if not wn > 0:
+        raise PlantError(f'plant {name}: natural_frequency must be > 0, got {wn!r}')
+    return Plant(name=name, states=states, outputs=outputs, input=inp, a=a, b=b, c=c, k=k,
+                 law_a=la, law_b=lb, law_c=lc, wn=float(wn), period=period, x0=x0,
+                 identity_c=bool(c.shape == (n, n) and np.array_equal(c, np.eye(n))),
+                 params=dict(env))
+
+
+# ---- presets ---------------------------------------------------------------------------------
+_PITCH_DOC = {
+    'name': 'pitch',
+    'description': 'short-period pitch of an aircraft (the paper): dQ/dt = moment, '
+                   'dalpha/dt = Q; the digital computer computes the moment M_Q Q + M_alpha '
+                   'alpha',
+    'source': 'the paper (shared/reference/model.md)',
+    'parameters': {'mq': -1.0, 'ma': -1.0},
+    'states': ['Q', 'alpha'], 'input': 'moment',
+    'A': [[0, 0], [1, 0]], 'B': [1, 0], 'K': ['mq', 'ma'],
+    'natural_frequency': 'sqrt(-ma)', 'initial': [0, 1],
+}
+
+_SDOF_DOC = {
+    'name': 'sdof-actuator',
+    'description': 'real-time hybrid test of a single-storey frame: the physical specimen '
+                   '(mass, damping and stiffness) is driven through a servo-hydraulic actuator '
+                   'with a first-order lag; the digital computer computes the restoring force of '
+                   'the numerical substructure (a stiffness and a damper) from the measured '
+                   'displacement and velocity',
+    'source': 'mass 1 000 kg, a 2 Hz specimen with 2 % damping, a numerical substructure as '
+              'stiff as the specimen with 3 % damping, an actuator time constant of 10 ms: the '
+              'orders of magnitude of the RTHS benchmark of Silva et al. (2020) and of '
+              'Horiuchi et al. (1999)',
+    'parameters': {'mass': 1000.0, 'ks': '1000*(2*pi*2)**2', 'zeta_s': 0.02,
+                   'kn': '1000*(2*pi*2)**2', 'zeta_n': 0.05, 'ta': 0.005},
+    'states': ['x', 'v', 'f'], 'input': 'command', 'outputs': ['x', 'v'],
+    'A': [[0, 1, 0],
+          ['-ks/mass', '-2*zeta_s*sqrt(ks*mass)/mass', '1/mass'],
+          [0, 0, '-1/ta']],
+    'B': [0, 0, '1/ta'],
+    'C': [[1, 0, 0], [0, 1, 0]],
+    'K': ['-kn', '-2*zeta_n*sqrt((ks + kn)*mass)'],
+    'natural_frequency': 'sqrt((ks + kn)/mass)', 'initial': [0.01, 0, 0],
+}
+
+_TWO_STOREY_DOC = {
+    'name': 'two-storey',
+    'description': 'two-storey shear frame (two degrees of freedom, two modes) split for a '
+                   'partitioned co-simulation: the analog side integrates both storeys, and the '
+                   "force of the upper storey's spring and damper on the ground storey is "
+                   'computed by the digital computer from the sampled states',
+    'source': '10 t per floor, storey stiffness 10 MN/m (a first mode near 3 Hz), 2 % '
+              'damping: a small steel frame of the kind tested in shake-table and RTHS work',
+    'parameters': {'m1': 1.0e4, 'm2': 1.0e4, 'k1': 1.0e7, 'k2': 1.0e7, 'c1': 2.0e4,
+                   'c2': 2.0e4},
+    'states': ['x1', 'v1', 'x2', 'v2'], 'input': 'force',
+    'A': [[0, 1, 0, 0],
+          ['-k1/m1', '-c1/m1', 0, 0],
+          [0, 0, 0, 1],
+          ['k2/m2', 'c2/m2', '-k2/m2', '-c2/m2']],
+    'B': [0, '1/m1', 0, 0],
+    'K': ['-k2', '-c2', 'k2', 'c2'],
+    # the first undamped mode
+    'natural_frequency': 'sqrt(((k1 + k2)/m1 + k2/m2)/2 '
+                         '- sqrt((((k1 + k2)/m1 - k2/m2)/2)**2 + k2*k2/(m1*m2)))',
+    'initial': [0.01, 0, 0.016, 0],
+}
+
+_MOTOR_DOC = {
+    'name': 'motor-load',
+    'description': 'DC motor driving a load through a flexible shaft under digital PD position '
+                   'control from the motor encoder (collocated): states motor angle and speed, '
+                   'load angle and speed; the input is the motor torque command',
+    'source': 'motor inertia 2e-4 kg m^2, load inertia 1e-3 kg m^2, shaft stiffness 5 N m/rad '
+              '(a 28 Hz shaft resonance), viscous friction 1e-4 N m s: a small servo test bench '
+              'of the kind used in motion-control courses',
+    'parameters': {'jm': 2.0e-4, 'jl': 1.0e-3, 'ks': 5.0, 'bm': 1.0e-4, 'bl': 1.0e-4,
+                   'kp': 0.05, 'kd': 0.004},
+    'states': ['thm', 'wm', 'thl', 'wl'], 'input': 'torque', 'outputs': ['thm', 'wm'],
+    'A': [[0, 1, 0, 0],
+          ['-ks/jm', '-bm/jm', 'ks/jm', 0],
+          [0, 0, 0, 1],
+          ['ks/jl', 0, '-ks/jl', '-bl/jl']],
+    'B': [0, '1/jm', 0, 0],
+    'C': [[1, 0, 0, 0], [0, 1, 0, 0]],
+    'K': ['-kp', '-kd'],
+    'natural_frequency': 'sqrt(kp/(jm + jl))', 'initial': [0.1, 0, 0.1, 0],
+}
+
+PITCH = PlantSpec.from_doc(_PITCH_DOC)
+#: built-in plants by name (pitch first: the default)
+PRESETS = {spec.name: spec for spec in (PITCH, PlantSpec.from_doc(_SDOF_DOC),
+                                        PlantSpec.from_doc(_TWO_STOREY_DOC),
+                                        PlantSpec.from_doc(_MOTOR_DOC))}
+
+
+def plant_spec(value):
+    """Return the :class:`PlantSpec` of a preset name, a document, canonical text or a spec."""
+    if value is None or value == '' or value == 'pitch':
+        return PITCH
+    if isinstance(value, PlantSpec):
+        return value
+    if isinstance(value, dict):
+        return PlantSpec.from_doc(value)
+    if isinstance(value, str):
+        v = value.strip()
+        if v.startswith('{'):
+            return PlantSpec.from_text(v)
+        if v in PRESETS:
+            return PRESETS[v]
+        raise PlantError(f'unknown plant {value!r}; presets: {", ".join(PRESETS)} (or a YAML '
+                         'file)')
+    raise PlantError(f'plant must be a preset name or a document, got {value!r}')

@@ -1,0 +1,68 @@
+"""
+Reading ``--plant``: a preset name or a YAML plant document (one line and exit 2 if bad).
+
+The document's keys and their meaning are in :mod:`compensators.plant`; this module only
+finds and reads the file, and turns every problem into a :class:`UsageError`.
+"""
+
+import os
+
+from compensators.plant import PlantError, PlantSpec, PRESETS
+import yaml
+
+from .errors import UsageError
+
+__all__ = ['load_plant', 'parse_sets', 'MAX_PLANT_FILE_BYTES']
+
+#: a plant document is a few lines; anything much larger is not one
+MAX_PLANT_FILE_BYTES = 1_000_000
+
+
+def load_plant(value, option='--plant'):
+    """Return the :class:`PlantSpec` a preset name or a YAML file names."""
+    if value is None or value in PRESETS:
+        return PRESETS['pitch' if value is None else value]
+    looks_like_file = os.sep in value or value.endswith(('.yaml', '.yml', '.json'))
+    if not looks_like_file and not os.path.exists(value):
+        raise UsageError(f'{option}: unknown plant {value!r}; presets: {", ".join(PRESETS)} '
+                         '(or the path of a YAML plant file)')
+    if not os.path.isfile(value):
+        raise UsageError(f'{option}: no plant file {value!r}')
+    try:
+        if os.path.getsize(value) > MAX_PLANT_FILE_BYTES:
+            raise UsageError(f'{option}: {value} is larger than a plant document can be '
+                             f'({MAX_PLANT_FILE_BYTES} bytes)')
+        with open(value, encoding='utf-8') as fh:
+            doc = yaml.safe_load(fh)
+    except OSError as e:
+        raise UsageError(f'{option}: cannot read {value}: {e.strerror}') from None
+    except UnicodeDecodeError:
+        raise UsageError(f'{option}: {value} is not a text file') from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, 'problem_mark', None)
+        where = f' (line {mark.line + 1})' if mark is not None else ''
+        raise UsageError(f'{option}: {value} is not valid YAML{where}') from None
+    try:
+        return PlantSpec.from_doc(doc)
+    except PlantError as e:
+        raise UsageError(f'{option} {value}: {e}') from None
+
+
+def parse_sets(items, option='--set'):
+    """{name: value} from ``NAME=VALUE`` texts (values are numbers)."""
+    out = {}
+    for item in items or ():
+        name, sep, text = item.partition('=')
+        name = name.strip()
+        if not sep or not name:
+            raise UsageError(f'{option} takes NAME=VALUE, got {item!r}')
+        try:
+            v = float(text)
+        except ValueError:
+            raise UsageError(f'{option} {name}: {text!r} is not a number') from None
+        if v != v or v in (float('inf'), float('-inf')):
+            raise UsageError(f'{option} {name}: must be finite, got {text!r}')
+        if name in out:
+            raise UsageError(f'{option} sets {name} twice')
+        out[name] = v
+    return out
