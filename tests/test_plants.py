@@ -34,6 +34,13 @@ ZOH_COMPENSATORS = ('delay', 'linear', 'quadratic', 'munroe:taps=4,degree=2', 'i
                     'miura-iwata', 'corrected', 'coeffs:1.3,-0.2,-0.1')
 
 
+def _cfg(plant, **kw):
+    """A loop of ``plant`` (the pitch plant at M_Q = -0.7)."""
+    if plant == 'pitch':
+        kw.setdefault('mq', -0.7)
+    return LoopConfig.make(plant=plant, **kw)
+
+
 def test_pitch_preset_is_the_old_pitch_loop_bit_for_bit():
     old = json.loads(golden_pitch.GOLDEN.read_text())
     now = golden_pitch.fingerprints()
@@ -78,8 +85,7 @@ def _same_roots(a, b, tol):
 @pytest.mark.parametrize('tau_over_t', [0.0, 1.0, 2.0])
 @pytest.mark.parametrize('n', [12.0, 40.0])
 def test_roots_equal_python_control_for_whole_sample_delays(plant, comp, tau_over_t, n):
-    cfg = LoopConfig.make(plant=plant, samples_per_cycle=n, tau_over_t=tau_over_t,
-                          compensator=comp)
+    cfg = _cfg(plant, samples_per_cycle=n, tau_over_t=tau_over_t, compensator=comp)
     _same_roots(_pc_poles(cfg), _ours(cfg), 1e-9)
 
 

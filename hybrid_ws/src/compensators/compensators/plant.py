@@ -62,6 +62,8 @@ def _expr(text, env, where):
     if isinstance(text, bool):
         raise PlantError(f'{where}: expected a number or an expression, got {text!r}')
     if isinstance(text, (int, float)):
+        if not math.isfinite(float(text)):
+            raise PlantError(f'{where}: {text!r} is not finite')
         return float(text)
     if not isinstance(text, str):
         raise PlantError(f'{where}: expected a number or an expression, got {text!r}')

@@ -17,6 +17,8 @@ __all__ = ['AccuracyBound', 'accuracy_bound', 'complex_pairs', 'delay_margin', '
            'roots', 'stability_limit', 'StabilityLimit']
 
 N_MIN, N_MAX = 2.0, 1000.0
+#: rates a stability scan evaluates at once (it stops at the first unstable block)
+_SCAN_BLOCK = 384
 _TRACK_TOP = 4000.0
 _TRACK_RATIO = 1.01
 
@@ -75,24 +77,60 @@ def _track(z, z_start):
     r = z_start.shape[1]
     idx = np.zeros((p, r), dtype=int)
     zz = np.where(np.isnan(z), 1e9, z)
-    prev = None
     off = ~np.eye(s, dtype=bool)
+    if r == 2:
+        return _track_pair(z, zz, z_start, off)
+    prev = None
     for i in range(p):
         ref = z_start[i] if prev is None else prev
-        if r == 2:
-            d0 = np.abs(zz[i] - ref[0])
-            d1 = np.abs(zz[i] - ref[1])
-            cost = np.where(off, d0[:, None] + d1[None, :], np.inf)
-            a, b = np.unravel_index(np.argmin(cost), cost.shape)
-            idx[i] = (a, b)
-        else:
-            dist = np.abs(ref[:, None] - zz[i][None, :])
-            for _ in range(min(r, s)):
-                a, b = np.unravel_index(np.argmin(dist), dist.shape)
-                idx[i, a] = b
-                dist[a, :] = np.inf
-                dist[:, b] = np.inf
+        dist = np.abs(ref[:, None] - zz[i][None, :])
+        for _ in range(min(r, s)):
+            a, b = np.unravel_index(np.argmin(dist), dist.shape)
+            idx[i, a] = b
+            dist[a, :] = np.inf
+            dist[:, b] = np.inf
         prev = z[i, idx[i]]
+    return idx
+
+
+#: rows of the pair tracker's look-up table built at once (bounds its memory)
+_TRACK_BLOCK = 512
+
+
+def _track_pair(z, zz, z_start, off):
+    """
+    The two-root continuation of :func:`_track`, with the choices tabulated.
+
+    Step i picks the pair (k, l), k != l, that minimises |z_i[k] - z_{i-1}[a]| +
+    |z_i[l] - z_{i-1}[b]| for the previous pair (a, b).  That choice depends only on i and
+    (a, b), so it is tabulated for every (a, b) in a few array operations and the sequential
+    walk is a chain of look-ups; the same sums and the same first minimum as evaluating it
+    step by step.
+    """
+    p, s = z.shape
+    idx = np.zeros((p, 2), dtype=int)
+    d0 = np.abs(zz[0] - z_start[0][0])
+    d1 = np.abs(zz[0] - z_start[0][1])
+    cost = np.where(off, d0[:, None] + d1[None, :], np.inf)
+    a, b = (int(v) for v in np.unravel_index(np.argmin(cost), cost.shape))
+    idx[0] = (a, b)
+    inf_diag = np.where(off, 0.0, np.inf)
+    for lo in range(1, p, _TRACK_BLOCK):
+        hi = min(p, lo + _TRACK_BLOCK)
+        # dist[i, k, m] = |zz[i, k] - z[i - 1, m]|, the same values as ref[0], ref[1] pick
+        dist = np.abs(zz[lo:hi, :, None] - z[lo - 1:hi - 1, None, :])
+        # total[i, a, b, k, l] = dist[i, k, a] + dist[i, l, b] (+ inf on k == l)
+        da = np.transpose(dist, (0, 2, 1))[:, :, None, :, None]
+        db = np.transpose(dist, (0, 2, 1))[:, None, :, None, :]
+        total = (da + db) + inf_diag
+        best = np.argmin(total.reshape(hi - lo, s, s, s * s), axis=-1)
+        table = best.tolist()                          # plain lists: fast look-ups
+        chosen = []
+        for row in table:
+            kl = row[a][b]
+            a, b = kl // s, kl % s
+            chosen.append((a, b))
+        idx[lo:hi] = chosen
     return idx
 
 
@@ -145,8 +183,7 @@ def principal_measures(loc):
     complex pair and two real roots alike.  Returns (wn, zeta) arrays (NaN where
     the pair is not a valid second-order pair).
     """
-    s = np.where(loc.principal, loc.s, np.nan)
-    pairs = np.array([row[m] for row, m in zip(s, loc.principal)])
+    pairs = loc.s[loc.principal].reshape(-1, 2)      # each row's two, in column order
     return _pair_measures(pairs[:, 0], pairs[:, 1])
 
 
@@ -233,11 +270,14 @@ def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005):
     """
     rng = {'n_min': float(n_min), 'n_max': float(n_max)}
     grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.002)) + 2)
-    rad = _radius(cfg, grid)
-    unstable = rad >= 1.0
-    if not unstable.any():
+    i = None
+    for lo in range(0, grid.size, _SCAN_BLOCK):          # from the top; stop at the first
+        unstable = _radius(cfg, grid[lo:lo + _SCAN_BLOCK]) >= 1.0
+        if unstable.any():
+            i = lo + int(np.argmax(unstable))
+            break
+    if i is None:
         return StabilityLimit(stable_everywhere=True, **rng)
-    i = int(np.argmax(unstable))
     if i == 0:
         return StabilityLimit(unstable_everywhere=True, **rng)
     lo, hi = grid[i], grid[i - 1]            # unstable at lo, stable at hi

@@ -326,3 +326,81 @@ def scenario_figure(scenario, results, path):
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def _limit_value(p, what):
+    """A point's limit or bound for plotting: N, the scan's ends, or NaN where undefined."""
+    if p.get('error'):
+        return math.nan
+    if what == 'limit':
+        if p['unstable_everywhere']:
+            return 1000.0
+        return 2.0 if p['stable_everywhere'] else p['limit']
+    if p['inaccurate_everywhere']:
+        return 1000.0
+    return 2.0 if p['accurate_everywhere'] else p['bound']
+
+
+def atlas_figures(loop, table, out_dir):
+    """
+    Draw an atlas: limit and bound against the parameter, and a map over parameter x tau/T.
+
+    Returns the paths written (``atlas_limits.png``; ``atlas_map.png`` when there are several
+    delays).  Values off the scan are drawn at its ends (2 and 1000 samples per cycle).
+    """
+    plt = _plt()
+    param, taus, comps = table['param'], table['taus'], table['compensators']
+    pts = table['points']
+    paths = []
+    tau0 = taus[0]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharey=True)
+    for comp in comps:
+        tau = 0.0 if comp == 'ideal' else tau0
+        mine = sorted((p for p in pts if p['compensator'] == comp and p['tau_over_t'] == tau),
+                      key=lambda p: p['value'])
+        if not mine:
+            continue
+        x = [p['value'] for p in mine]
+        axes[0].plot(x, [_limit_value(p, 'limit') for p in mine], marker='.', label=comp)
+        axes[1].plot(x, [_limit_value(p, 'bound') for p in mine], marker='.', label=comp)
+    for ax, what in zip(axes, ('stability limit', 'accuracy bound (10 %)')):
+        ax.set_yscale('log')
+        ax.set_xlabel(param)
+        ax.set_title(f'{what}, tau/T = {tau0:g} (ideal: 0)')
+        ax.grid(True, which='both', alpha=0.3)
+    axes[0].set_ylabel('samples per cycle')
+    axes[1].legend(fontsize=7, loc='best')
+    fig.suptitle(f'Atlas: {loop.plant_text}')
+    fig.tight_layout()
+    path = f'{out_dir}/atlas_limits.png'
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    paths.append(path)
+    shown = [c for c in comps if c != 'ideal']
+    if len(taus) > 1 and shown:
+        cols = min(4, len(shown))
+        rows = int(math.ceil(len(shown) / cols))
+        fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.2 * rows), squeeze=False)
+        values = sorted({p['value'] for p in pts})
+        im = None
+        for ax, comp in zip(axes.ravel(), shown):
+            grid = np.full((len(taus), len(values)), math.nan)
+            for p in pts:
+                if p['compensator'] == comp and p['tau_over_t'] in taus:
+                    grid[taus.index(p['tau_over_t']), values.index(p['value'])] = math.log10(
+                        _limit_value(p, 'limit'))
+            im = ax.imshow(grid, origin='lower', aspect='auto', vmin=math.log10(2.0), vmax=3.0,
+                           extent=(values[0], values[-1], taus[0], taus[-1]), cmap='viridis')
+            ax.set_title(comp, fontsize=9)
+            ax.set_xlabel(param, fontsize=8)
+            ax.set_ylabel('tau/T', fontsize=8)
+        for ax in axes.ravel()[len(shown):]:
+            ax.axis('off')
+        if im is not None:
+            fig.colorbar(im, ax=axes, label='log10 stability limit (samples per cycle)')
+        fig.suptitle(f'Stability limit over {param} x tau/T: {loop.plant_text}')
+        path = f'{out_dir}/atlas_map.png'
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -1,0 +1,277 @@
+"""Design commands (no ROS): atlas, advise, export."""
+
+from concurrent.futures import ProcessPoolExecutor
+import json
+import math
+import os
+import time
+
+from compensators.atlas import advise, atlas_grid, evaluate_point, range_values
+from compensators.config import standard_compensators
+from compensators.export import export_loop, python_control_source
+
+from ..args import add_loop_options, check_out_dir, loop_config_from_args
+from ..errors import ToolError, UsageError
+
+__all__ = ['register', 'evaluate_points', 'MAX_ATLAS_POINTS']
+
+#: most points an atlas or an advice may evaluate
+MAX_ATLAS_POINTS = 20000
+
+
+def _number_list(text, option, lo=None, hi=None, count_ok=True):
+    """Read 'LO:HI:COUNT' or 'a,b,c' into a list of floats."""
+    text = (text or '').strip()
+    try:
+        if ':' in text:
+            if not count_ok:
+                raise ValueError
+            parts = text.split(':')
+            if len(parts) != 3:
+                raise ValueError
+            a, b, c = float(parts[0]), float(parts[1]), int(parts[2])
+            if c < 1 or c > 10000 or not (math.isfinite(a) and math.isfinite(b)):
+                raise ValueError
+            vals = [a + (b - a) * i / (c - 1) for i in range(c)] if c > 1 else [a]
+        else:
+            vals = [float(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        form = 'LO:HI:COUNT or a comma-separated list' if count_ok else 'a comma-separated list'
+        raise UsageError(f'{option} takes {form} of numbers, got {text!r}') from None
+    if not vals or not all(math.isfinite(v) for v in vals):
+        raise UsageError(f'{option} needs finite numbers, got {text!r}')
+    for v in vals:
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise UsageError(f'{option}: {v:g} is outside {lo:g} .. {hi:g}')
+    return vals
+
+
+def _compensators(args, loop):
+    if not args.compensators:
+        return standard_compensators(loop)
+    names = tuple(c.strip() for c in args.compensators.split(';' if ';' in args.compensators
+                                                          else ' ') if c.strip())
+    return names
+
+
+def _check_param(loop, name, option):
+    names = ('mq', 'ma') if loop.is_pitch else loop.plant.parameter_names
+    if name not in names:
+        raise UsageError(f'{option}: {loop.plant.name} has no parameter {name!r} '
+                         f'(parameters: {", ".join(names)})')
+
+
+def _jobs(args):
+    jobs = args.jobs or min(4, os.cpu_count() or 1)      # one process per core, at most 4
+    if not 1 <= jobs <= 256:
+        raise UsageError(f'--jobs must be 1..256, got {jobs}')
+    return jobs
+
+
+def _eval(task):
+    loop, tolerance, (comp, param, value, tau) = task
+    return evaluate_point(loop, param, value, tau, comp, tolerance=tolerance)
+
+
+def evaluate_points(loop, grid, jobs=1, tolerance=0.10):
+    """Evaluate atlas points, spread over ``jobs`` processes (1: in this one)."""
+    tasks = [(loop, tolerance, g) for g in grid]
+    if jobs <= 1 or len(tasks) < 2:
+        return [_eval(t) for t in tasks]
+    with ProcessPoolExecutor(max_workers=jobs) as ex:
+        return list(ex.map(_eval, tasks, chunksize=max(1, len(tasks) // (4 * jobs))))
+
+
+def _grid_or_fail(loop, param, values, taus, comps):
+    grid = atlas_grid(loop, param, values, taus, comps)
+    if len(grid) > MAX_ATLAS_POINTS:
+        raise UsageError(f'{len(grid)} atlas points is more than {MAX_ATLAS_POINTS}; use fewer '
+                         'values, delays or compensators')
+    for comp in comps:
+        try:
+            loop.replace(compensator=comp, schedule=None,
+                         tau_over_t=0.0 if comp == 'ideal' else loop.tau_over_t)
+        except Exception as e:              # ConfigError: a name the plant does not take
+            raise UsageError(f'--compensators: {comp}: {e}') from None
+    return grid
+
+
+def cmd_atlas(args):
+    """Stability limit and accuracy bound over a parameter x tau/T x compensator grid."""
+    loop = loop_config_from_args(args, need_rate=False)
+    _check_param(loop, args.param, '--param')
+    values = _number_list(args.values, '--values')
+    taus = _number_list(args.taus, '--taus', 0.0, 50.0)
+    comps = _compensators(args, loop)
+    grid = _grid_or_fail(loop, args.param, values, taus, comps)
+    check_out_dir(args.out, '--out')
+    t0 = time.perf_counter()
+    pts = evaluate_points(loop, grid, _jobs(args))
+    secs = time.perf_counter() - t0
+    table = {'config': loop.to_dict(), 'param': args.param, 'values': values, 'taus': taus,
+             'compensators': list(comps), 'seconds': secs,
+             'points': [p.to_dict() for p in pts]}
+    from ..figures import atlas_figures
+    try:
+        os.makedirs(args.out, exist_ok=True)
+        path = os.path.join(args.out, 'atlas.json')
+        with open(path, 'w', encoding='utf-8') as fh:
+            json.dump(table, fh, indent=1)
+        figs = atlas_figures(loop, table, args.out)
+    except OSError as e:
+        raise ToolError(f'cannot write the atlas to {args.out}: {e.strerror or e}') from None
+    if args.json:
+        print(json.dumps(dict(table, figures=figs)))
+        return 0
+    print(f'atlas of {loop.plant_text} over {args.param} = {values[0]:g} .. {values[-1]:g} '
+          f'({len(values)} values), tau/T {", ".join(f"{v:g}" for v in taus)}: {len(pts)} '
+          f'points in {secs:.2f} s')
+    print(f'{"compensator":<26} {"tau/T":>6} {"worst limit":>12} {"worst bound":>12}')
+    for comp in comps:
+        for tau in ((0.0,) if comp == 'ideal' else taus):
+            mine = [p for p in pts if p.compensator == comp and p.tau_over_t == tau]
+            print(f'{comp:<26} {tau:6g} {_worst(mine, "stable_from"):>12} '
+                  f'{_worst(mine, "accurate_from"):>12}')
+    print(f'table {path}; figures {", ".join(figs)}')
+    return 0
+
+
+def _worst(points, what):
+    vals = [getattr(p, what)() for p in points]
+    if not vals:
+        return '-'
+    v = max(vals)
+    return 'never' if not math.isfinite(v) else f'{v:.2f}'
+
+
+def cmd_advise(args):
+    """Which compensator and how many samples per cycle keep the loop right over a range."""
+    name, sep, rng = (args.range or '').partition('=')
+    if not sep:
+        raise UsageError(f'--range takes NAME=LO:HI, got {args.range!r}')
+    if args.plant in (None, 'pitch') and args.mq is None:
+        args.mq = -1.0                        # the reference loop; the range sets M_Q
+    loop = loop_config_from_args(args, need_rate=False)
+    _check_param(loop, name.strip(), '--range')
+    lo_hi = rng.split(':')
+    try:
+        low, high = float(lo_hi[0]), float(lo_hi[1])
+        if len(lo_hi) != 2 or not (math.isfinite(low) and math.isfinite(high)) or low == high:
+            raise ValueError
+    except (ValueError, IndexError):
+        raise UsageError(f'--range takes NAME=LO:HI with two different numbers, got '
+                         f'{args.range!r}') from None
+    low, high = min(low, high), max(low, high)
+    taus = (_number_list(args.tau_list, '--tau-over-t', 0.0, 50.0, count_ok=False)
+            if args.tau_list else [loop.tau_over_t])
+    if not 2 <= args.points <= 1000:
+        raise UsageError(f'--points must be 2..1000, got {args.points}')
+    comps = _compensators(args, loop)
+    values = range_values(low, high, args.points)
+    grid = _grid_or_fail(loop, name.strip(), values, taus, comps)
+    t0 = time.perf_counter()
+    pts = evaluate_points(loop, grid, _jobs(args))
+    adv = advise(loop, name.strip(), low, high, taus, pts, comps, n_values=args.points)
+    secs = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps(dict(adv.to_dict(), seconds=secs)))
+        return 0
+    print(f'{loop.plant_text}: {name.strip()} from {low:g} to {high:g} ({args.points} values), '
+          f'tau/T {", ".join(f"{v:g}" for v in taus)}; samples per cycle of wn = '
+          f'{adv.reference_wn:.4g} rad/s')
+    print(f'{"compensator":<26} {"stable from":>12} {"accurate from":>14}   worst point')
+    for c in adv.compensators:
+        if c.unusable:
+            print(f'{c.name:<26} {"-":>12} {"-":>14}   cannot run it: {c.unusable}')
+            continue
+        w = c.worst
+        print(f'{c.name:<26} {_n(c.stable_from):>12} {_n(c.accurate_from):>14}   '
+              f'{name.strip()} = {w["value"]:g}, tau/T = {w["tau_over_t"]:g}')
+    r = adv.recommended
+    if r is None:
+        print('no compensator keeps the loop stable over the whole range at any rate up to '
+              '1000 samples/cycle')
+    else:
+        what = 'stable and within 10 %' if r['accurate'] else 'stable (none is accurate ' \
+            'everywhere)'
+        print(f'recommended: {r["name"]} at {math.ceil(r["samples_per_cycle"] * 10) / 10:g} '
+              f'samples per cycle or more (T <= {r["period"]:.4g} s): {what} over the whole '
+              f'range; hardest at {name.strip()} = {r["worst"]["value"]:g}')
+    print(f'({len(pts)} points in {secs:.2f} s)')
+    return 0
+
+
+def _n(v):
+    return 'never' if v is None else f'{v:.2f}'
+
+
+def cmd_export(args):
+    """Write the sampled closed loop as discrete state space (python-control or JSON)."""
+    loop = loop_config_from_args(args)
+    data = export_loop(loop)
+    text = (python_control_source(data) if args.format == 'python-control'
+            else json.dumps(data, indent=1) + '\n')
+    if args.out in (None, '-'):
+        print(text, end='')
+        return 0
+    if os.path.exists(args.out) and not args.force:
+        raise UsageError(f'--out {args.out} exists; give --force to replace it')
+    if os.path.isdir(args.out):
+        raise UsageError(f'--out {args.out} is a directory')
+    try:
+        tmp = args.out + '.part'
+        with open(tmp, 'w', encoding='utf-8') as fh:
+            fh.write(text)
+        os.replace(tmp, args.out)
+    except OSError as e:
+        raise ToolError(f'cannot write {args.out}: {e.strerror or e}') from None
+    print(args.out)
+    return 0
+
+
+def register(sub):
+    """Add the design commands to the subparsers ``sub``."""
+    s = sub.add_parser('atlas', help='stability limit and accuracy bound over a plant parameter '
+                       'x tau/T x compensator grid (JSON table and figures)')
+    add_loop_options(s)
+    s.add_argument('--param', default=None, help='the plant parameter to vary (pitch: mq or '
+                   'ma; default mq for pitch, else required)')
+    s.add_argument('--values', required=True, help='LO:HI:COUNT or a comma-separated list')
+    s.add_argument('--taus', default='1', help='tau/T values, comma-separated (default 1)')
+    s.add_argument('--compensators', default=None,
+                   help="names separated by spaces or ';' (default: every standard one the "
+                        'plant takes)')
+    s.add_argument('--jobs', type=int, default=None, help='worker processes (default: one per core, at most 4)')
+    s.add_argument('--out', required=True, help='output directory')
+    s.set_defaults(func=_atlas_entry)
+    s = sub.add_parser('advise', help='the compensator and the samples per cycle that keep the '
+                       'loop stable and accurate over a parameter range')
+    add_loop_options(s)
+    s.add_argument('--range', required=True, metavar='NAME=LO:HI',
+                   help='the plant parameter and its range, e.g. mq=-2:-0.2')
+    s.add_argument('--taus', dest='tau_list', default=None, metavar='LIST',
+                   help='several tau/T the loop meets, comma-separated (default --tau-over-t)')
+    s.add_argument('--points', type=int, default=13,
+                   help='parameter values evaluated across the range (default 13)')
+    s.add_argument('--compensators', default=None,
+                   help="names separated by spaces or ';' (default: every standard one)")
+    s.add_argument('--jobs', type=int, default=None, help='worker processes (default: one per core, at most 4)')
+    s.set_defaults(func=cmd_advise)
+    s = sub.add_parser('export', help='the sampled closed loop as discrete state space '
+                       '(python-control source or JSON)')
+    add_loop_options(s)
+    s.add_argument('--format', choices=('python-control', 'json'), default='python-control')
+    s.add_argument('--out', default=None, help='output file (default: standard output)')
+    s.add_argument('--force', action='store_true', help='replace an existing --out')
+    s.set_defaults(func=cmd_export)
+
+
+def _atlas_entry(args):
+    if args.param is None:
+        if args.plant not in (None, 'pitch'):
+            raise UsageError('--param is required for a plant other than pitch')
+        args.param = 'mq'
+    if args.mq is None and (args.plant in (None, 'pitch')):
+        args.mq = -1.0
+    return cmd_atlas(args)
+
