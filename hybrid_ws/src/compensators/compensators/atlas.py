@@ -105,7 +105,7 @@ def evaluate_point(loop, param, value, tau_over_t, compensator, tolerance=0.10):
 
 
 def atlas_grid(loop, param, values, tau_over_ts, compensators=None):
-    """The points of an atlas, (compensator, param, value, tau/T) in a stable order."""
+    """Return the points of an atlas, (compensator, param, value, tau/T) in a stable order."""
     comps = standard_compensators(loop) if compensators is None else tuple(compensators)
     out = []
     for comp in comps:
@@ -167,7 +167,7 @@ class Advice:
 
 
 def _to_reference(n, wn, wn_ref):
-    """Samples per cycle of ``wn`` as samples per cycle of ``wn_ref`` (the same period)."""
+    """Convert samples per cycle of ``wn`` to those of ``wn_ref`` (the same period)."""
     return n * wn / wn_ref
 
 
@@ -223,5 +223,5 @@ def _finite_or_none(v, top):
 
 
 def range_values(low, high, n_values):
-    """The parameter values the advisor evaluates (both ends included)."""
+    """Return the parameter values the advisor evaluates (both ends included)."""
     return [float(v) for v in np.linspace(low, high, n_values)]

@@ -99,7 +99,7 @@ _TRACK_BLOCK = 512
 
 def _track_pair(z, zz, z_start, off):
     """
-    The two-root continuation of :func:`_track`, with the choices tabulated.
+    Follow two roots as :func:`_track` does, with the choices tabulated.
 
     Step i picks the pair (k, l), k != l, that minimises |z_i[k] - z_{i-1}[a]| +
     |z_i[l] - z_{i-1}[b]| for the previous pair (a, b).  That choice depends only on i and

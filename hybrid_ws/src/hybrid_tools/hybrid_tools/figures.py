@@ -329,7 +329,7 @@ def scenario_figure(scenario, results, path):
 
 
 def _limit_value(p, what):
-    """A point's limit or bound for plotting: N, the scan's ends, or NaN where undefined."""
+    """Return a point's limit or bound for plotting: N, the scan's ends, or NaN where undefined."""
     if p.get('error'):
         return math.nan
     if what == 'limit':

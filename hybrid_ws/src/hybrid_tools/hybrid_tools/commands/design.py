@@ -49,9 +49,8 @@ def _number_list(text, option, lo=None, hi=None, count_ok=True):
 def _compensators(args, loop):
     if not args.compensators:
         return standard_compensators(loop)
-    names = tuple(c.strip() for c in args.compensators.split(';' if ';' in args.compensators
-                                                          else ' ') if c.strip())
-    return names
+    sep = ';' if ';' in args.compensators else ' '
+    return tuple(c.strip() for c in args.compensators.split(sep) if c.strip())
 
 
 def _check_param(loop, name, option):
@@ -241,7 +240,8 @@ def register(sub):
     s.add_argument('--compensators', default=None,
                    help="names separated by spaces or ';' (default: every standard one the "
                         'plant takes)')
-    s.add_argument('--jobs', type=int, default=None, help='worker processes (default: one per core, at most 4)')
+    s.add_argument('--jobs', type=int, default=None,
+                   help='worker processes (default: one per core, at most 4)')
     s.add_argument('--out', required=True, help='output directory')
     s.set_defaults(func=_atlas_entry)
     s = sub.add_parser('advise', help='the compensator and the samples per cycle that keep the '
@@ -255,7 +255,8 @@ def register(sub):
                    help='parameter values evaluated across the range (default 13)')
     s.add_argument('--compensators', default=None,
                    help="names separated by spaces or ';' (default: every standard one)")
-    s.add_argument('--jobs', type=int, default=None, help='worker processes (default: one per core, at most 4)')
+    s.add_argument('--jobs', type=int, default=None,
+                   help='worker processes (default: one per core, at most 4)')
     s.set_defaults(func=cmd_advise)
     s = sub.add_parser('export', help='the sampled closed loop as discrete state space '
                        '(python-control source or JSON)')
@@ -274,4 +275,3 @@ def _atlas_entry(args):
     if args.mq is None and (args.plant in (None, 'pitch')):
         args.mq = -1.0
     return cmd_atlas(args)
-
