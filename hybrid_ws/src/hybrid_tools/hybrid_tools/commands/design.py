@@ -235,7 +235,9 @@ def register(sub):
     add_loop_options(s)
     s.add_argument('--param', default=None, help='the plant parameter to vary (pitch: mq or '
                    'ma; default mq for pitch, else required)')
-    s.add_argument('--values', required=True, help='LO:HI:COUNT or a comma-separated list')
+    s.add_argument('--values', required=True,
+                   help='LO:HI:COUNT or a comma-separated list (negative values after =, '
+                        'e.g. --values=-2:-0.2:10)')
     s.add_argument('--taus', default='1', help='tau/T values, comma-separated (default 1)')
     s.add_argument('--compensators', default=None,
                    help="names separated by spaces or ';' (default: every standard one the "
