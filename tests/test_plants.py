@@ -224,3 +224,36 @@ def test_a_loop_of_any_plant_survives_its_dict_form():
     back = LoopConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
     assert back == cfg
     assert np.array_equal(back.model.a, cfg.model.a)
+
+
+# ---- real node processes ---------------------------------------------------------------------
+
+@pytest.mark.parametrize('plant,comp,tau', [
+    ('sdof-actuator', 'linear', 1.0), ('sdof-actuator', 'miura-iwata', 0.6),
+    ('two-storey', 'quadratic', 1.0), ('two-storey', 'input', 1.4),
+    ('motor-load', 'foh', 0.5), ('motor-load', 'corrected', 1.0)])
+def test_lockstep_run_of_each_preset_equals_the_reference(tmp_path, plant, comp, tau):
+    from compensators.config import RunConfig
+    from hybrid_tools.analysis import analyze
+    from hybrid_tools.launch import run_loop
+    from hybrid_tools.recording import read_recording
+    loop = LoopConfig.make(plant=plant, samples_per_cycle=40, tau_over_t=tau, compensator=comp)
+    run = RunConfig(loop=loop, cycles=2.0, fine_steps=8)
+    s = run_loop(run, str(tmp_path / 'p.mcap'))
+    assert s['outcome'] == 'done'
+    rec = read_recording(s['file'])
+    assert rec.config == run
+    out = rec.output
+    nj = out['j'].size
+    np.testing.assert_array_equal(out['j'], np.arange(nj))
+    ref = simulate(loop, nj)
+    cols = [out[k] for k in loop.model.states] + [out['m'], out['y']]
+    for ours, theirs in zip(cols, list(ref.x.T) + [ref.m, ref.y]):
+        scale = max(float(np.max(np.abs(theirs))), 1e-300)
+        assert np.max(np.abs(ours - theirs)) <= 1e-9 * scale
+    # every fine-step state is recorded, with the plant's named states
+    assert rec.state['t'].size == (nj - 1) * 8 + 1
+    res = analyze(rec)
+    assert res['verdict'] in ('stable', 'UNSTABLE') and not res['mismatch']
+    assert res['dominant']['relative'] < 1e-6
+    assert set(res['error']) >= {f'rms_{k}' for k in loop.model.states}
