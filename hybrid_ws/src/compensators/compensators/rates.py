@@ -80,16 +80,24 @@ def _track(z, z_start):
     off = ~np.eye(s, dtype=bool)
     if r == 2:
         return _track_pair(z, zz, z_start, off)
-    prev = None
+    # plain Python on these few roots: per step the closest (root, candidate) pairs first,
+    # ties in (root, candidate) order; a dropped zero root stays far away (1e9)
+    rows = zz.tolist()
+    ref = list(z_start[0])
     for i in range(p):
-        ref = z_start[i] if prev is None else prev
-        dist = np.abs(ref[:, None] - zz[i][None, :])
-        for _ in range(min(r, s)):
-            a, b = np.unravel_index(np.argmin(dist), dist.shape)
-            idx[i, a] = b
-            dist[a, :] = np.inf
-            dist[:, b] = np.inf
-        prev = z[i, idx[i]]
+        row = rows[i]
+        cand = sorted((abs(row[b] - ref[a]), a, b) for a in range(r) for b in range(s))
+        used_a, used_b, pick = set(), set(), [0] * r
+        for _, a, b in cand:
+            if a in used_a or b in used_b:
+                continue
+            pick[a] = b
+            used_a.add(a)
+            used_b.add(b)
+            if len(used_a) == min(r, s):
+                break
+        idx[i] = pick
+        ref = [row[b] for b in pick]
     return idx
 
 
