@@ -115,7 +115,7 @@ def main():
             print(p.stderr)
             return 1
     rec = [ln for ln in p.stdout.splitlines() if ln.startswith('recommended')]
-    print(f'hybrid advise --range mq=-2.0:-0.2 (the paper\'s range, tau = T): wall '
+    print(f"hybrid advise --range mq=-2.0:-0.2 (the paper's range, tau = T): wall "
           f'{statistics.median(times):.2f} s median of 3 ({", ".join(f"{t:.2f}" for t in times)})')
     print('  ' + (rec[0] if rec else p.stdout.strip().splitlines()[-1]))
     return 0

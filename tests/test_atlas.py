@@ -42,8 +42,8 @@ def _one_line_usage(p):
 
 def test_atlas_points_are_the_limit_and_bound_of_their_loops():
     loop = LoopConfig.make(plant='two-storey', samples_per_cycle=20)
-    for comp, param, value, tau in atlas_grid(loop, 'k2', [5e6, 2e7], [0.5, 1.5],
-                                               ['linear', 'input']):
+    grid = atlas_grid(loop, 'k2', [5e6, 2e7], [0.5, 1.5], ['linear', 'input'])
+    for comp, param, value, tau in grid:
         p = evaluate_point(loop, param, value, tau, comp)
         cfg = loop.replace(compensator=comp, tau_over_t=tau).with_plant_params(k2=value)
         assert p.limit == stability_limit(cfg).samples_per_cycle

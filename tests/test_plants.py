@@ -35,7 +35,7 @@ ZOH_COMPENSATORS = ('delay', 'linear', 'quadratic', 'munroe:taps=4,degree=2', 'i
 
 
 def _cfg(plant, **kw):
-    """A loop of ``plant`` (the pitch plant at M_Q = -0.7)."""
+    """Return a loop of ``plant`` (the pitch plant at M_Q = -0.7)."""
     if plant == 'pitch':
         kw.setdefault('mq', -0.7)
     return LoopConfig.make(plant=plant, **kw)
@@ -90,7 +90,7 @@ def test_roots_equal_python_control_for_whole_sample_delays(plant, comp, tau_ove
 
 
 def _held_input_reference(cfg, n_samples):
-    """Samples of a filter loop with any delay by fine-step integration (no loop model)."""
+    """Sample a filter loop with any delay by fine-step integration (no loop model)."""
     model = cfg.model
     a, b = model.a, model.b
     t_p, tau = cfg.period, cfg.tau
