@@ -380,7 +380,8 @@ def atlas_figures(loop, table, out_dir):
     if len(taus) > 1 and shown:
         cols = min(4, len(shown))
         rows = int(math.ceil(len(shown) / cols))
-        fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.2 * rows), squeeze=False)
+        fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols + 1.2, 3.2 * rows),
+                                 squeeze=False, constrained_layout=True)
         values = sorted({p['value'] for p in pts})
         im = None
         for ax, comp in zip(axes.ravel(), shown):
@@ -389,8 +390,8 @@ def atlas_figures(loop, table, out_dir):
                 if p['compensator'] == comp and p['tau_over_t'] in taus:
                     grid[taus.index(p['tau_over_t']), values.index(p['value'])] = math.log10(
                         _limit_value(p, 'limit'))
-            im = ax.imshow(grid, origin='lower', aspect='auto', vmin=math.log10(2.0), vmax=3.0,
-                           extent=(values[0], values[-1], taus[0], taus[-1]), cmap='viridis')
+            im = ax.pcolormesh(values, taus, grid, shading='nearest', vmin=math.log10(2.0),
+                               vmax=3.0, cmap='viridis')
             ax.set_title(comp, fontsize=9)
             ax.set_xlabel(param, fontsize=8)
             ax.set_ylabel('tau/T', fontsize=8)

@@ -131,16 +131,22 @@ def cmd_atlas(args):
             mine = [p for p in pts if p.compensator == comp and p.tau_over_t == tau]
             print(f'{comp:<26} {tau:6g} {_worst(mine, "stable_from"):>12} '
                   f'{_worst(mine, "accurate_from"):>12}')
+    if any(p.error for p in pts):
+        first = next(p for p in pts if p.error)
+        print(f'* {sum(1 for p in pts if p.error)} point(s) have no loop, e.g. '
+              f'{args.param} = {first.value:g}: {first.error}')
     print(f'table {path}; figures {", ".join(figs)}')
     return 0
 
 
 def _worst(points, what):
-    vals = [getattr(p, what)() for p in points]
+    """The largest rate any point with a loop needs ('never', '-'); '*': some have no loop."""
+    vals = [getattr(p, what)() for p in points if not p.error]
+    mark = '*' if len(vals) < len(points) else ''
     if not vals:
-        return '-'
+        return '-' + mark
     v = max(vals)
-    return 'never' if not math.isfinite(v) else f'{v:.2f}'
+    return ('never' if not math.isfinite(v) else f'{v:.2f}') + mark
 
 
 def cmd_advise(args):
