@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .config import ConfigError, parse_compensator, standard_compensators
+from .config import ConfigError, parse_compensator, standard_compensators, SWITCHABLE_KINDS
 from .rates import accuracy_bound, N_MAX, N_MIN, stability_limit
 
 __all__ = ['AtlasPoint', 'advise', 'Advice', 'atlas_grid', 'evaluate_point', 'point_loop',
@@ -146,9 +146,9 @@ class Advice:
     ``recommended`` is the compensator accurate everywhere at the lowest rate (ties: the
     lower stable rate), with ``samples_per_cycle`` and ``period``; if none is accurate
     everywhere, the one stable everywhere at the lowest rate (``accurate`` False); None if
-    no compensator keeps the loop stable over the range.  Corrected inputs are listed but
-    never recommended: they run an analog model of the law in the plant (with the exact
-    model, the whole law), which is not a way to run the law digitally.
+    no compensator keeps the loop stable over the range.  ``ideal`` (no delay: the reference)
+    and corrected inputs (an analog model of the law in the plant; with the exact model the
+    whole law) are listed but never recommended; on a tie a digital-side law wins.
     """
 
     param: str
@@ -201,17 +201,20 @@ def advise(loop, param, low, high, tau_over_ts, points, compensators=None, n_val
             accurate_from=_finite_or_none(a_val, N_MAX),
             worst={'value': worst.value, 'tau_over_t': worst.tau_over_t, 'wn': worst.wn}))
     rec = None
-    # corrected inputs move the law (or a model of it) into the analog side: reported, not
-    # recommended as a way to run a digital law
-    usable = [c for c in results if c.unusable is None and
+    # ideal (no delay) is the reference, not a choice; corrected inputs move the law (or a
+    # model of it) into the analog side: both reported, never recommended
+    usable = [c for c in results if c.unusable is None and c.name != 'ideal' and
               parse_compensator(c.name).kind != 'corrected']
     accurate = [c for c in usable if c.accurate_from is not None]
     stable = [c for c in usable if c.stable_from is not None]
+
+    def digital_first(c):               # on a tie, the law that needs nothing of the plant
+        return 0 if parse_compensator(c.name).kind in SWITCHABLE_KINDS else 1
     if accurate:
-        best = min(accurate, key=lambda c: (c.accurate_from, c.stable_from))
+        best = min(accurate, key=lambda c: (c.accurate_from, c.stable_from, digital_first(c)))
         n, ok = best.accurate_from, True
     elif stable:
-        best = min(stable, key=lambda c: c.stable_from)
+        best = min(stable, key=lambda c: (c.stable_from, digital_first(c)))
         n, ok = best.stable_from, False
     else:
         best = None

@@ -140,7 +140,7 @@ def cmd_atlas(args):
 
 
 def _worst(points, what):
-    """The largest rate any point with a loop needs ('never', '-'); '*': some have no loop."""
+    """Return the largest rate any point with a loop needs (never, -; *: some have none)."""
     vals = [getattr(p, what)() for p in points if not p.error]
     mark = '*' if len(vals) < len(points) else ''
     if not vals:
