@@ -125,15 +125,27 @@ def run_figure(rec, result, path):
     fig = plt.figure(figsize=(6.5 * cols, 5.5))
     ax1 = fig.add_subplot(1, cols, 1)
     t = st['t']
-    ax1.plot(t, st['alpha'], label='alpha (rad)')
-    ax1.plot(t, st['Q'], label='Q (rad/s)')
-    ax1.step(t, st['u'], where='post', lw=0.8, label='held input u')
-    if t.size:
-        ideal = ideal_solution(loop, t)
-        ax1.plot(t, ideal[:, 1], 'k--', lw=0.8, label='ideal alpha')
+    if loop.is_pitch:
+        ax1.plot(t, st['alpha'], label='alpha (rad)')
+        ax1.plot(t, st['Q'], label='Q (rad/s)')
+        ax1.step(t, st['u'], where='post', lw=0.8, label='held input u')
+        if t.size:
+            ideal = ideal_solution(loop, t)
+            ax1.plot(t, ideal[:, 1], 'k--', lw=0.8, label='ideal alpha')
+    else:
+        # every named state, each scaled to its largest magnitude; the first one's ideal
+        model = loop.model
+        for i, name in enumerate(model.states):
+            scale = float(np.max(np.abs(st[name]))) if t.size else 1.0
+            scale = scale if scale > 0 else 1.0
+            ax1.plot(t, st[name] / scale, lw=0.9, label=f'{name} / {scale:.3g}')
+            if i == 0 and t.size and not model.dynamic_law:
+                ax1.plot(t, ideal_solution(loop, t)[:, 0] / scale, 'k--', lw=0.8,
+                         label=f'ideal {name}')
     ax1.set_xlabel('problem time (s)')
-    ax1.set_title(f'{loop.compensator.spec}, M_Q={loop.mq:g}, N={loop.samples_per_cycle:.3g}, '
-                  f'tau/T={loop.tau_over_t:g} ({rec.config.clock})', fontsize=9)
+    ax1.set_title(f'{loop.compensator.spec}, {loop.short_label}, '
+                  f'N={loop.samples_per_cycle:.3g}, tau/T={loop.tau_over_t:g} '
+                  f'({rec.config.clock})', fontsize=9)
     ax1.legend(fontsize=8)
     ax1.grid(True, lw=0.3)
     ax2 = fig.add_subplot(1, cols, 2)
@@ -248,8 +260,8 @@ def sweep_figure(base, results, path):
     a2.set_ylabel('Im s')
     a2.legend(fontsize=8)
     a2.grid(True, lw=0.3)
-    fig.suptitle(f'Measured vs analytic: {base.loop.compensator.spec}, M_Q = {base.loop.mq:g}, '
-                 f'{base.clock}', fontsize=10)
+    fig.suptitle(f'Measured vs analytic: {base.loop.compensator.spec}, '
+                 f'{base.loop.short_label}, {base.clock}', fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -132,6 +132,9 @@ def cmd_bound(args):
 
 def cmd_locus(args):
     """Draw root loci for several M_Q to a PNG."""
+    if args.plant not in (None, 'pitch'):
+        raise UsageError('locus draws the pitch plant over --mqs; for another plant use '
+                         'hybrid atlas (limits over a parameter) or hybrid export')
     mqs = mq_list(args.mqs)
     args.mq = mqs[0]
     cfg = loop_config_from_args(args, need_rate=False)
@@ -148,7 +151,10 @@ def cmd_locus(args):
 
 def cmd_filter(args):
     """Print an output filter's frequency response, noise gain and Nyquist gain."""
-    args.mq = -1.0 if args.mq is None else args.mq
+    if args.plant in (None, 'pitch'):
+        args.mq = -1.0 if args.mq is None else args.mq
+    else:
+        args.mq = None                   # the parser's default; a filter is the plant's own
     cfg = loop_config_from_args(args, need_rate=False)
     if cfg.compensator.kind != 'filter':
         raise UsageError(f'compensator {cfg.compensator.spec!r} is not an output filter; '
