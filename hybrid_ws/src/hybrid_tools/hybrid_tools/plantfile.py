@@ -49,7 +49,7 @@ def load_plant(value, option='--plant'):
 
 
 def parse_sets(items, option='--set'):
-    """{name: value} from ``NAME=VALUE`` texts (values are numbers)."""
+    """Return {name: value} from ``NAME=VALUE`` texts (numbers; a later one wins)."""
     out = {}
     for item in items or ():
         name, sep, text = item.partition('=')
@@ -62,7 +62,5 @@ def parse_sets(items, option='--set'):
             raise UsageError(f'{option} {name}: {text!r} is not a number') from None
         if v != v or v in (float('inf'), float('-inf')):
             raise UsageError(f'{option} {name}: must be finite, got {text!r}')
-        if name in out:
-            raise UsageError(f'{option} sets {name} twice')
-        out[name] = v
+        out[name] = v                   # the last one wins, as for any option
     return out

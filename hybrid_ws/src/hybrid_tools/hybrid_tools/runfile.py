@@ -12,7 +12,8 @@ pairs::
       mq: [[0, -0.2], [40, -0.2], [80, -1.0]]
     guard: fallback:auto
 
-The file's options are placed before those on the command line, so an option given there
+Another plant: ``plant: two-storey`` (or a plant file's path) and its parameters as a mapping,
+``set: {k2: 2.0e7}``.  The file's options are placed before those on the command line, so an option given there
 wins; everything is then checked exactly as if typed (same messages, exit 2).
 """
 
@@ -25,7 +26,7 @@ from .errors import UsageError
 __all__ = ['expand_config', 'FILE_OPTIONS', 'load_run_file']
 
 #: keys a run file may hold (the long options of run and sweep that describe a run)
-FILE_OPTIONS = ('mq', 'ma', 'samples-per-cycle', 'period', 'tau-over-t', 'compensator', 'alpha0',
+FILE_OPTIONS = ('plant', 'set', 'mq', 'ma', 'samples-per-cycle', 'period', 'tau-over-t', 'compensator', 'alpha0',
                 'q0', 'schedule', 'cycles', 'problem-time', 'clock', 'time-scale', 'fine-steps',
                 'overload', 'stall-timeout', 'guard', 'hosts', 'link', 'loop-reader')
 #: commands that take ``--config``
@@ -83,6 +84,11 @@ def load_run_file(path):
         if opt not in FILE_OPTIONS:
             raise UsageError(f'--config {path}: unknown key {key!r} (allowed: '
                              f'{", ".join(FILE_OPTIONS)})')
+        if opt == 'set':
+            if not isinstance(v, dict):
+                raise UsageError(f'{path}: set must be a mapping of plant parameters to values')
+            words += [f'--set={k}={_scalar(path, "set", x)}' for k, x in v.items()]
+            continue
         text = _schedule(path, v) if opt == 'schedule' else _scalar(path, key, v)
         words.append(f'--{opt}={text}')
     return words
