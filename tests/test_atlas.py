@@ -218,7 +218,7 @@ def test_a_run_file_names_the_plant_and_its_parameters(tmp_path):
     path = tmp_path / 'run.yaml'
     path.write_text('plant: two-storey\nset: {k2: 2.0e7, c2: 1.0e4}\nsamples_per_cycle: 40\n')
     words = load_run_file(str(path))
-    assert words == ['--plant=two-storey', '--set=k2=20000000.0', '--set=c2=10000.0',
+    assert words == ['--plant=two-storey', '--set=k2=2.0e7', '--set=c2=1.0e4',
                      '--samples-per-cycle=40']
     path.write_text('plant: two-storey\nset: 3\n')
     assert 'mapping' in _one_line_usage(hybrid('run', '--config', str(path), '--out',

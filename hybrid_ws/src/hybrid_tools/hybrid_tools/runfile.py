@@ -13,8 +13,9 @@ pairs::
     guard: fallback:auto
 
 Another plant: ``plant: two-storey`` (or a plant file's path) and its parameters as a mapping,
-``set: {k2: 2.0e7}``.  The file's options are placed before those on the command line, so an option given there
-wins; everything is then checked exactly as if typed (same messages, exit 2).
+``set: {k2: 2.0e7}``.  The file's options are placed before those on the command line, so an
+option given there wins; everything is then checked exactly as if typed (same messages, exit
+2).
 """
 
 import math
@@ -26,8 +27,8 @@ from .errors import UsageError
 __all__ = ['expand_config', 'FILE_OPTIONS', 'load_run_file']
 
 #: keys a run file may hold (the long options of run and sweep that describe a run)
-FILE_OPTIONS = ('plant', 'set', 'mq', 'ma', 'samples-per-cycle', 'period', 'tau-over-t', 'compensator', 'alpha0',
-                'q0', 'schedule', 'cycles', 'problem-time', 'clock', 'time-scale', 'fine-steps',
+FILE_OPTIONS = ('plant', 'set', 'mq', 'ma', 'samples-per-cycle', 'period', 'tau-over-t',
+                'compensator', 'alpha0', 'q0', 'schedule', 'cycles', 'problem-time', 'clock', 'time-scale', 'fine-steps',
                 'overload', 'stall-timeout', 'guard', 'hosts', 'link', 'loop-reader')
 #: commands that take ``--config``
 COMMANDS = ('run', 'sweep')
