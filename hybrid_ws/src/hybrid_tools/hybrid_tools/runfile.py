@@ -28,8 +28,9 @@ __all__ = ['expand_config', 'FILE_OPTIONS', 'load_run_file']
 
 #: keys a run file may hold (the long options of run and sweep that describe a run)
 FILE_OPTIONS = ('plant', 'set', 'mq', 'ma', 'samples-per-cycle', 'period', 'tau-over-t',
-                'compensator', 'alpha0', 'q0', 'schedule', 'cycles', 'problem-time', 'clock', 'time-scale', 'fine-steps',
-                'overload', 'stall-timeout', 'guard', 'hosts', 'link', 'loop-reader')
+                'compensator', 'alpha0', 'q0', 'schedule', 'cycles', 'problem-time', 'clock',
+                'time-scale', 'fine-steps', 'overload', 'stall-timeout', 'guard', 'hosts', 'link',
+                'loop-reader')
 #: commands that take ``--config``
 COMMANDS = ('run', 'sweep')
 #: a run file larger than this is not a run file
