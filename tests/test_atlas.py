@@ -98,8 +98,8 @@ def test_advise_json_shape_and_text():
     (('roots', '--plant', 'two-storey', '--set', 'k2', '-N', '20'), 'NAME=VALUE'),
     (('roots', '--plant', 'two-storey', '--set', 'k2=abc', '-N', '20'), 'not a number'),
     (('roots', '--set', 'k2=1', '--mq', '-1', '-N', '20'), '--mq and --ma'),
-    (('run', '--plant', 'two-storey', '-N', '20', '--guard', '--out', '/tmp/never.mcap'),
-     'pitch plant only'),
+    (('run', '--plant', 'two-storey', '-N', '20', '--schedule', 'mq=0:-1,1:-2', '--out',
+      '/tmp/never.mcap'), 'schedules are for the pitch plant'),
 ])
 def test_design_commands_refuse_bad_input_in_one_line(args, words):
     assert words in _one_line_usage(hybrid(*args))

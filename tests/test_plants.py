@@ -257,3 +257,29 @@ def test_lockstep_run_of_each_preset_equals_the_reference(tmp_path, plant, comp,
     assert res['verdict'] in ('stable', 'UNSTABLE') and not res['mismatch']
     assert res['dominant']['relative'] < 1e-6
     assert set(res['error']) >= {f'rms_{k}' for k in loop.model.states}
+
+
+def test_guarded_lockstep_run_of_another_plant_falls_back_like_the_offline_guard(tmp_path):
+    # two-storey at 30 samples per cycle: linear prediction is unstable (limit 34.6), the
+    # guard's model says so at once and fallback:auto picks the law with the largest margin
+    from compensators.config import RunConfig
+    from compensators.guard import simulate_guarded
+    from hybrid_tools.analysis import analyze
+    from hybrid_tools.launch import run_loop
+    from hybrid_tools.recording import read_recording
+    loop = LoopConfig.make(plant='two-storey', samples_per_cycle=30, compensator='linear')
+    run = RunConfig(loop=loop, cycles=4.0, fine_steps=4, guard='fallback:auto')
+    ref, reports = simulate_guarded(run)
+    assert ref.switches and reports[0].level == 'ALARM'
+    s = run_loop(run, str(tmp_path / 'g.mcap'))
+    assert s['outcome'] == 'done'
+    rec = read_recording(s['file'])
+    out = rec.output
+    n = out['j'].size
+    assert n == ref.t.size
+    for ours, theirs in zip([out[k] for k in loop.model.states] + [out['y']],
+                            list(ref.x.T) + [ref.y]):
+        assert np.max(np.abs(ours - theirs)) <= 1e-9 * np.max(np.abs(theirs))
+    res = analyze(rec)
+    assert res['switches'][0]['to'] == run.compensators[ref.switches[0][2]].spec
+    assert res['switches'][0]['mq'] is None and res['verdict'] == 'stable'

@@ -771,9 +771,6 @@ class RunConfig:
         if self.loop_reader != 'reliable' and self.clock == 'lockstep':
             raise ConfigError('a lockstep run waits for every message: its loop readers must be '
                               'reliable (best_effort is for wall runs)')
-        if policy is not None and not self.loop.is_pitch:
-            raise ConfigError(f'the stability guard models the pitch plant only; plant '
-                              f'{self.loop.plant.name} runs without a guard')
         if policy is not None and policy.action == 'fallback':
             _check_fallback(self.loop, policy)
         if self.clock not in CLOCKS:

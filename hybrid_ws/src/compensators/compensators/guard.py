@@ -34,7 +34,6 @@ import math
 
 import numpy as np
 
-from .config import LoopConfig
 from .identify import fit_residual, IdentificationError, identify_modes
 from .loop import eigenvalues
 from .sim import BUMPLESS_SAMPLES, simulate
@@ -169,7 +168,7 @@ class StabilityGuard:
         self.id_floor = 0        # identification windows start here (after a switch)
         self.settings = settings or GuardSettings()
         self.nominal = nominal_timing
-        self.samples = {}        # j -> (t_sample, Q, alpha, m)
+        self.samples = {}        # j -> (t_sample, the sampled state..., m)
         self.applied = {}        # j -> t_applied
         self.growing = 0         # trusted windows in a row with an identified |z| >= 1
         self._cache = {}         # (law, gains) -> (timing, the model's roots there)
@@ -187,10 +186,12 @@ class StabilityGuard:
                                compensators=self.table, auto=self.auto)
         per = self.base.period
         z = 0.97 * np.exp(1j * 2.0 * math.pi / max(self.base.samples_per_cycle, 3.0))
+        n = self.base.model.n
         for j in range(self.settings.window + 2):
             v = z ** j
             spare.add_applied(j, j * per + self.base.tau)
-            spare.add_sample(j, j * per, v.imag, v.real, -v.real)
+            x = [v.imag, v.real] + [(v * (0.5 + 0.1 * i)).real for i in range(n - 2)]
+            spare.add_state(j, j * per, x, -v.real)
 
     @property
     def loop(self):
@@ -232,14 +233,18 @@ class StabilityGuard:
         now = self._loop(self.active if law is None else law).at(t)
         if period == now.period and delay == now.tau:
             return now
-        return LoopConfig(mq=now.mq, ma=now.ma, period=period, tau_over_t=delay / period,
-                          compensator=now.compensator, q0=now.q0, alpha0=now.alpha0)
+        return now.replace(period=period, tau_over_t=delay / period)
 
     def add_sample(self, j, t_sample, q, alpha, m, law=0):
-        """
-        Take sample ``j`` and return the :class:`GuardReport`.
+        """Take sample ``j`` of the pitch plant, (Q, alpha): :meth:`add_state`."""
+        return self.add_state(j, t_sample, (q, alpha), m, law)
 
-        ``law`` is the index in the compensator table of the law that computed it.
+    def add_state(self, j, t_sample, x, m, law=0):
+        """
+        Take sample ``j`` (the sampled state ``x`` and the computed ``m``), return the report.
+
+        ``law`` is the index in the compensator table of the law that computed it.  The
+        report is a :class:`GuardReport`.
         """
         st = self.settings
         j = int(j)
@@ -254,7 +259,7 @@ class StabilityGuard:
                 self.pending = None
             self.id_floor = j + BUMPLESS_SAMPLES
             self.growing = 0
-        self.samples[j] = (float(t_sample), float(q), float(alpha), float(m))
+        self.samples[j] = (float(t_sample),) + tuple(float(v) for v in x) + (float(m),)
         self._trim(self.samples, j)
         if self.nominal:          # exact by construction (and the same every time)
             per, dl = self.loop.period, self.loop.tau
@@ -284,7 +289,9 @@ class StabilityGuard:
             level = max(level, 1)
         if level == 2 and self.pending is None and len(self.table) > 1:
             self.pending = self._choose(t_sample, per, dl, reasons)
-        return GuardReport(j=j, t=float(t_sample), level=LEVELS[level], mq=cfg.mq, ma=cfg.ma,
+        pitch = cfg.is_pitch                # other plants have no M_Q, M_alpha: 0 in the report
+        return GuardReport(j=j, t=float(t_sample), level=LEVELS[level],
+                           mq=cfg.mq if pitch else 0.0, ma=cfg.ma if pitch else 0.0,
                            period=per, period_spread=per_sd, delay=dl, delay_spread=dl_sd,
                            delay_min=dl_lo, delay_max=dl_hi, samples_per_cycle=n_now,
                            predicted_radius=radius, margin=margin, identified_radius=id_radius,
@@ -362,6 +369,9 @@ class StabilityGuard:
         if ks[0] < self.id_floor or any(k not in self.samples for k in ks):
             return None, None
         sig = np.array([self.samples[k][1:] for k in ks])
+        if not self.base.is_pitch:            # states of other units weigh alike
+            scale = np.max(np.abs(sig), axis=0)
+            sig = sig / np.where(scale > 0, scale, 1.0)
         try:
             z, _ = identify_modes(sig, rel_tol=st.noise_floor)
         except IdentificationError:
@@ -414,7 +424,7 @@ def simulate_guarded(run, n_samples=None, settings=None):
     reports = []
 
     def judge(j, t, x, m, law):
-        r = guard.add_sample(j, t, x[0], x[1], m, law)      # the pitch plant's (Q, alpha)
+        r = guard.add_state(j, t, x, m, law)
         reports.append(r)
         return r.switch_to
 

@@ -248,6 +248,11 @@ def consistency(rec, mask):
     return bad
 
 
+def _mq_at(loop, t):
+    """M_Q at ``t`` (the pitch plant's scheduled gain; None for another plant)."""
+    return float(loop.gains_at(t)[0]) if loop.is_pitch else None
+
+
 def _params_text(loop):
     return ', '.join(f'{k} = {v:g}' for k, v in loop.model.params.items())
 
@@ -446,7 +451,7 @@ def switches(rec):
             continue               # a mismatch (reported by the consistency check)
         t = float(out['t_sample'][order][k])
         res.append({'j': int(out['j'][order][k]), 't': t, 'from': table[a].spec,
-                    'to': table[b].spec, 'mq': float(rec.config.loop.gains_at(t)[0])})
+                    'to': table[b].spec, 'mq': _mq_at(rec.config.loop, t)})
     return res
 
 
@@ -495,7 +500,7 @@ def windowed_roots(rec, o, period, rel_tol, window=None):
             res = float(fit_residual(seg, z)) if z.size else None
         except IdentificationError:
             rad = res = None
-        for name, v in (('j', int(o['j'][k])), ('t', t), ('mq', float(mq)),
+        for name, v in (('j', int(o['j'][k])), ('t', t), ('mq', _mq_at(loop, t)),
                         ('compensator', int(laws[k])), ('identified_radius', rad),
                         ('residual', res), ('predicted_radius', float(models[key]))):
             out[name].append(v)
@@ -530,5 +535,6 @@ def guard_events(rec):
     for key, level in (('warn', 1), ('alarm', 2)):
         hit = np.nonzero(lv >= level)[0]
         out[f'first_{key}_t'] = float(t[hit[0]]) if hit.size else None
-        out[f'mq_at_{key}'] = float(mq[hit[0]]) if hit.size else None
+        pitch = rec.config.loop.is_pitch
+        out[f'mq_at_{key}'] = float(mq[hit[0]]) if hit.size and pitch else None
     return out

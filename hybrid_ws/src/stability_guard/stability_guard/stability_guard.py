@@ -49,6 +49,7 @@ class StabilityGuardNode(Node):
         super().__init__(tp.GUARD)
         self.run, self.run_id, progress = declare_run_config(self)
         self.cfg = self.run.loop
+        self.state_names = self.cfg.model.states
         lockstep = self.run.clock == 'lockstep'
         policy = self.run.guard_policy
         self.table = self.run.compensators
@@ -87,8 +88,8 @@ class StabilityGuardNode(Node):
             return                        # sent again after a rematch
         self.next_j = j + 1
         t0, c0 = time.perf_counter(), time.thread_time()
-        r = self.guard.add_sample(j, d['t_sample'], d['Q'], d['alpha'], d['m'],
-                                  int(d['compensator']))
+        r = self.guard.add_state(j, d['t_sample'], [d[k] for k in self.state_names], d['m'],
+                                 int(d['compensator']))
         self.compute_s.append(time.thread_time() - c0)        # CPU time of the judgement
         self.latency_s.append(time.perf_counter() - t0)       # and the wall time it took
         self.levels[r.level] += 1
@@ -102,7 +103,8 @@ class StabilityGuardNode(Node):
         self.seq += 1
         self.publish_diag(r)
         if r.level == 'ALARM' and self.levels['ALARM'] == 1:
-            self.get_logger().warning(f'ALARM at t = {r.t:.6g} (sample {j}, M_Q = {r.mq:.4g}): '
+            self.get_logger().warning(f'ALARM at t = {r.t:.6g} (sample {j}, '
+                                      f'{self.guard.base.at(r.t).short_label}): '
                                       + '; '.join(r.reasons))
         if r.switch_to is not None and r.switch_to != self.announced:
             self.announced = r.switch_to

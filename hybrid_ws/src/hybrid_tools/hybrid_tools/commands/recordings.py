@@ -89,21 +89,22 @@ def cmd_analyze(args):
     if gd:
         def when(key):
             t = gd[f'first_{key}_t']
-            return 'never' if t is None else f'{t:.6g} s (M_Q = {gd[f"mq_at_{key}"]:.4g})'
+            return 'never' if t is None else f'{t:.6g} s{_mq_text(gd[f"mq_at_{key}"])}'
         print(f'guard ({gd["policy"]}): {gd["verdicts"]} verdicts, ' + ', '.join(
             f'{k} {v}' for k, v in gd['levels'].items()) + f'; first WARN {when("warn")}, '
             f'first ALARM {when("alarm")}'
             + ('' if gd['stop_t'] is None else f'; the run stopped at {gd["stop_t"]:.6g} s'))
     for sw in res.get('switches') or []:
-        print(f'switch: {sw["from"]} -> {sw["to"]} from sample {sw["j"]}, t = {sw["t"]:.6g} s '
-              f'(M_Q = {sw["mq"]:.4g})')
+        print(f'switch: {sw["from"]} -> {sw["to"]} from sample {sw["j"]}, t = {sw["t"]:.6g} s'
+              f'{_mq_text(sw["mq"])}')
     win = res.get('windows')
     if win and win['t']:
         print(f'windowed roots ({win["window"]} samples, {len(win["t"])} windows): largest |z| '
               'identified / predicted')
         for k in np.linspace(0, len(win['t']) - 1, min(8, len(win['t']))).astype(int):
             ident = win['identified_radius'][k]
-            print(f'  t = {win["t"][k]:9.4f} s  M_Q = {win["mq"][k]:+.4f}  '
+            mq = '' if win['mq'][k] is None else f'M_Q = {win["mq"][k]:+.4f}  '
+            print(f'  t = {win["t"][k]:9.4f} s  {mq}'
                   f'{"-" if ident is None else f"{ident:.5f}":>8} / '
                   f'{win["predicted_radius"][k]:.5f}')
     ident = 'stable' if res['stable'] else 'UNSTABLE'
@@ -144,3 +145,8 @@ def register(sub):
     p.add_argument('--wait', type=float, default=2.0,
                    help='seconds to wait for a subscriber before the first message (default 2)')
     p.set_defaults(func=cmd_replay)
+
+
+def _mq_text(mq):
+    """' (M_Q = -0.5)' for the pitch plant's scheduled gain; '' when there is none."""
+    return '' if mq is None else f' (M_Q = {mq:.4g})'
