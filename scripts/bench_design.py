@@ -7,13 +7,13 @@ Prints, from one invocation:
   input compensation, tau/T = 1): each point's stability limit and accuracy bound as
   ``hybrid atlas`` computes them (every rate of a scan in one batched eigenvalue call), in one
   process and over the worker processes; against a plain per-point loop that builds and
-  solves the same loop matrices one rate at a time (aim: vectorised at least 10x the plain
-  loop); both give the same limits and bounds, which is checked;
+  solves the same loop matrices one rate at a time (the same functions with a per-rate
+  solver; aim: vectorised at least 10x the plain loop); both give the same limits and
+  bounds, which is checked;
 * the wall time of ``hybrid advise`` on the paper's range, M_Q from -0.2 to -2.0 at tau = T
   (three runs, the command as a user starts it; aim: under 5 s).
 """
 
-import math
 import os
 import statistics
 import subprocess
@@ -23,58 +23,24 @@ import time
 from compensators.atlas import atlas_grid, evaluate_point, point_loop
 from compensators.config import LoopConfig
 from compensators.loop import eigenvalues
-from compensators.rates import (_periods, _track, accuracy_scores, Locus, N_MAX, N_MIN,
-                                z_to_s)
+from compensators.rates import accuracy_bound, stability_limit
 from hybrid_tools.commands.design import evaluate_points
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _plain_eigs(cfg, n):
-    """Eigenvalues one rate at a time (the plain loop)."""
-    rows = [eigenvalues(cfg, _periods(cfg, [v]))[0] for v in n]
+def plain_solve(cfg, periods):
+    """Eigenvalues one period at a time: the plain loop (NaN-padded to one width)."""
+    rows = [eigenvalues(cfg, np.array([t]))[0] for t in np.atleast_1d(periods)]
     width = max(r.size for r in rows)
     return np.array([np.pad(r, (0, width - r.size), constant_values=np.nan) for r in rows])
 
 
-def plain_point(cfg, tolerance=0.10):
-    """Stability limit and accuracy bound with a per-rate loop (same grids and rules)."""
-    grid = np.geomspace(N_MAX, N_MIN, int(math.log(N_MAX / N_MIN) / math.log(1.002)) + 2)
-    limit = None
-    for i, n in enumerate(grid):
-        z = _plain_eigs(cfg, [n])[0]
-        if np.nanmax(np.abs(z)) >= 1.0:
-            lo, hi = grid[i], grid[i - 1] if i else grid[i]
-            while i and hi - lo > 0.005:
-                mid = 0.5 * (lo + hi)
-                if np.nanmax(np.abs(_plain_eigs(cfg, [mid])[0])) >= 1.0:
-                    lo = mid
-                else:
-                    hi = mid
-            limit = 0.5 * (lo + hi) if i else None
-            break
-    req = np.geomspace(N_MAX, N_MIN, int(math.log(N_MAX / N_MIN) / math.log(1.001)) + 2)
-    top = 4000.0
-    track = np.geomspace(top, req.min(), int(math.ceil(math.log(top / req.min()) /
-                                                       math.log(1.01))) + 1)
-    all_n = np.concatenate([track, req])
-    order = np.argsort(-all_n, kind='stable')
-    n_sorted = all_n[order]
-    periods = _periods(cfg, n_sorted)
-    z = _plain_eigs(cfg, n_sorted)
-    sc = cfg.continuous_roots()
-    idx = _track(z, np.exp(np.outer(periods, sc)))
-    mask = np.zeros(z.shape, dtype=bool)
-    np.put_along_axis(mask, idx, True, axis=1)
-    inv = np.empty_like(order)
-    inv[order] = np.arange(order.size)
-    sel = inv[track.size:]
-    loc = Locus(n=req, periods=periods[sel], z=z[sel], s=z_to_s(z[sel], periods[sel][:, None]),
-                principal=mask[sel], tracked=idx[sel], continuous=sc)
-    _, _, score = accuracy_scores(cfg, loc, tolerance)
-    bad = score > 1.0
-    return limit, (None if not bad.any() else int(np.argmax(bad)))
+def plain_point(cfg):
+    """Stability limit and accuracy bound, the same functions solving one rate at a time."""
+    return (stability_limit(cfg, solve=plain_solve).samples_per_cycle,
+            accuracy_bound(cfg, solve=plain_solve).samples_per_cycle)
 
 
 def main():
@@ -95,12 +61,11 @@ def main():
     t0 = time.perf_counter()
     plain = [plain_point(point_loop(loop, p, v, tau, c)) for c, p, v, tau in few]
     t_plain = time.perf_counter() - t0
-    for (lim, _), pt in zip(plain, pts[:3]):
-        same = (lim is None and pt.limit is None) or abs(lim - pt.limit) < 1e-12
-        assert same, (lim, pt.limit)
+    for (lim, bnd), pt in zip(plain, pts[:3]):
+        assert (lim, bnd) == (pt.limit, pt.bound), ((lim, bnd), (pt.limit, pt.bound))
     rate_vec, rate_par, rate_plain = len(grid) / t_vec, len(grid) / t_par, len(few) / t_plain
     print(f'  plain per-rate loop:   {rate_plain:8.2f} points/s ({len(few)} points, '
-          f'{t_plain:.1f} s; the same limits)')
+          f'{t_plain:.1f} s; the same limits and bounds)')
     print(f'  vectorised, 1 process: {rate_vec:8.2f} points/s ({t_vec:.1f} s), '
           f'{rate_vec / rate_plain:.1f}x the plain loop')
     print(f'  vectorised, {jobs} workers: {rate_par:8.2f} points/s ({t_par:.1f} s), '

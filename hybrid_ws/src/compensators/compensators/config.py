@@ -304,19 +304,7 @@ class LoopConfig:
                     raise ConfigError(f'{name} = {own!r} disagrees with the schedule, which '
                                       f'gives {at0!r} at t = 0')
         object.__setattr__(self, 'schedule', sched)
-        if self.period is None:
-            raise ConfigError('period T (or samples per cycle) must be given')
-        t = _finite('period', self.period)
-        if t <= 0:
-            raise ConfigError(f'period T must be > 0, got {t!r}')
-        t = _check('period', t, 'period T')
-        r = _finite('tau/T', self.tau_over_t)
-        if r < 0:
-            raise ConfigError(f'tau/T must be >= 0, got {r!r}')
-        r = _check('tau_over_t', r, 'tau/T')
-        if comp.preset == 'ideal' and r != 0:
-            raise ConfigError('compensator ideal means no computation delay; tau/T must be 0, '
-                              f'got {r!r}')
+        t, r = self._timing(comp)
         object.__setattr__(self, 'mq', mq)
         object.__setattr__(self, 'ma', ma)
         object.__setattr__(self, 'period', t)
@@ -360,11 +348,18 @@ class LoopConfig:
         if comp.kind == 'corrected' and model.dynamic_law:
             raise ConfigError(f'corrected needs a static law m = K y; plant {name} has a '
                               'discrete law with states of its own')
+        t, r = self._timing(comp)
+        object.__setattr__(self, 'period', t)
+        object.__setattr__(self, 'tau_over_t', r)
+
+    def _timing(self, comp):
+        """Return the checked (period, tau/T) for compensator ``comp``."""
         if self.period is None:
             raise ConfigError('period T (or samples per cycle) must be given')
-        t = _check('period', _finite('period', self.period), 'period T')
+        t = _finite('period', self.period)
         if t <= 0:
             raise ConfigError(f'period T must be > 0, got {t!r}')
+        t = _check('period', t, 'period T')
         r = _finite('tau/T', self.tau_over_t)
         if r < 0:
             raise ConfigError(f'tau/T must be >= 0, got {r!r}')
@@ -372,8 +367,7 @@ class LoopConfig:
         if comp.preset == 'ideal' and r != 0:
             raise ConfigError('compensator ideal means no computation delay; tau/T must be 0, '
                               f'got {r!r}')
-        object.__setattr__(self, 'period', t)
-        object.__setattr__(self, 'tau_over_t', r)
+        return t, r
 
     @property
     def model(self):

@@ -148,12 +148,14 @@ def _mask(idx, s):
     return mask
 
 
-def locus(cfg, samples_per_cycle):
+def locus(cfg, samples_per_cycle, solve=eigenvalues):
     """
     Roots at each requested samples-per-cycle value, principal roots identified.
 
     The principal pair is followed by continuation along a dense geometric grid from
     4000 samples/cycle (where it sits next to exp(s_c T)) down to the lowest rate asked.
+    ``solve(cfg, periods)`` gives the roots at the periods (default
+    :func:`~compensators.loop.eigenvalues`, every period in one batched call).
     """
     n_req = np.atleast_1d(np.asarray(samples_per_cycle, dtype=float))
     if np.any(~np.isfinite(n_req)) or np.any(n_req <= 0):
@@ -166,7 +168,7 @@ def locus(cfg, samples_per_cycle):
     order = np.argsort(-all_n, kind='stable')
     n_sorted = all_n[order]
     periods = _periods(cfg, n_sorted)
-    z = eigenvalues(cfg, periods)
+    z = solve(cfg, periods)
     sc = cfg.continuous_roots()
     if cfg.model.dynamic_law:
         raise ValueError(f'plant {cfg.model.name} has a discrete law: its roots have no '
@@ -195,8 +197,8 @@ def principal_measures(loc):
     return _pair_measures(pairs[:, 0], pairs[:, 1])
 
 
-def _radius(cfg, n):
-    z = eigenvalues(cfg, _periods(cfg, np.atleast_1d(n)))
+def _radius(cfg, n, solve=eigenvalues):
+    z = solve(cfg, _periods(cfg, np.atleast_1d(n)))
     return np.nanmax(np.abs(z), axis=1)
 
 
@@ -264,12 +266,13 @@ class AccuracyBound:
         return asdict(self)
 
 
-def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005):
+def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues):
     """
     Find the samples per cycle below which the loop is unstable, and the crossing frequency.
 
     Scans from ``n_max`` down to ``n_min`` for the highest rate at which the largest
     nonzero root has |z| >= 1, then bisects the crossing to ``tol`` samples/cycle.
+    ``solve`` as for :func:`locus`.
 
     Returns
     -------
@@ -280,7 +283,7 @@ def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005):
     grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.002)) + 2)
     i = None
     for lo in range(0, grid.size, _SCAN_BLOCK):          # from the top; stop at the first
-        unstable = _radius(cfg, grid[lo:lo + _SCAN_BLOCK]) >= 1.0
+        unstable = _radius(cfg, grid[lo:lo + _SCAN_BLOCK], solve) >= 1.0
         if unstable.any():
             i = lo + int(np.argmax(unstable))
             break
@@ -291,19 +294,19 @@ def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005):
     lo, hi = grid[i], grid[i - 1]            # unstable at lo, stable at hi
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
-        if _radius(cfg, mid)[0] >= 1.0:
+        if _radius(cfg, mid, solve)[0] >= 1.0:
             lo = mid
         else:
             hi = mid
     n_cross = 0.5 * (lo + hi)
     t = _periods(cfg, [n_cross])
-    z = eigenvalues(cfg, t)[0]
+    z = solve(cfg, t)[0]
     zc = z[np.nanargmax(np.abs(z))]
     freq = abs(np.angle(zc)) / t[0]
     return StabilityLimit(samples_per_cycle=float(n_cross), frequency=float(freq), **rng)
 
 
-def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX):
+def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX, solve=eigenvalues):
     """
     Find the smallest samples per cycle from which on the principal roots stay accurate.
 
@@ -318,7 +321,7 @@ def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX):
     """
     rng = {'tolerance': float(tolerance), 'n_min': float(n_min), 'n_max': float(n_max)}
     grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.001)) + 2)
-    loc = locus(cfg, grid)
+    loc = locus(cfg, grid, solve)
     wn_err, z_err, score = accuracy_scores(cfg, loc, tolerance)
     bad = score > 1.0
     if not bad.any():
