@@ -3,7 +3,10 @@ Campaigns: distributed runs over a grid of samples per cycle, several at once.
 
 Each run takes its own ROS domain (:class:`~hybrid_tools.launch.DomainLock`) and is analysed
 from its recording; the measured stability limit is the boundary between the runs found
-unstable and stable, set against the exact model's.
+unstable and stable, set against the exact model's.  With a Dask scheduler the points run on
+the cluster's workers instead (:func:`cluster_point`: each worker runs the loop processes on a
+ROS domain of its own host, analyses the recording there and sends back the result and, if
+asked, the recording's bytes).
 """
 
 from concurrent.futures import as_completed, ThreadPoolExecutor
@@ -19,7 +22,8 @@ from .args import STALL_TIMEOUT
 from .errors import ToolError
 from .launch import run_loop
 
-__all__ = ['interpolated_limit', 'measured_limit', 'point_path', 'run_sweep', 'sweep_table']
+__all__ = ['cluster_point', 'interpolated_limit', 'measured_limit', 'point_path', 'run_sweep',
+           'sweep_table']
 
 
 def point_path(out_dir, n):
@@ -41,13 +45,62 @@ def _one(run, path, force, stall_timeout):
             'analytic_s': a['analytic']['s']}
 
 
+def cluster_point(run_dict, stall_timeout, want_recording):
+    """
+    Run one sweep point on a Dask worker: ``(result, recording bytes or None, worker)``.
+
+    The run's recording goes to a private directory of the worker's host (removed after);
+    the result is the local sweep's (:func:`_one`), its ``file`` the recording's name.
+    """
+    import shutil
+    import socket
+    import tempfile
+    run = RunConfig.from_dict(run_dict)
+    where = tempfile.mkdtemp(prefix='hybrid-point-')
+    try:
+        path = point_path(where, run.loop.samples_per_cycle)
+        res = _one(run, path, False, stall_timeout)
+        data = None
+        if want_recording:
+            with open(path, 'rb') as fh:
+                data = fh.read()
+        return res, data, socket.gethostname()
+    finally:
+        shutil.rmtree(where, ignore_errors=True)
+
+
+def _connect(scheduler):
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ToolError('--scheduler needs the dask distributed package (scripts/setup '
+                        'installs it)') from None
+    try:
+        return Client(scheduler, timeout=20)
+    except Exception as e:      # refused, timed out, or something else answering there
+        raise ToolError(f'cannot reach the Dask scheduler at {scheduler}: {type(e).__name__}: '
+                        f'{" ".join(str(e).split())[:200]}') from None
+
+
+def _write_recording(path, data, force):
+    """Store a point's recording fetched from a worker (never over a file without force)."""
+    if os.path.exists(path) and not force:
+        raise ToolError(f'{path} exists; give --force to replace it')
+    tmp = path + '.fetch'
+    with open(tmp, 'wb') as fh:
+        fh.write(data)
+    os.replace(tmp, path)
+
+
 def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=False,
-              stall_timeout=STALL_TIMEOUT):
+              stall_timeout=STALL_TIMEOUT, scheduler=None, fetch=True):
     """
     Run the distributed loop at every samples-per-cycle value of ``grid``.
 
     A point whose run or analysis fails is reported in its result (``error``) and the sweep
-    goes on; the caller decides what a failed point means.
+    goes on; the caller decides what a failed point means.  ``scheduler`` (a Dask
+    scheduler's address) runs the points on that cluster's workers; ``fetch`` then copies
+    each point's recording back into ``out_dir`` (else ``file`` names the worker's host).
     """
     os.makedirs(out_dir, exist_ok=True)
     jobs = jobs or max(1, min(len(grid), (os.cpu_count() or 2)))
@@ -68,22 +121,49 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
         sys.stderr.write(f'\rsweep [{"#" * k}{"." * (w - k)}] {done}/{len(runs)} {el:5.1f} s')
         sys.stderr.flush()
 
+    def settle(i, get):
+        try:
+            results[i] = get()
+        except ToolError as e:
+            results[i] = {'n': runs[i].loop.samples_per_cycle, 'error': str(e), 'stable': None}
+        except Exception as e:    # one point's defect must not lose the others
+            results[i] = {'n': runs[i].loop.samples_per_cycle, 'stable': None,
+                          'error': f'internal error: {type(e).__name__}: {e}'}
+
     bar()
-    with ThreadPoolExecutor(max_workers=jobs) as ex:
-        futs = {ex.submit(_one, r, point_path(out_dir, r.loop.samples_per_cycle), force,
-                          stall_timeout): i
-                for i, r in enumerate(runs)}
-        for f in as_completed(futs):
-            i = futs[f]
-            try:
-                results[i] = f.result()
-            except ToolError as e:
-                results[i] = {'n': runs[i].loop.samples_per_cycle, 'error': str(e), 'stable': None}
-            except Exception as e:    # one point's defect must not lose the others
-                results[i] = {'n': runs[i].loop.samples_per_cycle, 'stable': None,
-                              'error': f'internal error: {type(e).__name__}: {e}'}
-            done += 1
-            bar()
+    if scheduler is not None:
+        from distributed import as_completed as dask_completed
+        client = _connect(scheduler)
+        try:
+            futs = {client.submit(cluster_point, r.to_dict(), stall_timeout, fetch,
+                                  pure=False, key=f'hybrid-point-{i}-{os.getpid()}-{t0}'): i
+                    for i, r in enumerate(runs)}
+            for f in dask_completed(list(futs)):
+                i = futs[f]
+
+                def get(f=f, i=i):
+                    res, data, host = f.result()
+                    path = point_path(out_dir, runs[i].loop.samples_per_cycle)
+                    if data is not None:
+                        _write_recording(path, data, force)
+                        res['file'] = path
+                    else:
+                        res['file'] = f'{host}:{os.path.basename(res["file"])} (not fetched)'
+                    return dict(res, worker=host)
+                settle(i, get)
+                done += 1
+                bar()
+        finally:
+            client.close()
+    else:
+        with ThreadPoolExecutor(max_workers=jobs) as ex:
+            futs = {ex.submit(_one, r, point_path(out_dir, r.loop.samples_per_cycle), force,
+                              stall_timeout): i
+                    for i, r in enumerate(runs)}
+            for f in as_completed(futs):
+                settle(futs[f], f.result)
+                done += 1
+                bar()
     if progress:
         sys.stderr.write('\n')
     return results, time.monotonic() - t0

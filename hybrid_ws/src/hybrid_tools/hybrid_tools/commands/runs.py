@@ -74,8 +74,10 @@ def cmd_sweep(args):
             check_output(point_path(runs_dir, n), args.force)
     except OutputError as e:
         raise UsageError(f'--out: {e}') from None
+    scheduler = _scheduler(args.scheduler)
     results, secs = run_sweep(base, grid, runs_dir, jobs=args.jobs, progress=not args.json,
-                              force=args.force, stall_timeout=stall_timeout(args))
+                              force=args.force, stall_timeout=stall_timeout(args),
+                              scheduler=scheduler, fetch=not args.no_fetch)
     md, meas, al = sweep_table(base, results)
     with open(os.path.join(out, 'sweep.md'), 'w') as fh:
         fh.write(md + '\n')
@@ -133,6 +135,12 @@ def register(sub):
     add_run_options(p)
     p.add_argument('--out', default='out/sweep', help='output directory (default out/sweep)')
     p.add_argument('--jobs', type=int, default=None, help='runs at once (default: cores)')
+    p.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT',
+                   help='run the points on a Dask cluster (workers started with '
+                        'scripts/hybrid-worker); without it they run here')
+    p.add_argument('--no-fetch', action='store_true',
+                   help='with --scheduler: leave the recordings on the workers (only the '
+                        'results come back)')
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser('params', help="write a run's parameters file for nodes started on hosts "
                        'of their own (scripts/start-node)')
@@ -142,3 +150,15 @@ def register(sub):
     p.add_argument('--record', required=True,
                    help="the MCAP file the recorder writes (a path on the recorder's host)")
     p.set_defaults(func=cmd_params)
+
+
+def _scheduler(text):
+    """Check a ``--scheduler`` address (tcp://HOST:PORT); None without one."""
+    if text is None:
+        return None
+    scheme, sep, rest = text.partition('://')
+    host, _, port = rest.rpartition(':')
+    if not sep or scheme not in ('tcp', 'tls') or not host or not port.isdigit() \
+            or not 0 < int(port) < 65536:
+        raise UsageError(f'--scheduler takes tcp://HOST:PORT (a Dask scheduler), got {text!r}')
+    return text
