@@ -82,9 +82,7 @@ class AtlasPoint:
 
 def point_loop(loop, param, value, tau_over_t, compensator):
     """Return the loop of one atlas point (:class:`ConfigError` if there is none)."""
-    tau = 0.0 if compensator == 'ideal' else tau_over_t
-    here = loop.replace(compensator=compensator, tau_over_t=tau, schedule=None)
-    return here.with_plant_params(**{param: value})
+    return loop.for_compensator(compensator, tau_over_t).with_plant_params(**{param: value})
 
 
 def evaluate_point(loop, param, value, tau_over_t, compensator, tolerance=0.10):

@@ -52,8 +52,7 @@ def standard_compensators(loop):
     out = []
     for spec in STANDARD_COMPENSATORS:
         try:
-            loop.replace(compensator=spec, schedule=None,
-                         tau_over_t=0.0 if spec == 'ideal' else loop.tau_over_t)
+            loop.for_compensator(spec)
         except ConfigError:
             continue
         out.append(spec)
@@ -439,6 +438,18 @@ class LoopConfig:
             comp = f'corrected:mq={mqh!r},ma={mah!r}'
         return LoopConfig(mq=mq, ma=ma, period=self.period, tau_over_t=self.tau_over_t,
                           compensator=comp, q0=self.q0, alpha0=self.alpha0)
+
+    def for_compensator(self, compensator, tau_over_t=None):
+        """
+        Return the loop under another compensator for a comparison of compensators.
+
+        The delay is ``tau_over_t`` (default this loop's; 0 for ``ideal``, the no-delay
+        reference) and the gain schedule is left out (the gains of t = 0).
+        """
+        comp = parse_compensator(compensator)
+        tau = self.tau_over_t if tau_over_t is None else tau_over_t
+        return self.replace(compensator=comp, schedule=None,
+                            tau_over_t=0.0 if comp.preset == 'ideal' else tau)
 
     def with_compensator(self, compensator):
         """Return the same loop (gains, schedule, timing, initial state), another compensator."""

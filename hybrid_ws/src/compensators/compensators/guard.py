@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from .identify import fit_residual, IdentificationError, identify_modes
+from .identify import fit_residual, IdentificationError, identify_modes, scaled_channels
 from .loop import eigenvalues
 from .sim import BUMPLESS_SAMPLES, simulate
 
@@ -370,8 +370,7 @@ class StabilityGuard:
             return None, None
         sig = np.array([self.samples[k][1:] for k in ks])
         if not self.base.is_pitch:            # states of other units weigh alike
-            scale = np.max(np.abs(sig), axis=0)
-            sig = sig / np.where(scale > 0, scale, 1.0)
+            sig = scaled_channels(sig)
         try:
             z, _ = identify_modes(sig, rel_tol=st.noise_floor)
         except IdentificationError:

@@ -9,11 +9,23 @@ drop most above a noise floor.
 
 import numpy as np
 
-__all__ = ['fit_residual', 'IdentificationError', 'identify_modes']
+__all__ = ['fit_residual', 'IdentificationError', 'identify_modes', 'scaled_channels']
 
 
 class IdentificationError(ValueError):
     """Too few samples (or no signal) to identify modes from."""
+
+
+def scaled_channels(signals):
+    """
+    Return the channels (columns) each divided by its largest magnitude (all-zero ones kept).
+
+    Channels of different units (metres and newtons, say) then weigh alike in the fit; the
+    modes, common to every channel, do not change.
+    """
+    sig = np.asarray(signals, dtype=float)
+    scale = np.max(np.abs(sig), axis=0)
+    return sig / np.where(scale > 0, scale, 1.0)
 
 
 def identify_modes(signals, rel_tol=1e-8, max_order=16):

@@ -33,7 +33,8 @@ import numpy as np
 from .linalg import expm
 
 __all__ = ['LoopModel', 'loop_model', 'loop_matrix', 'eigenvalues', 'z_to_s', 'delay_split',
-           'segment_maps', 'ZERO_TOL', 'plant_ab', 'measurement', 'law_gains', 'analog_model']
+           'segment_maps', 'ZERO_TOL', 'plant_ab', 'measurement', 'law_gains', 'analog_model',
+           'ordered_sum']
 
 #: eigenvalues with modulus below this are treated as the structural zero roots
 ZERO_TOL = 1e-8
@@ -65,15 +66,20 @@ def plant_ab(cfg, periods):
     a = np.broadcast_to(model.a, (p,) + model.a.shape).copy()
     khat = analog_model(cfg)
     if khat is not None:
-        a = a + np.outer(model.b, _row(khat, model.c))[None, :, :]
+        a = a + np.outer(model.b, ordered_sum(khat, model.c))[None, :, :]
     b = np.broadcast_to(model.b, (p, model.n)).copy()
     if cfg.compensator.kind == 'miura-iwata':
         b = b + (periods * cfg.lead)[:, None] * (model.a @ model.b)[None, :]
     return a, b
 
 
-def _row(weights, rows):
-    """sum_i weights[i] * rows[i] over the first axis of ``rows`` (term by term, in order)."""
+def ordered_sum(weights, rows):
+    """
+    Return sum_i weights[i] * rows[i], term by term in order (rows: numbers or arrays).
+
+    One rounding per term, the same whether the terms are Python floats (the computer's
+    sample) or arrays (the batched model), so both give the pitch loop's old numbers.
+    """
     out = weights[0] * rows[0]
     for i in range(1, len(weights)):
         out = out + weights[i] * rows[i]
@@ -126,8 +132,8 @@ def _digital_gains(cfg, periods):
     """Kx (P, n) and the coefficient h (P,) of u_now = y_{j-d-1} in m_j, and Cm, dm."""
     cm, dm = measurement(cfg, periods)
     kv = law_gains(cfg)
-    kx = _row(kv, np.moveaxis(cm, 1, 0))
-    h = _row(kv, dm.T)
+    kx = ordered_sum(kv, np.moveaxis(cm, 1, 0))
+    h = ordered_sum(kv, dm.T)
     return kx, h, cm, dm
 
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .linalg import expm
-from .loop import _row, analog_model, law_gains, loop_model, plant_ab
+from .loop import analog_model, law_gains, loop_model, ordered_sum, plant_ab
 
 __all__ = ['AnalogPlant', 'DigitalComputer', 'simulate', 'Trajectory', 'ideal_solution',
            'iterate_loop', 'BUMPLESS_SAMPLES', 'MAX_TAPS']
@@ -61,7 +61,7 @@ class AnalogPlant:
         a = model.a.copy()
         if mhat is not None:
             mhat = np.asarray(mhat, dtype=float)
-            a = a + np.outer(model.b, _row(mhat, model.c))
+            a = a + np.outer(model.b, ordered_sum(mhat, model.c))
         self.mhat, self.a, self._cache = mhat, a, {}
 
     def _maps(self, h):
@@ -131,7 +131,7 @@ class AnalogPlant:
         """Input acting on the plant now (model plus correction for corrected inputs)."""
         u = self.input_at()
         if self.mhat is not None:
-            return float(_dot(self.mhat, _outputs(self.model, self.x)) + u)
+            return float(ordered_sum(self.mhat, _outputs(self.model, self.x)) + u)
         return float(u)
 
 
@@ -142,19 +142,11 @@ BUMPLESS_SAMPLES = 4
 MAX_TAPS = 12
 
 
-def _dot(w, v):
-    """Sum of w[i] * v[i] in order, in Python floats (the same rounding on every platform)."""
-    acc = w[0] * v[0]
-    for i in range(1, len(w)):
-        acc = acc + w[i] * v[i]
-    return acc
-
-
 def _outputs(model, x):
     """C x as a tuple of floats (the state itself when C is the identity)."""
     if model.identity_c:
         return tuple(float(v) for v in x)
-    return tuple(float(_dot(row, x)) for row in model.c)
+    return tuple(float(ordered_sum(row, x)) for row in model.c)
 
 
 class DigitalComputer:
@@ -225,12 +217,12 @@ class DigitalComputer:
     def _extrapolated(self, x, u_now):
         """Input compensation's outputs C (x + k (A x + B u))."""
         a, b, k = self.model.a, self.model.b, self.k
-        xe = tuple(x[i] + k * (_dot(a[i], x) + b[i] * u_now) for i in range(len(x)))
+        xe = tuple(x[i] + k * (ordered_sum(a[i], x) + b[i] * u_now) for i in range(len(x)))
         return _outputs(self.model, xe)
 
     def _law_out(self, y):
         """Return m of the plant's law for outputs ``y`` at the law's present state."""
-        m = _dot(self.gains, y)
+        m = ordered_sum(self.gains, y)
         if self.model.dynamic_law:
             m = float(self.model.law_c @ self.w) + m
         return m

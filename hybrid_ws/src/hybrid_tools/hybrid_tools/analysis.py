@@ -10,7 +10,8 @@ lockstep, timing jitter for wall runs); the fit is never given the analytic root
 
 from compensators import ConfigError
 from compensators.guard import GuardSettings
-from compensators.identify import fit_residual, IdentificationError, identify_modes
+from compensators.identify import (fit_residual, IdentificationError, identify_modes,
+                                   scaled_channels)
 from compensators.loop import z_to_s
 from compensators.rates import complex_pairs, delay_margin, roots as analytic_roots
 from compensators.sim import BUMPLESS_SAMPLES, DigitalComputer, ideal_solution
@@ -265,10 +266,7 @@ def state_signals(o, loop):
     magnitude, so that a state in metres and one in newtons weigh alike in the fit.
     """
     sig = np.c_[tuple(o[k] for k in loop.model.states)]
-    if not loop.is_pitch:
-        scale = np.max(np.abs(sig), axis=0)
-        sig = sig / np.where(scale > 0, scale, 1.0)
-    return sig
+    return sig if loop.is_pitch else scaled_channels(sig)
 
 
 def _root_info(z, period):

@@ -88,8 +88,7 @@ def _grid_or_fail(loop, param, values, taus, comps):
                          'values, delays or compensators')
     for comp in comps:
         try:
-            loop.replace(compensator=comp, schedule=None,
-                         tau_over_t=0.0 if comp == 'ideal' else loop.tau_over_t)
+            loop.for_compensator(comp)
         except Exception as e:              # ConfigError: a name the plant does not take
             raise UsageError(f'--compensators: {comp}: {e}') from None
     return grid

@@ -85,8 +85,7 @@ def cmd_margin(args):
         rows = []
         for comp in standard_compensators(cfg):
             try:
-                one = cfg.replace(tau_over_t=0.0 if comp == 'ideal' else cfg.tau_over_t,
-                                  compensator=comp, schedule=None)
+                one = cfg.for_compensator(comp)
             except ConfigError as e:
                 raise UsageError(str(e)) from None
             rows.append(_margin_row(one))
