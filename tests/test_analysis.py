@@ -142,8 +142,18 @@ def test_analyze_cli_json(good_recording, tmp_path):
     assert png.read_bytes()[:4] == b'\x89PNG'
 
 
-def test_analyze_truncated_recovers_and_counts(good_recording, tmp_path):
-    data = open(good_recording, 'rb').read()
+@pytest.fixture(scope='module')
+def several_chunks(tmp_path_factory):
+    """Record a run of several chunks (1 MiB each uncompressed): about 12 000 plant states."""
+    d = tmp_path_factory.mktemp('chunks')
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
+    path = str(d / 'long.mcap')
+    run_loop(RunConfig(loop=loop, cycles=6.0, fine_steps=100), path)
+    return path
+
+
+def test_analyze_truncated_recovers_and_counts(several_chunks, tmp_path):
+    data = open(several_chunks, 'rb').read()
     cut = tmp_path / 'cut.mcap'
     cut.write_bytes(data[:int(len(data) * 0.6)])
     p = hybrid('analyze', str(cut))
@@ -235,10 +245,14 @@ def test_replay_republishes(good_recording, wall_recording, which, monkeypatch):
             rec = read_recording(rec_path)
             assert len(got) == rec.counts['/plant/state']
             assert list(got[0].name)[:2] == ['t', 'Q']
-            # /clock follows the problem time (recorded in lockstep, derived for wall runs)
-            assert len(clocks) == rec.counts['/plant/state']
+            # /clock follows the problem time (recorded in lockstep: one tick per sample;
+            # derived from every state for wall runs)
+            assert len(clocks) == rec.counts['/clock' if which == 'lockstep' else '/plant/state']
             last = clocks[-1].clock.sec + clocks[-1].clock.nanosec * 1e-9
-            assert last == pytest.approx(rec.state['t'].max(), abs=1e-6)
+            ts = rec.state['t']
+            if which == 'lockstep':
+                ts = ts[rec.state['sample'] >= 0]
+            assert last == pytest.approx(ts.max(), abs=1e-6)
         finally:
             node.destroy_node()
             rclpy.try_shutdown()

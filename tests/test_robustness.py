@@ -40,7 +40,7 @@ def assert_whole_and_exact(path, run):
     for cols in (rec.state, rec.output, rec.applied):
         assert sequence_check(cols['seq']).clean
     assert rec.counts['/plant/state'] == run.n_states
-    assert rec.counts['/clock'] == run.n_states
+    assert rec.counts['/clock'] == run.n_samples        # one tick per sample instant
     out = rec.output
     ref = simulate(run.loop, out['j'].size)
     np.testing.assert_array_equal(out['j'], np.arange(out['j'].size))

@@ -1,6 +1,12 @@
 """
 Analog-plant node: exact integration for the held input, fine-step state publication.
 
+In a wall run every fine-step state is its own ``/plant/state`` message.  In lockstep the
+states travel in blocks on ``/plant/states`` (``hybrid_common.topics.STATE_BLOCK``): a block
+ends with each sample state and before the plant waits for a peer, so the computer gets each
+sample state at once and the recorder every state, at one message per sample interval instead
+of one per fine step; ``/clock`` is published at each sample instant.
+
 Exit status (``hybrid_common.topics``): 0 run complete, 3 overload, 2 bad parameter,
 4 peer not found at start, 130 stopped by a signal, 1 other.
 """
@@ -51,12 +57,18 @@ class AnalogPlantNode(Node):
         self.plant = AnalogPlant(cfg)
         self.state_names = cfg.model.states
         self.state_layout = tp.state_fields(self.state_names)
-        self.pub_state = self.create_publisher(JointState, tp.STATE, LOOP_QOS)
+        self.lockstep = self.run.clock == 'lockstep'
+        self.pub_state = self.create_publisher(
+            JointState, tp.STATE_BLOCK if self.lockstep else tp.STATE, LOOP_QOS)
+        self.block = []                 # lockstep: the states not yet sent (rows, flattened)
+        self.block_t = 0.0
+        self.clocks = 0
+        self.clock_taken = 0
         self.pub_applied = self.create_publisher(JointState, tp.APPLIED, LOOP_QOS)
         self.pub_status = self.create_publisher(String, tp.STATUS, LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
         self.pub_clock = (self.create_publisher(Clock, tp.CLOCK, LOOP_QOS)
-                          if self.run.clock == 'lockstep' else None)
+                          if self.lockstep else None)
         self.sub_out = self.create_subscription(JointState, tp.OUTPUT, self.on_output,
                                                 loop_reader_qos(self.run))
         self.recorder_ready = not self.wait_for_recorder
@@ -99,10 +111,8 @@ class AnalogPlantNode(Node):
 
     def on_ack(self, msg):
         if len(msg.position) == len(tp.ACK_FIELDS):
-            taken = msg.position[_ACK_STATE]
-            if self.pub_clock is not None:
-                taken = min(taken, msg.position[_ACK_CLOCK])
-            self.recorder_taken = max(self.recorder_taken, int(taken) - 1)
+            self.recorder_taken = max(self.recorder_taken, int(msg.position[_ACK_STATE]) - 1)
+            self.clock_taken = max(self.clock_taken, int(msg.position[_ACK_CLOCK]))
 
     def on_guard(self, msg):
         j = int(msg.position[_GUARD_J])
@@ -114,6 +124,7 @@ class AnalogPlantNode(Node):
     def wait_guard(self, ex, j):
         """Lockstep with a guard: its verdict on sample ``j`` (waits as long as it takes)."""
         if self.guarded and self.guard_done < j:
+            self.flush_block()
             self.waiting = f'{tp.GUARD} (verdict on sample {j})'
             while self.guard_done < j:
                 ex.spin_once(timeout_sec=0.05)
@@ -153,18 +164,32 @@ class AnalogPlantNode(Node):
             self.nonfinite, over = True, True
             x, u, mom = self._last_finite, 0.0, 0.0
         t = self.plant.t
-        self.pub_state.publish(pack(self.state_layout, (t,) + x + (
-            u, mom, self.seq, sample_j, 1.0 if over else 0.0, self.held_j), t))
+        row = (t,) + x + (u, mom, self.seq, sample_j, 1.0 if over else 0.0, self.held_j)
         self.seq += 1
+        if not self.lockstep:
+            self.pub_state.publish(pack(self.state_layout, row, t))
+        else:
+            if not self.block:
+                self.block_t = t
+            self.block.extend(row)
+            if sample_j >= 0 or len(self.block) >= tp.BLOCK_ROWS * len(row):
+                self.flush_block()
+            if sample_j >= 0:
+                c = Clock()
+                c.clock.sec, c.clock.nanosec = tp.to_stamp(t)
+                self.pub_clock.publish(c)
+                self.clocks += 1
         if sample_j >= 0:
             self.samples_flagged += 1
-        if self.pub_clock is not None:
-            c = Clock()
-            c.clock.sec, c.clock.nanosec = tp.to_stamp(t)
-            self.pub_clock.publish(c)
         if over:
             self.overloaded = True
         return over
+
+    def flush_block(self):
+        """Lockstep: send the states not yet sent as one block (nothing if there are none)."""
+        if self.block:
+            self.pub_state.publish(pack(self.state_layout, self.block, self.block_t))
+            self.block = []
 
     def _apply(self, j, y, t):
         self.plant.release(y)
@@ -177,7 +202,10 @@ class AnalogPlantNode(Node):
             self.plant.advance_to(t)
 
     def publish_status(self, state, **extra):
+        self.flush_block()
         msg = String()
+        if self.lockstep:
+            extra['clocks'] = self.clocks
         msg.data = status_json(state=state, node=tp.PLANT, run_id=self.run_id, t=self.plant.t,
                                last_state_seq=self.seq - 1, last_applied_seq=self.applied_seq - 1,
                                outputs_received=self.outputs_received,
@@ -310,17 +338,22 @@ class AnalogPlantNode(Node):
             if self.wait_for_recorder and self.seq - self.recorder_taken > w:
                 self.waiting = (f'{tp.RECORDER} (took state {self.recorder_taken}, '
                                 f'plant at {self.seq})')
+            elif self.wait_for_recorder and self.clocks - self.clock_taken > w:
+                self.waiting = (f'{tp.RECORDER} (took {self.clock_taken} of {tp.CLOCK}, '
+                                f'plant at {self.clocks})')
             elif self.seq - self.answered_seq > w:
                 self.waiting = (f'{tp.COMPUTER} (answered state {self.answered_seq}, plant at '
                                 f'{self.seq})')
             else:
                 self.waiting = None
                 return
+            self.flush_block()
             ex.spin_once(timeout_sec=0.05)
 
     def wait_output(self, ex, j):
         """Lockstep: the output of sample ``j`` (waits as long as it takes, see wait_window)."""
         if j not in self.received:
+            self.flush_block()
             self.waiting = f'{tp.COMPUTER} (output of sample {j})'
             while j not in self.received:
                 ex.spin_once(timeout_sec=0.05)

@@ -2,12 +2,11 @@
 Digital-computer node: timer sampling, compensated output, timer-driven release delay.
 
 In ``lockstep`` the sample instants and the delay are problem time: each sample state the
-plant flags is computed and its output is published stamped with its release instant
-jT + tau, which the plant applies exactly then.  In ``wall`` a real-time frame thread samples the
-latest state every T (wall T / time scale, absolute deadlines) and releases each output tau
-later; the
-node measures what it realised (period, delay, overruns, missed and stale samples) and
-publishes it on /diagnostics.
+plant flags (the sample rows of its state blocks, ``/plant/states``) is computed and its output
+is published stamped with its release instant jT + tau, which the plant applies exactly then.
+In ``wall`` a real-time frame thread samples the latest state every T (wall T / time scale,
+absolute deadlines) and releases each output tau later; the node measures what it realised
+(period, delay, overruns, missed and stale samples) and publishes it on /diagnostics.
 
 With a guard fallback policy the computer follows the guard's verdicts: a verdict naming a
 compensator to switch to (``switch_to``) takes effect at the next sample the computer takes
@@ -17,6 +16,7 @@ lockstep sample j + 1 is computed only once the verdict on sample j is in, so a 
 with a fallback is deterministic and equals :func:`compensators.guard.simulate_guarded`.
 """
 
+import collections
 import heapq
 import json
 import sys
@@ -54,19 +54,21 @@ class DigitalComputerNode(Node):
         self.computer = DigitalComputer(self.cfg, self.table)
         self.state_names = self.cfg.model.states
         self.out_layout = tp.output_fields(self.state_names)
-        self.sample_at = tp.state_fields(self.state_names).index('sample')
+        self.state_layout = tp.state_fields(self.state_names)
+        self.sample_at = self.state_layout.index('sample')
         policy = self.run.guard_policy
         self.follow_guard = policy is not None and policy.action == 'fallback'
         self.verdict_done = -1             # the newest sample the guard has judged
-        self.waiting = None                # lockstep: a sample state held for the verdict before
+        self.pending = collections.deque()   # lockstep: sample states not yet computed
+        self.bad_blocks = 0
         self.switches_seen = 0
         if self.follow_guard:
             self.create_subscription(JointState, tp.GUARD_STATUS, self.on_guard, LOOP_QOS)
         self.pub_out = self.create_publisher(JointState, tp.OUTPUT, LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
         if self.run.clock == 'lockstep':
-            self.sub_state = self.create_subscription(JointState, tp.STATE, self.on_state,
-                                                      LOOP_QOS)
+            self.sub_state = self.create_subscription(JointState, tp.STATE_BLOCK,
+                                                      self.on_block, LOOP_QOS)
             self.io_node = None
         else:
             # wall clock: the frame thread takes the newest state itself at each sample
@@ -136,10 +138,7 @@ class DigitalComputerNode(Node):
         if to >= 0 and to != self.computer.active:
             self.computer.switch(to)
         self.verdict_done = max(self.verdict_done, j)
-        held = self.waiting
-        if held is not None and self.verdict_done >= int(held.position[self.sample_at]) - 1:
-            msg, self.waiting = self.waiting, None
-            self.on_state(msg)
+        self._compute_pending()
 
     def _announce_switch(self, j, t):
         """Log and publish a switch the last computation made (sample ``j`` at time ``t``)."""
@@ -159,27 +158,45 @@ class DigitalComputerNode(Node):
         while self.pub_out.get_subscription_count() < need and time.monotonic() < deadline:
             time.sleep(0.005)
 
-    def on_state(self, msg):
-        """Lockstep: compute the sample states the plant flags; skip the fine steps between."""
-        if self.stopped or msg.position[self.sample_at] < 0:
+    def on_block(self, msg):
+        """Lockstep: take the sample states of a block of plant states (skip the fine steps)."""
+        if self.stopped:
             return
-        d = unpack(msg)
-        j = int(d['sample'])
-        nxt = self.computer.samples
-        if j < nxt:
-            self.duplicates += 1          # history sent again after a rematch
+        names, pos = tuple(msg.name), msg.position
+        n = len(names)
+        if names != self.state_layout or len(pos) % n:
+            self.bad_blocks += 1
+            if self.bad_blocks == 1:
+                self.get_logger().error(f'a block on {tp.STATE_BLOCK} is not in the plant state '
+                                        'layout; ignored')
             return
-        if j > nxt:
-            self.sample_gaps += j - nxt   # cannot happen within the lockstep window; reported
-            self.get_logger().error(f'sample states {nxt}..{j - 1} never arrived')
-        if self.follow_guard and self.verdict_done < j - 1:
-            self.waiting = msg            # the verdict on sample j - 1 first (deterministic)
-            return
-        if self.out_seq == 0:
-            self._wait_outputs_matched()
-        m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'])
-        self._publish(j, y, m, d, d['t'], self.cfg.release_time(j), self.computer.active)
-        self._announce_switch(j, d['t'])
+        at = self.sample_at
+        for r in range(0, len(pos), n):
+            if pos[r + at] >= 0:
+                self.pending.append(dict(zip(names, pos[r:r + n])))
+        self._compute_pending()
+
+    def _compute_pending(self):
+        """Lockstep: compute the sample states received, in order, as far as allowed."""
+        while self.pending and not self.stopped:
+            d = self.pending[0]
+            j = int(d['sample'])
+            nxt = self.computer.samples
+            if j < nxt:
+                self.duplicates += 1          # history sent again after a rematch
+                self.pending.popleft()
+                continue
+            if self.follow_guard and self.verdict_done < j - 1:
+                return                        # the verdict on sample j - 1 first (deterministic)
+            self.pending.popleft()
+            if j > nxt:
+                self.sample_gaps += j - nxt   # cannot happen within the lockstep window
+                self.get_logger().error(f'sample states {nxt}..{j - 1} never arrived')
+            if self.out_seq == 0:
+                self._wait_outputs_matched()
+            m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'])
+            self._publish(j, y, m, d, d['t'], self.cfg.release_time(j), self.computer.active)
+            self._announce_switch(j, d['t'])
 
     def start_wall(self):
         """Start the frame thread (wall clock)."""
@@ -291,6 +308,8 @@ class DigitalComputerNode(Node):
         """Realised timing in problem seconds (wall clock) as a dict."""
         out = {'samples': self.computer.samples, 'outputs': self.out_seq,
                'duplicates_dropped': self.duplicates, 'sample_gaps': self.sample_gaps}
+        if self.bad_blocks:
+            out['bad_blocks'] = self.bad_blocks
         if self.run.clock != 'wall':
             return out
         sw = np.asarray(self.sample_wall) * self.run.time_scale

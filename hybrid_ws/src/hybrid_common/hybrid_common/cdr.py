@@ -1,16 +1,17 @@
 """
-Direct CDR decoding of the loop's messages (no ROS import).
+Direct CDR decoding of the loop's messages, and encoding of the plant's states (no ROS import).
 
 The loop topics are many and simple, so the recorder (for de-duplication) and the analysis
-decode them here instead of through a generic decoder; ``tests/test_cdr.py`` checks every
-decoder against rclpy's own serializer.
+decode them here instead of through a generic decoder, and the recorder writes the rows of the
+lockstep state blocks as single states with :class:`JointStateEncoder`;
+``tests/test_cdr.py`` checks every decoder and the encoder against rclpy's own serializer.
 """
 
 import math
 import struct
 
 __all__ = ['CdrError', 'decode_clock', 'decode_diagnostics', 'decode_joint_state', 'decode_string',
-           'PositionReader']
+           'JointStateEncoder', 'PositionReader']
 
 
 class CdrError(ValueError):
@@ -119,6 +120,46 @@ class PositionReader:
             self._key, self._offset = key, off + 4 + 8 * self.index
         e = '<' if data[1] == 1 else '>'
         return struct.unpack_from(e + 'd', data, self._offset)[0]
+
+
+class JointStateEncoder:
+    """
+    Serialize ``sensor_msgs/msg/JointState`` messages of one fixed layout (little-endian CDR).
+
+    The bytes are those rclpy gives for a message with the stamp, ``frame_id``, ``name`` and
+    ``position`` given and ``velocity`` and ``effort`` empty: everything after the stamp up
+    to the positions is the same for every message of the layout and is built once.
+    """
+
+    def __init__(self, names, frame_id):
+        self.n = len(names)
+        body = bytearray()
+
+        def string(text):
+            raw = text.encode() + b'\0'
+            body.extend(b'\0' * (-len(body) % 4))
+            body.extend(struct.pack('<I', len(raw)) + raw)
+
+        body.extend(bytes(8))                  # the stamp, filled per message
+        string(frame_id)
+        body.extend(b'\0' * (-len(body) % 4))
+        body.extend(struct.pack('<I', len(names)))
+        for name in names:
+            string(name)
+        body.extend(b'\0' * (-len(body) % 4))
+        body.extend(struct.pack('<I', self.n))
+        if self.n:
+            body.extend(b'\0' * (-len(body) % 8))
+        self._middle = bytes(body[8:])
+        # velocity and effort: empty sequences (a count each, 4-aligned after 8-byte values)
+        self._tail = bytes(-(len(body) + 8 * self.n) % 4) + bytes(8)
+        self._stamp = struct.Struct('<iI')
+        self._values = struct.Struct(f'<{self.n}d')
+
+    def encode(self, sec, nanosec, values):
+        """Return the serialized message with stamp ``(sec, nanosec)`` and these positions."""
+        return b''.join((b'\0\1\0\0', self._stamp.pack(sec, nanosec), self._middle,
+                         self._values.pack(*values), self._tail))
 
 
 def _f64_seq(e, b, off, what):

@@ -14,6 +14,14 @@ GUARD = 'stability_guard'
 LINK = 'link_emulator'
 
 STATE = '/plant/state'
+#: lockstep: the plant's fine-step states in blocks, one block per sample interval (every row
+#: a state in the ``/plant/state`` layout, ``name`` the layout once, ``position`` the rows one
+#: after the other; a block ends at a sample state or before the plant waits for a peer).
+#: The computer takes the sample rows; the recorder writes each row as its own ``/plant/state``
+#: message, so a lockstep recording is the same as when every state travelled on its own.
+STATE_BLOCK = '/plant/states'
+#: the most states one block carries
+BLOCK_ROWS = 256
 APPLIED = '/plant/applied'
 OUTPUT = '/computer/output'
 DIAGNOSTICS = '/diagnostics'
@@ -26,8 +34,11 @@ GUARD_STATUS = '/guard/status'
 ACK = '/recorder/ack'
 #: where the link emulator republishes the topics it delays, and the direction of each (the
 #: receiving node is remapped onto the delayed copy; the recorder keeps the original)
-LINKED = {OUTPUT: '/link/computer/output', STATE: '/link/plant/state'}
-LINK_DIRECTION = {OUTPUT: 'to_plant', STATE: 'to_computer'}
+LINKED = {OUTPUT: '/link/computer/output', STATE: '/link/plant/state',
+          STATE_BLOCK: '/link/plant/states'}
+LINK_DIRECTION = {OUTPUT: 'to_plant', STATE: 'to_computer', STATE_BLOCK: 'to_computer'}
+#: the node that receives each linked topic
+LINK_RECEIVER = {OUTPUT: PLANT, STATE: COMPUTER, STATE_BLOCK: COMPUTER}
 
 TYPES = {
     STATE: 'sensor_msgs/msg/JointState',
@@ -148,7 +159,8 @@ def sent_counts(plant_final, computer_final, clock, guard_final=None):
         sent[STATE] = plant_final.get('last_state_seq', -1) + 1
         sent[APPLIED] = plant_final.get('last_applied_seq', -1) + 1
         if clock == 'lockstep':
-            sent[CLOCK] = sent[STATE]
+            # one /clock per sample instant (recordings made before: one per state)
+            sent[CLOCK] = plant_final.get('clocks', sent[STATE])
     if computer_final is not None:
         sent[OUTPUT] = computer_final.get('outputs', 0)
     return sent

@@ -9,9 +9,12 @@ It is written to ``<output>.partial`` under an exclusive lock and put in place a
 Chunks are flushed every ``flush_period`` seconds, so a SIGKILL loses at most that much;
 SIGINT/SIGTERM or the end of the run give a complete, indexed file.
 
-Messages a publisher sends again after a rematch (the loop topics are transient local) are
-written once: each JointState topic by its ``seq`` counter, /clock by its time.  In lockstep
-the recorder is part of the barrier: it publishes how many messages it has taken on
+In lockstep the plant sends its states in blocks (``/plant/states``); each row of a block is
+written as its own ``/plant/state`` message (the bytes a single state would have, see
+:class:`hybrid_common.cdr.JointStateEncoder`), so the file is the same whichever way the states
+travelled.  Messages a publisher sends again after a rematch (the loop topics are transient
+local) are written once: each JointState topic by its ``seq`` counter, /clock by its time.
+In lockstep the recorder is part of the barrier: it publishes how many messages it has taken on
 ``/recorder/ack`` and the plant never runs more than ``LOCKSTEP_WINDOW`` states ahead of it.
 """
 
@@ -23,7 +26,8 @@ import time
 from compensators import ConfigError
 from diagnostic_msgs.msg import DiagnosticArray
 from hybrid_common import topics as tp
-from hybrid_common.cdr import CdrError, decode_clock, decode_string, PositionReader
+from hybrid_common.cdr import (CdrError, decode_clock, decode_joint_state, decode_string,
+                               JointStateEncoder, PositionReader)
 from hybrid_common.files import finalize, open_partial, OutputError, partial_path
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (declare_node_parameters, declare_run_config, init_or_report,
@@ -56,8 +60,10 @@ class HybridRecorderNode(Node):
     def __init__(self):
         super().__init__(tp.RECORDER)
         self.run, self.run_id, progress = declare_run_config(self)
-        self.seq_at = {topic: fields.index('seq')
-                       for topic, fields in tp.layouts(self.run.loop.model.states).items()}
+        layouts = tp.layouts(self.run.loop.model.states)
+        self.seq_at = {topic: fields.index('seq') for topic, fields in layouts.items()}
+        self.state_layout = layouts[tp.STATE]
+        self.bad_blocks = 0
         self.path, self.force, self.flush_period = declare_node_parameters(
             self, 'output', 'force', 'flush_period')
         if not self.path:
@@ -91,8 +97,12 @@ class HybridRecorderNode(Node):
                 topic=topic, message_encoding='cdr', schema_id=sid,
                 metadata={'offered_qos_profiles': qos_yaml(TOPIC_QOS[topic])})
             self.counts[topic] = 0
-            self.subs[topic] = self.create_subscription(
-                _MSG[typ], topic, self._make_cb(topic), TOPIC_QOS[topic], raw=True)
+            if topic == tp.STATE and self.run.clock == 'lockstep':
+                self.subs[topic] = self.create_subscription(
+                    JointState, tp.STATE_BLOCK, self._block_cb(), TOPIC_QOS[topic], raw=True)
+            else:
+                self.subs[topic] = self.create_subscription(
+                    _MSG[typ], topic, self._make_cb(topic), TOPIC_QOS[topic], raw=True)
         self.pub_ready = self.create_publisher(Bool, tp.READY, LATCHED_QOS)
         self.pub_ack = self.create_publisher(JointState, tp.ACK, LATCHED_QOS)
         self.acked = None
@@ -129,6 +139,49 @@ class HybridRecorderNode(Node):
                 self._ack()
             elif topic == tp.STATUS:
                 self._on_status(data)
+        return cb
+
+    def _block_cb(self):
+        """Lockstep: write each state of a block as its own ``/plant/state`` message."""
+        topic, cid = tp.STATE, self.channels[tp.STATE]
+        layout = self.state_layout
+        n, at = len(layout), self.seq_at[tp.STATE]
+        encoder = JointStateEncoder(layout, 'problem_time')
+
+        def cb(data):
+            if self.closed or self.failed:
+                return
+            try:
+                _, names, pos = decode_joint_state(data)
+            except CdrError:
+                names, pos = (), ()
+            if tuple(names) != layout or not pos or len(pos) % n:
+                self.bad_blocks += 1
+                if self.bad_blocks == 1:
+                    self.get_logger().error(f'a message on {tp.STATE_BLOCK} is not a block of '
+                                            'plant states; not recorded')
+                return
+            now = time.time_ns()
+            before = self.counts[topic]
+            for r in range(0, len(pos), n):
+                row = pos[r:r + n]
+                seq = int(row[at])
+                if seq < self.next_seq[topic]:
+                    self.duplicates[topic] += 1
+                    continue
+                self.gaps[topic] += seq - self.next_seq[topic]
+                self.next_seq[topic] = seq + 1
+                sec, nsec = tp.to_stamp(row[0])
+                try:
+                    self.writer.add_message(channel_id=cid, log_time=now, publish_time=now,
+                                            data=encoder.encode(sec, nsec, row),
+                                            sequence=self.counts[topic])
+                except OSError as e:
+                    self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
+                    raise WriteFailed(self.failed) from None
+                self.counts[topic] += 1
+            if self.counts[topic] // _ACK_EVERY != before // _ACK_EVERY:
+                self._ack()
         return cb
 
     def _is_new(self, topic, seq_reader, data):
@@ -243,8 +296,11 @@ class HybridRecorderNode(Node):
             print(f'{tp.RECORDER}: error: {self.failed} (what was written is in {where})',
                   file=sys.stderr)
             code = EXIT_FAILED
-        print(json.dumps({'output': where, 'messages': self.counts, 'duplicates': self.duplicates,
-                          'gaps': self.gaps}), flush=True)
+        report = {'output': where, 'messages': self.counts, 'duplicates': self.duplicates,
+                  'gaps': self.gaps}
+        if self.bad_blocks:
+            report['bad_blocks'] = self.bad_blocks
+        print(json.dumps(report), flush=True)
         return code
 
 

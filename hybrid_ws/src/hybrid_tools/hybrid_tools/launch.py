@@ -184,10 +184,9 @@ def remaps(run, name):
     faults = run.link_faults
     if faults is None or not faults.emulated:
         return []
-    receiver = {tp.OUTPUT: tp.PLANT, tp.STATE: tp.COMPUTER}
     out = []
     for topic, direction in tp.LINK_DIRECTION.items():
-        if receiver[topic] == name and faults.direction in ('both', direction):
+        if tp.LINK_RECEIVER[topic] == name and faults.direction in ('both', direction):
             out += ['-r', f'{topic}:={tp.LINKED[topic]}']
     return out
 
@@ -206,9 +205,6 @@ def write_params(path, run, run_id, output, progress_dir=None, force=False):
         if progress_dir:
             where = os.path.join(progress_dir, node + '.json')
             sect.append(f'    progress_file: {json.dumps(where, ensure_ascii=False)}')
-        if node == tp.COMPUTER and run.clock == 'lockstep':
-            # the computer lives in problem time: its ROS clock follows the plant's /clock
-            sect.append('    use_sim_time: true')
         if sect:
             lines += [f'/{node}:', '  ros__parameters:'] + sect
     with open(path, 'w', encoding='utf-8') as fh:

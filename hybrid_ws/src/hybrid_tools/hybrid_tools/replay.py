@@ -32,8 +32,9 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0, ack_timeout=30.0):
     """
     Publish every sound recorded message, paced by the receipt times / ``rate``.
 
-    /clock is republished as recorded (lockstep runs) or derived from the problem time of
-    the plant states (wall runs) so that ``use_sim_time`` tools follow the problem time.
+    /clock is republished as recorded (lockstep runs: one tick per sample instant) or derived
+    from the problem time of the plant states (wall runs: one per state) so that
+    ``use_sim_time`` tools follow the problem time.
 
     Returns the number of messages published.
 

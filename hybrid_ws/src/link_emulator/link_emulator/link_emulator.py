@@ -3,9 +3,10 @@ Link-emulator node: the computer-plant link's added delay and jitter, in order.
 
 This kernel has no ``netem``, so a run across hosts with ``--link delay=D[,jitter=J]`` gets
 this node on a host of its own: it takes ``/computer/output`` (direction ``to_plant``) and
-``/plant/state`` (``to_computer``), holds each message D wall seconds plus a jitter drawn
-from a generator seeded by the run's link settings, and republishes it on the delayed topic
-(``hybrid_common.topics.LINKED``) the receiving node is remapped to.  A message is never sent
+``/plant/state`` or, in lockstep, the state blocks ``/plant/states`` (``to_computer``), holds
+each message D wall seconds plus a jitter drawn from a generator seeded by the run's link
+settings, and republishes it on the delayed topic (``hybrid_common.topics.LINKED``) the
+receiving node is remapped to.  A message is never sent
 before the one received ahead of it (a FIFO link: the jitter delays, it does not reorder).
 The recorder keeps the originals; what the link did shows in the plant's applied instants.
 """
