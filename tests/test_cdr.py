@@ -1,19 +1,21 @@
 """
-The direct CDR decoders of hybrid_common.cdr against rclpy's own serializer (no DDS).
+The direct CDR decoders and the state encoder of hybrid_common.cdr against rclpy (no DDS).
 
 Every decoder is fed what ``rclpy.serialization.serialize_message`` writes for messages
 built with the ROS message classes; values must come back exactly (stamps to 1 ns).
-Damaged bytes (empty, cut at any byte, garbage) must raise CdrError and nothing else.
+Damaged bytes (empty, cut at any byte, garbage) must raise CdrError and nothing else.  What
+the encoder writes (the lockstep recorder's single states) must be read back by rclpy's own
+deserializer as the message it stands for.
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
 from hybrid_common.cdr import (CdrError, decode_clock, decode_diagnostics, decode_joint_state,
-                               decode_string, PositionReader)
+                               decode_string, JointStateEncoder, PositionReader)
 from hybrid_common.ros import pack
 import numpy as np
 import pytest
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -86,3 +88,33 @@ def test_damaged_bytes_raise_cdr_error_only(decode, message):
     for bad in cuts + garbage:
         with pytest.raises(CdrError):
             decode(bad)
+
+
+@pytest.mark.parametrize('states', [(), ('x',), ('Q', 'alpha'), ('x1', 'v1', 'x2', 'v2'),
+                                    ('a' * 7, 'bb', 'ccc')])
+@pytest.mark.parametrize('frame_id', ['', 'p', 'problem_time'])
+def test_the_state_encoder_writes_what_rclpy_reads(states, frame_id):
+    rng = np.random.default_rng(len(states) * 7 + len(frame_id))
+    layout = tp.state_fields(states)
+    enc = JointStateEncoder(layout, frame_id)
+    for k in range(25):
+        t = float(rng.uniform(0, 1e4))
+        values = [t] + [float(v) for v in rng.normal(0, 1e3, len(layout) - 1)]
+        sec, nsec = tp.to_stamp(t)
+        data = enc.encode(sec, nsec, values)
+        m = deserialize_message(data, JointState)
+        assert (m.header.stamp.sec, m.header.stamp.nanosec) == (sec, nsec)
+        assert m.header.frame_id == frame_id and list(m.name) == list(layout)
+        assert list(m.position) == values and not len(m.velocity) and not len(m.effort)
+        # the project's own reader sees the same as in what rclpy serializes
+        ref = pack(layout, values, t)
+        ref.header.frame_id = frame_id
+        assert decode_joint_state(data) == decode_joint_state(serialize_message(ref))
+        assert PositionReader(layout.index('seq')).read(data) == values[layout.index('seq')]
+
+
+def test_the_state_encoder_with_no_names():
+    data = JointStateEncoder((), 'problem_time').encode(3, 4, [])
+    m = deserialize_message(data, JointState)
+    assert (m.header.stamp.sec, m.header.stamp.nanosec, list(m.name), list(m.position)) == (
+        3, 4, [], [])
