@@ -1,14 +1,18 @@
 """
-The Fast DDS profile of runs across hosts: reliable repair within milliseconds.
+The Fast DDS profile of every run: reliable repair and acknowledgement within milliseconds.
 
 A reliable DataWriter repairs a lost sample when a reader answers its heartbeat with a NACK;
 Fast DDS's default heartbeat period is 3 s, so on a link that drops 5 % of the packets a
 request-reply exchange falls from about 1 300 to about 1.3 round trips per second
 (``scripts/bench_link``).  This profile, the default for every DataWriter and DataReader of
-a ``--hosts netns`` run, sends heartbeats every 2 ms while samples are unacknowledged and
+a run, sends heartbeats every 2 ms while samples are unacknowledged and
 answers heartbeats and NACKs at once: at 5 % loss about 860 round trips per second, against
-1 040 on the clean link with it.  The ROS QoS of each topic (reliability, durability,
-history) still comes from ``hybrid_common.ros``; the profile sets only the protocol's timers.
+1 040 on the clean link with it.  On one host it matters at the end of a run: a node
+that exits waits until its last messages are acknowledged, which with the default timers
+happens only at the next heartbeat, up to 3 s later, in every run (``scripts/bench_scale``: a
+short lockstep run 4.4 s without the profile, 1.5 s with it).  The ROS QoS of each topic
+(reliability, durability, history) still comes from ``hybrid_common.ros``; the profile sets
+only the protocol's timers.
 """
 
 import os

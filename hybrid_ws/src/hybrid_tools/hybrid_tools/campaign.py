@@ -3,16 +3,22 @@ Campaigns: distributed runs over a grid of samples per cycle, several at once.
 
 Each run takes its own ROS domain (:class:`~hybrid_tools.launch.DomainLock`) and is analysed
 from its recording; the measured stability limit is the boundary between the runs found
-unstable and stable, set against the exact model's.  With a Dask scheduler the points run on
-the cluster's workers instead (:func:`cluster_point`: each worker runs the loop processes on a
-ROS domain of its own host, analyses the recording there and sends back the result and, if
-asked, the recording's bytes).
+unstable and stable, set against the exact model's.  Locally the points run on reused loop
+processes (:class:`~hybrid_tools.pool.LoopPool`, one pool per point running at once: the
+processes start once per sweep, not once per point) unless ``reuse=False``; a point that goes
+wrong replaces its pool's processes, so the next point starts clean.  With a Dask scheduler
+the points run on the cluster's workers instead (:func:`cluster_point`: each worker thread
+runs the loop processes, reused the same way, on a ROS domain of its own host, analyses the
+recording there and sends back the result and, if asked, the recording's bytes).
 """
 
+import atexit
 from concurrent.futures import as_completed, ThreadPoolExecutor
 import dataclasses
 import os
+import queue
 import sys
+import threading
 import time
 
 from compensators import RunConfig, stability_limit
@@ -21,6 +27,7 @@ from .analysis import analyze, is_verdict
 from .args import STALL_TIMEOUT
 from .errors import ToolError
 from .launch import run_loop
+from .pool import LoopPool
 
 __all__ = ['cluster_point', 'interpolated_limit', 'measured_limit', 'point_path', 'run_sweep',
            'sweep_table']
@@ -31,8 +38,8 @@ def point_path(out_dir, n):
     return os.path.join(out_dir, f'n{n:08.3f}.mcap')
 
 
-def _one(run, path, force, stall_timeout):
-    s = run_loop(run, path, force=force, stall_timeout=stall_timeout)
+def _one(run, path, force, stall_timeout, pool=None):
+    s = run_loop(run, path, force=force, stall_timeout=stall_timeout, pool=pool)
     a = analyze(s['recording'])
     if not is_verdict(a['verdict']):
         raise ToolError(f'analysis: {a["verdict"]}: ' + '; '.join(a['mismatch'] + a['incomplete']))
@@ -45,12 +52,25 @@ def _one(run, path, force, stall_timeout):
             'analytic_s': a['analytic']['s']}
 
 
-def cluster_point(run_dict, stall_timeout, want_recording):
+_WORKER = threading.local()
+
+
+def _worker_pool():
+    """Return the loop processes of this worker thread (kept for its later points)."""
+    pool = getattr(_WORKER, 'pool', None)
+    if pool is None:
+        pool = _WORKER.pool = LoopPool()
+        atexit.register(pool.close)
+    return pool
+
+
+def cluster_point(run_dict, stall_timeout, want_recording, reuse=True):
     """
     Run one sweep point on a Dask worker: ``(result, recording bytes or None, worker)``.
 
     The run's recording goes to a private directory of the worker's host (removed after);
-    the result is the local sweep's (:func:`_one`), its ``file`` the recording's name.
+    the result is the local sweep's (:func:`_one`), its ``file`` the recording's name.  With
+    ``reuse`` the point runs on the loop processes this worker thread keeps from point to point.
     """
     import shutil
     import socket
@@ -59,7 +79,8 @@ def cluster_point(run_dict, stall_timeout, want_recording):
     where = tempfile.mkdtemp(prefix='hybrid-point-')
     try:
         path = point_path(where, run.loop.samples_per_cycle)
-        res = _one(run, path, False, stall_timeout)
+        pool = _worker_pool() if reuse and run.hosts != 'netns' else None
+        res = _one(run, path, False, stall_timeout, pool)
         data = None
         if want_recording:
             with open(path, 'rb') as fh:
@@ -93,7 +114,7 @@ def _write_recording(path, data, force):
 
 
 def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=False,
-              stall_timeout=STALL_TIMEOUT, scheduler=None, fetch=True):
+              stall_timeout=STALL_TIMEOUT, scheduler=None, fetch=True, reuse=True):
     """
     Run the distributed loop at every samples-per-cycle value of ``grid``.
 
@@ -101,6 +122,7 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
     goes on; the caller decides what a failed point means.  ``scheduler`` (a Dask
     scheduler's address) runs the points on that cluster's workers; ``fetch`` then copies
     each point's recording back into ``out_dir`` (else ``file`` names the worker's host).
+    ``reuse``: run on reused loop processes (False: new processes for every point).
     """
     os.makedirs(out_dir, exist_ok=True)
     jobs = jobs or max(1, min(len(grid), (os.cpu_count() or 2)))
@@ -135,7 +157,7 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
         from distributed import as_completed as dask_completed
         client = _connect(scheduler)
         try:
-            futs = {client.submit(cluster_point, r.to_dict(), stall_timeout, fetch,
+            futs = {client.submit(cluster_point, r.to_dict(), stall_timeout, fetch, reuse,
                                   pure=False, key=f'hybrid-point-{i}-{os.getpid()}-{t0}'): i
                     for i, r in enumerate(runs)}
             for f in dask_completed(list(futs)):
@@ -156,14 +178,32 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
         finally:
             client.close()
     else:
-        with ThreadPoolExecutor(max_workers=jobs) as ex:
-            futs = {ex.submit(_one, r, point_path(out_dir, r.loop.samples_per_cycle), force,
-                              stall_timeout): i
-                    for i, r in enumerate(runs)}
-            for f in as_completed(futs):
-                settle(futs[f], f.result)
-                done += 1
-                bar()
+        pools, made = queue.Queue(), []
+
+        def point(r):
+            pool = None
+            if reuse and r.hosts != 'netns':
+                try:
+                    pool = pools.get_nowait()
+                except queue.Empty:
+                    pool = LoopPool()
+                    made.append(pool)
+            try:
+                return _one(r, point_path(out_dir, r.loop.samples_per_cycle), force,
+                            stall_timeout, pool)
+            finally:
+                if pool is not None:
+                    pools.put(pool)
+        try:
+            with ThreadPoolExecutor(max_workers=jobs) as ex:
+                futs = {ex.submit(point, r): i for i, r in enumerate(runs)}
+                for f in as_completed(futs):
+                    settle(futs[f], f.result)
+                    done += 1
+                    bar()
+        finally:
+            for pool in made:
+                pool.close()
     if progress:
         sys.stderr.write('\n')
     return results, time.monotonic() - t0

@@ -212,7 +212,7 @@ def write_params(path, run, run_id, output, progress_dir=None, force=False):
 
 
 def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, force=False,
-             stall_timeout=STALL_TIMEOUT, verify=True, fast_repair=True):
+             stall_timeout=STALL_TIMEOUT, verify=True, fast_repair=True, pool=None):
     """
     Run the distributed loop once and return a summary dict.
 
@@ -238,8 +238,11 @@ def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, forc
     verify : bool
         Check the recording against the publishers' final counters (default).
     fast_repair : bool
-        Across hosts, the Fast DDS profile of :mod:`hybrid_common.dds` (default; False: Fast
-        DDS's own timers, for comparison).
+        The Fast DDS profile of :mod:`hybrid_common.dds` (default; False: Fast DDS's own
+        timers, for comparison; a pool's processes always have the profile).
+    pool : LoopPool, optional
+        Run on the pool's reused processes and its domain (``domain`` is then ignored) instead
+        of starting new ones; runs across network namespaces always start their own.
 
     Raises
     ------
@@ -264,7 +267,7 @@ def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, forc
     ok = False
     try:
         s = _run(run, out, logs, tmp, params, t_start, domain, on_start, force, stall_timeout,
-                 verify, fast_repair)
+                 verify, fast_repair, pool if run.hosts != 'netns' else None)
         ok = True
         return s
     finally:
@@ -318,7 +321,8 @@ def netns_env(env, folder, fast_repair=True):
     Environment for nodes on separate hosts: discovery on the subnet, DDS over UDP only.
 
     With ``fast_repair`` the Fast DDS profile of :mod:`hybrid_common.dds` (written into
-    ``folder``) makes reliable topics repair a lost packet within milliseconds.
+    ``folder``) makes reliable topics repair a lost packet within milliseconds; without it,
+    Fast DDS's own timers (no profile, whatever the caller's environment named).
     """
     env = dict(env)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
@@ -326,13 +330,18 @@ def netns_env(env, folder, fast_repair=True):
     env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
     if fast_repair:
         env[PROFILE_ENV] = write_profile(folder)
+    else:
+        env.pop(PROFILE_ENV, None)
     return env
 
 
 def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall_timeout, verify,
-         fast_repair=True):
-    with DomainLock(domain) as lock, contextlib.ExitStack() as stack:
+         fast_repair=True, pool=None):
+    with (contextlib.nullcontext(pool) if pool is not None else DomainLock(domain)) as lock, \
+            contextlib.ExitStack() as stack:
         env = ros_env(lock.domain)
+        if fast_repair:
+            env[PROFILE_ENV] = write_profile(tmp)
         net = None
         if run.hosts == 'netns':
             net = stack.enter_context(Netns(lock.domain, [HOST_OF[n] for n, _ in nodes_for(run)]))
@@ -342,6 +351,10 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
         try:
             for name, module in nodes_for(run):
                 logs[name] = open(logs_at.path(name), 'w+')
+                if pool is not None:
+                    procs[name] = pool.start(name, module, node_command(
+                        module, params, remaps(run, name))[3:], logs_at.path(name), tmp)
+                    continue
                 cmd = node_command(module, params, remaps(run, name))
                 if net is not None:
                     cmd = net.prefix(HOST_OF[name]) + cmd
@@ -355,6 +368,8 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
             for name in (tp.PLANT, tp.COMPUTER, tp.LINK, tp.GUARD, tp.RECORDER):
                 if name in procs:
                     stop_process(procs[name])
+            if pool is not None:
+                pool.finish_run(procs)
             for fh in logs.values():
                 fh.flush()
             # a recorder that died leaves <out>.partial: put what it flushed in place (never

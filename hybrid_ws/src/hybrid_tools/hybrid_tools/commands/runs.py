@@ -77,7 +77,8 @@ def cmd_sweep(args):
     scheduler = _scheduler(args.scheduler)
     results, secs = run_sweep(base, grid, runs_dir, jobs=args.jobs, progress=not args.json,
                               force=args.force, stall_timeout=stall_timeout(args),
-                              scheduler=scheduler, fetch=not args.no_fetch)
+                              scheduler=scheduler, fetch=not args.no_fetch,
+                              reuse=not args.fresh_processes)
     md, meas, al = sweep_table(base, results)
     with open(os.path.join(out, 'sweep.md'), 'w') as fh:
         fh.write(md + '\n')
@@ -141,6 +142,9 @@ def register(sub):
     p.add_argument('--no-fetch', action='store_true',
                    help='with --scheduler: leave the recordings on the workers (only the '
                         'results come back)')
+    p.add_argument('--fresh-processes', action='store_true',
+                   help='start new loop processes for every point (default: each of the runs '
+                        'at once keeps its processes from point to point)')
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser('params', help="write a run's parameters file for nodes started on hosts "
                        'of their own (scripts/start-node)')
