@@ -23,6 +23,7 @@ import time
 
 from compensators import LoopConfig, RunConfig
 from hybrid_common import topics as tp
+from hybrid_common.dds import PROFILE_ENV, write_profile
 from hybrid_tools.analysis import timing
 from hybrid_tools.launch import DomainLock, ros_env, run_loop
 from hybrid_tools.recording import read_recording
@@ -32,9 +33,12 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 LOOP_TOPICS = (tp.STATE, tp.CLOCK, tp.OUTPUT, tp.APPLIED)
 
 
-def pingpong(seconds=5.0):
-    with DomainLock() as lock:
+def pingpong(seconds=5.0, fast_repair=True):
+    """Round trips of a plain DDS ping-pong, with the runs' Fast DDS profile (default)."""
+    with DomainLock() as lock, tempfile.TemporaryDirectory() as tmp:
         env = ros_env(lock.domain)
+        if fast_repair:
+            env[PROFILE_ENV] = write_profile(tmp)
         script = os.path.join(HERE, 'pingpong.py')
         pong = subprocess.Popen([sys.executable, script, 'pong'], env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -223,3 +223,38 @@ def test_a_run_file_names_the_plant_and_its_parameters(tmp_path):
     path.write_text('plant: two-storey\nset: 3\n')
     assert 'mapping' in _one_line_usage(hybrid('run', '--config', str(path), '--out',
                                                str(tmp_path / 'x.mcap')))
+
+
+def test_the_measured_column_confirms_limits_with_real_runs(tmp_path):
+    # pitch, M_Q = -1 and -0.5, tau = T: each limit bracketed by lockstep runs of the
+    # distributed loop at 0.9 and 1.1 times it; the analysis of each recording must find the
+    # run below unstable and the run above stable (the exact model's limit, measured)
+    out = tmp_path / 'atlas'
+    args = ('atlas', '--values=-1,-0.5', '--compensators', 'delay;linear', '--measured',
+            '--cycles', '12', '--fine-steps', '10', '--out', str(out))
+    p = hybrid(*args, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert '4 of 4 limits confirmed' in p.stdout and '0 run(s) failed' in p.stdout
+    table = json.loads((out / 'atlas.json').read_text())
+    assert table['measured']['margin'] == 0.1
+    for d in table['points']:
+        m = d['measured']
+        assert m['agrees'] is True
+        assert m['below']['stable'] is False and m['above']['stable'] is True
+        assert m['below']['n'] == pytest.approx(0.9 * d['limit'], rel=1e-12)
+        assert m['above']['n'] == pytest.approx(1.1 * d['limit'], rel=1e-12)
+        assert os.path.exists(m['below']['file']) and os.path.exists(m['above']['file'])
+        assert m['below']['analytic_radius'] > 1.0 > m['above']['analytic_radius']
+    # the recordings are never overwritten without --force
+    again = hybrid(*args)
+    line = _one_line_usage(again)
+    assert 'exists' in line and '--out' in line
+
+
+@pytest.mark.parametrize('extra, words', [(('--margin', '0.9'), '--margin must be'),
+                                          (('--cycles', '-1'), '--measured'),
+                                          (('--scheduler', 'nowhere'), 'tcp://HOST:PORT')])
+def test_atlas_measured_options_are_checked_before_anything_runs(tmp_path, extra, words):
+    p = hybrid('atlas', '--values=-1', '--measured', *extra, '--out', str(tmp_path / 'a'))
+    assert words in _one_line_usage(p)
+    assert not (tmp_path / 'a' / 'runs').exists()

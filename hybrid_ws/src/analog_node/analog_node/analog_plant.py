@@ -23,7 +23,8 @@ from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (declare_node_parameters, declare_run_config, DIAG_QOS,
                                init_or_report, LATCHED_QOS, LOOP_QOS, loop_reader_qos,
-                               make_thread_realtime, pack, status_json, unpack)
+                               make_process_realtime, make_thread_realtime, pack, status_json,
+                               unpack)
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER, EXIT_SIGNAL
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -383,6 +384,7 @@ class AnalogPlantNode(Node):
             self.get_logger().warning(
                 f'state rate capped at {self.max_state_rate:g} per wall second '
                 f'(asked {run.fine_steps / (cfg.period / run.time_scale):.0f})')
+        make_process_realtime()
         self.t0_wall = time.monotonic()
         self.publish_state(0)
         self.publish_status('started', clock='wall', time_scale=run.time_scale)

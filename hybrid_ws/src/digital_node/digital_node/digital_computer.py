@@ -5,7 +5,10 @@ In ``lockstep`` the sample instants and the delay are problem time: each sample 
 plant flags (the sample rows of its state blocks, ``/plant/states``) is computed and its output
 is published stamped with its release instant jT + tau, which the plant applies exactly then.
 In ``wall`` a real-time frame thread samples the latest state every T (wall T / time scale,
-absolute deadlines) and releases each output tau later; the node measures what it realised
+absolute deadlines) and releases each output tau after the instant the sampled state was
+published (its DDS source timestamp: the state a frame finds is up to a fine step old, and the
+delay from the sample is what the model calls tau; a state older than that, a stale one, is
+not made up for: its age stays in the realised delay); the node measures what it realised
 (period, delay, overruns, missed and stale samples) and publishes it on /diagnostics.
 
 With a guard fallback policy the computer follows the guard's verdicts: a verdict naming a
@@ -30,7 +33,8 @@ from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone,
                                init_or_report, LATCHED_QOS, LOOP_QOS, loop_reader_qos,
-                               make_thread_realtime, pack, status_json, unpack)
+                               make_process_realtime, make_thread_realtime, pack, status_json,
+                               unpack)
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
 import numpy as np
 import rclpy
@@ -82,6 +86,7 @@ class DigitalComputerNode(Node):
         self.pub_status = self.create_publisher(String, tp.STATUS, LATCHED_QOS)
         self.latest = None
         self.latest_seq = -1
+        self.latest_sent = None
         self.used_seq = -1
         self.out_seq = 0
         self.stopped = False
@@ -199,7 +204,8 @@ class DigitalComputerNode(Node):
             self._announce_switch(j, d['t'])
 
     def start_wall(self):
-        """Start the frame thread (wall clock)."""
+        """Start the frame thread (wall clock), the rest of the process real-time too."""
+        make_process_realtime()
         self.thread = threading.Thread(target=self._wall_loop, name='sampler', daemon=True)
         self.thread.start()
 
@@ -212,14 +218,30 @@ class DigitalComputerNode(Node):
                     info = self.sub_state.handle.take_message(self.sub_state.msg_type, False)
                     if info is None:
                         break
-                    got = info[0]
+                    got, meta = info
         except RuntimeError:          # InvalidHandle: destroyed at shutdown
             return None
         if got is not None:
             d = unpack(got)
             self.latest = d
             self.latest_seq = int(d['seq'])
+            self.latest_sent = meta.get('source_timestamp') if isinstance(meta, dict) else None
         return got
+
+    def _age(self, most):
+        """
+        Wall seconds since the newest state was published, if at most ``most``; else 0.
+
+        From the DDS source timestamp (the publisher's system clock).  Only the age a fresh
+        state can have (the fine step it was published in) is made up for: an older state
+        (stale: the stream stopped, the link is down) or one from a host whose clock
+        disagrees counts as 0.
+        """
+        sent = self.latest_sent
+        if not sent:
+            return 0.0
+        age = (time.time_ns() - sent) * 1e-9
+        return age if 0.0 <= age <= most else 0.0
 
     def _publish(self, j, y, m, d, t_sample, t_rel, law):
         x = tuple(d[k] for k in self.state_names)
@@ -265,10 +287,11 @@ class DigitalComputerNode(Node):
                 heapq.heappush(events, (start + nxt * t_wall, order, 'sample', nxt))
                 order += 1
                 if res is not None:
-                    if tau_wall <= 0:
-                        self._release(*res, now)
+                    due = res[5] + tau_wall          # tau after the sampled state's instant
+                    if due <= time.monotonic():
+                        self._release(*res)
                     else:
-                        heapq.heappush(events, (deadline + tau_wall, order, 'release', res))
+                        heapq.heappush(events, (due, order, 'release', res))
                         order += 1
             else:
                 self._release(*payload, now)
@@ -285,6 +308,7 @@ class DigitalComputerNode(Node):
             self.period_err.append(abs((now - self.sample_wall[-1]) * scale - period))
         self.sample_wall.append(now)
         self._take_latest()
+        sampled = now - self._age(1.5 * period / scale / self.run.fine_steps)
         d = self.latest
         seq = self.latest_seq
         if d is None:
@@ -294,7 +318,7 @@ class DigitalComputerNode(Node):
         self.used_seq = seq
         m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'])
         self._announce_switch(j, d['t'])
-        return (j, y, m, d, d['t'], now, self.computer.active)
+        return (j, y, m, d, d['t'], sampled, self.computer.active)
 
     def _release(self, j, y, m, d, t_sample, sample_wall, law, now=None):
         now = time.monotonic() if now is None else now

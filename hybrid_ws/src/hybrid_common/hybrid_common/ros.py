@@ -200,6 +200,28 @@ def make_thread_realtime(priority=20):
         return False
 
 
+def make_process_realtime(priority=10):
+    """
+    Give every thread of this process SCHED_FIFO priority where the OS allows it (True if so).
+
+    For the wall-clock loop: the output a computer releases travels through the middleware's
+    receive threads and the plant's executor before it takes effect, and on a busy machine
+    each of those waits for a core behind ordinary processes.  The frame threads keep the
+    higher priority of :func:`make_thread_realtime`; every thread here only waits for I/O.
+    """
+    ok = True
+    try:
+        tids = [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        return False
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+        except (AttributeError, OSError):
+            ok = False
+    return ok
+
+
 #: seconds a node started without a supervisor stays up after its final report
 STANDALONE_GRACE = 5.0
 

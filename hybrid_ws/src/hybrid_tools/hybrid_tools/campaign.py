@@ -29,8 +29,8 @@ from .errors import ToolError
 from .launch import run_loop
 from .pool import LoopPool
 
-__all__ = ['cluster_point', 'interpolated_limit', 'measured_limit', 'point_path', 'run_sweep',
-           'sweep_table']
+__all__ = ['cluster_point', 'interpolated_limit', 'measure_atlas', 'measured_limit', 'point_path',
+           'run_points', 'run_sweep', 'sweep_table']
 
 
 def point_path(out_dir, n):
@@ -123,13 +123,25 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
     scheduler's address) runs the points on that cluster's workers; ``fetch`` then copies
     each point's recording back into ``out_dir`` (else ``file`` names the worker's host).
     ``reuse``: run on reused loop processes (False: new processes for every point).
+    Returns ``(results, seconds)`` (see :func:`run_points`).
     """
-    os.makedirs(out_dir, exist_ok=True)
-    jobs = jobs or max(1, min(len(grid), (os.cpu_count() or 2)))
-    runs = []
-    for n in grid:
-        loop = base.loop.with_samples_per_cycle(n)
-        runs.append(dataclasses.replace(base, loop=loop))
+    runs = [dataclasses.replace(base, loop=base.loop.with_samples_per_cycle(n)) for n in grid]
+    paths = [point_path(out_dir, r.loop.samples_per_cycle) for r in runs]
+    return run_points(runs, paths, jobs, progress, force, stall_timeout, scheduler, fetch,
+                      reuse)
+
+
+def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout=STALL_TIMEOUT,
+               scheduler=None, fetch=True, reuse=True, label='sweep'):
+    """
+    Run and analyse each of ``runs``, recording run i to ``paths[i]``, several at once.
+
+    Returns ``(results, seconds)``: per run the analysis' result dict (or ``error`` and
+    ``stable: None``), in the order of ``runs``.  The other arguments as :func:`run_sweep`.
+    """
+    for d in {os.path.dirname(p) for p in paths}:
+        os.makedirs(d, exist_ok=True)
+    jobs = jobs or max(1, min(len(runs), (os.cpu_count() or 2)))
     results = [None] * len(runs)
     t0 = time.monotonic()
     done = 0
@@ -140,7 +152,7 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
         w = 30
         k = int(w * done / len(runs))
         el = time.monotonic() - t0
-        sys.stderr.write(f'\rsweep [{"#" * k}{"." * (w - k)}] {done}/{len(runs)} {el:5.1f} s')
+        sys.stderr.write(f'\r{label} [{"#" * k}{"." * (w - k)}] {done}/{len(runs)} {el:5.1f} s')
         sys.stderr.flush()
 
     def settle(i, get):
@@ -165,7 +177,7 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
 
                 def get(f=f, i=i):
                     res, data, host = f.result()
-                    path = point_path(out_dir, runs[i].loop.samples_per_cycle)
+                    path = paths[i]
                     if data is not None:
                         _write_recording(path, data, force)
                         res['file'] = path
@@ -180,7 +192,8 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
     else:
         pools, made = queue.Queue(), []
 
-        def point(r):
+        def point(i):
+            r = runs[i]
             pool = None
             if reuse and r.hosts != 'netns':
                 try:
@@ -189,14 +202,13 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
                     pool = LoopPool()
                     made.append(pool)
             try:
-                return _one(r, point_path(out_dir, r.loop.samples_per_cycle), force,
-                            stall_timeout, pool)
+                return _one(r, paths[i], force, stall_timeout, pool)
             finally:
                 if pool is not None:
                     pools.put(pool)
         try:
             with ThreadPoolExecutor(max_workers=jobs) as ex:
-                futs = {ex.submit(point, r): i for i, r in enumerate(runs)}
+                futs = {ex.submit(point, i): i for i in range(len(runs))}
                 for f in as_completed(futs):
                     settle(futs[f], f.result)
                     done += 1
@@ -267,3 +279,41 @@ def sweep_table(base, results):
               f'{interpolated_limit(results):.2f} (identified |z| = 1, interpolated between them)'
               if meas else 'measured: no boundary inside the grid']
     return '\n'.join(lines), meas, al
+
+
+def measure_atlas(loop, points, out_dir, margin=0.1, cycles=12.0, fine_steps=50, **kw):
+    """
+    Measure the atlas's column of runs: each point's limit bracketed by two lockstep runs.
+
+    For every point with a limit (samples per cycle of its own natural frequency), the loop of
+    the point runs at ``(1 - margin)`` and ``(1 + margin)`` times it, each recording analysed
+    like a sweep point (recordings in ``out_dir``, named by point index and side).  The run
+    below must come out unstable and the one above stable for the measurement to agree with
+    the exact limit.  ``kw`` goes to :func:`run_points` (jobs, scheduler, reuse, ...).
+
+    Returns ``(measured, seconds)``: per point None (no limit to bracket) or a dict with
+    ``below`` and ``above`` (``n``, ``stable``, ``identified_radius``, ``analytic_radius``,
+    ``file``, ``error``) and ``agrees`` (True, False, or None when a run failed).
+    """
+    from compensators.atlas import point_loop
+    runs, paths, owner = [], [], []
+    for k, p in enumerate(points):
+        if p.error or p.limit is None:
+            continue
+        cfg = point_loop(loop, p.param, p.value, p.tau_over_t, p.compensator)
+        for side, f in (('below', 1.0 - margin), ('above', 1.0 + margin)):
+            runs.append(RunConfig(loop=cfg.with_samples_per_cycle(p.limit * f),
+                                  clock='lockstep', cycles=cycles, fine_steps=fine_steps))
+            paths.append(os.path.join(out_dir, f'point{k:05d}-{side}.mcap'))
+            owner.append((k, side))
+    results, secs = run_points(runs, paths, label='atlas runs', **kw) if runs else ([], 0.0)
+    measured = [None] * len(points)
+    keep = ('n', 'stable', 'identified_radius', 'analytic_radius', 'file', 'error')
+    for (k, side), r in zip(owner, results):
+        measured[k] = measured[k] or {}
+        measured[k][side] = {key: r.get(key) for key in keep}
+    for m in measured:
+        if m is not None:
+            lo, hi = m['below']['stable'], m['above']['stable']
+            m['agrees'] = None if lo is None or hi is None else (lo is False and hi is True)
+    return measured, secs

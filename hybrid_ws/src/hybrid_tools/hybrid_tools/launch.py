@@ -552,7 +552,7 @@ def _supervise(procs, logs, tmp, stall_timeout):
         if any(v > stall_timeout for v in stalled.values()):
             return {'outcome': 'failed',
                     'reason': _stall_reason(procs, watches, stalled, stall_timeout)}
-        time.sleep(0.05)
+        time.sleep(0.02)
     outcome = {code: state for state, code in tp.PLANT_FINAL.items()}[plant.returncode]
     # the recorder closes the file itself once it has every message of the run
     rec = procs[tp.RECORDER]

@@ -1,4 +1,4 @@
-"""Design commands (no ROS): atlas, advise, export."""
+"""Design commands: atlas (with ``--measured``, lockstep runs of the loop), advise, export."""
 
 from concurrent.futures import ProcessPoolExecutor
 import json
@@ -6,9 +6,11 @@ import math
 import os
 import time
 
+from compensators import ConfigError, RunConfig
 from compensators.atlas import advise, atlas_grid, evaluate_point, range_values
 from compensators.config import standard_compensators
 from compensators.export import export_loop, python_control_source
+from hybrid_common.files import check_output, OutputError
 
 from ..args import add_loop_options, check_out_dir, loop_config_from_args
 from ..errors import ToolError, UsageError
@@ -17,6 +19,8 @@ __all__ = ['register', 'evaluate_points', 'MAX_ATLAS_POINTS']
 
 #: most points an atlas or an advice may evaluate
 MAX_ATLAS_POINTS = 20000
+#: most points whose limit ``atlas --measured`` brackets (two runs each)
+MAX_MEASURED_POINTS = 500
 
 
 def _number_list(text, option, lo=None, hi=None, count_ok=True):
@@ -103,12 +107,19 @@ def cmd_atlas(args):
     comps = _compensators(args, loop)
     grid = _grid_or_fail(loop, args.param, values, taus, comps)
     check_out_dir(args.out, '--out')
+    measured = _measured_options(args, loop) if args.measured else None
     t0 = time.perf_counter()
     pts = evaluate_points(loop, grid, _jobs(args))
     secs = time.perf_counter() - t0
     table = {'config': loop.to_dict(), 'param': args.param, 'values': values, 'taus': taus,
              'compensators': list(comps), 'seconds': secs,
              'points': [p.to_dict() for p in pts]}
+    failed = 0
+    if measured is not None:
+        rows, failed = _measure(args, loop, pts, measured)
+        for d, m in zip(table['points'], rows):
+            d['measured'] = m
+        table['measured'] = measured
     from ..figures import atlas_figures
     try:
         os.makedirs(args.out, exist_ok=True)
@@ -134,8 +145,61 @@ def cmd_atlas(args):
         first = next(p for p in pts if p.error)
         print(f'* {sum(1 for p in pts if p.error)} point(s) have no loop, e.g. '
               f'{args.param} = {first.value:g}: {first.error}')
+    if measured is not None:
+        rows = [(p, d['measured']) for p, d in zip(pts, table['points']) if d['measured']]
+        agree = sum(1 for _, m in rows if m['agrees'])
+        off = [(p, m) for p, m in rows if m['agrees'] is False]
+        print(f'measured ({2 * len(rows)} lockstep runs at {1 - measured["margin"]:g} and '
+              f'{1 + measured["margin"]:g} x each limit, {measured["seconds"]:.1f} s): '
+              f'{agree} of {len(rows)} limits confirmed (unstable below, stable above), '
+              f'{len(off)} not, {failed} run(s) failed')
+        for p, m in off:
+            print(f'  NOT CONFIRMED: {p.compensator}, {args.param} = {p.value:g}, tau/T '
+                  f'{p.tau_over_t:g}: limit {p.limit:.2f}; measured '
+                  f'{"stable" if m["below"]["stable"] else "unstable"} at '
+                  f'{m["below"]["n"]:.2f}, {"stable" if m["above"]["stable"] else "unstable"} '
+                  f'at {m["above"]["n"]:.2f}')
     print(f'table {path}; figures {", ".join(figs)}')
+    if failed:
+        raise ToolError(f'{failed} measured run(s) of the atlas failed (see {path})')
     return 0
+
+
+def _measured_options(args, loop):
+    """Check the ``--measured`` options before anything runs; returns their record."""
+    if not 0.01 <= args.margin <= 0.5:
+        raise UsageError(f'--margin must be 0.01..0.5, got {args.margin:g}')
+    try:
+        RunConfig(loop=loop, clock='lockstep', cycles=args.cycles, fine_steps=args.fine_steps)
+    except ConfigError as e:
+        raise UsageError(f'--measured: {e}') from None
+    from .runs import _scheduler
+    return {'margin': args.margin, 'cycles': args.cycles, 'fine_steps': args.fine_steps,
+            'scheduler': _scheduler(args.scheduler), 'runs': os.path.join(args.out, 'runs')}
+
+
+def _measure(args, loop, pts, measured):
+    """Run the brackets of every point with a limit; returns (rows, failed runs)."""
+    from ..campaign import measure_atlas
+    todo = [k for k, p in enumerate(pts) if not p.error and p.limit is not None]
+    if len(todo) > MAX_MEASURED_POINTS:
+        raise UsageError(f'--measured: {len(todo)} limits to bracket is more than '
+                         f'{MAX_MEASURED_POINTS}; use fewer values, delays or compensators')
+    runs_dir = measured['runs']
+    check_out_dir(runs_dir, '--out')
+    try:
+        for k in todo:
+            for side in ('below', 'above'):
+                check_output(os.path.join(runs_dir, f'point{k:05d}-{side}.mcap'), args.force)
+    except OutputError as e:
+        raise UsageError(f'--out: {e}') from None
+    rows, secs = measure_atlas(loop, pts, runs_dir, args.margin, args.cycles, args.fine_steps,
+                               progress=not args.json, force=args.force,
+                               scheduler=measured['scheduler'],
+                               reuse=not args.fresh_processes)
+    measured['seconds'] = secs
+    failed = sum(1 for m in rows if m for side in ('below', 'above') if m[side]['error'])
+    return rows, failed
 
 
 def _worst(points, what):
@@ -250,6 +314,21 @@ def register(sub):
     s.add_argument('--jobs', type=int, default=None,
                    help='worker processes (default: one per core, at most 4)')
     s.add_argument('--out', required=True, help='output directory')
+    g = s.add_argument_group('measured column (lockstep runs of the distributed loop)')
+    g.add_argument('--measured', action='store_true',
+                   help='bracket every limit with two runs, at (1 - margin) and (1 + margin) '
+                        'times it: unstable below and stable above confirms it')
+    g.add_argument('--margin', type=float, default=0.1, help='relative bracket (default 0.1)')
+    g.add_argument('--cycles', type=float, default=12.0,
+                   help="length of each run in cycles of the point's natural frequency "
+                        '(default 12)')
+    g.add_argument('--fine-steps', type=int, default=50,
+                   help='plant states per sample (default 50)')
+    g.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT',
+                   help='run them on a Dask cluster (as hybrid sweep --scheduler)')
+    g.add_argument('--fresh-processes', action='store_true',
+                   help='new loop processes for every run (default: reused)')
+    g.add_argument('--force', action='store_true', help='replace recordings in OUT/runs')
     s.set_defaults(func=_atlas_entry)
     s = sub.add_parser('advise', help='the compensator and the samples per cycle that keep the '
                        'loop stable and accurate over a parameter range')

@@ -1,0 +1,108 @@
+"""
+Benchmark of measured sweeps at scale (not a test): the figures of issue 12, from one run.
+
+Prints, all measured in the same run on this machine:
+
+* a plain DDS ping-pong between two processes (round trips per second);
+* lockstep digital samples per second at the default fine rate, and their ratio to the
+  round trips (aim: at least 0.25);
+* the 23-point lockstep sweep (case III, M_Q = -1, 8:30:1 samples per cycle, 12 cycles, 2 points
+  at once) on fresh processes per point and on reused ones, and for each the seconds per point
+  divided by (samples per point / round trips per second) (aim: at most 5);
+* the realised delay (sample to the plant applying the output) at T = 10 ms wall, p50 and p99
+  over T (aim: p99 at most 1.1 T), beside the machine's own floor: how late a bare real-time
+  (SCHED_FIFO) thread that does nothing but sleep to 10 ms deadlines wakes, p50 and p99.
+"""
+
+import argparse
+import math
+import os
+import tempfile
+import time
+
+from bench_loop import lockstep_throughput, pingpong
+from compensators import LoopConfig, RunConfig
+from hybrid_tools.analysis import timing
+from hybrid_tools.campaign import measured_limit, run_sweep
+from hybrid_tools.launch import run_loop
+from hybrid_tools.recording import read_recording
+import numpy as np
+
+GRID = [float(v) for v in range(8, 31)]
+
+
+def sweep(tmp, reuse):
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=13, compensator='linear')
+    base = RunConfig(loop=loop, clock='lockstep', cycles=12.0)
+    out = os.path.join(tmp, 'reused' if reuse else 'fresh')
+    results, secs = run_sweep(base, GRID, out, progress=False, reuse=reuse)
+    failed = sum(1 for r in results if r.get('error'))
+    samples = [read_recording(r['file']).output['j'].size for r in results if not r.get('error')]
+    return secs, float(np.mean(samples)), failed, measured_limit(results), base.fine_steps
+
+
+def wall_delay(tmp, hold, t_wall=0.010, fine=10):
+    ma = -(2 * math.pi / (20 * t_wall)) ** 2          # 20 samples per cycle of wn
+    loop = LoopConfig(mq=-1.0 * math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=1.0,
+                      compensator='delay')
+    run = RunConfig(loop=loop, clock='wall', cycles=hold / (20 * t_wall), fine_steps=fine,
+                    time_scale=1.0)
+    path = os.path.join(tmp, 'wall.mcap')
+    run_loop(run, path, verify=False)
+    d = timing(read_recording(path))['delay']
+    return d['p50'] / t_wall, d['p99'] / t_wall, d['max'] / t_wall
+
+
+def timer_floor(seconds, period=0.010):
+    """Lateness (s) of a bare real-time thread sleeping to absolute deadlines: p50, p99."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
+        rt = True
+    except (AttributeError, OSError):
+        rt = False
+    late = []
+    try:
+        t0 = time.monotonic()
+        for k in range(1, int(seconds / period) + 1):
+            left = t0 + k * period - time.monotonic()
+            if left > 0:
+                time.sleep(left)
+            late.append(time.monotonic() - (t0 + k * period))
+    finally:
+        if rt:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return float(np.percentile(late, 50)), float(np.percentile(late, 99)), rt
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    ap.add_argument('--hold', type=float, default=20.0,
+                    help='wall seconds of the T = 10 ms run (default 20)')
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        pp = pingpong()
+        rt = pp['round_trips_per_s']
+        print(f'DDS ping-pong (two processes, reliable, JointState): {rt:.0f} round trips/s')
+        ls = lockstep_throughput(tmp, RunConfig.fine_steps)
+        ratio = ls['samples_per_s'] / rt
+        print(f'lockstep at the default fine rate ({RunConfig.fine_steps} states per sample): '
+              f'{ls["samples_per_s"]:.0f} digital samples/s = {ratio:.2f} x the round trips/s '
+              f'(aim >= 0.25)')
+        for reuse in (False, True):
+            secs, per, failed, lim, fine = sweep(tmp, reuse)
+            cost = (secs / len(GRID)) / (per / rt)
+            print(f'23-point lockstep sweep on {"reused" if reuse else "fresh"} processes: '
+                  f'{secs:.1f} s ({secs / len(GRID):.2f} s per point of {per:.0f} samples, '
+                  f'{failed} failed, measured limit {lim}); per-point ratio {cost:.1f} '
+                  f'(aim <= 5)')
+        p50, p99, mx = wall_delay(tmp, a.hold)
+        print(f'wall clock, T = 10 ms, tau = T, {a.hold:.0f} s: realised delay p50 {p50:.3f} T, '
+              f'p99 {p99:.3f} T, max {mx:.3f} T (aim: p99 <= 1.1 T)')
+        f50, f99, rt = timer_floor(min(a.hold, 10.0))
+        print(f'machine floor: a bare {"SCHED_FIFO" if rt else "ordinary (no real-time)"} '
+              f'thread sleeping to 10 ms deadlines wakes late by p50 {f50 * 1e3:.2f} ms, '
+              f'p99 {f99 * 1e3:.2f} ms ({f99 / 0.010:.2f} T)')
+
+
+if __name__ == '__main__':
+    main()
