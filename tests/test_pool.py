@@ -126,3 +126,20 @@ def test_serve_ends_at_the_end_of_input_and_ignores_a_bad_line(tmp_path):
                         'digital_node.digital_computer'], input='not json\n{"stop": true}\n',
                        capture_output=True, text=True, timeout=60, cwd=REPO)
     assert p.returncode == 0 and 'not a request' in p.stderr
+
+
+def test_a_wall_run_leaves_no_real_time_thread_for_the_lockstep_run_after(fresh, tmp_path):
+    # a wall-clock run makes the plant's and computer's threads real-time; the lockstep run
+    # that follows on the same processes must find them ordinary again (its loop never sleeps)
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=10.0, compensator='linear')
+    wall = RunConfig(loop=loop, clock='wall', cycles=1.0, fine_steps=5, time_scale=20.0)
+    run, ref, _ = fresh['linear']
+    with LoopPool() as pool:
+        run_loop(wall, str(tmp_path / 'wall.mcap'), pool=pool, verify=False)
+        assert pool.replaced == 0
+        for name, p in pool.servers.items():
+            for tid in os.listdir(f'/proc/{p.pid}/task'):
+                assert os.sched_getscheduler(int(tid)) == os.SCHED_OTHER, (name, tid)
+        path = str(tmp_path / 'after.mcap')
+        run_loop(run, path, pool=pool)
+        assert_same_recording(path, ref)

@@ -4,8 +4,9 @@ A node process that takes one run after another (the loop processes a sweep reus
 ``python -m hybrid_common.serve MODULE`` imports the node module ``MODULE`` (for example
 ``analog_node.analog_plant``) once and runs its ``main(args)`` for each request, every time in
 a fresh rclpy context (a new DDS participant, new endpoints, nothing kept from the run
-before), so a sweep pays the interpreter's start and the imports once per process instead of
-once per point.  Requests are JSON lines on standard input:
+before; the threads back to ordinary scheduling after a wall-clock run made them real-time),
+so a sweep pays the interpreter's start and the imports once per process instead of once per
+point.  Requests are JSON lines on standard input:
 
 ``{"run": [ARGS...], "log": PATH, "result": PATH}``
     Run the node once with these ROS arguments (``--ros-args --params-file ...``), its output
@@ -70,6 +71,24 @@ class _Run:
             self.ended.wait(_STOP_RETRY)
 
 
+def _ordinary_scheduling():
+    """
+    Put every thread of this process back to ordinary scheduling (SCHED_OTHER).
+
+    A wall-clock run makes the node's threads real-time; the next run may be a lockstep one,
+    whose loop never sleeps and must not hold a core at real-time priority.
+    """
+    try:
+        tids = [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        return
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except (AttributeError, OSError):
+            pass
+
+
 def _redirect(log_path):
     """Point standard output and error (the Python objects and fds 1, 2) at ``log_path``."""
     sys.stdout.flush()
@@ -127,6 +146,7 @@ def serve(main):
             watcher.join()
             import rclpy
             rclpy.try_shutdown()
+            _ordinary_scheduling()
         sys.stdout.flush()
         sys.stderr.flush()
         _write_result(req['result'], int(code))
