@@ -121,13 +121,17 @@ def hybrid(*args):
                           text=True, timeout=120)
 
 
+def _record(tmp_path_factory, name, fine_steps):
+    """Record case III with linear prediction, 20 samples per cycle, 6 cycles (lockstep)."""
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
+    path = str(tmp_path_factory.mktemp(name) / f'{name}.mcap')
+    run_loop(RunConfig(loop=loop, cycles=6.0, fine_steps=fine_steps), path)
+    return path
+
+
 @pytest.fixture(scope='module')
 def good_recording(tmp_path_factory):
-    d = tmp_path_factory.mktemp('rec')
-    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
-    path = str(d / 'good.mcap')
-    run_loop(RunConfig(loop=loop, cycles=6.0, fine_steps=20), path)
-    return path
+    return _record(tmp_path_factory, 'good', 20)
 
 
 def test_analyze_cli_json(good_recording, tmp_path):
@@ -145,11 +149,7 @@ def test_analyze_cli_json(good_recording, tmp_path):
 @pytest.fixture(scope='module')
 def several_chunks(tmp_path_factory):
     """Record a run of several chunks (1 MiB each uncompressed): about 12 000 plant states."""
-    d = tmp_path_factory.mktemp('chunks')
-    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
-    path = str(d / 'long.mcap')
-    run_loop(RunConfig(loop=loop, cycles=6.0, fine_steps=100), path)
-    return path
+    return _record(tmp_path_factory, 'long', 100)
 
 
 def test_analyze_truncated_recovers_and_counts(several_chunks, tmp_path):
