@@ -121,7 +121,7 @@ def serve(main):
             # stop requests during the run; anything else waits for the run's end
             while not run.ended.is_set():
                 try:
-                    r = requests.get(timeout=0.1)
+                    r = requests.get(timeout=0.02)
                 except queue.Empty:
                     continue
                 if r is not None and 'stop' in r:
@@ -143,13 +143,14 @@ def serve(main):
             code, fatal = 1, True
         finally:
             current.ended.set()
-            watcher.join()
             import rclpy
             rclpy.try_shutdown()
             _ordinary_scheduling()
         sys.stdout.flush()
         sys.stderr.flush()
+        # the result first: the watcher may still take the next request (it keeps it)
         _write_result(req['result'], int(code))
+        watcher.join()
         if fatal:
             return int(code)
 
