@@ -82,17 +82,20 @@ def _signal_later(name, sig_times):
 
 @pytest.mark.parametrize('name', ['digital_computer', 'analog_plant', 'hybrid_recorder'])
 def test_lockstep_survives_a_stop_longer_than_the_dds_lease(tmp_path, name):
-    # stopped 25 s (past Fast DDS's 20 s participant lease: the peers drop and rematch it);
-    # the transient-local history and de-duplication make the run whole and exact
-    run = make_run(n=20.0, cycles=30.0, fine=20)
+    # stopped 22 s (past Fast DDS's 20 s participant lease: the peers drop and rematch it);
+    # the transient-local history and de-duplication make the run whole and exact.  The run
+    # is long (4 000 samples: several seconds even at lockstep's full speed), so the stop
+    # falls inside it, which the receipt times must show
+    run = make_run(n=20.0, cycles=200.0, fine=20)
     s = run_loop(run, str(tmp_path / 's.mcap'),
                  on_start=_signal_later(name, [(3.0, signal.SIGSTOP), (25.0, signal.SIGCONT)]))
     assert s['outcome'] == 'done'
-    assert_whole_and_exact(s['file'], run)
+    rec = assert_whole_and_exact(s['file'], run)
+    assert np.max(np.diff(rec.state['log_time'])) > 15.0     # the stop, in the middle
 
 
 def test_watchdog_names_the_stopped_process(tmp_path):
-    run = make_run(n=20.0, cycles=60.0, fine=20)
+    run = make_run(n=20.0, cycles=600.0, fine=20)    # far longer than the 3 s before the stop
     path = tmp_path / 'w.mcap'
     t0 = time.monotonic()
     with pytest.raises(RunFailed) as ei:
