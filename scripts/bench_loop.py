@@ -94,6 +94,8 @@ def wall_run(tmp, t_wall, hold, fine):
             'stale': tm.get('stale'),
             'period_p99_error_over_T': float(diag['period_error_p99']) / t_wall,
             'delay_p99_over_T': tm['delay']['p99'] / t_wall if tm['delay'] else None,
+            'delay_p50_over_T': tm['delay']['p50'] / t_wall if tm['delay'] else None,
+            'delay_max_over_T': tm['delay']['max'] / t_wall if tm['delay'] else None,
             'lost': tm['lost'], 'reordered': tm['reordered'],
             'state_rate': rec.counts.get(tp.STATE, 0) / (rec.state['t'].max() or 1),
             'states': rec.counts.get(tp.STATE, 0)}

@@ -15,16 +15,13 @@ Prints, all measured in the same run on this machine:
 """
 
 import argparse
-import math
 import os
 import tempfile
 import time
 
-from bench_loop import lockstep_throughput, pingpong
+from bench_loop import lockstep_throughput, pingpong, wall_run
 from compensators import LoopConfig, RunConfig
-from hybrid_tools.analysis import timing
 from hybrid_tools.campaign import measured_limit, run_sweep
-from hybrid_tools.launch import run_loop
 from hybrid_tools.recording import read_recording
 import numpy as np
 
@@ -39,18 +36,6 @@ def sweep(tmp, reuse):
     failed = sum(1 for r in results if r.get('error'))
     samples = [read_recording(r['file']).output['j'].size for r in results if not r.get('error')]
     return secs, float(np.mean(samples)), failed, measured_limit(results), base.fine_steps
-
-
-def wall_delay(tmp, hold, t_wall=0.010, fine=10):
-    ma = -(2 * math.pi / (20 * t_wall)) ** 2          # 20 samples per cycle of wn
-    loop = LoopConfig(mq=-1.0 * math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=1.0,
-                      compensator='delay')
-    run = RunConfig(loop=loop, clock='wall', cycles=hold / (20 * t_wall), fine_steps=fine,
-                    time_scale=1.0)
-    path = os.path.join(tmp, 'wall.mcap')
-    run_loop(run, path, verify=False)
-    d = timing(read_recording(path))['delay']
-    return d['p50'] / t_wall, d['p99'] / t_wall, d['max'] / t_wall
 
 
 def timer_floor(seconds, period=0.010):
@@ -95,7 +80,8 @@ def main():
                   f'{secs:.1f} s ({secs / len(GRID):.2f} s per point of {per:.0f} samples, '
                   f'{failed} failed, measured limit {lim}); per-point ratio {cost:.1f} '
                   f'(aim <= 5)')
-        p50, p99, mx = wall_delay(tmp, a.hold)
+        w = wall_run(tmp, 0.010, a.hold, fine=10)
+        p50, p99, mx = w['delay_p50_over_T'], w['delay_p99_over_T'], w['delay_max_over_T']
         print(f'wall clock, T = 10 ms, tau = T, {a.hold:.0f} s: realised delay p50 {p50:.3f} T, '
               f'p99 {p99:.3f} T, max {mx:.3f} T (aim: p99 <= 1.1 T)')
         f50, f99, rt = timer_floor(min(a.hold, 10.0))

@@ -7,16 +7,18 @@ one host: a lockstep run equals ``compensators.sim.simulate`` to 1e-9, whatever 
 left, a killed run included.
 """
 
+import glob
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 
 from compensators import LoopConfig, RunConfig
 from compensators.sim import simulate
-from hybrid_tools.launch import run_loop
+from hybrid_tools.launch import run_loop, sweep_stale_folders
 from hybrid_tools.netns import our_namespaces, sweep_stale
 from hybrid_tools.recording import read_recording
 import numpy as np
@@ -96,6 +98,11 @@ def test_a_stopped_or_killed_run_leaves_no_namespace(tmp_path, sig):
         while subprocess.run(['pgrep', '-f', str(out)], capture_output=True).returncode == 0:
             assert time.monotonic() < deadline
             time.sleep(0.1)
+        # its temporary folder too: the next run's sweep removes it
+        left = glob.glob(os.path.join(tempfile.gettempdir(), f'hybrid-run-{p.pid}-*'))
+        assert len(left) == 1
+        assert os.path.basename(left[0]) in sweep_stale_folders()
+        assert not os.path.exists(left[0])
     assert not [n for n, pid in our_namespaces() if pid == p.pid]
 
 

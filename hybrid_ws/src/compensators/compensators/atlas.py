@@ -15,7 +15,7 @@ natural frequency); they are reported in samples per cycle of the reference loop
 frequency (the loop as given, before the range is applied).
 """
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 import math
 
 import numpy as np
@@ -65,7 +65,7 @@ class AtlasPoint:
 
     def to_dict(self):
         """Plain dict (JSON-ready)."""
-        return dict(self.__dict__)
+        return asdict(self)
 
     def stable_from(self):
         """Lowest samples per cycle (of ``wn``) from which on it is stable; inf if never."""
@@ -133,7 +133,7 @@ class CompensatorAdvice:
 
     def to_dict(self):
         """Plain dict (JSON-ready)."""
-        return dict(self.__dict__)
+        return asdict(self)
 
 
 @dataclass(frozen=True)

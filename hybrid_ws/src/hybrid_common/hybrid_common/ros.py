@@ -209,15 +209,20 @@ def make_process_realtime(priority=10):
     each of those waits for a core behind ordinary processes.  The frame threads keep the
     higher priority of :func:`make_thread_realtime`; every thread here only waits for I/O.
     """
-    ok = True
+    return schedule_process(getattr(os, 'SCHED_FIFO', None), priority)
+
+
+def schedule_process(policy, priority=0):
+    """Set every thread of this process to ``policy`` at ``priority``; True if all took it."""
     try:
         tids = [int(t) for t in os.listdir('/proc/self/task')]
     except OSError:
         return False
-    for tid in tids:
+    ok = policy is not None
+    for tid in tids if ok else ():
         try:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-        except (AttributeError, OSError):
+            os.sched_setscheduler(tid, policy, os.sched_param(priority))
+        except OSError:
             ok = False
     return ok
 

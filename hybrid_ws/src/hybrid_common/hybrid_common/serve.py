@@ -71,24 +71,6 @@ class _Run:
             self.ended.wait(_STOP_RETRY)
 
 
-def _ordinary_scheduling():
-    """
-    Put every thread of this process back to ordinary scheduling (SCHED_OTHER).
-
-    A wall-clock run makes the node's threads real-time; the next run may be a lockstep one,
-    whose loop never sleeps and must not hold a core at real-time priority.
-    """
-    try:
-        tids = [int(t) for t in os.listdir('/proc/self/task')]
-    except OSError:
-        return
-    for tid in tids:
-        try:
-            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
-        except (AttributeError, OSError):
-            pass
-
-
 def _redirect(log_path):
     """Point standard output and error (the Python objects and fds 1, 2) at ``log_path``."""
     sys.stdout.flush()
@@ -145,7 +127,10 @@ def serve(main):
             current.ended.set()
             import rclpy
             rclpy.try_shutdown()
-            _ordinary_scheduling()
+            # a wall-clock run made the threads real-time; the next run may be a lockstep
+            # one, whose loop never sleeps and must not hold a core at real-time priority
+            from .ros import schedule_process
+            schedule_process(getattr(os, 'SCHED_OTHER', None))
         sys.stdout.flush()
         sys.stderr.flush()
         # the result first: the watcher may still take the next request (it keeps it)

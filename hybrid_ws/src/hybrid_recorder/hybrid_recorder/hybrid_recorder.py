@@ -127,14 +127,7 @@ class HybridRecorderNode(Node):
             if not self._is_new(topic, seq_reader, data):
                 self.duplicates[topic] += 1
                 return
-            now = time.time_ns()
-            try:
-                self.writer.add_message(channel_id=cid, log_time=now, publish_time=now, data=data,
-                                        sequence=self.counts[topic])
-            except OSError as e:
-                self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
-                raise WriteFailed(self.failed) from None
-            self.counts[topic] += 1
+            self._write(topic, cid, time.time_ns(), data)
             if topic == tp.STATE and self.counts[topic] % _ACK_EVERY == 0:
                 self._ack()
             elif topic == tp.STATUS:
@@ -165,34 +158,37 @@ class HybridRecorderNode(Node):
             before = self.counts[topic]
             for r in range(0, len(pos), n):
                 row = pos[r:r + n]
-                seq = int(row[at])
-                if seq < self.next_seq[topic]:
+                if not self._new_seq(topic, int(row[at])):
                     self.duplicates[topic] += 1
                     continue
-                self.gaps[topic] += seq - self.next_seq[topic]
-                self.next_seq[topic] = seq + 1
-                sec, nsec = tp.to_stamp(row[0])
-                try:
-                    self.writer.add_message(channel_id=cid, log_time=now, publish_time=now,
-                                            data=encoder.encode(sec, nsec, row),
-                                            sequence=self.counts[topic])
-                except OSError as e:
-                    self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
-                    raise WriteFailed(self.failed) from None
-                self.counts[topic] += 1
+                self._write(topic, cid, now, encoder.encode(*tp.to_stamp(row[0]), row))
             if self.counts[topic] // _ACK_EVERY != before // _ACK_EVERY:
                 self._ack()
         return cb
+
+    def _write(self, topic, cid, now, data):
+        """Append one message to the file (a write error ends the recording: WriteFailed)."""
+        try:
+            self.writer.add_message(channel_id=cid, log_time=now, publish_time=now, data=data,
+                                    sequence=self.counts[topic])
+        except OSError as e:
+            self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
+            raise WriteFailed(self.failed) from None
+        self.counts[topic] += 1
+
+    def _new_seq(self, topic, seq):
+        """Tell whether ``seq`` is new on ``topic`` (counting a gap before it); else a repeat."""
+        if seq < self.next_seq[topic]:
+            return False
+        self.gaps[topic] += seq - self.next_seq[topic]
+        self.next_seq[topic] = seq + 1
+        return True
 
     def _is_new(self, topic, seq_reader, data):
         """Tell whether a message is new (False: written already, sent again after a rematch)."""
         try:
             if seq_reader is not None:
-                seq = int(seq_reader.read(data))
-                if seq < self.next_seq[topic]:
-                    return False
-                self.gaps[topic] += seq - self.next_seq[topic]
-                self.next_seq[topic] = seq + 1
+                return self._new_seq(topic, int(seq_reader.read(data)))
             elif topic == tp.CLOCK:
                 t = decode_clock(data)
                 if self.last_clock is not None and t <= self.last_clock:

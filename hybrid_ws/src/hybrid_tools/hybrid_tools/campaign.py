@@ -26,11 +26,11 @@ from compensators import RunConfig, stability_limit
 from .analysis import analyze, is_verdict
 from .args import STALL_TIMEOUT
 from .errors import ToolError
-from .launch import run_loop
+from .launch import private_folder, run_loop
 from .pool import LoopPool
 
-__all__ = ['cluster_point', 'interpolated_limit', 'measure_atlas', 'measured_limit', 'point_path',
-           'run_points', 'run_sweep', 'sweep_table']
+__all__ = ['bracket_path', 'bracketed', 'cluster_point', 'interpolated_limit', 'measure_atlas',
+           'measured_limit', 'point_path', 'run_points', 'run_sweep', 'sweep_table']
 
 
 def point_path(out_dir, n):
@@ -74,9 +74,8 @@ def cluster_point(run_dict, stall_timeout, want_recording, reuse=True):
     """
     import shutil
     import socket
-    import tempfile
     run = RunConfig.from_dict(run_dict)
-    where = tempfile.mkdtemp(prefix='hybrid-point-')
+    where = private_folder('point')
     try:
         path = point_path(where, run.loop.samples_per_cycle)
         pool = _worker_pool() if reuse and run.hosts != 'netns' else None
@@ -281,6 +280,20 @@ def sweep_table(base, results):
     return '\n'.join(lines), meas, al
 
 
+#: the two runs that bracket an atlas point's limit
+BRACKET = (('below', -1.0), ('above', 1.0))
+
+
+def bracketed(points):
+    """Return the indices of the atlas points that have a limit to bracket."""
+    return [k for k, p in enumerate(points) if not p.error and p.limit is not None]
+
+
+def bracket_path(out_dir, k, side):
+    """Return the recording path of atlas point ``k``'s run on ``side`` of its limit."""
+    return os.path.join(out_dir, f'point{k:05d}-{side}.mcap')
+
+
 def measure_atlas(loop, points, out_dir, margin=0.1, cycles=12.0, fine_steps=50, **kw):
     """
     Measure the atlas's column of runs: each point's limit bracketed by two lockstep runs.
@@ -297,14 +310,14 @@ def measure_atlas(loop, points, out_dir, margin=0.1, cycles=12.0, fine_steps=50,
     """
     from compensators.atlas import point_loop
     runs, paths, owner = [], [], []
-    for k, p in enumerate(points):
-        if p.error or p.limit is None:
-            continue
+    for k in bracketed(points):
+        p = points[k]
         cfg = point_loop(loop, p.param, p.value, p.tau_over_t, p.compensator)
-        for side, f in (('below', 1.0 - margin), ('above', 1.0 + margin)):
-            runs.append(RunConfig(loop=cfg.with_samples_per_cycle(p.limit * f),
-                                  clock='lockstep', cycles=cycles, fine_steps=fine_steps))
-            paths.append(os.path.join(out_dir, f'point{k:05d}-{side}.mcap'))
+        for side, sign in BRACKET:
+            n = p.limit * (1.0 + sign * margin)
+            runs.append(RunConfig(loop=cfg.with_samples_per_cycle(n), clock='lockstep',
+                                  cycles=cycles, fine_steps=fine_steps))
+            paths.append(bracket_path(out_dir, k, side))
             owner.append((k, side))
     results, secs = run_points(runs, paths, label='atlas runs', **kw) if runs else ([], 0.0)
     measured = [None] * len(points)

@@ -17,6 +17,7 @@ import json
 import math
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -35,14 +36,39 @@ from .analysis import final_reports, guard_final, timing
 from .args import STALL_TIMEOUT
 from .errors import RunFailed, RunIncomplete
 from .faults import LinkFaultsApplied
-from .netns import Netns
+from .netns import alive, Netns
 from .recording import read_recording, RecordingError
 
 __all__ = ['check_outcome', 'describe_exit', 'DomainLock', 'node_command', 'NODES', 'nodes_for',
-           'process_state', 'ros_env', 'run_loop', 'RunFailed', 'RunIncomplete', 'start_node',
-           'stop_process', 'write_params']
+           'private_folder', 'process_state', 'ros_args', 'ros_env', 'run_loop', 'RunFailed',
+           'RunIncomplete', 'start_node', 'stop_process', 'sweep_stale_folders', 'write_params']
 
 _LOCK_DIR = os.path.join(tempfile.gettempdir(), 'hybrid-ros-domains')
+#: the temporary folders of runs, pools and cluster points: hybrid-KIND-PID-XXXXXXXX
+_FOLDER = re.compile(r'hybrid-(?:run|pool|point)-(\d+)-')
+
+
+def sweep_stale_folders():
+    """
+    Remove the temporary folders whose process is gone (killed with SIGKILL); return them.
+
+    Every run, pool and cluster point keeps its parameters, progress files and logs in a
+    folder named with its process id and removes it at the end; only a process killed with
+    SIGKILL cannot, and the next one to make a folder removes it.
+    """
+    base, gone = tempfile.gettempdir(), []
+    for name in os.listdir(base):
+        m = _FOLDER.match(name)
+        if m and not alive(int(m.group(1))):
+            shutil.rmtree(os.path.join(base, name), ignore_errors=True)
+            gone.append(name)
+    return gone
+
+
+def private_folder(kind):
+    """Make a temporary folder for a ``run``, ``pool`` or ``point`` of this process."""
+    sweep_stale_folders()
+    return tempfile.mkdtemp(prefix=f'hybrid-{kind}-{os.getpid()}-')
 
 
 class DomainLock:
@@ -120,10 +146,14 @@ def process_state(pid):
         return None
 
 
+def ros_args(params_file, extra=()):
+    """Return the ROS arguments of a node of a run: its parameters file, then ``extra``."""
+    return ['--ros-args', '--params-file', params_file, *extra]
+
+
 def node_command(module, params_file, extra=()):
     """Command line that runs a node module with a parameters file."""
-    return [sys.executable, '-m', module, '--ros-args', '--params-file', params_file,
-            *extra]
+    return [sys.executable, '-m', module, *ros_args(params_file, extra)]
 
 
 def stop_process(p, sig=signal.SIGINT, grace=5.0):
@@ -255,7 +285,7 @@ def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, forc
     """
     out = os.path.abspath(out)
     check_output(out, force)
-    tmp = tempfile.mkdtemp(prefix='hybrid-run-')
+    tmp = private_folder('run')
     logs = _Logs(log_dir or tmp, out, kept=log_dir is not None)
     run_id = os.path.basename(out)
     params = os.path.join(tmp, 'params.yaml')
@@ -340,20 +370,20 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
     with (contextlib.nullcontext(pool) if pool is not None else DomainLock(domain)) as lock, \
             contextlib.ExitStack() as stack:
         env = ros_env(lock.domain)
-        if fast_repair:
-            env[PROFILE_ENV] = write_profile(tmp)
         net = None
         if run.hosts == 'netns':
             net = stack.enter_context(Netns(lock.domain, [HOST_OF[n] for n, _ in nodes_for(run)]))
             env = netns_env(env, tmp, fast_repair)
             faults = stack.enter_context(LinkFaultsApplied(net, run.link_faults))
+        elif fast_repair:
+            env[PROFILE_ENV] = write_profile(tmp)
         procs, logs = {}, {}
         try:
             for name, module in nodes_for(run):
                 logs[name] = open(logs_at.path(name), 'w+')
                 if pool is not None:
-                    procs[name] = pool.start(name, module, node_command(
-                        module, params, remaps(run, name))[3:], logs_at.path(name), tmp)
+                    procs[name] = pool.start(name, module, ros_args(params, remaps(run, name)),
+                                             logs_at.path(name), tmp)
                     continue
                 cmd = node_command(module, params, remaps(run, name))
                 if net is not None:

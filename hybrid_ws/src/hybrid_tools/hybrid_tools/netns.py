@@ -61,7 +61,8 @@ def our_namespaces():
     return out
 
 
-def _alive(pid):
+def alive(pid):
+    """Tell whether process ``pid`` exists (a zombie counts)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -73,7 +74,7 @@ def _alive(pid):
 
 def sweep_stale():
     """Remove namespaces whose supervisor is gone (a run killed with SIGKILL); return them."""
-    gone = [name for name, pid in our_namespaces() if not _alive(pid)]
+    gone = [name for name, pid in our_namespaces() if not alive(pid)]
     for name in gone:
         _ip('netns', 'delete', name, check=False)
     return gone

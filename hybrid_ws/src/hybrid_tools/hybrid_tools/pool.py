@@ -18,7 +18,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 
 from hybrid_common import topics as tp
@@ -102,10 +101,10 @@ class LoopPool:
     """
 
     def __init__(self):
-        from .launch import DomainLock, ros_env
+        from .launch import DomainLock, private_folder, ros_env
         self.lock = DomainLock()
         self.domain = self.lock.domain
-        self.folder = tempfile.mkdtemp(prefix='hybrid-pool-')
+        self.folder = private_folder('pool')
         self.env = dict(ros_env(self.domain), **{tp.PARENT_ENV: str(os.getpid()),
                                                  PROFILE_ENV: write_profile(self.folder)})
         self.servers = {}

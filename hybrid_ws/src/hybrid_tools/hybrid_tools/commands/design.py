@@ -180,8 +180,8 @@ def _measured_options(args, loop):
 
 def _measure(args, loop, pts, measured):
     """Run the brackets of every point with a limit; returns (rows, failed runs)."""
-    from ..campaign import measure_atlas
-    todo = [k for k, p in enumerate(pts) if not p.error and p.limit is not None]
+    from ..campaign import BRACKET, bracket_path, bracketed, measure_atlas
+    todo = bracketed(pts)
     if len(todo) > MAX_MEASURED_POINTS:
         raise UsageError(f'--measured: {len(todo)} limits to bracket is more than '
                          f'{MAX_MEASURED_POINTS}; use fewer values, delays or compensators')
@@ -189,8 +189,8 @@ def _measure(args, loop, pts, measured):
     check_out_dir(runs_dir, '--out')
     try:
         for k in todo:
-            for side in ('below', 'above'):
-                check_output(os.path.join(runs_dir, f'point{k:05d}-{side}.mcap'), args.force)
+            for side, _ in BRACKET:
+                check_output(bracket_path(runs_dir, k, side), args.force)
     except OutputError as e:
         raise UsageError(f'--out: {e}') from None
     rows, secs = measure_atlas(loop, pts, runs_dir, args.margin, args.cycles, args.fine_steps,
@@ -198,7 +198,7 @@ def _measure(args, loop, pts, measured):
                                scheduler=measured['scheduler'],
                                reuse=not args.fresh_processes)
     measured['seconds'] = secs
-    failed = sum(1 for m in rows if m for side in ('below', 'above') if m[side]['error'])
+    failed = sum(1 for m in rows if m for side, _ in BRACKET if m[side]['error'])
     return rows, failed
 
 
