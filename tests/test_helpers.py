@@ -9,7 +9,10 @@ grids and paper tables.
 
 import dataclasses
 import json
+import os
 import signal
+import subprocess
+import sys
 from types import SimpleNamespace
 
 from compensators import (accuracy_bound, AccuracyBound, LoopConfig, roots, stability_limit,
@@ -144,3 +147,45 @@ def test_a_failed_run_ends_a_measurement(monkeypatch, tmp_path):
     monkeypatch.setattr(paper, 'run_sweep', sweep)
     with pytest.raises(ToolError, match='the run at .* samples/cycle failed: digital_computer'):
         paper._measure_limit(-1.0, 'linear', 13, str(tmp_path))
+
+
+def test_loop_nodes_have_no_services_and_no_event_handlers(monkeypatch):
+    # a run's nodes: nothing a run does not use in every wait of their executors
+    from hybrid_common.ros import LoopNode
+    from hybrid_tools.launch import DomainLock
+    import rclpy
+    from rclpy.context import Context
+    from sensor_msgs.msg import JointState
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.delenv('ROS_LOCALHOST_ONLY', raising=False)
+    ctx = Context()
+    lock = DomainLock()
+    rclpy.init(context=ctx, domain_id=lock.domain)
+    try:
+        node = LoopNode('loop_node_test', context=ctx)
+        pub = node.create_publisher(JointState, 'loop_node_test_out', TOPIC_QOS[tp.STATE])
+        sub = node.create_subscription(JointState, 'loop_node_test_in', lambda m: None,
+                                       TOPIC_QOS[tp.STATE])
+        assert list(node.services) == []
+        assert pub.event_handlers == [] and sub.event_handlers == []
+        assert node.get_parameter('start_type_description_service').value is False
+        # a plain node has both, so the check above can fail
+        plain = rclpy.create_node('plain_node_test', context=ctx)
+        assert list(plain.services)
+        assert plain.create_publisher(JointState, 'plain_out', 10).event_handlers
+        node.destroy_node()
+        plain.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        lock.release()
+
+
+@pytest.mark.parametrize('given,expected', [(None, '1'), ('3', '3')])
+def test_one_blas_thread_unless_the_user_set_it(given, expected):
+    env = {k: v for k, v in os.environ.items() if k != 'OPENBLAS_NUM_THREADS'}
+    if given is not None:
+        env['OPENBLAS_NUM_THREADS'] = given
+    code = ('import compensators, os, numpy; print(os.environ["OPENBLAS_NUM_THREADS"])')
+    out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == [expected]

@@ -198,7 +198,8 @@ def test_node_names_agree(name, module):
     assert f"'{name} = {module}:main'" in setup          # executable = node name
     src = open(os.path.join(SRC, pkg, pkg, mod + '.py'), encoding='utf-8').read()
     cls = ''.join(w.capitalize() for w in name.split('_')) + 'Node'
-    assert re.search(rf'^class {cls}\(Node\):', src, re.M), f'{module} defines class {cls}'
+    # every node of a run is a LoopNode (hybrid_common.ros: no services, no QoS event handlers)
+    assert re.search(rf'^class {cls}\(LoopNode\):', src, re.M), f'{module} defines class {cls}'
     const = {tp.PLANT: 'PLANT', tp.COMPUTER: 'COMPUTER', tp.RECORDER: 'RECORDER',
              tp.GUARD: 'GUARD', tp.LINK: 'LINK'}[name]
     assert f'super().__init__(tp.{const})' in src        # ROS node name = the same name

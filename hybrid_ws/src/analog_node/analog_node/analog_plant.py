@@ -22,13 +22,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (declare_node_parameters, declare_run_config, DIAG_QOS,
-                               init_or_report, LATCHED_QOS, LOOP_QOS, loop_reader_qos,
+                               init_or_report, LATCHED_QOS, LOOP_QOS, loop_reader_qos, LoopNode,
                                make_process_realtime, make_thread_realtime, pack, status_json,
                                unpack)
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER, EXIT_SIGNAL
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
@@ -44,7 +43,7 @@ class PeerTimeout(RuntimeError):
     pass
 
 
-class AnalogPlantNode(Node):
+class AnalogPlantNode(LoopNode):
     """The plant: holds the last output, integrates exactly, publishes its state."""
 
     def __init__(self):

@@ -12,6 +12,7 @@ sim      Plant and computer step objects, reference sampled simulation, ideal so
 
 """
 
+from . import _blas  # noqa: F401  (first: before numpy is loaded)
 from .config import Compensator, ConfigError, LoopConfig, parse_compensator, RunConfig
 from .design import frequency_response, munroe, noise_gain, nyquist_gain
 from .loop import loop_matrix, loop_model

@@ -409,7 +409,12 @@ class LoopConfig:
               'alpha0': self.alpha0, 'schedule': self.schedule, 'plant': self.plant,
               'plant_params': self.plant_params}
         kw.update(changes)
-        return LoopConfig(**kw)
+        new = LoopConfig(**kw)
+        m = getattr(self, '_model', None)
+        if m is not None and getattr(new, '_model', None) is None and all(
+                kw[k] == getattr(self, k) for k in ('mq', 'ma', 'plant', 'plant_params')):
+            object.__setattr__(new, '_model', m)      # the same plant: resolved once
+        return new
 
     # ---- the schedule ---------------------------------------------------------------------
     def gains_at(self, t):

@@ -31,15 +31,14 @@ from compensators.sim import DigitalComputer
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone,
-                               init_or_report, LATCHED_QOS, LOOP_QOS, loop_reader_qos,
+from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone, init_or_report,
+                               LATCHED_QOS, LOOP_QOS, loop_reader_qos, LoopNode,
                                make_process_realtime, make_thread_realtime, pack, status_json,
                                unpack)
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -47,7 +46,7 @@ _GUARD_J = tp.GUARD_FIELDS.index('j')
 _GUARD_SWITCH = tp.GUARD_FIELDS.index('switch_to')
 
 
-class DigitalComputerNode(Node):
+class DigitalComputerNode(LoopNode):
     """The computer: m_j from the latest state, filter, delayed release."""
 
     def __init__(self):

@@ -9,6 +9,9 @@ from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.params import LOOP_FIELDS, Param, RUN_FIELDS, RUN_PARAMETERS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -126,6 +129,38 @@ def declare_run_config(node):
 
 def _one_line(e):
     return ' '.join(str(e).split())
+
+
+class LoopNode(Node):
+    """
+    A node of a run: no ROS services and no QoS event handlers on its topics.
+
+    A run's nodes take every parameter from the run's parameters file and nobody asks them
+    anything over services, and their topics' QoS all come from this module, so neither the
+    services (six for parameters, one for type descriptions) nor the default QoS event
+    handlers (one per publisher and subscription, for incompatible-QoS warnings) serve a run.
+    Each of them is one more entity that every wait of the node's executor puts into its
+    wait set and scans afterwards, and a node waits once for each message it takes: with
+    them, one ``spin_once`` of a node of six publishers and six subscriptions costs about
+    390 us on the 2-core machine, without them 170 us (a lockstep run waits several times per
+    sample in each process).  ``extra`` node keyword arguments are passed on.
+    """
+
+    def __init__(self, name, **extra):
+        extra.setdefault('start_parameter_services', False)
+        extra.setdefault('parameter_overrides', []).append(
+            Parameter('start_type_description_service', value=False))
+        super().__init__(name, **extra)
+
+    def create_publisher(self, *args, **kw):
+        """Create a publisher as :class:`rclpy.node.Node` does, without event handlers."""
+        kw.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(*args, **kw)
+
+    def create_subscription(self, *args, **kw):
+        """Create a subscription as :class:`rclpy.node.Node` does, without event handlers."""
+        kw.setdefault('event_callbacks', SubscriptionEventCallbacks(use_default_callbacks=False))
+        return super().create_subscription(*args, **kw)
 
 
 def pack(msg_fields, values, stamp_s):

@@ -31,12 +31,11 @@ from hybrid_common.cdr import (CdrError, decode_clock, decode_joint_state, decod
 from hybrid_common.files import finalize, open_partial, OutputError, partial_path
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (declare_node_parameters, declare_run_config, init_or_report,
-                               LATCHED_QOS, pack, TOPIC_QOS)
+                               LATCHED_QOS, LoopNode, pack, TOPIC_QOS)
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_FAILED, EXIT_SIGNAL
 from mcap.writer import CompressionType, Writer
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
@@ -54,7 +53,7 @@ class WriteFailed(RuntimeError):
     """The recording could not be written (disk full, I/O error)."""
 
 
-class HybridRecorderNode(Node):
+class HybridRecorderNode(LoopNode):
     """Subscribes raw to every loop topic and appends the bytes to one MCAP file."""
 
     def __init__(self):

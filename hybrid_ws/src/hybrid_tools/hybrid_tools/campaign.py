@@ -14,9 +14,9 @@ recording there and sends back the result and, if asked, the recording's bytes).
 
 import atexit
 from concurrent.futures import as_completed, ThreadPoolExecutor
+import contextlib
 import dataclasses
 import os
-import queue
 import sys
 import threading
 import time
@@ -38,8 +38,17 @@ def point_path(out_dir, n):
     return os.path.join(out_dir, f'n{n:08.3f}.mcap')
 
 
-def _one(run, path, force, stall_timeout, pool=None):
-    s = run_loop(run, path, force=force, stall_timeout=stall_timeout, pool=pool)
+def _one(run, path, force, stall_timeout, slot):
+    """
+    Run one point and analyse it: its result dict (:class:`ToolError` if it failed).
+
+    ``slot`` is a context manager that gives the loop processes to run on (a
+    :class:`LoopPool`, or None for fresh ones) and holds one of the campaign's run slots;
+    the run holds it, the analysis after it does not, so the next point's run starts while
+    this one is analysed.
+    """
+    with slot as pool:
+        s = run_loop(run, path, force=force, stall_timeout=stall_timeout, pool=pool)
     a = analyze(s['recording'])
     if not is_verdict(a['verdict']):
         raise ToolError(f'analysis: {a["verdict"]}: ' + '; '.join(a['mismatch'] + a['incomplete']))
@@ -50,6 +59,44 @@ def _one(run, path, force, stall_timeout, pool=None):
             'analytic_stable': a['analytic']['stable'],
             'dominant': a.get('dominant'), 'identified_s': a['identified']['s'],
             'analytic_s': a['analytic']['s']}
+
+
+class _Slots:
+    """
+    At most ``jobs`` runs at once, each on a pool of loop processes kept for the next run.
+
+    ``take(run)`` is the context manager :func:`_one` runs in: it waits for a free slot and
+    gives the slot's :class:`LoopPool` (made on first use; None for fresh processes, and for
+    runs across network namespaces, which always start their own).
+    """
+
+    def __init__(self, jobs, reuse):
+        self.free = threading.BoundedSemaphore(jobs)
+        self.reuse = reuse
+        self.lock = threading.Lock()
+        self.idle, self.made = [], []
+
+    @contextlib.contextmanager
+    def take(self, run):
+        with self.free:
+            pool = None
+            if self.reuse and run.hosts != 'netns':
+                with self.lock:
+                    pool = self.idle.pop() if self.idle else None
+                if pool is None:
+                    pool = LoopPool()
+                    with self.lock:
+                        self.made.append(pool)
+            try:
+                yield pool
+            finally:
+                if pool is not None:
+                    with self.lock:
+                        self.idle.append(pool)
+
+    def close(self):
+        for pool in self.made:
+            pool.close()
 
 
 _WORKER = threading.local()
@@ -79,7 +126,7 @@ def cluster_point(run_dict, stall_timeout, want_recording, reuse=True):
     try:
         path = point_path(where, run.loop.samples_per_cycle)
         pool = _worker_pool() if reuse and run.hosts != 'netns' else None
-        res = _one(run, path, False, stall_timeout, pool)
+        res = _one(run, path, False, stall_timeout, contextlib.nullcontext(pool))
         data = None
         if want_recording:
             with open(path, 'rb') as fh:
@@ -189,32 +236,18 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
         finally:
             client.close()
     else:
-        pools, made = queue.Queue(), []
-
-        def point(i):
-            r = runs[i]
-            pool = None
-            if reuse and r.hosts != 'netns':
-                try:
-                    pool = pools.get_nowait()
-                except queue.Empty:
-                    pool = LoopPool()
-                    made.append(pool)
-            try:
-                return _one(r, paths[i], force, stall_timeout, pool)
-            finally:
-                if pool is not None:
-                    pools.put(pool)
+        slots = _Slots(jobs, reuse)
         try:
-            with ThreadPoolExecutor(max_workers=jobs) as ex:
-                futs = {ex.submit(point, i): i for i in range(len(runs))}
+            # twice the runs at once in threads: a point's analysis overlaps the next runs
+            with ThreadPoolExecutor(max_workers=2 * jobs) as ex:
+                futs = {ex.submit(_one, r, paths[i], force, stall_timeout, slots.take(r)): i
+                        for i, r in enumerate(runs)}
                 for f in as_completed(futs):
                     settle(futs[f], f.result)
                     done += 1
                     bar()
         finally:
-            for pool in made:
-                pool.close()
+            slots.close()
     if progress:
         sys.stderr.write('\n')
     return results, time.monotonic() - t0

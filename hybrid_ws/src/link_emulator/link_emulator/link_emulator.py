@@ -19,16 +19,15 @@ import time
 from compensators import ConfigError
 from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import declare_run_config, init_or_report, LOOP_QOS
+from hybrid_common.ros import declare_run_config, init_or_report, LOOP_QOS, LoopNode
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 
-class LinkEmulatorNode(Node):
+class LinkEmulatorNode(LoopNode):
     """Relay the delayed directions of the link, each through a FIFO with a seeded jitter."""
 
     def __init__(self):

@@ -29,12 +29,11 @@ from compensators.guard import GuardSettings, LEVELS, StabilityGuard
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone,
-                               init_or_report, LATCHED_QOS, LOOP_QOS, pack, status_json, unpack)
+from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone, init_or_report,
+                               LATCHED_QOS, LOOP_QOS, LoopNode, pack, status_json, unpack)
 from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -42,7 +41,7 @@ from std_msgs.msg import String
 _FINAL_WAIT = 2.0
 
 
-class StabilityGuardNode(Node):
+class StabilityGuardNode(LoopNode):
     """The guard: verdicts on every sample, published and recorded."""
 
     def __init__(self):
