@@ -139,7 +139,11 @@ def test_wall_run_across_hosts_with_loss_both_ways_completes(tmp_path):
 
 
 def test_an_outage_mid_run_is_survived_and_counted(tmp_path):
-    run = _run(clock='wall', cycles=2.5, link='outage=4:0.5')
+    # down for about three periods (T = 0.52 s): at least two sample instants fall inside it,
+    # and the later one's newest state is older than T/2 whatever the outage's phase against
+    # the samples (with a 0.5 s outage the only late sample could fall 0.19 s in, its state
+    # then 0.19-0.24 s old against the T/2 = 0.26 s a late hold needs: it failed under load)
+    run = _run(clock='wall', cycles=2.5, link='outage=4:1.5')
     s = run_loop(run, str(tmp_path / 'o.mcap'))       # verified: nothing missing from it
     assert s['outcome'] == 'done' and s['timing']['lost'] == 0
     tm = s['timing']

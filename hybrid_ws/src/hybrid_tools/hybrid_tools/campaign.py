@@ -67,7 +67,9 @@ class _Slots:
 
     ``take(run)`` is the context manager :func:`_one` runs in: it waits for a free slot and
     gives the slot's :class:`LoopPool` (made on first use; None for fresh processes, and for
-    runs across network namespaces, which always start their own).
+    runs across network namespaces, which always start their own).  A pool frees its slot as
+    soon as its processes are done with the run (:attr:`LoopPool.on_free`), so the next run
+    starts while this one's recording is still being read and checked.
     """
 
     def __init__(self, jobs, reuse):
@@ -78,8 +80,20 @@ class _Slots:
 
     @contextlib.contextmanager
     def take(self, run):
-        with self.free:
-            pool = None
+        self.free.acquire()
+        pool = None
+        freed = threading.Event()
+
+        def give_back():
+            with self.lock:
+                if freed.is_set():
+                    return
+                freed.set()
+                if pool is not None:
+                    pool.on_free = None
+                    self.idle.append(pool)
+            self.free.release()
+        try:
             if self.reuse and run.hosts != 'netns':
                 with self.lock:
                     pool = self.idle.pop() if self.idle else None
@@ -87,12 +101,10 @@ class _Slots:
                     pool = LoopPool()
                     with self.lock:
                         self.made.append(pool)
-            try:
-                yield pool
-            finally:
-                if pool is not None:
-                    with self.lock:
-                        self.idle.append(pool)
+                pool.on_free = give_back
+            yield pool
+        finally:
+            give_back()
 
     def close(self):
         for pool in self.made:

@@ -109,6 +109,8 @@ class LoopPool:
                                                  PROFILE_ENV: write_profile(self.folder)})
         self.servers = {}
         self.spoiled = False
+        #: called (no arguments) once a run is done with the processes (see :meth:`finish_run`)
+        self.on_free = None
         #: runs taken, and how many times the processes were replaced after one went wrong
         self.runs = 0
         self.replaced = 0
@@ -144,7 +146,12 @@ class LoopPool:
         return ServedRun(server, result, self)
 
     def finish_run(self, procs):
-        """After a run: keep the processes only if every node ended it the normal way."""
+        """
+        After a run: keep the processes only if every node ended it the normal way.
+
+        Then :attr:`on_free` is called: the processes may take the next run (the caller still
+        reads and checks this run's recording).
+        """
         self.runs += 1
         normal = not self.spoiled and all(
             p.poll() in NORMAL_END.get(name, _STOPPED)
@@ -153,6 +160,8 @@ class LoopPool:
             self.replaced += 1
             self.stop_servers()
         self.spoiled = False
+        if self.on_free is not None:
+            self.on_free()
 
     def stop_servers(self):
         """Stop every process of the pool (the next run starts new ones)."""
