@@ -11,7 +11,10 @@ Prints, all measured in the same run on this machine:
   divided by (samples per point / round trips per second) (aim: at most 5);
 * the realised delay (sample to the plant applying the output) at T = 10 ms wall, p50 and p99
   over T (aim: p99 at most 1.1 T), beside the machine's own floor: how late a bare real-time
-  (SCHED_FIFO) thread that does nothing but sleep to 10 ms deadlines wakes, p50 and p99.
+  (SCHED_FIFO) thread that does nothing but sleep to 10 ms deadlines wakes, p50 and p99, and
+  how often a real-time thread that never sleeps (a busy loop reading the clock) loses its
+  CPU for more than 1 ms (on a virtual machine: its host takes the virtual core away), which
+  no code of the loop can avoid.
 """
 
 import argparse
@@ -59,6 +62,32 @@ def timer_floor(seconds, period=0.010):
     return float(np.percentile(late, 50)), float(np.percentile(late, 99)), rt
 
 
+def cpu_gaps(seconds, gap=0.001):
+    """
+    Count how often a real-time busy loop loses its CPU for over ``gap`` s; longest; share.
+
+    The thread reads the monotonic clock in a loop and never sleeps: a step between two
+    readings longer than ``gap`` is time the thread was not running although it wanted to.
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
+        rt = True
+    except (AttributeError, OSError):
+        rt = False
+    lost = []
+    try:
+        t0 = prev = time.monotonic()
+        while prev - t0 < seconds:
+            now = time.monotonic()
+            if now - prev > gap:
+                lost.append(now - prev)
+            prev = now
+    finally:
+        if rt:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return len(lost), max(lost, default=0.0), sum(lost) / seconds, rt
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     ap.add_argument('--hold', type=float, default=20.0,
@@ -88,6 +117,10 @@ def main():
         print(f'machine floor: a bare {"SCHED_FIFO" if rt else "ordinary (no real-time)"} '
               f'thread sleeping to 10 ms deadlines wakes late by p50 {f50 * 1e3:.2f} ms, '
               f'p99 {f99 * 1e3:.2f} ms ({f99 / 0.010:.2f} T)')
+        n, longest, share, rt = cpu_gaps(5.0)
+        print(f'machine floor: a {"SCHED_FIFO" if rt else "ordinary (no real-time)"} thread '
+              f'that never sleeps lost its CPU for more than 1 ms {n} times in 5 s, longest '
+              f'{longest * 1e3:.1f} ms ({longest / 0.010:.1f} T), {share:.1%} of the time')
 
 
 if __name__ == '__main__':

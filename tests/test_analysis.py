@@ -256,3 +256,93 @@ def test_replay_republishes(good_recording, wall_recording, which, monkeypatch):
         finally:
             node.destroy_node()
             rclpy.try_shutdown()
+
+
+def _one_by_one(path, monkeypatch):
+    """Read ``path`` with every JointState decoded on its own (no batched reading)."""
+    from hybrid_tools import recording
+    with monkeypatch.context() as m:
+        m.setattr(recording, '_matching_rows',
+                  lambda msgs, layout, values: np.zeros(len(msgs), dtype=bool))
+        return recording.read_recording(path)
+
+
+def _same_reading(a, b):
+    for attr in ('state', 'output', 'applied', 'guard'):
+        x, y = getattr(a, attr), getattr(b, attr)
+        assert x.keys() == y.keys()
+        for k in x:
+            assert x[k].dtype == y[k].dtype and np.array_equal(x[k], y[k]), (attr, k)
+    assert a.counts == b.counts and a.problems == b.problems
+
+
+@pytest.mark.parametrize('which', ['lockstep', 'wall'])
+def test_batched_reading_is_the_one_by_one_reading(good_recording, wall_recording, which,
+                                                   monkeypatch):
+    # lockstep: the recorder's own encoding of the block rows; wall: the middleware's bytes
+    # as received (padding and trailing bytes as the middleware left them)
+    from hybrid_tools import recording
+    path = good_recording if which == 'lockstep' else wall_recording
+    seen = []
+    real = recording._matching_rows
+
+    def spy(msgs, layout, values):
+        ok = real(msgs, layout, values)
+        seen.append((len(msgs), int(ok.sum())))
+        return ok
+    monkeypatch.setattr(recording, '_matching_rows', spy)
+    batched = recording.read_recording(path)
+    monkeypatch.undo()
+    # the batch took every message of the loop topics: the comparison below compares two ways
+    assert sum(n for n, _ in seen) > 100 and all(k == n for n, k in seen)
+    _same_reading(batched, _one_by_one(path, monkeypatch))
+
+
+def test_batched_reading_leaves_odd_messages_to_the_full_decode(good_recording, tmp_path,
+                                                                monkeypatch):
+    # a copy of the recording with a state whose values are NaN, one with its fields in
+    # another order (read by name), and one truncated: the batched and the one-by-one
+    # readings agree on all of it
+    from hybrid_common.cdr import decode_joint_state, JointStateEncoder
+    from hybrid_tools.recording import McapScan, read_recording
+    from mcap.writer import Writer
+    scan = McapScan(good_recording)
+    out = tmp_path / 'odd.mcap'
+    with open(out, 'wb') as fh:
+        w = Writer(fh)
+        w.start(profile='ros2', library='test')
+        ids = {}
+        for md_name, md in scan.metadata.items():
+            w.add_metadata(md_name, md)
+        for cid, ch in scan.channels.items():
+            sch = scan.schemas[ch.schema_id]
+            sid = w.register_schema(sch.name, sch.encoding, sch.data)
+            ids[cid] = w.register_channel(ch.topic, ch.message_encoding, sid, ch.metadata)
+        states = 0
+        for m in scan.messages:
+            data = m.data
+            if m.topic == '/plant/state':
+                states += 1
+                if states in (5, 6, 7):
+                    sec_nsec, names, pos = decode_joint_state(data)
+                    pos = list(pos)
+                    if states == 5:
+                        pos[1] = float('nan')
+                        data = JointStateEncoder(names, 'problem_time').encode(0, 0, pos)
+                    elif states == 6:
+                        data = JointStateEncoder(names[::-1], 'problem_time').encode(
+                            0, 0, pos[::-1])
+                    else:
+                        data = data[:40]
+            cid = next(c for c, ch in scan.channels.items() if ch.topic == m.topic)
+            w.add_message(ids[cid], log_time=m.log_time, publish_time=m.log_time, data=data,
+                          sequence=m.sequence)
+        w.finish()
+    batched = read_recording(str(out))
+    assert '1 non-finite values message(s) on /plant/state skipped' in batched.problems
+    assert '1 undecodable message(s) on /plant/state skipped' in batched.problems
+    plain = read_recording(good_recording)
+    assert batched.state['Q'].size == plain.state['Q'].size - 2
+    i = 5                                  # the reordered state, the 6th, after the NaN one
+    assert batched.state['Q'][i - 1] == plain.state['Q'][i]
+    _same_reading(batched, _one_by_one(str(out), monkeypatch))

@@ -134,27 +134,63 @@ class JointStateEncoder:
     def __init__(self, names, frame_id):
         self.n = len(names)
         body = bytearray()
+        pads = []                              # (offset in the message, length) of padding
+
+        def pad(k):
+            if k:
+                pads.append((4 + len(body), k))
+                body.extend(b'\0' * k)
 
         def string(text):
             raw = text.encode() + b'\0'
-            body.extend(b'\0' * (-len(body) % 4))
+            pad(-len(body) % 4)
             body.extend(struct.pack('<I', len(raw)) + raw)
 
         body.extend(bytes(8))                  # the stamp, filled per message
         string(frame_id)
-        body.extend(b'\0' * (-len(body) % 4))
+        pad(-len(body) % 4)
         body.extend(struct.pack('<I', len(names)))
         for name in names:
             string(name)
-        body.extend(b'\0' * (-len(body) % 4))
+        pad(-len(body) % 4)
         body.extend(struct.pack('<I', self.n))
         if self.n:
-            body.extend(b'\0' * (-len(body) % 8))
+            pad(-len(body) % 8)
         self._middle = bytes(body[8:])
+        #: where the positions start in a message (bytes from its first byte)
+        self.values_at = 4 + len(body)
         # velocity and effort: empty sequences (a count each, 4-aligned after 8-byte values)
-        self._tail = bytes(-(len(body) + 8 * self.n) % 4) + bytes(8)
+        k = -(len(body) + 8 * self.n) % 4
+        if k:
+            pads.append((self.values_at + 8 * self.n, k))
+        self._tail = bytes(k) + bytes(8)
+        self._pads = tuple(pads)
         self._stamp = struct.Struct('<iI')
         self._values = struct.Struct(f'<{self.n}d')
+
+    @property
+    def size(self):
+        """Length in bytes of every message of this layout."""
+        return self.values_at + 8 * self.n + len(self._tail)
+
+    def fixed(self):
+        """
+        Return the bytes every message of the layout shares, as ``[(offset, bytes), ...]``.
+
+        That is all of a message but its stamp, its positions and its padding (which the
+        middleware may leave as it finds it): a message of :attr:`size` bytes that has these
+        is one of this layout, its positions the :attr:`n` doubles at :attr:`values_at`.
+        """
+        msg = self.encode(0, 0, [0.0] * self.n)
+        skip = [(4, 8), (self.values_at, 8 * self.n)] + list(self._pads)
+        out, at = [], 0
+        for start, length in sorted(skip):
+            if start > at:
+                out.append((at, msg[at:start]))
+            at = max(at, start + length)
+        if at < len(msg):
+            out.append((at, msg[at:]))
+        return out
 
     def encode(self, sec, nanosec, values):
         """Return the serialized message with stamp ``(sec, nanosec)`` and these positions."""

@@ -1,5 +1,6 @@
 """rclpy helpers shared by the nodes: QoS profiles, declared parameters, message packing."""
 
+import array
 import json
 import os
 import sys
@@ -169,7 +170,9 @@ def pack(msg_fields, values, stamp_s):
     m.header.stamp.sec, m.header.stamp.nanosec = tp.to_stamp(stamp_s)
     m.header.frame_id = 'problem_time'
     m.name = list(msg_fields)
-    m.position = [float(v) for v in values]
+    # an array of doubles is taken as it is (a list is checked element by element in Python
+    # and converted again for the middleware: about 130 us against 20 for a block of 500)
+    m.position = array.array('d', values)
     return m
 
 

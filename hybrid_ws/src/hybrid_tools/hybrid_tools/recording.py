@@ -11,13 +11,13 @@ are recovered through the summary's chunk index where it is intact.  What was fo
 from dataclasses import dataclass, field
 import io
 import json
-import math
 import os
 import struct
 
 from compensators import ConfigError, RunConfig
 from hybrid_common import topics as tp
-from hybrid_common.cdr import CdrError, decode_diagnostics, decode_joint_state, decode_string
+from hybrid_common.cdr import (CdrError, decode_diagnostics, decode_joint_state, decode_string,
+                               JointStateEncoder)
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, ChunkIndex, DataEnd, Footer, Message, Metadata, Schema, \
     Statistics
@@ -276,13 +276,67 @@ class Recording:
         return [p for p in self.problems if not p.startswith('index damaged')]
 
 
-def _columns(rows, names):
-    if not rows:
-        return {k: np.zeros(0) for k in list(names) + ['log_time']}
-    arr = np.array([r[1] for r in rows], dtype=float)
-    out = {k: arr[:, i] for i, k in enumerate(names)}
-    out['log_time'] = np.array([r[0] for r in rows]) * 1e-9
+def _columns(path, topic, msgs, layout, bad):
+    """
+    Decode the JointState messages of one topic into columns (``log_time`` too), in order.
+
+    Messages that are byte for byte this project's layout (apart from the stamp, the padding
+    and the values: :meth:`~hybrid_common.cdr.JointStateEncoder.fixed`) are read all at once
+    as arrays; any other one is decoded on its own.  Undecodable and non-finite messages are
+    skipped and counted in ``bad``; a layout this project does not write is an error.
+    """
+    n = len(layout)
+    values = np.full((len(msgs), n), np.nan)
+    fast = _matching_rows(msgs, layout, values)
+    keep = np.ones(len(msgs), dtype=bool)
+    for i in np.flatnonzero(~fast):
+        m = msgs[i]
+        try:
+            _, names, pos = decode_joint_state(m.data)
+        except CdrError:
+            keep[i] = False
+            bad[(topic, 'undecodable')] = bad.get((topic, 'undecodable'), 0) + 1
+            continue
+        if tuple(names) != layout:
+            if len(names) != len(pos) or not set(layout) <= set(names) | set(tp.FIELD_DEFAULTS):
+                raise RecordingError(
+                    f'{path}: {topic} has a layout this project does not write '
+                    f'(fields {list(names)[:12]}, {len(pos)} values; expected {list(layout)})')
+            d = dict(tp.FIELD_DEFAULTS, **dict(zip(names, pos)))
+            pos = [d[k] for k in layout]
+        values[i] = pos
+    finite = np.all(np.isfinite(values), axis=1)
+    nonfinite = int(np.sum(keep & ~finite))
+    if nonfinite:
+        bad[(topic, 'non-finite values')] = bad.get((topic, 'non-finite values'), 0) + nonfinite
+    keep &= finite
+    values = values[keep]
+    out = {k: values[:, i] for i, k in enumerate(layout)}
+    out['log_time'] = np.array([m.log_time for m, k in zip(msgs, keep) if k],
+                               dtype=float) * 1e-9
     return out
+
+
+def _matching_rows(msgs, layout, values):
+    """Fill ``values`` for the messages of the exact layout (all at once); return their mask."""
+    enc = JointStateEncoder(layout, 'problem_time')
+    fixed = enc.fixed()
+    ok = np.zeros(len(msgs), dtype=bool)
+    by_len = {}
+    for i, m in enumerate(msgs):
+        if len(m.data) >= enc.size:
+            by_len.setdefault(len(m.data), []).append(i)
+    for size, idx in by_len.items():
+        arr = np.frombuffer(b''.join(msgs[i].data for i in idx), dtype=np.uint8)
+        arr = arr.reshape(len(idx), size)
+        match = np.ones(len(idx), dtype=bool)
+        for at, want in fixed:
+            match &= np.all(arr[:, at:at + len(want)] == np.frombuffer(want, np.uint8), axis=1)
+        rows = np.asarray(idx)[match]
+        v = arr[match, enc.values_at:enc.values_at + 8 * enc.n]
+        values[rows] = np.ascontiguousarray(v).view('<f8').reshape(len(rows), enc.n)
+        ok[rows] = True
+    return ok
 
 
 def read_recording(path, scan=None):
@@ -318,31 +372,13 @@ def read_recording(path, scan=None):
     for m in msgs:
         counts[m.topic] = counts.get(m.topic, 0) + 1
         if m.topic in rows:
-            layout = layouts[m.topic]
-            try:
-                _, names, pos = decode_joint_state(m.data)
-            except CdrError:
-                bad[(m.topic, 'undecodable')] = bad.get((m.topic, 'undecodable'), 0) + 1
-                continue
-            if tuple(names) != layout:
-                if len(names) != len(pos) or not set(layout) <= set(names) | set(
-                        tp.FIELD_DEFAULTS):
-                    raise RecordingError(
-                        f'{path}: {m.topic} has a layout this project does not write '
-                        f'(fields {list(names)[:12]}, {len(pos)} values; expected {list(layout)})')
-                d = dict(tp.FIELD_DEFAULTS, **dict(zip(names, pos)))
-                pos = [d[k] for k in layout]
-            if not all(math.isfinite(v) for v in pos):
-                key = (m.topic, 'non-finite values')
-                bad[key] = bad.get(key, 0) + 1
-                continue
-            rows[m.topic].append((m.log_time, pos))
+            rows[m.topic].append(m)
         elif m.topic in other:
             other[m.topic].append(m)
+    cols = {t: _columns(path, t, rows[t], layouts[t], bad) for t in rows}
     for (topic, what), n in sorted(bad.items()):
         problems.append(f'{n} {what} message(s) on {topic} skipped')
         counts[topic] -= n
-    cols = {t: _columns(rows[t], layouts[t]) for t in rows}
     t_state = cols[tp.STATE]['t']
     if t_state.size > 1 and np.any(np.diff(t_state) <= 0):
         problems.append(f'{tp.STATE}: problem time does not increase at '
