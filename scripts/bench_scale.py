@@ -18,6 +18,7 @@ Prints, all measured in the same run on this machine:
 """
 
 import argparse
+import contextlib
 import os
 import tempfile
 import time
@@ -41,24 +42,31 @@ def sweep(tmp, reuse):
     return secs, float(np.mean(samples)), failed, measured_limit(results), base.fine_steps
 
 
-def timer_floor(seconds, period=0.010):
-    """Lateness (s) of a bare real-time thread sleeping to absolute deadlines: p50, p99."""
+@contextlib.contextmanager
+def _realtime():
+    """Run the block at SCHED_FIFO priority 20 where allowed; yield whether it is."""
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
         rt = True
     except (AttributeError, OSError):
         rt = False
-    late = []
     try:
+        yield rt
+    finally:
+        if rt:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def timer_floor(seconds, period=0.010):
+    """Lateness (s) of a bare real-time thread sleeping to absolute deadlines: p50, p99."""
+    late = []
+    with _realtime() as rt:
         t0 = time.monotonic()
         for k in range(1, int(seconds / period) + 1):
             left = t0 + k * period - time.monotonic()
             if left > 0:
                 time.sleep(left)
             late.append(time.monotonic() - (t0 + k * period))
-    finally:
-        if rt:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     return float(np.percentile(late, 50)), float(np.percentile(late, 99)), rt
 
 
@@ -69,22 +77,14 @@ def cpu_gaps(seconds, gap=0.001):
     The thread reads the monotonic clock in a loop and never sleeps: a step between two
     readings longer than ``gap`` is time the thread was not running although it wanted to.
     """
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
-        rt = True
-    except (AttributeError, OSError):
-        rt = False
     lost = []
-    try:
+    with _realtime() as rt:
         t0 = prev = time.monotonic()
         while prev - t0 < seconds:
             now = time.monotonic()
             if now - prev > gap:
                 lost.append(now - prev)
             prev = now
-    finally:
-        if rt:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     return len(lost), max(lost, default=0.0), sum(lost) / seconds, rt
 
 
