@@ -143,3 +143,51 @@ def test_a_wall_run_leaves_no_real_time_thread_for_the_lockstep_run_after(fresh,
         path = str(tmp_path / 'after.mcap')
         run_loop(run, path, pool=pool)
         assert_same_recording(path, ref)
+
+
+def test_run_slots_bound_the_runs_and_free_a_pool_when_its_processes_are_done(monkeypatch):
+    # the sweep's slots (no processes: a stand-in pool): at most `jobs` runs hold a slot at
+    # once, a pool's on_free gives its slot back before the run's caller has finished, and
+    # the freed pool is the one the next run gets
+    import threading
+    from hybrid_tools import campaign
+
+    class StandIn:
+        made = 0
+
+        def __init__(self):
+            StandIn.made += 1
+            self.on_free = None
+
+        def close(self):
+            pass
+    monkeypatch.setattr(campaign, 'LoopPool', StandIn)
+    slots = campaign._Slots(2, reuse=True)
+    run = make()
+    a, b = slots.take(run), slots.take(run)
+    pa, pb = a.__enter__(), b.__enter__()
+    assert pa is not pb and StandIn.made == 2
+    # the context managers are kept: a dropped one gives its slot back when collected
+    third, held = [], []
+
+    def enter():
+        held.append(slots.take(run))
+        third.append(held[-1].__enter__())
+    t = threading.Thread(target=enter)
+    t.start()
+    t.join(0.3)
+    assert t.is_alive() and not third             # both slots held: the third run waits
+    pa.on_free()                                  # a's processes are done with its run
+    t.join(5.0)
+    assert third == [pa] and StandIn.made == 2    # the third run got a's pool at once
+    a.__exit__(None, None, None)                  # a's caller finishes later: no second release
+    d = threading.Thread(target=enter)
+    d.start()
+    d.join(0.3)
+    assert d.is_alive()                           # still two slots held (b, the third run)
+    b.__exit__(None, None, None)
+    d.join(5.0)
+    assert third[1] is pb and StandIn.made == 2
+    fresh = campaign._Slots(1, reuse=False).take(run)
+    assert fresh.__enter__() is None
+    fresh.__exit__(None, None, None)
