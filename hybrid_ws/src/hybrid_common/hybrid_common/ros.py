@@ -149,8 +149,8 @@ class LoopNode(Node):
 
     def __init__(self, name, **extra):
         extra.setdefault('start_parameter_services', False)
-        extra.setdefault('parameter_overrides', []).append(
-            Parameter('start_type_description_service', value=False))
+        extra['parameter_overrides'] = list(extra.get('parameter_overrides') or []) + [
+            Parameter('start_type_description_service', value=False)]
         super().__init__(name, **extra)
 
     def create_publisher(self, *args, **kw):
