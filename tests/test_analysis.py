@@ -298,16 +298,11 @@ def test_batched_reading_is_the_one_by_one_reading(good_recording, wall_recordin
     _same_reading(batched, _one_by_one(path, monkeypatch))
 
 
-def test_batched_reading_leaves_odd_messages_to_the_full_decode(good_recording, tmp_path,
-                                                                monkeypatch):
-    # a copy of the recording with a state whose values are NaN, one with its fields in
-    # another order (read by name), and one truncated: the batched and the one-by-one
-    # readings agree on all of it
-    from hybrid_common.cdr import decode_joint_state, JointStateEncoder
-    from hybrid_tools.recording import McapScan, read_recording
+def _doctored(src, out, change):
+    """Copy recording ``src`` to ``out`` with ``change(k, data)`` applied to the k-th state."""
+    from hybrid_tools.recording import McapScan
     from mcap.writer import Writer
-    scan = McapScan(good_recording)
-    out = tmp_path / 'odd.mcap'
+    scan = McapScan(src)
     with open(out, 'wb') as fh:
         w = Writer(fh)
         w.start(profile='ros2', library='test')
@@ -317,32 +312,63 @@ def test_batched_reading_leaves_odd_messages_to_the_full_decode(good_recording, 
         for cid, ch in scan.channels.items():
             sch = scan.schemas[ch.schema_id]
             sid = w.register_schema(sch.name, sch.encoding, sch.data)
-            ids[cid] = w.register_channel(ch.topic, ch.message_encoding, sid, ch.metadata)
+            ids[ch.topic] = w.register_channel(ch.topic, ch.message_encoding, sid, ch.metadata)
         states = 0
         for m in scan.messages:
             data = m.data
             if m.topic == '/plant/state':
                 states += 1
-                if states in (5, 6, 7):
-                    sec_nsec, names, pos = decode_joint_state(data)
-                    pos = list(pos)
-                    if states == 5:
-                        pos[1] = float('nan')
-                        data = JointStateEncoder(names, 'problem_time').encode(0, 0, pos)
-                    elif states == 6:
-                        data = JointStateEncoder(names[::-1], 'problem_time').encode(
-                            0, 0, pos[::-1])
-                    else:
-                        data = data[:40]
-            cid = next(c for c, ch in scan.channels.items() if ch.topic == m.topic)
-            w.add_message(ids[cid], log_time=m.log_time, publish_time=m.log_time, data=data,
-                          sequence=m.sequence)
+                data = change(states, data)
+            w.add_message(ids[m.topic], log_time=m.log_time, publish_time=m.log_time,
+                          data=data, sequence=m.sequence)
         w.finish()
-    batched = read_recording(str(out))
+    return str(out)
+
+
+def test_batched_reading_leaves_odd_messages_to_the_full_decode(good_recording, tmp_path,
+                                                                monkeypatch):
+    # a copy of the recording with a state whose values are NaN, one with its fields in
+    # another order (read by name), and one truncated: the batched and the one-by-one
+    # readings agree on all of it
+    from hybrid_common.cdr import decode_joint_state, JointStateEncoder
+
+    def change(k, data):
+        if k not in (5, 6, 7):
+            return data
+        if k == 7:
+            return data[:40]
+        _, names, pos = decode_joint_state(data)
+        pos = list(pos)
+        if k == 5:
+            pos[1] = float('nan')
+            return JointStateEncoder(names, 'problem_time').encode(0, 0, pos)
+        return JointStateEncoder(names[::-1], 'problem_time').encode(0, 0, pos[::-1])
+    out = _doctored(good_recording, tmp_path / 'odd.mcap', change)
+    batched = read_recording(out)
     assert '1 non-finite values message(s) on /plant/state skipped' in batched.problems
     assert '1 undecodable message(s) on /plant/state skipped' in batched.problems
     plain = read_recording(good_recording)
     assert batched.state['Q'].size == plain.state['Q'].size - 2
     i = 5                                  # the reordered state, the 6th, after the NaN one
     assert batched.state['Q'][i - 1] == plain.state['Q'][i]
-    _same_reading(batched, _one_by_one(str(out), monkeypatch))
+    _same_reading(batched, _one_by_one(out, monkeypatch))
+
+
+def test_a_state_with_fewer_values_than_names_is_one_line(good_recording, tmp_path):
+    # the project's names but one value short: not a layout this project writes
+    from hybrid_common.cdr import decode_joint_state
+    from hybrid_common.ros import pack
+    from hybrid_tools.recording import RecordingError
+    from rclpy.serialization import serialize_message
+
+    def change(k, data):
+        if k != 3:
+            return data
+        _, names, pos = decode_joint_state(data)
+        return serialize_message(pack(names, list(pos)[:-1], 0.0))
+    out = _doctored(good_recording, tmp_path / 'short.mcap', change)
+    with pytest.raises(RecordingError, match='a layout this project does not write'):
+        read_recording(out)
+    p = hybrid('analyze', out)
+    assert p.returncode != 0 and 'Traceback' not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr

@@ -297,7 +297,7 @@ def _columns(path, topic, msgs, layout, bad):
             keep[i] = False
             bad[(topic, 'undecodable')] = bad.get((topic, 'undecodable'), 0) + 1
             continue
-        if tuple(names) != layout:
+        if tuple(names) != layout or len(pos) != n:
             if len(names) != len(pos) or not set(layout) <= set(names) | set(tp.FIELD_DEFAULTS):
                 raise RecordingError(
                     f'{path}: {topic} has a layout this project does not write '
