@@ -116,24 +116,30 @@ def test_wall_run_across_hosts_with_loss_both_ways_completes(tmp_path):
     # a lost packet costs a resend, not a period: the realised delay stays within T of tau
     assert tm['delay']['p50'] < run.loop.tau + 0.25 * run.loop.period
     assert tm['delay']['max'] < run.loop.tau + 1.0 * run.loop.period
-    # the identified dominant root agrees with the exact model at the realised mean delay,
-    # within what the delay's own spread moves that root (three standard deviations of the
-    # delay, through the model's sensitivity, plus 2 % for the fit over a short window)
+    # the identified dominant root agrees with the exact model at the realised mean period
+    # and delay, within what the timing's own spread moves that root (three standard
+    # deviations of the delay and of the sample period, each through the model's
+    # sensitivity, plus 2 % for the fit over a short window; the rule of test_analysis's
+    # wall run).  The period's spread counts: a frame the machine starts 50 ms late (this
+    # virtual machine loses its cores for that long) samples two periods 0.9 and 1.1 T, and
+    # left out, such a run once failed by 0.27 against a tolerance of 0.11
     from compensators import roots
     from hybrid_tools.analysis import analyze
     res = analyze(read_recording(s['file']))
-    loop, d = run.loop, res['timing']['delay']
-    t_real = res['timing']['period']['mean']
+    loop, d, p = run.loop, res['timing']['delay'], res['timing']['period']
 
     def upper(s):                                   # the upper one of a conjugate pair
         return complex(s.real, abs(s.imag))
 
-    def dominant(delay):
-        r = roots(loop.with_design_pinned(delay / t_real, period=t_real))
+    def dominant(period, delay):
+        r = roots(loop.with_design_pinned(delay / period, period=period))
         return upper(r.s[int(np.argmax(np.abs(r.z)))])
-    s0 = dominant(d['mean'])
-    h = max(3.0 * d['std'], 1e-4)
-    sens = max(abs(dominant(d['mean'] + h) - s0), abs(dominant(max(d['mean'] - h, 0.0)) - s0))
+    s0 = dominant(p['mean'], d['mean'])
+    hd, hp = max(3.0 * d['std'], 1e-4), max(3.0 * p['std'], 1e-4)
+    sens = max(abs(dominant(p['mean'], d['mean'] + hd) - s0),
+               abs(dominant(p['mean'], max(d['mean'] - hd, 0.0)) - s0))
+    sens += max(abs(dominant(p['mean'] + hp, d['mean']) - s0),
+                abs(dominant(p['mean'] - hp, d['mean']) - s0))
     ident = upper(complex(*res['dominant']['identified']))
     assert abs(ident - s0) <= sens + 0.02 * abs(s0), (ident, s0, sens)
 
