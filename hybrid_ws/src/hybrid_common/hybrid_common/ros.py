@@ -168,7 +168,7 @@ def pack(msg_fields, values, stamp_s):
     """Build a JointState whose ``name`` labels ``position`` (stamp in problem seconds)."""
     m = JointState()
     m.header.stamp.sec, m.header.stamp.nanosec = tp.to_stamp(stamp_s)
-    m.header.frame_id = 'problem_time'
+    m.header.frame_id = tp.FRAME_ID
     m.name = list(msg_fields)
     # an array of doubles is taken as it is (a list is checked element by element in Python
     # and converted again for the middleware: about 130 us against 20 for a block of 500)

@@ -166,6 +166,10 @@ def sent_counts(plant_final, computer_final, clock, guard_final=None):
     return sent
 
 
+#: ``header.frame_id`` of every loop JointState: its stamp is problem time, not wall time
+FRAME_ID = 'problem_time'
+
+
 def to_stamp(t):
     """(sec, nanosec) of a problem time in seconds (nanosec rounded, never 1e9)."""
     sec = int(t // 1)

@@ -138,7 +138,7 @@ class HybridRecorderNode(LoopNode):
         topic, cid = tp.STATE, self.channels[tp.STATE]
         layout = self.state_layout
         n, at = len(layout), self.seq_at[tp.STATE]
-        encoder = JointStateEncoder(layout, 'problem_time')
+        encoder = JointStateEncoder(layout, tp.FRAME_ID)
 
         def cb(data):
             if self.closed or self.failed:

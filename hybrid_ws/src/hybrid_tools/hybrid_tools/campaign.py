@@ -81,14 +81,14 @@ class _Slots:
     @contextlib.contextmanager
     def take(self, run):
         self.free.acquire()
-        pool = None
-        freed = threading.Event()
+        pool, freed = None, False
 
-        def give_back():
+        def give_back():                  # once: on_free, else at the end of the block
+            nonlocal freed
             with self.lock:
-                if freed.is_set():
+                if freed:
                     return
-                freed.set()
+                freed = True
                 if pool is not None:
                     pool.on_free = None
                     self.idle.append(pool)

@@ -319,7 +319,7 @@ def _columns(path, topic, msgs, layout, bad):
 
 def _matching_rows(msgs, layout, values):
     """Fill ``values`` for the messages of the exact layout (all at once); return their mask."""
-    enc = JointStateEncoder(layout, 'problem_time')
+    enc = JointStateEncoder(layout, tp.FRAME_ID)
     fixed = enc.fixed()
     ok = np.zeros(len(msgs), dtype=bool)
     by_len = {}
