@@ -188,3 +188,32 @@ def test_bad_link_faults(link, needle):
     assert len(p.stderr.strip().splitlines()) == 1
     p = hybrid('run', '--mq', '-1', '-N', '12', '--link', 'loss=5', '--out', 'x.mcap')
     assert p.returncode == 2 and 'hosts netns' in p.stderr
+
+
+@pytest.mark.parametrize('argv,dest,value', [
+    (['locus', '--compensator', 'linear', '--mqs', '-0.2,-1.0', '--out', 'l.png'], 'mqs',
+     '-0.2,-1.0'),
+    (['compare', '--mqs', '-0.2,-1.0,-2.0'], 'mqs', '-0.2,-1.0,-2.0'),
+    (['atlas', '--values', '-2:-0.2:4', '--out', 'a'], 'values', '-2:-0.2:4'),
+    (['roots', '--mq', '-1e-1'], 'mq', -0.1),
+    (['roots', '--mq', '-.5'], 'mq', -0.5),
+])
+def test_values_that_start_with_a_minus_are_values(argv, dest, value):
+    # argparse alone takes '-0.2,-1.0' for an option ("expected one argument")
+    from hybrid_tools.cli import build_parser
+    assert getattr(build_parser().parse_args(argv), dest) == value
+
+
+def test_an_unknown_option_is_still_an_option():
+    from hybrid_tools.cli import build_parser
+    from hybrid_tools.errors import UsageError
+    with pytest.raises(UsageError, match='expected one argument'):
+        build_parser().parse_args(['compare', '--mqs', '-x'])
+    with pytest.raises(UsageError, match='unrecognized arguments: -q'):
+        build_parser().parse_args(['compare', '-q'])
+
+
+def test_a_negative_list_as_printed_in_the_readme():
+    p = hybrid('compare', '--mqs', '-0.2,-1.0,-2.0', '--json')
+    assert p.returncode == 0, p.stderr
+    assert {row['mq'] for row in json.loads(p.stdout)} == {-0.2, -1.0, -2.0}

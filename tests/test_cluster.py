@@ -9,9 +9,12 @@ on a worker is reported failed while the others complete.
 
 import json
 import os
+import shutil
+import signal
 import socket
 import subprocess
 import sys
+import time
 
 from hybrid_tools.recording import read_recording
 import numpy as np
@@ -62,7 +65,10 @@ def test_a_failed_point_on_a_worker_is_reported_and_the_sweep_goes_on(tmp_path, 
     # at 3 samples per cycle a 1.5-cycle run has 5 samples: too few to analyse
     out = tmp_path / 'mixed'
     p = hybrid(*SWEEP, '--samples-per-cycle', '3,14', '--scheduler', cluster, '--out', str(out))
-    assert p.returncode == 1 and '1 run(s) of the sweep failed' in p.stderr
+    assert p.returncode == 1, p.stderr
+    last = p.stderr.strip().splitlines()[-1]
+    assert '1 run(s) of the sweep failed: ' in last and 'at least 8 are needed' in last, last
+    assert 'run failed: ' in (out / 'sweep.md').read_text()
     table, _ = _table(out)
     assert 'at least 8 are needed' in table[0]['error'] and table[0]['stable'] is None
     assert table[1]['error'] is None and table[1]['verdict'] == 'stable'
@@ -79,3 +85,85 @@ def test_a_bad_scheduler_is_one_line(tmp_path):
                '--out', str(tmp_path / 'y'), timeout=120)
     assert p.returncode == 1 and 'cannot reach the Dask scheduler' in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) <= 2
+
+
+def _wait_for_line(path, needle, procs, deadline=180.0):
+    """Wait until the log at ``path`` holds ``needle``; every process of ``procs`` still up."""
+    end = time.monotonic() + deadline
+    while True:
+        text = path.read_text(errors='replace') if path.exists() else ''
+        if needle in text:
+            return
+        dead = {name: p.returncode for name, p in procs.items() if p.poll() is not None}
+        assert not dead, (dead, text[-2000:])
+        assert time.monotonic() < end, (needle, text[-2000:])
+        time.sleep(0.2)
+
+
+def _stop(procs):
+    for p in procs.values():
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGTERM)
+    for p in procs.values():
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(os.geteuid() != 0, reason='network namespaces need root')
+@pytest.mark.skipif(shutil.which('ip') is None, reason='iproute2 (ip) is not installed')
+def test_the_readme_cluster_on_hosts_of_their_own(tmp_path):
+    # the README's recipe as a user takes it: scripts/hybrid-scheduler on one host,
+    # scripts/hybrid-worker on two more, `scripts/hybrid sweep --scheduler` from a fourth; each
+    # host a network namespace (198.18.241.0/24), nothing of the project's environment given to
+    # any of them but what the scripts set up (a scheduler that cannot import the project fails
+    # every point: Dask unpickles the task graph there too)
+    from hybrid_tools.netns import Netns, our_namespaces
+    env = {'PATH': '/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin',
+           'HOME': os.environ.get('HOME', '/root'), 'LANG': 'C.UTF-8'}
+    scripts = os.path.join(REPO, 'scripts')
+    grid = ('--samples-per-cycle', '12,14,16')
+    procs = {}
+    with Netns(241, ['sched', 'worka', 'workb', 'client']) as net:
+        try:
+            addr = f'tcp://{net.address("sched")}:8786'
+            logs = {name: tmp_path / f'{name}.log' for name in ('sched', 'worka', 'workb')}
+
+            def start(name, *cmd):
+                with open(logs[name], 'w') as fh:
+                    procs[name] = subprocess.Popen(net.prefix(name) + list(cmd), cwd=tmp_path,
+                                                   env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                                   start_new_session=True)
+            start('sched', os.path.join(scripts, 'hybrid-scheduler'), '--host',
+                  net.address('sched'), '--no-dashboard')
+            _wait_for_line(logs['sched'], 'Scheduler at:', procs)
+            for w in ('worka', 'workb'):
+                start(w, os.path.join(scripts, 'hybrid-worker'), addr, '--no-dashboard')
+            for w in ('worka', 'workb'):
+                _wait_for_line(logs[w], 'Registered to', procs)
+            remote = tmp_path / 'remote'
+            p = subprocess.run(net.prefix('client') + [
+                os.path.join(scripts, 'hybrid'), *SWEEP, *grid, '--scheduler', addr,
+                '--out', str(remote)], capture_output=True, text=True, timeout=600, env=env,
+                cwd=tmp_path)
+            assert p.returncode == 0, (p.stdout, p.stderr,
+                                       {n: f.read_text()[-3000:] for n, f in logs.items()})
+        finally:
+            _stop(procs)
+    assert not [n for n, pid in our_namespaces() if pid == os.getpid()]
+    q = hybrid(*SWEEP, *grid, '--out', str(tmp_path / 'local'))
+    assert q.returncode == 0, q.stderr
+    rows, rd = _table(remote)
+    local, ld = _table(tmp_path / 'local')
+    assert rows == local
+    assert rd['measured_limit'] == ld['measured_limit'] and rd['measured_limit'] is not None
+    # every point ran on a worker, and its recording equals the local one
+    assert all(r['worker'] for r in rd['results'])
+    for r, loc in zip(rd['results'], ld['results']):
+        a, b = read_recording(r['file']), read_recording(loc['file'])
+        for key in ('j', 'y', 'm', 'Q', 'alpha'):
+            assert np.array_equal(a.output[key], b.output[key])
+        assert np.array_equal(a.state['alpha'], b.state['alpha'])

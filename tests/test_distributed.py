@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 from compensators import LoopConfig, RunConfig
@@ -19,6 +18,7 @@ from hybrid_common import topics as tp
 from hybrid_tools.launch import run_loop, RunFailed
 from hybrid_tools.recording import read_recording
 import numpy as np
+from progress import when_recorded
 import pytest
 
 pytestmark = pytest.mark.integration
@@ -141,35 +141,25 @@ def test_recording_is_a_ros2_mcap(tmp_path):
         assert '"compensator": "linear"' in meta[0].metadata['config']
 
 
-def _kill_after(holder, name, sig, delay):
-    def go(procs):
-        def later():
-            time.sleep(delay)
-            p = procs[name]
-            if p.poll() is None:
-                holder['killed_at'] = time.time()
-                p.send_signal(sig)
-        threading.Thread(target=later, daemon=True).start()
-    return go
-
-
 @pytest.mark.parametrize('name,sig', [
     (tp.RECORDER, signal.SIGINT), (tp.RECORDER, signal.SIGTERM), (tp.RECORDER, signal.SIGKILL),
     (tp.COMPUTER, signal.SIGKILL), (tp.PLANT, signal.SIGKILL), (tp.COMPUTER, signal.SIGTERM)])
 def test_kill_a_node(tmp_path, name, sig):
-    # a wall-clock run of ~12 s, one process signalled 4 s in
+    # a wall-clock run of ~12 s, one process signalled once 40 states are on disk (not at a
+    # fixed time: under load the recorder may not have recorded one state 4 s in)
     run = make_run('delay', n=20.0, cycles=2.0, clock='wall', fine=20, time_scale=1.0)
     path = str(tmp_path / 'k.mcap')
     holder = {}
     with pytest.raises(RunFailed) as ei:
-        run_loop(run, path, on_start=_kill_after(holder, name, sig, 4.0))
+        run_loop(run, path, on_start=when_recorded(path, 40, name, [(0.0, sig)], holder))
+    assert 'error' not in holder, holder
     assert name in str(ei.value)
     rec = read_recording(path)                     # still readable
-    assert rec.counts.get('/plant/state', 0) > 20
+    assert rec.counts.get('/plant/state', 0) >= holder['reached']
     if name == 'hybrid_recorder' and sig == signal.SIGKILL:
         assert rec.truncated                        # no summary, recovered what was flushed
         # at most the last second is lost (chunks are flushed every 0.5 s)
-        assert rec.state['log_time'].max() >= holder['killed_at'] - 1.0
+        assert rec.state['log_time'].max() >= holder['signalled_at'] - 1.0
     elif name == 'hybrid_recorder':
         assert not rec.truncated
     else:

@@ -22,6 +22,7 @@ from hybrid_tools.launch import run_loop, sweep_stale_folders
 from hybrid_tools.netns import our_namespaces, sweep_stale
 from hybrid_tools.recording import read_recording
 import numpy as np
+from progress import wait_for_states
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -86,7 +87,7 @@ def test_a_stopped_or_killed_run_leaves_no_namespace(tmp_path, sig):
     while not [n for n, pid in our_namespaces() if pid == p.pid]:
         assert p.poll() is None and time.monotonic() < deadline, p.stderr.read()
         time.sleep(0.1)
-    time.sleep(2.0)
+    wait_for_states(str(out), 200, lambda: p.poll() is None)      # the run is under way
     assert p.poll() is None, p.stderr.read()
     p.send_signal(sig)
     p.wait(timeout=60)

@@ -3,9 +3,10 @@ Any linear plant: the presets, plant documents, and independent checks of the lo
 
 Provenance and tolerances:
 
-* the pitch preset is the old pitch loop bit for bit: hashes of loop matrices, reference
-  trajectories and ideal solutions frozen before the plant was generalised
-  (``data/pitch_golden.json``, written by ``golden_pitch.py``);
+* the pitch preset is the old pitch loop: loop matrices, reference trajectories and ideal
+  solutions computed by the code before the plant was generalised, stored as numbers
+  (``data/pitch_golden.json``, written by ``golden_pitch.py``), equal within 1e-9 of each
+  array's largest magnitude (``golden_pitch.RTOL`` says why not bit for bit);
 * for tau = 0 and whole-sample delays the closed loop is built a second way in python-control
   (``sample_system`` with a zero-order hold, the delay and the filter as discrete transfer
   functions, ``feedback``): its poles equal the exact model's to 1e-9 (roots with |z| > 1e-3;
@@ -41,12 +42,29 @@ def _cfg(plant, **kw):
     return LoopConfig.make(plant=plant, **kw)
 
 
-def test_pitch_preset_is_the_old_pitch_loop_bit_for_bit():
-    old = json.loads(golden_pitch.GOLDEN.read_text())
-    now = golden_pitch.fingerprints()
+def _rel_diff(a, b):
+    assert a.shape == b.shape
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-300))
+
+
+def test_pitch_preset_is_the_old_pitch_loop():
+    old = golden_pitch.load()
+    now = golden_pitch.values()
     assert set(now) == set(old)
-    for case, digests in old.items():
-        assert now[case] == digests, case
+    for case, arrays in old.items():
+        for name, a in arrays.items():
+            assert _rel_diff(a, now[case][name]) <= golden_pitch.RTOL, (case, name)
+
+
+def test_the_golden_tolerance_sees_a_small_change_of_the_model():
+    # a change of M_alpha by one part in 1e5 must fail the comparison above by far
+    comp, r, mq, sched = golden_pitch.CASES[0]
+    old = golden_pitch.load()[golden_pitch.key(comp, r, mq, sched)]
+    cfg = LoopConfig.make(mq=mq, ma=-1.0 + 1e-5, samples_per_cycle=12.0, tau_over_t=r,
+                          compensator=comp, q0=0.25, alpha0=1.0, schedule=sched)
+    tr = simulate(cfg, 90)
+    moved = np.c_[tr.t, tr.q, tr.alpha, tr.m, tr.y]
+    assert _rel_diff(old['trajectory'], moved) > 1e3 * golden_pitch.RTOL
 
 
 def _pc_poles(cfg):

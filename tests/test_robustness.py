@@ -24,6 +24,7 @@ from hybrid_tools.integrity import sequence_check
 from hybrid_tools.launch import check_outcome, run_loop, RunFailed, RunIncomplete
 from hybrid_tools.recording import McapScan, read_recording
 import numpy as np
+from progress import when_recorded
 import pytest
 
 pytestmark = pytest.mark.integration
@@ -69,17 +70,6 @@ def test_lockstep_records_every_message_under_two_cpu_hogs(tmp_path):
     assert_whole_and_exact(s['file'], run)
 
 
-def _signal_later(name, sig_times):
-    def go(procs):
-        def later():
-            for delay, sig in sig_times:
-                time.sleep(delay)
-                if procs[name].poll() is None:
-                    procs[name].send_signal(sig)
-        threading.Thread(target=later, daemon=True).start()
-    return go
-
-
 @pytest.mark.parametrize('name', ['digital_computer', 'analog_plant', 'hybrid_recorder'])
 def test_lockstep_survives_a_stop_longer_than_the_dds_lease(tmp_path, name):
     # stopped 22 s (past Fast DDS's 20 s participant lease: the peers drop and rematch it);
@@ -87,8 +77,10 @@ def test_lockstep_survives_a_stop_longer_than_the_dds_lease(tmp_path, name):
     # is long (4 000 samples: several seconds even at lockstep's full speed), so the stop
     # falls inside it, which the receipt times must show
     run = make_run(n=20.0, cycles=200.0, fine=20)
-    s = run_loop(run, str(tmp_path / 's.mcap'),
-                 on_start=_signal_later(name, [(3.0, signal.SIGSTOP), (25.0, signal.SIGCONT)]))
+    path, holder = str(tmp_path / 's.mcap'), {}
+    s = run_loop(run, path, on_start=when_recorded(
+        path, 2000, name, [(0.0, signal.SIGSTOP), (22.0, signal.SIGCONT)], holder))
+    assert 'error' not in holder, holder
     assert s['outcome'] == 'done'
     rec = assert_whole_and_exact(s['file'], run)
     assert np.max(np.diff(rec.state['log_time'])) > 15.0     # the stop, in the middle
@@ -96,11 +88,12 @@ def test_lockstep_survives_a_stop_longer_than_the_dds_lease(tmp_path, name):
 
 def test_watchdog_names_the_stopped_process(tmp_path):
     run = make_run(n=20.0, cycles=600.0, fine=20)    # far longer than the 3 s before the stop
-    path = tmp_path / 'w.mcap'
+    path, holder = tmp_path / 'w.mcap', {}
     t0 = time.monotonic()
     with pytest.raises(RunFailed) as ei:
-        run_loop(run, str(path), stall_timeout=4.0,
-                 on_start=_signal_later('digital_computer', [(3.0, signal.SIGSTOP)]))
+        run_loop(run, str(path), stall_timeout=4.0, on_start=when_recorded(
+            str(path), 1000, 'digital_computer', [(0.0, signal.SIGSTOP)], holder))
+    assert 'error' not in holder, holder
     msg = str(ei.value)
     assert msg.startswith('digital_computer made no progress') and 'stopped' in msg, msg
     assert 'waiting for digital_computer' in msg
@@ -114,9 +107,11 @@ def test_watchdog_names_the_stopped_process(tmp_path):
 def test_wall_run_with_a_stopped_node_is_not_done(tmp_path, name, needle):
     run = make_run(n=20.0, cycles=2.0, clock='wall', fine=20, time_scale=2.0)
     path = str(tmp_path / 'w.mcap')
+    holder = {}
     with pytest.raises(RunIncomplete) as ei:
-        run_loop(run, path, on_start=_signal_later(name, [(2.5, signal.SIGSTOP),
-                                                          (3.0, signal.SIGCONT)]))
+        run_loop(run, path, on_start=when_recorded(
+            path, 200, name, [(0.0, signal.SIGSTOP), (3.0, signal.SIGCONT)], holder))
+    assert 'error' not in holder, holder
     assert needle in str(ei.value)
     a = analyze(read_recording(path))
     assert a['verdict'] == 'INCOMPLETE' and a['incomplete']
@@ -125,9 +120,11 @@ def test_wall_run_with_a_stopped_node_is_not_done(tmp_path, name, needle):
 
 def test_wall_run_with_the_computer_stopped_for_good_fails(tmp_path):
     run = make_run(n=20.0, cycles=2.0, clock='wall', fine=20, time_scale=2.0)
+    path, holder = str(tmp_path / 'w.mcap'), {}
     with pytest.raises(RunFailed, match='digital_computer made no progress .*stopped'):
-        run_loop(run, str(tmp_path / 'w.mcap'), stall_timeout=3.0,
-                 on_start=_signal_later('digital_computer', [(2.0, signal.SIGSTOP)]))
+        run_loop(run, path, stall_timeout=3.0, on_start=when_recorded(
+            path, 200, 'digital_computer', [(0.0, signal.SIGSTOP)], holder))
+    assert 'error' not in holder, holder
 
 
 def test_existing_recording_is_kept_and_two_runs_to_one_file(tmp_path):

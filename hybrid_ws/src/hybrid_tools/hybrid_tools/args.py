@@ -8,6 +8,7 @@ anything runs; the ranges themselves live in :mod:`compensators.params`.
 import argparse
 import math
 import os
+import re
 
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.config import COMPENSATOR_HELP
@@ -30,8 +31,22 @@ STALL_RANGE = (1.0, 86400.0)
 MAX_GRID_POINTS = 500
 
 
+#: a value that starts with '-' but is numbers, not an option: -1, -0.2,-1.0, -2:-0.2:4, -1e-3
+_NEGATIVE_VALUES = re.compile(r'^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?([,:;][-+]?[\d.eE+-]*)*$')
+
+
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are a :class:`UsageError` (exit 2, one line)."""
+    """
+    An argument parser whose errors are a :class:`UsageError` (exit 2, one line).
+
+    A word that starts with ``-`` and is made of numbers (``--mqs -0.2,-1.0``, ``--values
+    -2:-0.2:4``) is taken as a value, the way users type it; argparse alone takes only a single
+    negative number so (no option of this tool looks like a number).
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_VALUES
 
     def error(self, message):
         raise UsageError(message)

@@ -29,8 +29,9 @@ from .errors import ToolError
 from .launch import private_folder, run_loop
 from .pool import LoopPool
 
-__all__ = ['bracket_path', 'bracketed', 'cluster_point', 'interpolated_limit', 'measure_atlas',
-           'measured_limit', 'point_path', 'run_points', 'run_sweep', 'sweep_table']
+__all__ = ['bracket_path', 'bracketed', 'cluster_point', 'failure_summary',
+           'interpolated_limit', 'measure_atlas', 'measured_limit', 'point_path', 'run_points',
+           'run_sweep', 'sweep_table']
 
 
 def point_path(out_dir, n):
@@ -293,6 +294,31 @@ def interpolated_limit(results):
     return lo['n'] + (a - 1.0) / (a - b) * (hi['n'] - lo['n'])
 
 
+def _cell(text, width=160):
+    """Return ``text`` as one table cell: one line, no pipe, at most ``width`` characters."""
+    text = ' '.join(str(text).split()).replace('|', '/')
+    return text if len(text) <= width else text[:width - 3] + '...'
+
+
+def failure_summary(results, what='the sweep'):
+    """
+    Return the one line that ends a campaign whose points failed, or ``None``.
+
+    It counts the failed points and names each distinct reason once (with how many points it
+    stopped), so a sweep that failed everywhere for one cause says that cause.
+    """
+    reasons = {}
+    for r in results:
+        if r.get('error'):
+            why = _cell(r['error'])
+            reasons[why] = reasons.get(why, 0) + 1
+    if not reasons:
+        return None
+    n = sum(reasons.values())
+    told = '; '.join(why if k == 1 else f'{why} ({k} points)' for why, k in reasons.items())
+    return f'{n} run(s) of {what} failed: {told}'
+
+
 def sweep_table(base, results):
     """
     Markdown table of a sweep, with the measured and analytic limits.
@@ -308,7 +334,8 @@ def sweep_table(base, results):
              '|---:|---|---|---:|---:|---:|']
     for r in sorted(results, key=lambda r: r['n']):
         if r.get('error'):
-            lines.append(f"| {r['n']:.2f} | run failed | | | | |")
+            why = _cell(r['error'])
+            lines.append(f"| {r['n']:.2f} | run failed: {why} | | | | |")
             continue
         dom = r.get('dominant') or {}
         lines.append(f"| {r['n']:.2f} | {'stable' if r['stable'] else 'UNSTABLE'} | "

@@ -90,13 +90,17 @@ class Netns:
         1..254: the third octet of the hosts' addresses (the run's ROS domain id, so runs at
         the same time never share addresses).
     hosts : sequence of str
-        Host names (of :data:`HOST_NAMES`).
+        Host names: those of :data:`HOST_NAMES` (a run's nodes, at 198.18.<slot>.1..5), or
+        other lower-case names (machines of a test, at 198.18.<slot>.100 and on).
 
     """
 
     def __init__(self, slot, hosts=HOST_NAMES):
         if not 1 <= int(slot) <= 254:
             raise ValueError(f'slot must be 1..254, got {slot}')
+        bad = [h for h in hosts if not re.fullmatch('[a-z]+', h)]
+        if bad or len(hosts) > 150:
+            raise ValueError(f'host names are lower-case letters, at most 150: {bad}')
         self.slot = int(slot)
         self.tag = f'{PREFIX}{os.getpid()}'
         self.hosts = tuple(hosts)
@@ -107,14 +111,19 @@ class Netns:
         """Return the namespace of ``host``."""
         return f'{self.tag}-{host}'
 
+    def _number(self, host):
+        """Return k of ``host``: its place in :data:`HOST_NAMES`, else 100 + its place here."""
+        if host in HOST_NAMES:
+            return HOST_NAMES.index(host) + 1
+        return 100 + self.hosts.index(host)
+
     def address(self, host):
         """Return the IPv4 address of ``host``."""
-        return f'198.18.{self.slot}.{HOST_NAMES.index(host) + 1}'
+        return f'198.18.{self.slot}.{self._number(host)}'
 
     def link(self, host):
         """Return (device in the host, device on the switch) of ``host``'s link."""
-        k = HOST_NAMES.index(host) + 1
-        return 'eth0', f'sw{k}'
+        return 'eth0', f'sw{self._number(host)}'
 
     def prefix(self, host):
         """Return the command words that run a program in ``host``'s namespace."""

@@ -161,7 +161,10 @@ def cmd_atlas(args):
                   f'at {m["above"]["n"]:.2f}')
     print(f'table {path}; figures {", ".join(figs)}')
     if failed:
-        raise ToolError(f'{failed} measured run(s) of the atlas failed (see {path})')
+        from ..campaign import BRACKET, failure_summary
+        runs = [d['measured'][side] for d in table['points'] if d.get('measured')
+                for side, _ in BRACKET]
+        raise ToolError(f'{failure_summary(runs, "the atlas")} (see {path})')
     return 0
 
 

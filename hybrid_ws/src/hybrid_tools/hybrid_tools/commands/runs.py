@@ -7,7 +7,7 @@ from hybrid_common.files import check_output, OutputError
 
 from ..args import (add_grid_options, add_loop_options, add_run_options, check_out_dir,
                     check_recording_out, parse_grid, run_config_from_args, stall_timeout)
-from ..campaign import interpolated_limit, point_path, run_sweep, sweep_table
+from ..campaign import failure_summary, interpolated_limit, point_path, run_sweep, sweep_table
 from ..errors import ToolError, UsageError
 from ..figures import sweep_figure
 from ..launch import run_loop, write_params
@@ -94,8 +94,9 @@ def cmd_sweep(args):
     else:
         print(md)
         print(f'\n{len(results)} runs in {secs:.1f} s; table, figure and recordings in {out}')
-    if any(r.get('error') for r in results):
-        raise ToolError(f'{sum(1 for r in results if r.get("error"))} run(s) of the sweep failed')
+    failed = failure_summary(results)
+    if failed:
+        raise ToolError(failed)
     return 0
 
 
