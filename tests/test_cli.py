@@ -217,3 +217,33 @@ def test_a_negative_list_as_printed_in_the_readme():
     p = hybrid('compare', '--mqs', '-0.2,-1.0,-2.0', '--json')
     assert p.returncode == 0, p.stderr
     assert {row['mq'] for row in json.loads(p.stdout)} == {-0.2, -1.0, -2.0}
+
+
+def _stderr_on_a_terminal(args, cwd):
+    """Run ``hybrid ARGS`` with standard error on a pseudo-terminal; (rc, stdout, stderr)."""
+    import pty
+    master, slave = pty.openpty()
+    p = subprocess.Popen([sys.executable, '-m', 'hybrid_tools', *args], stdout=subprocess.PIPE,
+                         stderr=slave, cwd=cwd)
+    os.close(slave)
+    err = b''
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:                  # the terminal's other end closed: the command ended
+            break
+        if not chunk:
+            break
+        err += chunk
+    out = p.communicate(timeout=120)[0]
+    os.close(master)
+    return p.returncode, out.decode(), err.decode()
+
+
+def test_atlas_shows_progress_on_a_terminal_only(tmp_path):
+    args = ['atlas', '--values=-2:-0.2:3', '--compensators', 'delay;linear', '--out']
+    rc, out, err = _stderr_on_a_terminal(args + [str(tmp_path / 'a')], tmp_path)
+    assert rc == 0, err
+    assert '\rpoints [' in err and '6/6' in err
+    p = hybrid(*args, str(tmp_path / 'b'))
+    assert p.returncode == 0 and 'points [' not in p.stderr

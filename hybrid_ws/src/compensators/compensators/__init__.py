@@ -17,11 +17,11 @@ from .config import Compensator, ConfigError, LoopConfig, parse_compensator, Run
 from .design import frequency_response, munroe, noise_gain, nyquist_gain
 from .loop import loop_matrix, loop_model
 from .rates import (accuracy_bound, AccuracyBound, locus, Roots, roots, stability_limit,
-                    StabilityLimit)
+                    StabilityLimit, unstable_bands)
 
 __all__ = ['AccuracyBound', 'accuracy_bound', 'Compensator', 'ConfigError', 'frequency_response',
            'locus', 'loop_matrix', 'loop_model', 'LoopConfig', 'munroe', 'noise_gain',
            'nyquist_gain', 'parse_compensator', 'Roots', 'roots', 'RunConfig', 'stability_limit',
-           'StabilityLimit']
+           'StabilityLimit', 'unstable_bands']
 
 __version__ = '0.1.0'

@@ -14,7 +14,7 @@ from .loop import eigenvalues, z_to_s
 
 __all__ = ['AccuracyBound', 'accuracy_bound', 'complex_pairs', 'delay_margin', 'DelayMargin',
            'Locus', 'locus', 'MAX_EXTRA_DELAY', 'N_MAX', 'N_MIN', 'principal_measures', 'Roots',
-           'roots', 'stability_limit', 'StabilityLimit']
+           'roots', 'stability_limit', 'StabilityLimit', 'unstable_bands']
 
 N_MIN, N_MAX = 2.0, 1000.0
 #: rates a stability scan evaluates at once (it stops at the first unstable block)
@@ -304,6 +304,48 @@ def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues)
     zc = z[np.nanargmax(np.abs(z))]
     freq = abs(np.angle(zc)) / t[0]
     return StabilityLimit(samples_per_cycle=float(n_cross), frequency=float(freq), **rng)
+
+
+def unstable_bands(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues):
+    """
+    Return every band of samples per cycle in which the loop is unstable, highest first.
+
+    :func:`stability_limit` gives the top of the first band only; below it a loop can be
+    stable again (a delayed loop sampled so slowly that the sample-and-hold itself damps it)
+    and unstable once more.  The whole range is scanned on the same grid (steps of 0.2 %), and
+    each edge bisected to ``tol`` samples/cycle.
+
+    Returns
+    -------
+    list of (float, float)
+        ``(low, high)``: unstable for low < n < high; ``high`` is ``n_max`` for a loop
+        unstable already there, ``low`` is ``n_min`` for a band that reaches the bottom.
+
+    """
+    grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.002)) + 2)
+    unstable = np.concatenate([_radius(cfg, grid[k:k + _SCAN_BLOCK], solve) >= 1.0
+                               for k in range(0, grid.size, _SCAN_BLOCK)])
+
+    def edge(stable_n, unstable_n):
+        a, b = stable_n, unstable_n
+        while abs(a - b) > tol:
+            mid = 0.5 * (a + b)
+            if _radius(cfg, mid, solve)[0] >= 1.0:
+                b = mid
+            else:
+                a = mid
+        return float(0.5 * (a + b))
+
+    bands, high = [], (float(n_max) if unstable[0] else None)
+    for k in range(1, grid.size):
+        if unstable[k] and not unstable[k - 1]:
+            high = edge(grid[k - 1], grid[k])
+        elif unstable[k - 1] and not unstable[k]:
+            bands.append((edge(grid[k], grid[k - 1]), high))
+            high = None
+    if high is not None:
+        bands.append((float(n_min), high))
+    return bands
 
 
 def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX, solve=eigenvalues):

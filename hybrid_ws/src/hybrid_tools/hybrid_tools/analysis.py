@@ -22,8 +22,8 @@ from .errors import ToolError
 from .integrity import sequence_check
 
 __all__ = ['AnalysisError', 'analyze', 'clean_stretch', 'completeness', 'consistency',
-           'final_reports', 'guard_events', 'guard_final', 'is_verdict', 'timing', 'VERDICTS',
-           'windowed_roots', 'switches']
+           'final_reports', 'guard_events', 'guard_final', 'is_verdict', 'timing', 'timing_counts',
+           'VERDICTS', 'windowed_roots', 'switches']
 
 #: verdicts of an analysis: the loop's stability, or why it cannot be given for the whole run
 VERDICTS = ('stable', 'UNSTABLE', 'INCOMPLETE', 'MISMATCH')
@@ -63,6 +63,38 @@ def guard_final(rec):
     return next((s for s in reversed(rec.status) if tp.is_guard_final(s)), None)
 
 
+def _unapplied(out, ap, tau, t_state):
+    """Count the outputs never applied: due inside the run, and due after its end."""
+    applied = set(ap['j'].astype(int).tolist())
+    end = float(np.max(t_state)) if np.size(t_state) else -np.inf
+    inside = after = 0
+    for j, ts in zip(out['j'].astype(int).tolist(), out['t_sample'].tolist()):
+        if j not in applied:
+            if ts + tau > end:
+                after += 1
+            else:
+                inside += 1
+    return {'not_applied': inside, 'due_after_end': after}
+
+
+def timing_counts(t):
+    """
+    Return the line of a run's timing and integrity counts, as summaries print it.
+
+    ``not applied`` counts outputs due inside the run that the plant never applied; the
+    outputs of the last samples, due after the plant's last step, are told apart.
+    """
+    line = (f'overruns {t.get("overruns", 0)}, missed {t.get("missed", 0)}, '
+            f'stale {t.get("stale", 0)}, late holds {t.get("late_holds", 0)}, '
+            f'not applied {t.get("not_applied", 0)}, messages lost {t.get("lost", 0)}, '
+            f'reordered {t.get("reordered", 0)}')
+    after = t.get('due_after_end', 0)
+    if after:
+        line += (f' ({after} output{"s" if after > 1 else ""} due after the run\'s last step, '
+                 'not applied by design)')
+    return line
+
+
 def timing(rec, stretch=None):
     """
     Realised sample period and release delay (problem seconds) and message integrity.
@@ -90,8 +122,9 @@ def timing(rec, stretch=None):
            'late_holds': int(np.sum(np.asarray(delay) > loop.tau + 0.5 * loop.period))
            if rec.config.clock == 'wall' else 0,
            # outputs the plant never applied (a best-effort reader does not wait for a resend)
-           'not_applied': len(set(out['j'].astype(int).tolist()) -
-                              set(ap['j'].astype(int).tolist()))}
+           # among those due inside the run; the last samples' outputs fall due after the
+           # plant's last step and are counted apart, as nothing went wrong with them
+           **_unapplied(out, ap, loop.tau, rec.state['t'])}
     plant, comp = final_reports(rec)
     sent = tp.sent_counts(plant, comp, rec.config.clock, guard_final(rec))
     integrity = {}
@@ -275,8 +308,8 @@ def _root_info(z, period):
     for zi, si in zip(z, s):
         wn = abs(si)
         info.append({'z': [float(zi.real), float(zi.imag)], 's': [float(si.real), float(si.imag)],
-                     'abs_z': float(abs(zi)), 'frequency': float(abs(si.imag)),
-                     'damping': float(-si.real / wn) if wn > 0 else None,
+                     'abs_z': float(abs(zi)), 'wn': float(wn),
+                     'zeta': float(-si.real / wn) if wn > 0 else None,
                      'growth_rate': float(si.real)})
     return s, info
 

@@ -84,9 +84,10 @@ def _loop_rest(g):
                    help='computation delay tau/T (default 1, or 0 for ideal)')
     g.add_argument('--compensator', '-c', default='delay', help=COMPENSATOR_HELP)
     g.add_argument('--alpha0', type=number('--alpha0'), default=None,
-                   help='initial alpha (rad; pitch, default 1)')
+                   help="the pitch plant's initial alpha (rad, default 1); another plant "
+                        "starts from its document's initial: state")
     g.add_argument('--q0', type=number('--q0'), default=None,
-                   help='initial Q (rad/s; pitch, default 0)')
+                   help="the pitch plant's initial Q (rad/s, default 0)")
     g.add_argument('--schedule', default='',
                    help="gains against problem time, piecewise linear: 'mq=T:V,T:V,...' "
                         "(and ';ma=...'), e.g. 'mq=0:-0.2,40:-0.2,80:-1.0'")
@@ -129,7 +130,8 @@ def add_run_options(p):
     g.add_argument('--fine-steps', type=int, default=50,
                    help='plant state messages per sample period (default 50: step T/50)')
     g.add_argument('--overload', type=number('--overload'), default=1.0e4,
-                   help='overload limit on |Q| and |alpha| (default 1e4)')
+                   help='overload limit on the magnitude of every reported state (the pitch '
+                        "plant's Q and alpha; default 1e4)")
     g.add_argument('--stall-timeout', type=number('--stall-timeout'), default=None,
                    help=f'wall seconds a process may go without progress '
                         f'(default {STALL_TIMEOUT:g})')

@@ -17,7 +17,6 @@ from concurrent.futures import as_completed, ThreadPoolExecutor
 import contextlib
 import dataclasses
 import os
-import sys
 import threading
 import time
 
@@ -27,6 +26,7 @@ from .analysis import analyze, is_verdict
 from .args import STALL_TIMEOUT
 from .errors import ToolError
 from .launch import private_folder, run_loop
+from .meter import Meter
 from .pool import LoopPool
 
 __all__ = ['bracket_path', 'bracketed', 'cluster_point', 'failure_summary',
@@ -203,16 +203,7 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
     jobs = jobs or max(1, min(len(runs), (os.cpu_count() or 2)))
     results = [None] * len(runs)
     t0 = time.monotonic()
-    done = 0
-
-    def bar():
-        if not progress:
-            return
-        w = 30
-        k = int(w * done / len(runs))
-        el = time.monotonic() - t0
-        sys.stderr.write(f'\r{label} [{"#" * k}{"." * (w - k)}] {done}/{len(runs)} {el:5.1f} s')
-        sys.stderr.flush()
+    meter = Meter(label, len(runs), enabled=progress)
 
     def settle(i, get):
         try:
@@ -223,7 +214,6 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
             results[i] = {'n': runs[i].loop.samples_per_cycle, 'stable': None,
                           'error': f'internal error: {type(e).__name__}: {e}'}
 
-    bar()
     if scheduler is not None:
         from distributed import as_completed as dask_completed
         client = _connect(scheduler)
@@ -244,8 +234,7 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
                         res['file'] = f'{host}:{os.path.basename(res["file"])} (not fetched)'
                     return dict(res, worker=host)
                 settle(i, get)
-                done += 1
-                bar()
+                meter.step()
         finally:
             client.close()
     else:
@@ -257,12 +246,10 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
                         for i, r in enumerate(runs)}
                 for f in as_completed(futs):
                     settle(futs[f], f.result)
-                    done += 1
-                    bar()
+                    meter.step()
         finally:
             slots.close()
-    if progress:
-        sys.stderr.write('\n')
+    meter.close()
     return results, time.monotonic() - t0
 
 

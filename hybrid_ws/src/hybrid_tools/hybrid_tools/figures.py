@@ -28,16 +28,29 @@ def _plt():
     return plt
 
 
+def _s_window(root_lists):
+    """Return s-plane limits (upper half) that hold every root given, with a margin."""
+    pts = [p for roots in root_lists for p in roots]
+    if not pts:
+        return (-6.0, 2.0), (0.0, 9.0)
+    a = np.array(pts, dtype=float).reshape(-1, 2)
+    lo, hi = min(a[:, 0].min(), 0.0), max(a[:, 0].max(), 0.0)
+    top = max(abs(a[:, 1]).max(), 1e-3 * max(abs(lo), abs(hi), 1.0))
+    pad = 0.08 * max(hi - lo, top)
+    return (lo - pad, hi + pad), (0.0, 1.08 * top + pad)
+
+
 def locus_figure(base, mqs, out, n_min=3.0, n_max=1000.0, title=None, plane='both'):
     """
-    Draw the root loci of ``base`` (a LoopConfig) for several M_Q on one sheet.
+    Draw the root loci of ``base`` (a LoopConfig) over samples per cycle, on one sheet.
 
     Parameters
     ----------
     base : LoopConfig
-        Supplies M_alpha, tau/T and the compensator; M_Q and T are swept.
-    mqs : sequence of float
-        Damping derivatives, one locus each.
+        The loop: plant, tau/T and the compensator; T is swept.
+    mqs : sequence of float or None
+        The pitch plant: damping derivatives, one locus each (M_alpha from ``base``).  None:
+        the one locus of ``base`` itself (any plant).
     out : str or path
         PNG file to write.
     n_min, n_max : float
@@ -47,15 +60,25 @@ def locus_figure(base, mqs, out, n_min=3.0, n_max=1000.0, title=None, plane='bot
     plane : {'both', 's', 'z'}
         Which root planes to draw.
 
+    The s-plane is drawn to the plant's scale: Re s from -6 to 2 and Im s up to 9 times the
+    loop's natural frequency (the paper's axes for the pitch loop, wn = 1 rad/s).
+
     """
     plt = _plt()
     panels = {'both': ('s', 'z'), 's': ('s',), 'z': ('z',)}[plane]
     fig, axes = plt.subplots(1, len(panels), figsize=(6.4 * len(panels), 5.6), squeeze=False)
     n = np.geomspace(n_max, n_min, 600)
     marks = [mk for mk in MARKS if n_min <= mk <= n_max]
-    for ci, mq in enumerate(mqs):
-        cfg = LoopConfig.make(mq, base.ma, samples_per_cycle=20, tau_over_t=base.tau_over_t,
-                              compensator=base.compensator)
+    if mqs is None:
+        loci = [(base.model.name if not base.is_pitch else f'M_Q = {base.mq:g}', base)]
+    else:
+        loci = [(f'M_Q = {mq:g}', LoopConfig.make(mq, base.ma, samples_per_cycle=20,
+                                                  tau_over_t=base.tau_over_t,
+                                                  compensator=base.compensator))
+                for mq in mqs]
+    wn = base.wn
+    re_lo, re_hi, im_hi = -6.0 * wn, 2.0 * wn, 9.0 * wn
+    for ci, (name, cfg) in enumerate(loci):
         col = _COLORS[ci % len(_COLORS)]
         loc = locus(cfg, np.concatenate([n, marks]))
         npts = n.size
@@ -64,17 +87,17 @@ def locus_figure(base, mqs, out, n_min=3.0, n_max=1000.0, title=None, plane='bot
             pr = loc.principal
             v = vals[:npts]
             ax.plot(v[pr[:npts]].real, v[pr[:npts]].imag, '.', ms=2.0, color=col,
-                    label=f'M_Q = {mq:g}, principal')
+                    label=f'{name}, principal')
             ext = ~pr[:npts] & ~np.isnan(v)
             if ext.any():
                 ax.plot(v[ext].real, v[ext].imag, '.', ms=1.2, color=col, alpha=0.35,
-                        label=f'M_Q = {mq:g}, extra')
+                        label=f'{name}, extra')
             vm = vals[npts:]
             for i, mk in enumerate(marks):
                 for r in vm[i]:
                     if np.isnan(r) or r.imag < -1e-12:
                         continue
-                    if pl == 's' and not (-6 <= r.real <= 2 and r.imag <= 9):
+                    if pl == 's' and not (re_lo <= r.real <= re_hi and r.imag <= im_hi):
                         continue
                     ax.plot(r.real, r.imag, 'o', ms=3, mfc='none', color=col)
                     ax.annotate(str(mk), (r.real, r.imag), fontsize=6, color=col,
@@ -85,8 +108,8 @@ def locus_figure(base, mqs, out, n_min=3.0, n_max=1000.0, title=None, plane='bot
     for ax, pl in zip(axes[0], panels):
         if pl == 's':
             ax.axvline(0.0, color='k', lw=0.8)
-            ax.set_xlim(-6, 2)
-            ax.set_ylim(0, 9)
+            ax.set_xlim(re_lo, re_hi)
+            ax.set_ylim(0, im_hi)
             ax.set_xlabel('Re s (1/s)')
             ax.set_ylabel('Im s (rad/s)')
             ax.set_title('s-plane (upper half); numbers: samples/cycle; x: continuous roots')
@@ -104,7 +127,8 @@ def locus_figure(base, mqs, out, n_min=3.0, n_max=1000.0, title=None, plane='bot
         ax.legend(fontsize=7, loc='upper left', markerscale=4)
     c = ', '.join(f'{v:.4g}' for v in base.coeffs)
     fig.suptitle(title or f'Root locus: {base.compensator.spec}, tau/T = {base.tau_over_t:g}, '
-                 f'c = [{c}], M_alpha = {base.ma:g}', fontsize=10)
+                 f'c = [{c}], ' + (f'M_alpha = {base.ma:g}' if base.is_pitch else
+                                   base.plant_text), fontsize=10)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
@@ -245,6 +269,7 @@ def sweep_figure(base, results, path):
     a1.set_ylabel('largest |z|')
     a1.legend(fontsize=8)
     a1.grid(True, lw=0.3)
+    xlim, ylim = _s_window([r['analytic_s'] for r in ok] + [r['identified_s'] for r in ok])
     for r in ok:
         an = np.array(r['analytic_s'])
         idn = np.array(r['identified_s'])
@@ -254,10 +279,10 @@ def sweep_figure(base, results, path):
     a2.plot([], [], 's', mfc='none', color='k', label='analytic roots')
     a2.plot([], [], 'x', color='tab:red', label='identified roots')
     a2.axvline(0, color='k', lw=0.8)
-    a2.set_xlim(-6, 2)
-    a2.set_ylim(0, 9)
-    a2.set_xlabel('Re s')
-    a2.set_ylabel('Im s')
+    a2.set_xlim(*xlim)
+    a2.set_ylim(*ylim)
+    a2.set_xlabel('Re s (1/s)')
+    a2.set_ylabel('Im s (rad/s)')
     a2.legend(fontsize=8)
     a2.grid(True, lw=0.3)
     fig.suptitle(f'Measured vs analytic: {base.loop.compensator.spec}, '

@@ -14,6 +14,7 @@ from hybrid_common.files import check_output, OutputError
 
 from ..args import add_loop_options, check_out_dir, loop_config_from_args
 from ..errors import ToolError, UsageError
+from ..meter import Meter
 
 __all__ = ['register', 'evaluate_points', 'MAX_ATLAS_POINTS']
 
@@ -76,13 +77,28 @@ def _eval(task):
     return evaluate_point(loop, param, value, tau, comp, tolerance=tolerance)
 
 
-def evaluate_points(loop, grid, jobs=1, tolerance=0.10):
-    """Evaluate atlas points, spread over ``jobs`` processes (1: in this one)."""
+def evaluate_points(loop, grid, jobs=1, tolerance=0.10, progress=False):
+    """
+    Evaluate atlas points, spread over ``jobs`` processes (1: in this one).
+
+    ``progress``: a bar on standard error when it is a terminal.
+    """
     tasks = [(loop, tolerance, g) for g in grid]
-    if jobs <= 1 or len(tasks) < 2:
-        return [_eval(t) for t in tasks]
-    with ProcessPoolExecutor(max_workers=jobs) as ex:
-        return list(ex.map(_eval, tasks, chunksize=max(1, len(tasks) // (4 * jobs))))
+    meter = Meter('points', len(tasks), enabled=progress)
+    out = []
+    try:
+        if jobs <= 1 or len(tasks) < 2:
+            for t in tasks:
+                out.append(_eval(t))
+                meter.step()
+            return out
+        with ProcessPoolExecutor(max_workers=jobs) as ex:
+            for r in ex.map(_eval, tasks, chunksize=max(1, len(tasks) // (8 * jobs))):
+                out.append(r)
+                meter.step()
+        return out
+    finally:
+        meter.close()
 
 
 def _grid_or_fail(loop, param, values, taus, comps):
@@ -109,7 +125,7 @@ def cmd_atlas(args):
     check_out_dir(args.out, '--out')
     measured = _measured_options(args, loop) if args.measured else None
     t0 = time.perf_counter()
-    pts = evaluate_points(loop, grid, _jobs(args))
+    pts = evaluate_points(loop, grid, _jobs(args), progress=not args.json)
     secs = time.perf_counter() - t0
     table = {'config': loop.to_dict(), 'param': args.param, 'values': values, 'taus': taus,
              'compensators': list(comps), 'seconds': secs,
@@ -241,7 +257,7 @@ def cmd_advise(args):
     values = range_values(low, high, args.points)
     grid = _grid_or_fail(loop, name.strip(), values, taus, comps)
     t0 = time.perf_counter()
-    pts = evaluate_points(loop, grid, _jobs(args))
+    pts = evaluate_points(loop, grid, _jobs(args), progress=not args.json)
     adv = advise(loop, name.strip(), low, high, taus, pts, comps, n_values=args.points)
     secs = time.perf_counter() - t0
     if args.json:

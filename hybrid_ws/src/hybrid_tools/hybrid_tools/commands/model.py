@@ -4,7 +4,7 @@ import json
 import math
 
 from compensators import (accuracy_bound, ConfigError, frequency_response, LoopConfig, noise_gain,
-                          nyquist_gain, roots, stability_limit)
+                          nyquist_gain, roots, stability_limit, unstable_bands)
 from compensators.config import STANDARD_COMPENSATORS, standard_compensators
 from compensators.rates import delay_margin, MAX_EXTRA_DELAY
 import numpy as np
@@ -46,8 +46,10 @@ def cmd_limit(args):
     """Print the stability limit in samples per cycle."""
     cfg = loop_config_from_args(args, need_rate=False)
     r = stability_limit(cfg)
+    bands = unstable_bands(cfg, r.n_min, r.n_max) if r.samples_per_cycle is not None else []
     if args.json:
-        print(json.dumps(dict(r.to_dict(), config=cfg.to_dict())))
+        print(json.dumps(dict(r.to_dict(), unstable_bands=[list(b) for b in bands],
+                              config=cfg.to_dict())))
         return 0
     if r.samples_per_cycle is None:
         if r.unstable_everywhere:
@@ -60,6 +62,10 @@ def cmd_limit(args):
     print(f'{cfg.compensator.spec} ({cfg.short_label}, tau/T={cfg.tau_over_t:g}): unstable below '
           f'{n:.2f} samples/cycle (T = {2 * math.pi / (cfg.wn * n):.5g} s); the crossing roots '
           f'oscillate at {r.frequency:.3f} rad/s ({r.frequency / cfg.wn:.2f} x wn)')
+    if len(bands) > 1 or bands[-1][0] > r.n_min:
+        told = ', '.join(f'{lo:.2f}-{hi:.2f}' for lo, hi in bands)
+        print(f'  not unstable at every lower rate: unstable only in {told} samples/cycle '
+              f'(stable between these bands, down to {r.n_min:g})')
     return 0
 
 
@@ -130,12 +136,15 @@ def cmd_bound(args):
 
 
 def cmd_locus(args):
-    """Draw root loci for several M_Q to a PNG."""
-    if args.plant not in (None, 'pitch'):
-        raise UsageError('locus draws the pitch plant over --mqs; for another plant use '
-                         'hybrid atlas (limits over a parameter) or hybrid export')
-    mqs = mq_list(args.mqs)
-    args.mq = mqs[0]
+    """Draw root loci over samples per cycle to a PNG (several M_Q for the pitch plant)."""
+    if args.plant in (None, 'pitch'):
+        mqs = mq_list(args.mqs if args.mqs is not None else '-0.2,-1.0')
+        args.mq = mqs[0]
+    elif args.mqs is not None:
+        raise UsageError('--mqs is for the pitch plant (one locus per M_Q); another plant '
+                         'draws its own loop (vary a parameter with --set, or use hybrid atlas)')
+    else:
+        mqs, args.mq = None, None
     cfg = loop_config_from_args(args, need_rate=False)
     check_png(args.out, '--out')
     try:
@@ -265,7 +274,9 @@ def register(sub):
     s.set_defaults(func=cmd_margin, max_extra=MAX_EXTRA_DELAY)
     s = sub.add_parser('locus', help='root-locus figure (PNG)')
     add_loop_options(s, mq_default=-1.0)
-    s.add_argument('--mqs', default='-0.2,-1.0', help='comma-separated M_Q values, one locus each')
+    s.add_argument('--mqs', default=None,
+                   help='the pitch plant: comma-separated M_Q values, one locus each (default '
+                        '-0.2,-1.0); another plant draws its one loop')
     s.add_argument('--plane', choices=('both', 's', 'z'), default='both')
     s.add_argument('--out', required=True, help='output PNG file')
     s.set_defaults(func=cmd_locus)

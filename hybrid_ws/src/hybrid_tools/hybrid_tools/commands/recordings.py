@@ -6,7 +6,7 @@ import math
 from hybrid_common.topics import DOMAIN_RANGE
 import numpy as np
 
-from ..analysis import analyze, is_verdict
+from ..analysis import analyze, is_verdict, timing_counts
 from ..args import check_png
 from ..errors import EXIT_FAILED, ToolError, UsageError
 from ..figures import run_figure
@@ -47,10 +47,7 @@ def cmd_analyze(args):
             print(f'realised {name}: mean {s["mean"]:.6g} s (nominal {nom:.6g}), '
                   f'p50 {s["p50"]:.6g}, '
                   f'p99 {s["p99"]:.6g}, max {s["max"]:.6g}')
-    print(f'messages lost {tm["lost"]}, reordered {tm["reordered"]}, '
-          f'overruns {tm.get("overruns", 0)}, '
-          f'missed {tm.get("missed", 0)}, stale {tm.get("stale", 0)}, '
-          f'late holds {tm.get("late_holds", 0)}, not applied {tm.get("not_applied", 0)}')
+    print(timing_counts(tm))
     st = res['stretch']
     where = ('' if st['whole'] else
              f', the longest clean stretch j = {st["first_j"]}..{st["last_j"]} of '
@@ -58,9 +55,9 @@ def cmd_analyze(args):
     print(f'identified roots (order {res["identified"]["order"]}, from {res["samples"]} samples'
           f'{where}):')
     for r in res['identified']['roots']:
-        damping = None if r['damping'] is None else round(r['damping'], 4)
+        zeta = '-' if r['zeta'] is None else f'{r["zeta"]:.4f}'
         print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
-              f'{r["frequency"]:.4f} rad/s   damping {damping}')
+              f'wn {r["wn"]:.5f} rad/s   zeta {zeta}')
     print('analytic roots:')
     for r in res['analytic']['roots']:
         print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '

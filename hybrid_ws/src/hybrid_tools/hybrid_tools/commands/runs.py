@@ -5,6 +5,7 @@ import os
 
 from hybrid_common.files import check_output, OutputError
 
+from ..analysis import timing_counts
 from ..args import (add_grid_options, add_loop_options, add_run_options, check_out_dir,
                     check_recording_out, parse_grid, run_config_from_args, stall_timeout)
 from ..campaign import failure_summary, interpolated_limit, point_path, run_sweep, sweep_table
@@ -30,10 +31,7 @@ def print_summary(s):
             print(f'realised {name}: mean {st["mean"]:.6g} s (nominal {nom:.6g}), '
                   f'p99 {st["p99"]:.6g}, max {st["max"]:.6g}')
     if t:
-        print(f'overruns {t.get("overruns", 0)}, missed {t.get("missed", 0)}, '
-              f'stale {t.get("stale", 0)}, late holds {t.get("late_holds", 0)}, '
-              f'not applied {t.get("not_applied", 0)}, '
-              f'messages lost {t.get("lost", 0)}, reordered {t.get("reordered", 0)}')
+        print(timing_counts(t))
     for e in s.get('fault_effects') or []:
         print(f'link faults: {e}')
     if s.get('overload_at') is not None:
