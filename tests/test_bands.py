@@ -47,8 +47,18 @@ def test_limit_states_a_band_that_ends():
                         '-c', 'delay', '--tau-over-t', '2'], capture_output=True, text=True,
                        timeout=60)
     assert p.returncode == 0, p.stderr
-    assert 'not unstable at every lower rate: unstable only in 88.05-289.48' in p.stdout
+    assert 'not unstable at every lower rate: unstable in 88.05-289.48, ' in p.stdout
     q = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'limit', '--mq', '-1', '-c',
                         'linear', '--json'], capture_output=True, text=True, timeout=60)
     d = json.loads(q.stdout)
     assert d['unstable_bands'][0][0] == 2.0 and abs(d['unstable_bands'][0][1] - 13.925) < 0.01
+
+
+def test_the_sweep_figure_window_holds_any_plant_roots():
+    # the sweep figure's s-plane was fixed to the pitch plant's (-6..2 x 0..9): a plant with
+    # roots at 22 rad/s and -100 1/s drew an empty panel
+    from hybrid_tools.figures import _s_window
+    (x0, x1), (y0, y1) = _s_window([[[-100.0, 0.0], [0.5, 22.0]], [[0.4, 21.9]]])
+    assert x0 < -100.0 and x1 > 0.5 and y0 == 0.0 and y1 > 22.0
+    (x0, x1), (y0, y1) = _s_window([[[-0.02, 0.01]]])          # a slow plant: not swamped
+    assert -1.0 < x0 < -0.02 and 0.01 < y1 < 1.0

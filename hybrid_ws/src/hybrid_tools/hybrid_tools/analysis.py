@@ -84,14 +84,12 @@ def timing_counts(t):
     ``not applied`` counts outputs due inside the run that the plant never applied; the
     outputs of the last samples, due after the plant's last step, are told apart.
     """
+    after = t.get('due_after_end', 0)
+    late = f' (and {after} due after the last step)' if after else ''
     line = (f'overruns {t.get("overruns", 0)}, missed {t.get("missed", 0)}, '
             f'stale {t.get("stale", 0)}, late holds {t.get("late_holds", 0)}, '
-            f'not applied {t.get("not_applied", 0)}, messages lost {t.get("lost", 0)}, '
+            f'not applied {t.get("not_applied", 0)}{late}, messages lost {t.get("lost", 0)}, '
             f'reordered {t.get("reordered", 0)}')
-    after = t.get('due_after_end', 0)
-    if after:
-        line += (f' ({after} output{"s" if after > 1 else ""} due after the run\'s last step, '
-                 'not applied by design)')
     return line
 
 

@@ -187,11 +187,14 @@ def run_figure(rec, result, path):
     if i.size:
         ax2.plot(i[:, 0], i[:, 1], 'x', color='tab:red', ms=8, label='identified from the run')
     ax2.axvline(0, color='k', lw=0.8)
-    lim = max(3.0, float(np.nanmax(np.abs(a[:, 1]))) * 1.3 if a.size else 3.0)
+    # to the roots' scale, whatever the plant (real and imaginary parts alike)
+    parts = [np.abs(v).ravel() for v in (a, i) if v.size]
+    big = float(np.nanmax(np.concatenate(parts))) if parts else 0.0
+    lim = 1.3 * big if big > 0 else 3.0
     ax2.set_xlim(-lim, lim * 0.6)
     ax2.set_ylim(-lim, lim)
-    ax2.set_xlabel('Re s')
-    ax2.set_ylabel('Im s')
+    ax2.set_xlabel('Re s (1/s)')
+    ax2.set_ylabel('Im s (rad/s)')
     ax2.set_title('s-plane: ' + ('stable' if result['stable'] else 'UNSTABLE'), fontsize=9)
     ax2.legend(fontsize=7)
     ax2.grid(True, lw=0.3)

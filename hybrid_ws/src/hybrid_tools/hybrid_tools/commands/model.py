@@ -64,8 +64,8 @@ def cmd_limit(args):
           f'oscillate at {r.frequency:.3f} rad/s ({r.frequency / cfg.wn:.2f} x wn)')
     if len(bands) > 1 or bands[-1][0] > r.n_min:
         told = ', '.join(f'{lo:.2f}-{hi:.2f}' for lo, hi in bands)
-        print(f'  not unstable at every lower rate: unstable only in {told} samples/cycle '
-              f'(stable between these bands, down to {r.n_min:g})')
+        print(f'  not unstable at every lower rate: unstable in {told} samples/cycle only, '
+              f'stable at every other rate from {r.n_min:g} to {r.n_max:g}')
     return 0
 
 
