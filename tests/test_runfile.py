@@ -80,3 +80,73 @@ def test_missing_or_repeated_config(tmp_path, capsys):
     assert 'needs a file' in capsys.readouterr().err
     # other commands do not take a run file
     assert main(['roots', '--config', str(f), '--mq', '-1', '-N', '10']) == 2
+
+
+BOMB = ('a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n' +
+        ''.join(f'a{k}: &a{k} [' + ', '.join([f'*a{k - 1}'] * 10) + ']\n' for k in range(1, 10)))
+
+
+@pytest.mark.parametrize('text,needle', [
+    (BOMB + 'mq: *a9\n', 'more than 100000 values'),             # billions of values
+    ('mq: ' + '[' * 5000 + ']' * 5000 + '\n', 'nested deeper than 64'),
+    ('mq: -1\nmq: -2\n', "the key 'mq' is given twice at line 2"),
+    ('samples-per-cycle: 10\nsamples_per_cycle: 12\n', 'are the same option'),
+])
+def test_a_hostile_run_file_is_one_line_at_once(tmp_path, capsys, text, needle):
+    import resource
+    import time
+    f = tmp_path / 'r.yaml'
+    f.write_text(text)
+    t0, mem0 = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    assert main(['run', '--config', str(f), '--out', str(tmp_path / 'x.mcap')]) == 2
+    # the bomb stands for 1e10 values: refused before anything is built from it
+    assert time.monotonic() - t0 < 5.0
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - mem0 < 200_000      # KB
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / 'x.mcap').exists()
+
+
+def test_a_plant_file_bomb_is_one_line(tmp_path, capsys):
+    f = tmp_path / 'p.yaml'
+    f.write_text('name: bomb\n' + BOMB + 'description: *a9\nstates: [x]\n')
+    assert main(['limit', '--plant', str(f)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'more than 100000 values' in err[0], err
+
+
+def test_every_command_that_offers_config_honours_it(tmp_path):
+    from hybrid_tools.runfile import COMMANDS
+    p = build_parser()
+    offering = {name for name, sub in p._subparsers._group_actions[0].choices.items()
+                if '--config' in sub._option_string_actions}
+    assert offering == set(COMMANDS)
+    f = tmp_path / 'heli.yaml'
+    f.write_text(HELI)
+    out = tmp_path / 'p.yaml'
+    assert main(['params', '--config', str(f), '--out', str(out), '--record',
+                 str(tmp_path / 'r.mcap')]) == 0
+    text = out.read_text()
+    assert 'compensator: "quadratic"' in text and 'guard: "fallback:auto"' in text
+
+
+@pytest.mark.parametrize('argv', [
+    ['run', '--conf', 'heli.yaml', '--out', 'x.mcap'],
+    ['run', '--compens', 'linear', '--mq', '-1', '-N', '10', '--out', 'x.mcap'],
+    ['limit', '--comp', 'linear', '--mq', '-1'],
+])
+def test_no_option_is_abbreviated(argv):
+    from hybrid_tools.errors import UsageError
+    with pytest.raises(UsageError, match='unrecognized arguments'):
+        build_parser().parse_args(argv)
+
+
+def test_the_command_line_wins_over_an_exclusive_file_option(tmp_path):
+    f = tmp_path / 'f.yaml'
+    f.write_text('samples_per_cycle: 16\ncycles: 2\ncompensator: linear\nmq: -1\n')
+    r = _run(['run', '--config', str(f), '--period', '0.3', '--out', 'x.mcap'])
+    assert r.loop.period == 0.3
+    r = _run(['run', '--config', str(f), '-T', '0.25', '--problem-time', '5', '--out', 'x.mcap'])
+    assert r.loop.period == 0.25 and abs(r.cycles * 2 * 3.141592653589793 / r.loop.wn - 5) < 1e-6
+    r = _run(['run', '--config', str(f), '-N', '12', '--out', 'x.mcap'])
+    assert r.loop.samples_per_cycle == 12

@@ -41,10 +41,12 @@ class Parser(argparse.ArgumentParser):
 
     A word that starts with ``-`` and is made of numbers (``--mqs -0.2,-1.0``, ``--values
     -2:-0.2:4``) is taken as a value, the way users type it; argparse alone takes only a single
-    negative number so (no option of this tool looks like a number).
+    negative number so (no option of this tool looks like a number).  An option is given in
+    full: an abbreviation is an unknown argument, not a guess.
     """
 
     def __init__(self, *args, **kwargs):
+        kwargs.setdefault('allow_abbrev', False)     # --conf is not --config: no guessing
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = _NEGATIVE_VALUES
 

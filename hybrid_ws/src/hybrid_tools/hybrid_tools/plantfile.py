@@ -8,9 +8,9 @@ finds and reads the file, and turns every problem into a :class:`UsageError`.
 import os
 
 from compensators.plant import PlantError, PlantSpec, PRESETS
-import yaml
 
 from .errors import UsageError
+from .yamlfile import load_yaml, YamlRefused
 
 __all__ = ['load_plant', 'parse_sets', 'MAX_PLANT_FILE_BYTES']
 
@@ -33,15 +33,13 @@ def load_plant(value, option='--plant'):
             raise UsageError(f'{option}: {value} is larger than a plant document can be '
                              f'({MAX_PLANT_FILE_BYTES} bytes)')
         with open(value, encoding='utf-8') as fh:
-            doc = yaml.safe_load(fh)
+            doc = load_yaml(fh.read(MAX_PLANT_FILE_BYTES + 1))
     except OSError as e:
         raise UsageError(f'{option}: cannot read {value}: {e.strerror}') from None
     except UnicodeDecodeError:
         raise UsageError(f'{option}: {value} is not a text file') from None
-    except yaml.YAMLError as e:
-        mark = getattr(e, 'problem_mark', None)
-        where = f' (line {mark.line + 1})' if mark is not None else ''
-        raise UsageError(f'{option}: {value} is not valid YAML{where}') from None
+    except YamlRefused as e:
+        raise UsageError(f'{option}: {value} is not a plant document: {e}') from None
     try:
         return PlantSpec.from_doc(doc)
     except PlantError as e:

@@ -20,9 +20,8 @@ option given there wins; everything is then checked exactly as if typed (same me
 
 import math
 
-import yaml
-
 from .errors import UsageError
+from .yamlfile import load_yaml, YamlRefused
 
 __all__ = ['expand_config', 'FILE_OPTIONS', 'load_run_file']
 
@@ -31,8 +30,12 @@ FILE_OPTIONS = ('plant', 'set', 'mq', 'ma', 'samples-per-cycle', 'period', 'tau-
                 'compensator', 'alpha0', 'q0', 'schedule', 'cycles', 'problem-time', 'clock',
                 'time-scale', 'fine-steps', 'overload', 'stall-timeout', 'guard', 'hosts', 'link',
                 'loop-reader')
-#: commands that take ``--config``
-COMMANDS = ('run', 'sweep')
+#: commands that take ``--config`` (every command with the run options)
+COMMANDS = ('run', 'sweep', 'params')
+#: options of which one is given at most, and the short forms typed for them: an option typed
+#: on the command line replaces the file's choice from its group, so the command line wins
+EXCLUSIVE = ((('samples-per-cycle', '-N'), ('period', '-T')),
+             (('cycles',), ('problem-time',)))
 #: a run file larger than this is not a run file
 MAX_BYTES = 1 << 20
 
@@ -71,21 +74,26 @@ def load_run_file(path):
     if len(raw) > MAX_BYTES:
         raise UsageError(f'--config {path}: larger than {MAX_BYTES} bytes; not a run file')
     try:
-        data = yaml.safe_load(raw.decode('utf-8'))
-    except (yaml.YAMLError, UnicodeDecodeError) as e:
-        first = ' '.join(str(e).split())[:200]
-        raise UsageError(f'--config {path}: not valid YAML ({first})') from None
+        data = load_yaml(raw.decode('utf-8'))
+    except UnicodeDecodeError:
+        raise UsageError(f'--config {path}: not a text file') from None
+    except YamlRefused as e:
+        raise UsageError(f'--config {path}: not a run file: {e}') from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
         raise UsageError(f'--config {path}: expected a mapping of options, got '
                          f'{type(data).__name__}')
-    words = []
+    words, given = [], {}
     for key, v in data.items():
         opt = str(key).replace('_', '-')
         if opt not in FILE_OPTIONS:
             raise UsageError(f'--config {path}: unknown key {key!r} (allowed: '
                              f'{", ".join(FILE_OPTIONS)})')
+        if opt in given:
+            raise UsageError(f'--config {path}: {given[opt]!r} and {key!r} are the same '
+                             'option; give it once')
+        given[opt] = key
         if opt == 'set':
             if not isinstance(v, dict):
                 raise UsageError(f'{path}: set must be a mapping of plant parameters to values')
@@ -125,5 +133,21 @@ def expand_config(argv):
     if len(files) > 1:
         raise UsageError('give --config once')
     if files:
-        out[1:1] = load_run_file(files[0])
+        words = load_run_file(files[0])
+        typed = out[1:]
+        for group in EXCLUSIVE:
+            for member in group:
+                if any(_names(w, member) for w in typed):
+                    others = [m for m in group if m is not member]
+                    words = [w for w in words if not any(_names(w, m) for m in others)]
+        out[1:1] = words
     return out
+
+
+def _names(word, member):
+    """Tell whether the command-line word ``word`` gives the option ``member`` names."""
+    long, short = '--' + member[0], member[1] if len(member) > 1 else None
+    if word == long or word.startswith(long + '='):
+        return True
+    return short is not None and (word == short or (word.startswith(short) and
+                                                    not word.startswith('--')))
