@@ -215,7 +215,8 @@ def rewrite(src, dst, config=None, drop=None, edit=None):
 
 
 @pytest.mark.parametrize('edit', [{'period': 0.2}, {'compensator': 'quadratic'},
-                                  {'clock': 'wall'}, {'mq': -0.5}])
+                                  {'clock': 'wall'}, {'mq': -0.5}, {'overload': 50.0},
+                                  {'fine_steps': 10}, {'alpha0': 0.5}, {'q0': 0.1}])
 def test_edited_configuration_is_a_mismatch(good, tmp_path, edit):
     cfg = read_recording(good).config.to_dict()
     cfg.update(edit)
@@ -223,6 +224,23 @@ def test_edited_configuration_is_a_mismatch(good, tmp_path, edit):
     rewrite(good, path, config=cfg)
     a = analyze(read_recording(path))
     assert a['verdict'] == 'MISMATCH' and a['mismatch'], a['mismatch']
+
+
+def test_a_configuration_that_is_not_an_object_is_one_line(good, tmp_path):
+    path = str(tmp_path / 'l.mcap')
+    rewrite(good, path)
+    from mcap.writer import Writer                       # the same file, its config a list
+    scan = McapScan(path)
+    meta = dict(scan.metadata['hybrid_run'], config='[1, 2]')
+    with open(path, 'wb') as fh:
+        w = Writer(fh)
+        w.start(profile='ros2', library='test')
+        w.add_metadata('hybrid_run', meta)
+        w.finish()
+    p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'analyze', path],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 1 and 'internal error' not in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and 'not an object' in p.stderr
 
 
 @pytest.mark.parametrize('what', ['status', 'tail', 'head'])

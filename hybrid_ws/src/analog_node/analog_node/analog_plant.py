@@ -272,7 +272,7 @@ class AnalogPlantNode(LoopNode):
         fs = run.fine_steps
         i_end = int(math.floor(run.t_end / cfg.period * fs + 1e-9))
         fine_t, rel_t = run.fine_time, cfg.release_time
-        self.publish_status('started', clock='lockstep')
+        self.publish_status('started', clock='lockstep', config=run.digest())
         i, sampled = 0, 0
         while True:
             t = self.plant.t
@@ -386,7 +386,8 @@ class AnalogPlantNode(LoopNode):
         make_process_realtime()
         self.t0_wall = time.monotonic()
         self.publish_state(0)
-        self.publish_status('started', clock='wall', time_scale=run.time_scale)
+        self.publish_status('started', clock='wall', time_scale=run.time_scale,
+                            config=run.digest())
         self.result = None
         last_diag = [time.monotonic()]
 

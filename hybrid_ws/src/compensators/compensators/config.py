@@ -7,6 +7,7 @@ is simulated is exactly what is analysed.
 """
 
 from dataclasses import dataclass, field
+import hashlib
 import json
 import math
 
@@ -21,7 +22,7 @@ from .schedule import Schedule
 
 __all__ = ['ConfigError', 'Compensator', 'LoopConfig', 'RunConfig', 'CLOCKS', 'parse_compensator',
            'COMPENSATOR_HELP', 'KINDS', 'GuardPolicy', 'SWITCHABLE_KINDS', 'AUTO_FALLBACKS',
-           'STANDARD_COMPENSATORS', 'standard_compensators']
+           'STANDARD_COMPENSATORS', 'standard_compensators', 'config_digest']
 
 
 class ConfigError(ValueError):
@@ -722,6 +723,11 @@ class GuardPolicy:
         return cls(action='fallback', target=comp)
 
 
+def config_digest(text):
+    """Return the digest of a run configuration's JSON text (16 hex digits of its SHA-256)."""
+    return hashlib.sha256(text.encode('utf-8')).hexdigest()[:16]
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """
@@ -867,6 +873,19 @@ class RunConfig:
                  fine_steps=self.fine_steps, overload=self.overload, guard=self.guard,
                  hosts=self.hosts, link=self.link, loop_reader=self.loop_reader)
         return d
+
+    def to_json(self):
+        """Return the run as the JSON text a recording's metadata holds (sorted keys)."""
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    def digest(self):
+        """
+        Return a short digest of :meth:`to_json`: what a node says it ran.
+
+        A recording's metadata holds the configuration text and the plant's start report this
+        digest, so metadata edited after the run no longer matches (:func:`config_digest`).
+        """
+        return config_digest(self.to_json())
 
     @classmethod
     def from_dict(cls, d):

@@ -57,6 +57,10 @@ _FUNCS = {'sqrt': math.sqrt, 'exp': math.exp, 'log': math.log, 'sin': math.sin,
 _CONSTS = {'pi': math.pi}
 
 
+#: characters a matrix entry's expression may have
+MAX_EXPRESSION = 1000
+
+
 def _expr(text, env, where):
     """Evaluate an arithmetic expression in the parameters (numbers, + - * / **, sqrt, ...)."""
     if isinstance(text, bool):
@@ -67,10 +71,13 @@ def _expr(text, env, where):
         return float(text)
     if not isinstance(text, str):
         raise PlantError(f'{where}: expected a number or an expression, got {text!r}')
+    if len(text) > MAX_EXPRESSION:
+        raise PlantError(f'{where}: an expression of {len(text)} characters; a matrix entry is '
+                         f'at most {MAX_EXPRESSION}')
     try:
         tree = ast.parse(text.strip(), mode='eval')
-    except SyntaxError:
-        raise PlantError(f'{where}: cannot read expression {text!r}') from None
+    except (SyntaxError, RecursionError, MemoryError, ValueError):
+        raise PlantError(f'{where}: cannot read expression {text[:60]!r}') from None
 
     def ev(node):
         if isinstance(node, ast.Expression):
@@ -96,13 +103,18 @@ def _expr(text, env, where):
                          f'+ - * / **, {", ".join(_FUNCS)})')
     try:
         v = ev(tree)
-    except (ZeroDivisionError, OverflowError, ValueError) as e:
+    except (ZeroDivisionError, OverflowError, ValueError, TypeError) as e:
         if isinstance(e, PlantError):
             raise
         raise PlantError(f'{where}: {text!r} cannot be evaluated ({e})') from None
+    except (RecursionError, MemoryError):
+        raise PlantError(f'{where}: {text[:60]!r} is nested too deeply to evaluate') from None
+    if isinstance(v, complex):
+        # a negative number to a fractional power: Python's ** gives a complex number
+        raise PlantError(f'{where}: {text!r} is not a real number ({v})')
     if not math.isfinite(v):
         raise PlantError(f'{where}: {text!r} is not finite')
-    return v
+    return float(v)
 
 
 def _names(doc, key, required=True):

@@ -79,7 +79,7 @@ class HybridRecorderNode(LoopNode):
                              enable_crcs=True, enable_data_crcs=True)
         self.writer.start(profile='ros2', library=tp.RECORDER)
         self.writer.add_metadata('hybrid_run', {
-            'config': json.dumps(self.run.to_dict(), sort_keys=True), 'run_id': self.run_id,
+            'config': self.run.to_json(), 'run_id': self.run_id,
             'format': 'hybrid-loop/2', 'topics': json.dumps(tp.TYPES, sort_keys=True)})
         self.topics = [t for t in tp.TYPES if t != tp.CLOCK or self.run.clock == 'lockstep']
         self.channels, self.counts, self.subs = {}, {}, {}

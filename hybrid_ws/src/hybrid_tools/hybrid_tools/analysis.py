@@ -9,6 +9,7 @@ lockstep, timing jitter for wall runs); the fit is never given the analytic root
 """
 
 from compensators import ConfigError
+from compensators.config import config_digest
 from compensators.guard import GuardSettings
 from compensators.identify import (fit_residual, IdentificationError, identify_modes,
                                    scaled_channels)
@@ -223,6 +224,13 @@ def consistency(rec, mask):
     """
     run, loop = rec.config, rec.config.loop
     bad = []
+    # the plant reports the digest of the configuration it ran (recordings since it did):
+    # metadata edited after the run no longer matches, whatever the field
+    said = next((s for s in rec.status if s.get('node') == tp.PLANT and
+                 s.get('state') == 'started' and 'config' in s), None)
+    if said is not None and config_digest(rec.metadata.get('config', '')) != said['config']:
+        bad.append('the run configuration in the metadata is not the one the plant ran '
+                   "(its digest differs from the plant's start report: edited after the run?)")
     has_clock = tp.CLOCK in rec.topics
     if has_clock != (run.clock == 'lockstep'):
         bad.append(f'the configuration says clock {run.clock} but the recording '

@@ -251,12 +251,20 @@ def parse_grid(text):
         st = float(parts[2]) if len(parts) == 3 else 1.0
         if not all(math.isfinite(v) for v in (a, b, st)) or st <= 0 or b < a:
             raise ValueError(f'grid {text!r}: need START <= STOP and STEP > 0')
-        n = int(math.floor((b - a) / st + 1e-9)) + 1
+        span = (b - a) / st                          # inf for a step like 5e-324
+        if not math.isfinite(span) or span + 1 > MAX_GRID_POINTS:
+            raise ValueError(f'grid {text!r}: more than {MAX_GRID_POINTS} points')
+        n = int(math.floor(span + 1e-9)) + 1
         if n > MAX_GRID_POINTS:
             raise ValueError(f'grid {text!r}: {n} points is more than {MAX_GRID_POINTS}')
         vals = [a + i * st for i in range(n)]
     else:
         vals = [float(v) for v in text.split(',') if v.strip()]
+        if len(vals) > MAX_GRID_POINTS:
+            raise ValueError(f'grid {text!r:.60}...: {len(vals)} points is more than '
+                             f'{MAX_GRID_POINTS}')
+    if len(set(vals)) != len(vals):
+        raise ValueError(f'grid {text!r}: a point is given twice')
     if not vals or any(not math.isfinite(v) or v < 2 for v in vals):
         raise ValueError(f'grid {text!r}: samples per cycle must be finite and >= 2')
     return vals

@@ -35,8 +35,16 @@ __all__ = ['bracket_path', 'bracketed', 'cluster_point', 'failure_summary',
 
 
 def point_path(out_dir, n):
-    """Return the recording path of the sweep point at ``n`` samples per cycle."""
-    return os.path.join(out_dir, f'n{n:08.3f}.mcap')
+    """
+    Return the recording path of the sweep point at ``n`` samples per cycle.
+
+    The name is ``n`` itself, at least three decimals and as many as it takes to be exact
+    (``n0010.000``, ``n0010.0004``), so two distinct points never share a file.
+    """
+    whole, _, frac = repr(float(n)).partition('.')
+    if not whole.isdigit() or not frac.isdigit():          # repr with an exponent
+        raise ValueError(f'a sweep point of {n!r} samples per cycle has no file name')
+    return os.path.join(out_dir, f'n{int(whole):04d}.{frac.ljust(3, "0")}.mcap')
 
 
 def _one(run, path, force, stall_timeout, slot):

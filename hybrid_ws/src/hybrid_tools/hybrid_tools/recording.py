@@ -358,8 +358,11 @@ def read_recording(path, scan=None):
         raise RecordingError(f'{path}: not a recording made by this project '
                              '(no hybrid_run metadata)')
     try:
-        cfg = RunConfig.from_dict(json.loads(scan.metadata['hybrid_run']['config']))
-    except (ValueError, KeyError, TypeError, ConfigError) as e:
+        doc = json.loads(scan.metadata['hybrid_run']['config'])
+        if not isinstance(doc, dict):
+            raise TypeError(f'a JSON {type(doc).__name__}, not an object')
+        cfg = RunConfig.from_dict(doc)
+    except (ValueError, KeyError, TypeError, AttributeError, ConfigError) as e:
         raise RecordingError(f'{path}: run configuration in the metadata is unusable: '
                              f'{" ".join(str(e).split())}') from None
     problems = list(scan.problems)

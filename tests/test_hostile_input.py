@@ -1,0 +1,55 @@
+"""
+Input that must be refused in one line (exit 2) or honoured, never an internal error.
+
+In-process through ``hybrid_tools.cli.main`` (the parser's entry point): each case is quick,
+and the one-line, exit-2 promise is the same as for the real command (``test_cli.py`` covers
+the subprocess path).
+"""
+
+from hybrid_tools.campaign import point_path
+from hybrid_tools.cli import main
+import pytest
+
+
+def _one_line(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert 'internal error' not in err[0] and 'Traceback' not in err[0], err
+    return err[0]
+
+
+def test_distinct_sweep_points_have_distinct_files():
+    # n{n:08.3f} gave 10 and 10.0004 one file: a false 'another run is writing' or, with
+    # --force, one point's recording under the other's row
+    assert point_path('d', 10.0) == 'd/n0010.000.mcap'
+    assert point_path('d', 13.5) == 'd/n0013.500.mcap'
+    assert point_path('d', 10.0004) == 'd/n0010.0004.mcap'
+    grid = [8.0 + k * 1e-4 for k in range(50)] + [2.0, 999.9999, 1000.0, 0.1 + 0.2 + 8]
+    assert len({point_path('d', n) for n in grid}) == len(set(grid))
+
+
+@pytest.mark.parametrize('grid,needle', [
+    ('8:30:5e-324', 'more than 500 points'),                       # an OverflowError before
+    (','.join(str(8 + k * 0.01) for k in range(3000)), '3000 points is more than 500'),
+    ('10,10.0,12', 'a point is given twice'),
+])
+def test_a_sweep_grid_is_bounded(tmp_path, capsys, grid, needle):
+    out = tmp_path / 's'
+    assert main(['sweep', '--mq', '-1', '-c', 'linear', '-N', grid, '--out', str(out)]) == 2
+    assert needle in _one_line(capsys)
+    assert not out.exists()                                         # nothing started
+
+
+@pytest.mark.parametrize('entry,needle', [
+    ('"(-8)**(1/3)"', 'is not a real number'),                     # Python's ** is complex here
+    ('"' + '-' * 200000 + '1"', 'at most 1000'),                    # a MemoryError before
+    ('"' + '+'.join(['1'] * 100000) + '"', 'at most 1000'),         # a RecursionError before
+    ('"' + '(' * 400 + '1' + ')' * 400 + '"', 'cannot read expression'),
+    ('"sqrt(-1)"', 'cannot be evaluated'),
+])
+def test_a_plant_entry_that_is_no_real_number_is_one_line(tmp_path, capsys, entry, needle):
+    f = tmp_path / 'p.yaml'
+    f.write_text(f'name: p\nstates: [x]\ninput: u\nA: [[{entry}]]\nB: [1]\nK: [-1]\n'
+                 'natural_frequency: 1\ninitial: [1]\n')
+    assert main(['limit', '--plant', str(f), '-c', 'delay']) == 2
+    assert needle in _one_line(capsys)
