@@ -53,3 +53,34 @@ def test_a_plant_entry_that_is_no_real_number_is_one_line(tmp_path, capsys, entr
                  'natural_frequency: 1\ninitial: [1]\n')
     assert main(['limit', '--plant', str(f), '-c', 'delay']) == 2
     assert needle in _one_line(capsys)
+
+
+@pytest.mark.parametrize('text', ['', 'foo: 1\n', '/**:\n  ros__parameters:\n    mq: -1\n',
+                                  '- 1\n'])
+def test_start_node_refuses_a_file_that_is_not_a_run_at_once(tmp_path, capsys, text):
+    # it ran the node with its defaults, which waited 60 s for peers and exited 4
+    from hybrid_tools.startnode import main as start_node
+    f = tmp_path / 'run.yaml'
+    f.write_text(text)
+    assert start_node(['plant', '--params', str(f), '--domain', '77']) == 2
+    assert 'not the parameters file of a run' in _one_line(capsys)
+
+
+def test_a_name_too_long_is_refused_before_anything_starts(tmp_path, capsys):
+    out = tmp_path / ('a' * 250 + '.mcap')          # 255 bytes; 263 with .partial
+    assert main(['run', '--mq', '-1', '-N', '20', '-c', 'linear', '--cycles', '1',
+                 '--out', str(out)]) == 2
+    assert 'is too long' in _one_line(capsys)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize('argv', [
+    ['sweep', '--mq', '1', '-c', 'linear', '-N', '10,12'],
+    ['sweep', '--mq', '-1', '-c', 'bogus', '-N', '10,12'],
+    ['atlas', '--values=-2:-0.2:3', '--compensators', 'delay;bogus', '--measured'],
+])
+def test_a_refused_campaign_creates_nothing(tmp_path, capsys, argv):
+    out = tmp_path / 'out'
+    assert main(argv + ['--out', str(out)]) == 2
+    _one_line(capsys)
+    assert not out.exists()

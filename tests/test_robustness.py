@@ -358,23 +358,24 @@ def test_foreign_joint_state_layout_is_one_line(good, tmp_path):
     assert 'layout' in p.stderr and 'Traceback' not in p.stderr
 
 
-@pytest.mark.parametrize('frac', [0.13, 0.37, 0.55, 0.81, 0.97])
-def test_replay_of_a_cut_file_is_honest(good, tmp_path, frac):
+@pytest.mark.parametrize('cut', [0.13, 0.37, 0.55, 0.81, 0.97, -40])
+def test_replay_of_a_cut_file_is_honest(good, tmp_path, cut):
+    # a fraction of the file, or (negative) that many bytes short: inside the summary, where
+    # every message is still there; a cut file is exit 1 all the same (it exited 0)
     data = open(good, 'rb').read()
     path = tmp_path / 'cut.mcap'
-    path.write_bytes(data[:int(len(data) * frac)])
+    path.write_bytes(data[:int(len(data) * cut)] if cut > 0 else data[:cut])
     from hybrid_tools.launch import DomainLock
     with DomainLock() as lock:
         p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'replay', str(path), '--rate',
                             '50', '--wait', '0', '--domain', str(lock.domain)],
                            capture_output=True, text=True, timeout=120)
     assert 'Traceback' not in p.stderr
-    if p.returncode == 0:
-        # cut inside the summary only: every message was there and was replayed
-        assert f'replayed {read_recording(good).messages_used} messages' in p.stdout, p.stdout
-    else:
-        assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1, p.stderr
-        assert 'replayed the' in p.stderr or 'nothing could be recovered' in p.stderr, p.stderr
+    assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert 'replayed the' in p.stderr or 'nothing could be recovered' in p.stderr, p.stderr
+    if cut < 0:
+        n = read_recording(good).messages_used
+        assert f'replayed the {n} sound messages' in p.stderr, p.stderr
 
 
 def test_full_disk_is_one_line_and_keeps_what_was_written(tmp_path):

@@ -57,6 +57,14 @@ def check_output(out, force=False):
     d = os.path.dirname(os.path.abspath(out))
     if not os.path.isdir(d):
         raise OutputError(f'directory {d} does not exist')
+    try:
+        name_max = os.pathconf(d, 'PC_NAME_MAX')
+    except (OSError, ValueError):
+        name_max = 255
+    longest = len(os.fsencode(os.path.basename(part)))
+    if longest > name_max:
+        raise OutputError(f'the file name of {out} is too long: {longest} bytes with its '
+                          f'{os.path.basename(part)[-8:]!r} while written, {name_max} at most')
     probe_writable(d)
 
 

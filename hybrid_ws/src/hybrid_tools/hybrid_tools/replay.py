@@ -103,7 +103,8 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0, ack_timeout=30.0):
     if unacked:
         raise ToolError(f'replayed {n} messages, but the subscribers of {", ".join(unacked)} did '
                         f'not acknowledge them all within {ack_timeout:g} s')
-    if rec.truncated or rec.damage:
+    if rec.truncated or rec.damage or rec.index_damaged:
+        # a file cut inside its summary has every message, but it is a cut file all the same
         raise ReplayIncomplete(f'replayed the {n} sound messages of {path}; the file is damaged: '
                                + '; '.join(rec.damage or rec.problems))
     return n

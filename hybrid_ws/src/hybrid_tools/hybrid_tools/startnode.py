@@ -18,9 +18,12 @@ from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
 
 from .launch import NODES
+from .yamlfile import load_yaml, YamlRefused
 
 __all__ = ['main', 'ROLES']
 
+#: a parameters file is a few dozen lines
+MAX_PARAMS_BYTES = 1 << 20
 #: role name -> (node name, module)
 ROLES = {'plant': tp.PLANT, 'computer': tp.COMPUTER, 'recorder': tp.RECORDER, 'guard': tp.GUARD}
 
@@ -28,6 +31,29 @@ ROLES = {'plant': tp.PLANT, 'computer': tp.COMPUTER, 'recorder': tp.RECORDER, 'g
 def _fail(msg):
     print(f'start-node: error: {msg}', file=sys.stderr)
     return 2
+
+
+def _not_a_run(path):
+    """Return why ``path`` is not a run's parameters file, or '' if it is one."""
+    from compensators import ConfigError, RunConfig
+    try:
+        with open(path, 'rb') as fh:
+            raw = fh.read(MAX_PARAMS_BYTES + 1)
+        if len(raw) > MAX_PARAMS_BYTES:
+            return f'larger than {MAX_PARAMS_BYTES} bytes'
+        doc = load_yaml(raw.decode('utf-8'))
+    except (OSError, UnicodeDecodeError) as e:
+        return getattr(e, 'strerror', None) or 'not text'
+    except YamlRefused as e:
+        return str(e)
+    params = doc.get('/**', {}).get('ros__parameters') if isinstance(doc, dict) else None
+    if not isinstance(params, dict):
+        return "no '/**: ros__parameters:' section"
+    try:
+        RunConfig.from_dict(params)
+    except (ConfigError, KeyError, TypeError, ValueError, AttributeError) as e:
+        return ' '.join(str(e).split())[:160]
+    return ''
 
 
 def main(argv=None):
@@ -47,6 +73,10 @@ def main(argv=None):
         return _fail(f'role must be one of {", ".join(ROLES)}, got {args.role!r}')
     if not os.path.isfile(args.params) or not os.access(args.params, os.R_OK):
         return _fail(f'--params {args.params}: no such readable file')
+    why = _not_a_run(args.params)
+    if why:
+        return _fail(f'--params {args.params}: not the parameters file of a run ({why}); '
+                     'hybrid params writes one')
     domain = args.domain
     if domain is None:
         text = os.environ.get('ROS_DOMAIN_ID', '')
