@@ -84,3 +84,25 @@ def test_a_refused_campaign_creates_nothing(tmp_path, capsys, argv):
     assert main(argv + ['--out', str(out)]) == 2
     _one_line(capsys)
     assert not out.exists()
+
+
+def test_a_small_link_loss_is_honoured_or_refused_never_rounded_to_none():
+    # loss=0.001 was rounded to 0 of 10 000 packets: a run 'with loss' that lost nothing
+    from compensators.link import LinkFaults, LOSS_STEP
+    f = LinkFaults.parse('loss=0.001')
+    assert f.loss == 0.001 and round(f.loss / LOSS_STEP) == 10       # 10 in a million
+    with pytest.raises(ValueError, match='steps of 0.0001 percent'):
+        LinkFaults.parse('loss=0.00001')
+
+
+@pytest.mark.parametrize('rng,needle', [('ta=0:0.008', 'at ta = 0 there is no loop'),
+                                        ('ta=0.001:-1', 'at ta = -1 there is no loop')])
+def test_advise_refuses_a_range_the_plant_refuses_at_an_end(capsys, monkeypatch, rng, needle):
+    # it computed for 10-19 s, then said 'no compensator keeps the loop stable', exit 0
+    from hybrid_tools.commands import design
+
+    def never(*a, **k):
+        raise AssertionError('the atlas points were computed before the range was refused')
+    monkeypatch.setattr(design, 'evaluate_points', never)
+    assert main(['advise', '--plant', 'sdof-actuator', '--range', rng, '--taus', '0.5,1']) == 2
+    assert needle in _one_line(capsys)

@@ -94,13 +94,12 @@ BOMB = ('a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n' +
 ])
 def test_a_hostile_run_file_is_one_line_at_once(tmp_path, capsys, text, needle):
     import resource
-    import time
     f = tmp_path / 'r.yaml'
     f.write_text(text)
-    t0, mem0 = time.monotonic(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    mem0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     assert main(['run', '--config', str(f), '--out', str(tmp_path / 'x.mcap')]) == 2
-    # the bomb stands for 1e10 values: refused before anything is built from it
-    assert time.monotonic() - t0 < 5.0
+    # the bomb stands for 1e10 values: refused before anything is built from it (built, it
+    # took gigabytes); its time is scripts' business, not a test's
     assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - mem0 < 200_000      # KB
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err

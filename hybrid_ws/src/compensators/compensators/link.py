@@ -3,7 +3,8 @@ Link faults between the computer's host and the plant's host (``--link``), as ru
 
 Text form: comma-separated ``key=value`` items, e.g. ``loss=5,outage=20:0.5,rate=2mbit``:
 
-* ``loss=P``: drop P % of the packets (0 < P < 100) on the link, in the directions given;
+* ``loss=P``: drop P % of the packets (0 < P < 100, in steps of 0.0001 %) on the link, in the
+  directions given;
 * ``outage=T:D``: the link goes down at T wall seconds after the plant's first state, for D
   seconds;
 * ``rate=R``: limit the link to R bits/s (``kbit``, ``mbit`` suffixes), a token bucket;
@@ -22,7 +23,10 @@ from dataclasses import dataclass
 import math
 import re
 
-__all__ = ['DIRECTIONS', 'DISTRIBUTIONS', 'LinkFaults', 'MAX_DELAY']
+__all__ = ['DIRECTIONS', 'DISTRIBUTIONS', 'LinkFaults', 'LOSS_STEP', 'MAX_DELAY']
+
+#: the resolution of ``loss`` (percent): the drop rule counts packets in millionths
+LOSS_STEP = 1e-4
 
 #: the directions a fault may act in
 DIRECTIONS = ('both', 'to_plant', 'to_computer')
@@ -95,6 +99,9 @@ class LinkFaults:
                 v = _number(error, 'loss', val)
                 if not 0.0 < v < 100.0:
                     raise error(f'link loss must be between 0 and 100 percent, got {val!r}')
+                if abs(v / LOSS_STEP - round(v / LOSS_STEP)) > 1e-6 * v / LOSS_STEP:
+                    raise error(f'link loss is set in steps of {LOSS_STEP:g} percent, got '
+                                f'{val!r} (it would be rounded)')
                 kw['loss'] = v
             elif key == 'outage':
                 at, sep2, dur = val.partition(':')

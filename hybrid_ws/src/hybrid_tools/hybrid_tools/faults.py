@@ -19,6 +19,7 @@ import subprocess
 import threading
 import time
 
+from compensators.link import LOSS_STEP
 from hybrid_common import topics as tp
 from hybrid_common.progress import read_progress
 
@@ -67,10 +68,10 @@ class LinkFaultsApplied:
             if shutil.which('nft') is None:
                 raise NetnsError("link loss needs nftables ('nft'); scripts/setup installs it")
             for src, dst in self._senders():
-                share = int(round(f.loss * 100))          # of 10 000
+                share = int(round(f.loss / LOSS_STEP))          # of 1 000 000
                 rules = ('table inet hybrid_link {\n  chain out {\n'
                          '    type filter hook output priority 0; policy accept;\n'
-                         f'    ip daddr {self.net.address(dst)} numgen random mod 10000 < '
+                         f'    ip daddr {self.net.address(dst)} numgen random mod 1000000 < '
                          f'{share} drop\n  }}\n}}\n')
                 _run(self.net.prefix(src) + ['nft', '-f', '-'], stdin=rules)
         if f.rate is not None:

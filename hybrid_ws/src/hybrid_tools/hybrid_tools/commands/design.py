@@ -7,7 +7,7 @@ import os
 import time
 
 from compensators import ConfigError, RunConfig
-from compensators.atlas import advise, atlas_grid, evaluate_point, range_values
+from compensators.atlas import advise, atlas_grid, evaluate_point, point_loop, range_values
 from compensators.config import standard_compensators
 from compensators.export import export_loop, python_control_source
 from hybrid_common.files import check_output, OutputError
@@ -249,6 +249,12 @@ def cmd_advise(args):
         raise UsageError(f'--range takes NAME=LO:HI with two different numbers, got '
                          f'{args.range!r}') from None
     low, high = min(low, high), max(low, high)
+    for end in (low, high):           # a range the plant refuses at an end: say so now
+        try:
+            point_loop(loop, name.strip(), end, loop.tau_over_t, loop.compensator.spec)
+        except ConfigError as e:
+            raise UsageError(f'--range {args.range}: at {name.strip()} = {end:g} there is no '
+                             f'loop ({" ".join(str(e).split())})') from None
     taus = (_number_list(args.tau_list, '--tau-over-t', 0.0, 50.0, count_ok=False)
             if args.tau_list else [loop.tau_over_t])
     if not 2 <= args.points <= 1000:
