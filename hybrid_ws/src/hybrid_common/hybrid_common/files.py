@@ -1,5 +1,5 @@
 """
-Writing a recording without ever losing or overwriting one (no ROS import).
+Writing a recording, or any result, without ever losing or overwriting one (no ROS import).
 
 A recording is written to ``<out>.partial`` (created exclusively, never through a symlink,
 held under an exclusive lock while it is written) and put in place only when it is complete:
@@ -10,10 +10,11 @@ that replaces ``<out>`` itself (a symlink there is replaced, its target is left 
 import errno
 import fcntl
 import os
+import stat
 import tempfile
 
-__all__ = ['check_output', 'finalize', 'open_partial', 'OutputError', 'partial_in_use',
-           'partial_path', 'probe_writable']
+__all__ = ['check_output', 'check_result', 'finalize', 'open_partial', 'OutputError',
+           'partial_in_use', 'partial_path', 'probe_writable', 'write_result', 'write_text']
 
 
 class OutputError(ValueError):
@@ -130,3 +131,78 @@ def finalize(out, force=False):
         return out
     os.unlink(part)
     return out
+
+
+def check_result(out, force=False):
+    """
+    Refuse, with one line, a result file (table, JSON, figure, export) that cannot be written.
+
+    An existing ``out`` is kept unless ``force``; one that is not a regular file (a device, a
+    FIFO, a directory) is never replaced, ``force`` or not.  A symlink is replaced itself, its
+    target left alone.
+    """
+    if os.path.lexists(out):
+        st = os.lstat(out)
+        if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
+            raise OutputError(f'{out} exists and is not a regular file; it is never replaced')
+        if not force:
+            kind = 'a symlink' if stat.S_ISLNK(st.st_mode) else 'a file'
+            raise OutputError(f'{out} already exists ({kind}); choose another name or pass '
+                              '--force to replace it')
+    d = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(d):
+        raise OutputError(f'directory {d} does not exist')
+
+
+def write_result(out, write, force=False):
+    """
+    Write a result file whole or not at all: ``write(binary file)`` fills it.
+
+    The bytes go to a new file of a unique name beside ``out`` (created exclusively: never
+    through a planted symlink, never over another file), are flushed to disk, and only then
+    take ``out``'s place (a hard link that fails if ``out`` appeared meanwhile, or with
+    ``force`` a rename).  On any failure, a full disk included, the new file is removed and
+    an existing ``out`` is untouched.
+    """
+    check_result(out, force)
+    d = os.path.dirname(os.path.abspath(out))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f'.{os.path.basename(out)[:100]}.', suffix='.part',
+                                   dir=d)
+    except OSError as e:
+        raise OutputError(f'cannot write {out}: {e.strerror or e}') from None
+    try:
+        with os.fdopen(fd, 'wb') as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)
+        check_result(out, force)                 # what may have appeared meanwhile
+        if force:
+            os.replace(tmp, out)
+        else:
+            try:
+                os.link(tmp, out, follow_symlinks=False)
+            except FileExistsError:
+                raise OutputError(f'{out} appeared meanwhile and was kept') from None
+            os.unlink(tmp)
+    except OSError as e:
+        _remove(tmp)
+        kept = 'the old file is kept' if os.path.lexists(out) else 'nothing written'
+        raise OutputError(f'cannot write {out}: {e.strerror or e}; {kept}') from None
+    except BaseException:
+        _remove(tmp)
+        raise
+    return out
+
+
+def write_text(out, text, force=False):
+    """Write ``text`` (UTF-8) as a result file with :func:`write_result`."""
+    return write_result(out, lambda fh: fh.write(text.encode('utf-8')), force)
+
+
+def _remove(path):
+    try:
+        os.unlink(path)
+    except OSError:
+        pass

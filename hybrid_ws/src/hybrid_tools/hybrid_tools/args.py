@@ -14,15 +14,16 @@ from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.config import COMPENSATOR_HELP
 from compensators.params import CLOCKS, HOSTS, LOOP_READERS
 from compensators.plant import PRESETS
-from hybrid_common.files import check_output, OutputError, probe_writable
+from hybrid_common.files import check_output, check_result, OutputError, probe_writable
 
 from .errors import UsageError
 from .netns import require_netns
 from .plantfile import load_plant, parse_sets
 
 __all__ = ['add_grid_options', 'add_loop_options', 'add_run_options', 'check_out_dir',
-           'check_png', 'check_recording_out', 'loop_config_from_args', 'mq_list', 'number',
-           'parse_grid', 'Parser', 'run_config_from_args', 'stall_timeout', 'STALL_TIMEOUT']
+           'check_png', 'check_recording_out', 'check_results', 'loop_config_from_args',
+           'mq_list', 'number', 'parse_grid', 'Parser', 'run_config_from_args', 'stall_timeout',
+           'STALL_TIMEOUT']
 
 #: seconds without progress after which a process of a run is declared stalled
 STALL_TIMEOUT = 60.0
@@ -270,17 +271,34 @@ def parse_grid(text):
     return vals
 
 
-def check_png(path, option):
-    """Check a PNG path: its directory exists and is writable."""
+def check_png(path, option, force=False):
+    """Check a PNG path: its directory exists and is writable, no file there unless force."""
     if not path.lower().endswith('.png'):
         raise UsageError(f'{option} must name a .png file, got {path!r}')
     d = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(d):
         raise UsageError(f'{option} directory does not exist: {d}')
+    check_results([path], force, option)
     try:
         probe_writable(d)
     except OutputError as e:
         raise UsageError(f'{option}: {e}') from None
+
+
+def check_results(paths, force, option='--out'):
+    """
+    Refuse, before anything runs, results that would replace files (unless ``force``).
+
+    A command writes its tables, JSON and figures with :func:`hybrid_common.files.
+    write_result` (whole or not at all); this check makes it say so up front, not after the
+    work.
+    """
+    for path in paths:
+        if os.path.isdir(os.path.dirname(os.path.abspath(path))):
+            try:
+                check_result(path, force)
+            except OutputError as e:
+                raise UsageError(f'{option}: {e}') from None
 
 
 def check_out_dir(path, option):

@@ -10,6 +10,7 @@ import math
 from compensators import locus, LoopConfig, stability_limit
 from compensators.loop import eigenvalues
 from compensators.sim import ideal_solution
+from hybrid_common.files import write_result
 import numpy as np
 
 from .campaign import interpolated_limit
@@ -26,6 +27,11 @@ def _plt():
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     return plt
+
+
+def _save(fig, path, dpi):
+    """Write ``fig`` to ``path`` as PNG, whole or not at all (the command checked ``path``)."""
+    write_result(path, lambda fh: fig.savefig(fh, format='png', dpi=dpi), force=True)
 
 
 def _s_window(root_lists):
@@ -130,7 +136,7 @@ def locus_figure(base, mqs, out, n_min=3.0, n_max=1000.0, title=None, plane='bot
                  f'c = [{c}], ' + (f'M_alpha = {base.ma:g}' if base.is_pitch else
                                    base.plant_text), fontsize=10)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    _save(fig, out, 110)
     plt.close(fig)
     return out
 
@@ -201,7 +207,7 @@ def run_figure(rec, result, path):
     if win:
         radius_panel(fig.add_subplot(1, cols, 3), rec, result)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    _save(fig, path, 100)
     plt.close(fig)
 
 
@@ -291,7 +297,7 @@ def sweep_figure(base, results, path):
     fig.suptitle(f'Measured vs analytic: {base.loop.compensator.spec}, '
                  f'{base.loop.short_label}, {base.clock}', fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    _save(fig, path, 100)
     plt.close(fig)
     return True
 
@@ -363,7 +369,7 @@ def scenario_figure(scenario, results, path):
     fig.suptitle(f'{scenario.name}: {scenario.text}\n(dashed: first WARN olive, first ALARM '
                  'red, fallback green)', fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    _save(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -413,7 +419,7 @@ def atlas_figures(loop, table, out_dir):
     fig.suptitle(f'Atlas: {loop.plant_text}')
     fig.tight_layout()
     path = f'{out_dir}/atlas_limits.png'
-    fig.savefig(path, dpi=110)
+    _save(fig, path, 110)
     plt.close(fig)
     paths.append(path)
     shown = [c for c in comps if c != 'ideal']
@@ -441,7 +447,7 @@ def atlas_figures(loop, table, out_dir):
             fig.colorbar(im, ax=axes, label='log10 stability limit (samples per cycle)')
         fig.suptitle(f'Stability limit over {param} x tau/T: {loop.plant_text}')
         path = f'{out_dir}/atlas_map.png'
-        fig.savefig(path, dpi=110)
+        _save(fig, path, 110)
         plt.close(fig)
         paths.append(path)
     return paths

@@ -29,7 +29,8 @@ import time
 from compensators import RunConfig
 from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
-from hybrid_common.files import check_output, finalize, OutputError, partial_in_use, partial_path
+from hybrid_common.files import (check_output, finalize, OutputError, partial_in_use,
+                                 partial_path, write_text)
 from hybrid_common.progress import read_progress
 
 from .analysis import final_reports, guard_final, timing
@@ -237,8 +238,7 @@ def write_params(path, run, run_id, output, progress_dir=None, force=False):
             sect.append(f'    progress_file: {json.dumps(where, ensure_ascii=False)}')
         if sect:
             lines += [f'/{node}:', '  ros__parameters:'] + sect
-    with open(path, 'w', encoding='utf-8') as fh:
-        fh.write('\n'.join(lines) + '\n')
+    write_text(path, '\n'.join(lines) + '\n', force=True)      # the caller checked ``path``
 
 
 def run_loop(run: RunConfig, out, log_dir=None, domain=None, on_start=None, force=False,

@@ -12,13 +12,15 @@ import os
 import time
 
 from compensators import accuracy_bound, LoopConfig, RunConfig, stability_limit
+from hybrid_common.files import write_text
 import numpy as np
 
 from .campaign import run_sweep
 from .errors import ToolError
 from .figures import locus_figure
 
-__all__ = ['Claim', 'CLAIMS', 'claims', 'paper_table', 'paper_table_measured', 'write_paper']
+__all__ = ['Claim', 'CLAIMS', 'claims', 'PAPER_FILES', 'paper_table', 'paper_table_measured',
+           'write_paper']
 
 #: what a claim measures: a stability limit, the crossing frequency there (rad/s, or in units
 #: of wn), or the 10 % accuracy bound
@@ -119,6 +121,8 @@ FIGURES = (
      'Figure 7 style: case IV, quadratic prediction'),
     ('fig8_case4_zplane.png', 'quadratic', 'z', 'Figure 8 style: case IV in the z-plane'),
 )
+#: the files ``write_paper`` writes
+PAPER_FILES = ('paper.md',) + tuple(f[0] for f in FIGURES)
 
 
 def write_paper(out_dir, figures=True, measured=False):
@@ -141,8 +145,7 @@ def write_paper(out_dir, figures=True, measured=False):
             base = _cfg(-1.0, comp)
             locus_figure(base, (-0.2, -1.0), os.path.join(out_dir, name), title=title,
                          plane=plane)
-    with open(os.path.join(out_dir, 'paper.md'), 'w') as fh:
-        fh.write(md + '\n')
+    write_text(os.path.join(out_dir, 'paper.md'), md + '\n', force=True)    # the command checked
     return md, rows, time.perf_counter() - t0
 
 

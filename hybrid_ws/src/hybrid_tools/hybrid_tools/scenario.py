@@ -18,6 +18,7 @@ import os
 from compensators import LoopConfig, RunConfig
 from compensators.guard import simulate_guarded
 from compensators.sim import simulate
+from hybrid_common.files import write_text
 import numpy as np
 
 from .analysis import analyze
@@ -111,8 +112,7 @@ def run_scenario(name, out_dir, clock='lockstep', time_scale=1.0, force=False,
     summary = _summarise(sc, results)
     scenario_figure(sc, results, png)
     summary.update(figure=png, recordings=recs)
-    with open(js, 'w') as fh:
-        json.dump(summary, fh, indent=1)
+    write_text(js, json.dumps(summary, indent=1), force=force)
     summary['json'] = js
     return summary
 

@@ -10,13 +10,16 @@ from compensators import ConfigError, RunConfig
 from compensators.atlas import advise, atlas_grid, evaluate_point, point_loop, range_values
 from compensators.config import standard_compensators
 from compensators.export import export_loop, python_control_source
-from hybrid_common.files import check_output, OutputError
+from hybrid_common.files import check_output, OutputError, write_text
 
-from ..args import add_loop_options, check_out_dir, loop_config_from_args
+from ..args import add_loop_options, check_out_dir, check_results, loop_config_from_args
 from ..errors import ToolError, UsageError
 from ..meter import Meter
 
 __all__ = ['register', 'evaluate_points', 'MAX_ATLAS_POINTS']
+
+#: the result files of an atlas (its measured runs go to runs/ beside them)
+ATLAS_FILES = ('atlas.json', 'atlas_limits.png', 'atlas_map.png')
 
 #: most points an atlas or an advice may evaluate
 MAX_ATLAS_POINTS = 20000
@@ -123,6 +126,7 @@ def cmd_atlas(args):
     comps = _compensators(args, loop)
     grid = _grid_or_fail(loop, args.param, values, taus, comps)
     check_out_dir(args.out, '--out')
+    check_results([os.path.join(args.out, name) for name in ATLAS_FILES], args.force)
     measured = _measured_options(args, loop) if args.measured else None
     t0 = time.perf_counter()
     pts = evaluate_points(loop, grid, _jobs(args), progress=not args.json)
@@ -140,9 +144,10 @@ def cmd_atlas(args):
     try:
         os.makedirs(args.out, exist_ok=True)
         path = os.path.join(args.out, 'atlas.json')
-        with open(path, 'w', encoding='utf-8') as fh:
-            json.dump(table, fh, indent=1)
+        write_text(path, json.dumps(table, indent=1), args.force)
         figs = atlas_figures(loop, table, args.out)
+    except OutputError as e:
+        raise ToolError(str(e)) from None
     except OSError as e:
         raise ToolError(f'cannot write the atlas to {args.out}: {e.strerror or e}') from None
     if args.json:
@@ -307,17 +312,11 @@ def cmd_export(args):
     if args.out in (None, '-'):
         print(text, end='')
         return 0
-    if os.path.exists(args.out) and not args.force:
-        raise UsageError(f'--out {args.out} exists; give --force to replace it')
-    if os.path.isdir(args.out):
-        raise UsageError(f'--out {args.out} is a directory')
+    check_results([args.out], args.force)
     try:
-        tmp = args.out + '.part'
-        with open(tmp, 'w', encoding='utf-8') as fh:
-            fh.write(text)
-        os.replace(tmp, args.out)
-    except OSError as e:
-        raise ToolError(f'cannot write {args.out}: {e.strerror or e}') from None
+        write_text(args.out, text, args.force)
+    except OutputError as e:
+        raise ToolError(str(e)) from None
     print(args.out)
     return 0
 
@@ -353,7 +352,8 @@ def register(sub):
                    help='run them on a Dask cluster (as hybrid sweep --scheduler)')
     g.add_argument('--fresh-processes', action='store_true',
                    help='new loop processes for every run (default: reused)')
-    g.add_argument('--force', action='store_true', help='replace recordings in OUT/runs')
+    g.add_argument('--force', action='store_true',
+                   help="replace the atlas's files in OUT (and recordings in OUT/runs)")
     s.set_defaults(func=_atlas_entry)
     s = sub.add_parser('advise', help='the compensator and the samples per cycle that keep the '
                        'loop stable and accurate over a parameter range')

@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 
 from compensators import (accuracy_bound, ConfigError, frequency_response, LoopConfig, noise_gain,
                           nyquist_gain, roots, stability_limit, unstable_bands)
@@ -9,11 +10,11 @@ from compensators.config import STANDARD_COMPENSATORS, standard_compensators
 from compensators.rates import delay_margin, MAX_EXTRA_DELAY
 import numpy as np
 
-from ..args import (add_loop_options, check_out_dir, check_png, loop_config_from_args, mq_list,
-                    number)
+from ..args import (add_loop_options, check_out_dir, check_png, check_results,
+                    loop_config_from_args, mq_list, number)
 from ..errors import ToolError, UsageError
 from ..figures import locus_figure
-from ..paper import write_paper
+from ..paper import PAPER_FILES, write_paper
 
 __all__ = ['COMPARE', 'register']
 
@@ -146,7 +147,7 @@ def cmd_locus(args):
     else:
         mqs, args.mq = None, None
     cfg = loop_config_from_args(args, need_rate=False)
-    check_png(args.out, '--out')
+    check_png(args.out, '--out', args.force)
     try:
         locus_figure(cfg, mqs, args.out, plane=args.plane)
     except ConfigError as e:
@@ -244,6 +245,7 @@ def cmd_compare(args):
 def cmd_paper(args):
     """Regenerate the paper's claims (and figures) into a directory."""
     check_out_dir(args.out, '--out')
+    check_results([os.path.join(args.out, name) for name in PAPER_FILES], args.force)
     md, rows, secs = write_paper(args.out, figures=not args.no_figures, measured=args.measured)
     if args.json:
         print(json.dumps({'rows': rows, 'seconds': secs, 'out': args.out}))
@@ -279,6 +281,7 @@ def register(sub):
                         '-0.2,-1.0); another plant draws its one loop')
     s.add_argument('--plane', choices=('both', 's', 'z'), default='both')
     s.add_argument('--out', required=True, help='output PNG file')
+    s.add_argument('--force', action='store_true', help='replace an existing --out')
     s.set_defaults(func=cmd_locus)
     s = sub.add_parser('filter',
                        help='frequency response of an output filter (gain, phase, noise gain)')
@@ -299,6 +302,7 @@ def register(sub):
     s = sub.add_parser('paper', help="regenerate the paper's claims and figures")
     s.add_argument('--out', default='out/paper', help='output directory (default out/paper)')
     s.add_argument('--no-figures', action='store_true')
+    s.add_argument('--force', action='store_true', help="replace the paper's files in --out")
     s.add_argument('--measured', action='store_true',
                    help='also locate the stability limits with distributed lockstep runs')
     s.add_argument('--json', action='store_true')

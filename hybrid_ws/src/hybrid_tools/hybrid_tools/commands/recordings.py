@@ -3,6 +3,7 @@
 import json
 import math
 
+from hybrid_common.files import OutputError
 from hybrid_common.topics import DOMAIN_RANGE
 import numpy as np
 
@@ -19,7 +20,7 @@ __all__ = ['register']
 def cmd_analyze(args):
     """Print (or give as JSON) the root and error analysis of a recording."""
     if args.plot:
-        check_png(args.plot, '--plot')
+        check_png(args.plot, '--plot', args.force)
     rec = read_recording(args.file)
     res = analyze(rec)
     code = 0 if is_verdict(res['verdict']) else EXIT_FAILED
@@ -28,6 +29,8 @@ def cmd_analyze(args):
             run_figure(rec, res, args.plot)
         except OSError as e:
             raise ToolError(f'cannot write {args.plot}: {e.strerror or e}') from None
+        except OutputError as e:
+            raise ToolError(str(e)) from None
     if args.json:
         print(json.dumps(res))
         return code
@@ -133,6 +136,7 @@ def register(sub):
     p.add_argument('file', help='RUN.mcap')
     p.add_argument('--json', action='store_true')
     p.add_argument('--plot', help='write time histories and the s-plane to this PNG')
+    p.add_argument('--force', action='store_true', help='replace an existing --plot')
     p.set_defaults(func=cmd_analyze)
     p = sub.add_parser('replay', help='republish a recording onto ROS (with /clock)')
     p.add_argument('file')

@@ -3,17 +3,21 @@
 import json
 import os
 
-from hybrid_common.files import check_output, OutputError
+from hybrid_common.files import check_output, OutputError, write_text
 
 from ..analysis import timing_counts
 from ..args import (add_grid_options, add_loop_options, add_run_options, check_out_dir,
-                    check_recording_out, parse_grid, run_config_from_args, stall_timeout)
+                    check_recording_out, check_results, parse_grid, run_config_from_args,
+                    stall_timeout)
 from ..campaign import failure_summary, interpolated_limit, point_path, run_sweep, sweep_table
 from ..errors import ToolError, UsageError
 from ..figures import sweep_figure
 from ..launch import run_loop, write_params
 
-__all__ = ['print_summary', 'register']
+__all__ = ['print_summary', 'register', 'SWEEP_FILES']
+
+#: the result files of a sweep beside its runs/ folder
+SWEEP_FILES = ('sweep.md', 'sweep.json', 'sweep.png')
 
 
 def print_summary(s):
@@ -66,6 +70,7 @@ def cmd_sweep(args):
         raise UsageError(f'--jobs must be 1..16, got {args.jobs}')
     out = args.out
     runs_dir = os.path.join(out, 'runs')
+    check_results([os.path.join(out, name) for name in SWEEP_FILES], args.force)
     check_out_dir(runs_dir, '--out')
     try:
         for n in grid:
@@ -78,13 +83,15 @@ def cmd_sweep(args):
                               scheduler=scheduler, fetch=not args.no_fetch,
                               reuse=not args.fresh_processes)
     md, meas, al = sweep_table(base, results)
-    with open(os.path.join(out, 'sweep.md'), 'w') as fh:
-        fh.write(md + '\n')
-    with open(os.path.join(out, 'sweep.json'), 'w') as fh:
-        json.dump({'results': results, 'measured_limit': meas, 'analytic_limit': al,
-                   'measured_limit_interpolated': interpolated_limit(results),
-                   'seconds': secs, 'config': base.to_dict()}, fh)
-    sweep_figure(base, results, os.path.join(out, 'sweep.png'))
+    try:
+        write_text(os.path.join(out, 'sweep.md'), md + '\n', args.force)
+        write_text(os.path.join(out, 'sweep.json'), json.dumps(
+            {'results': results, 'measured_limit': meas, 'analytic_limit': al,
+             'measured_limit_interpolated': interpolated_limit(results), 'seconds': secs,
+             'config': base.to_dict()}), args.force)
+        sweep_figure(base, results, os.path.join(out, 'sweep.png'))
+    except OutputError as e:
+        raise ToolError(str(e)) from None
     if args.json:
         print(json.dumps({'measured_limit': meas, 'analytic_limit': al, 'seconds': secs,
                           'measured_limit_interpolated': interpolated_limit(results),
@@ -107,10 +114,7 @@ def cmd_params(args):
     check_recording_out(args.record, force=args.force, option='--record')
     if not args.out.endswith(('.yaml', '.yml')):
         raise UsageError(f'--out must name a .yaml file, got {args.out!r}')
-    try:
-        check_output(args.out, args.force)
-    except OutputError as e:
-        raise UsageError(f'--out: {e}') from None
+    check_results([args.out], args.force)
     record = os.path.abspath(args.record)
     write_params(args.out, run, os.path.basename(record), record, force=args.force)
     print(f'parameters: {args.out} (the recorder writes {record})')
