@@ -167,3 +167,61 @@ def test_the_readme_cluster_on_hosts_of_their_own(tmp_path):
         for key in ('j', 'y', 'm', 'Q', 'alpha'):
             assert np.array_equal(a.output[key], b.output[key])
         assert np.array_equal(a.state['alpha'], b.state['alpha'])
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.integration
+def test_kept_recordings_exist_and_a_lost_worker_is_named(tmp_path):
+    # the scripts' cluster on this host: --no-fetch leaves each recording on the worker at the
+    # path the table gives (it named a folder already removed); then the only worker dies in
+    # the middle of a point (scheduler and worker started as the README says)
+    scripts = os.path.join(REPO, 'scripts')
+    kept = tmp_path / 'kept'
+    env = dict(os.environ, HYBRID_CLUSTER_RUNS=str(kept))
+    port = _free_port()
+    addr = f'tcp://127.0.0.1:{port}'
+    logs = {n: tmp_path / f'{n}.log' for n in ('sched', 'worker')}
+    procs = {}
+
+    def start(name, *cmd):
+        with open(logs[name], 'w') as fh:
+            procs[name] = subprocess.Popen(list(cmd), cwd=tmp_path, env=env, stdout=fh,
+                                           stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        start('sched', os.path.join(scripts, 'hybrid-scheduler'), '--host', '127.0.0.1',
+              '--port', str(port), '--no-dashboard')
+        _wait_for_line(logs['sched'], 'Scheduler at:', procs)
+        start('worker', os.path.join(scripts, 'hybrid-worker'), addr, '--no-dashboard')
+        _wait_for_line(logs['worker'], 'Registered to', procs)
+        p = hybrid(*SWEEP, '--samples-per-cycle', '12,14', '--scheduler', addr, '--no-fetch',
+                   '--out', str(tmp_path / 'nf'))
+        assert p.returncode == 0, p.stderr
+        d = json.loads((tmp_path / 'nf' / 'sweep.json').read_text())
+        for r in d['results']:
+            host, _, path = r['file'].partition(':')
+            assert host == socket.gethostname() and path.startswith(str(kept)), r['file']
+            assert read_recording(path).counts['/plant/state'] > 0         # kept means kept
+        assert not list((tmp_path / 'nf' / 'runs').glob('*.mcap'))         # not fetched
+        # now a long point, and its worker (nanny and all) killed once it is running
+        long = subprocess.Popen(
+            [sys.executable, '-m', 'hybrid_tools', 'sweep', '--mq', '-1', '-c', 'linear',
+             '--cycles', '400', '--fine-steps', '20', '--samples-per-cycle', '20',
+             '--scheduler', addr, '--no-fetch', '--out', str(tmp_path / 'lost')],
+            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while not list(kept.glob('lost-*/*.partial')):          # the point's recording
+            assert long.poll() is None and time.monotonic() < deadline, long.communicate()
+            time.sleep(0.2)
+        os.killpg(procs['worker'].pid, signal.SIGKILL)
+        procs['worker'].wait()
+        out, err = long.communicate(timeout=180)
+        assert long.returncode == 1, (out, err)
+        last = err.strip().splitlines()[-1]
+        assert '1 run(s) of the sweep failed' in last and 'no worker for' in last, last
+    finally:
+        _stop(procs)

@@ -132,29 +132,89 @@ def _worker_pool():
     return pool
 
 
-def cluster_point(run_dict, stall_timeout, want_recording, reuse=True):
+def cluster_point(run_dict, stall_timeout, want_recording, reuse=True, keep_as='sweep'):
     """
     Run one sweep point on a Dask worker: ``(result, recording bytes or None, worker)``.
 
-    The run's recording goes to a private directory of the worker's host (removed after);
-    the result is the local sweep's (:func:`_one`), its ``file`` the recording's name.  With
+    With ``want_recording`` the recording comes back as bytes and its folder on the worker is
+    removed; without it (``--no-fetch``) the recording stays on the worker's host, in
+    :func:`kept_folder` ``(keep_as)``, and ``file`` is its path there.  A point that fails
+    keeps its folder (recording so far and node logs) and says where, on which host.  With
     ``reuse`` the point runs on the loop processes this worker thread keeps from point to point.
     """
     import shutil
     import socket
+    host = socket.gethostname()
     run = RunConfig.from_dict(run_dict)
-    where = private_folder('point')
+    where = private_folder('point') if want_recording else kept_folder(keep_as)
+    done = False
     try:
         path = point_path(where, run.loop.samples_per_cycle)
         pool = _worker_pool() if reuse and run.hosts != 'netns' else None
-        res = _one(run, path, False, stall_timeout, contextlib.nullcontext(pool))
+        try:
+            res = _one(run, path, False, stall_timeout, contextlib.nullcontext(pool))
+        except ToolError as e:
+            raise ToolError(f'on {host}: {e} (kept in {where})') from None
         data = None
         if want_recording:
             with open(path, 'rb') as fh:
                 data = fh.read()
-        return res, data, socket.gethostname()
+        done = True
+        return res, data, host
     finally:
-        shutil.rmtree(where, ignore_errors=True)
+        if want_recording and done:
+            shutil.rmtree(where, ignore_errors=True)
+
+
+def _kept_name(paths):
+    """Name the folder a worker keeps this campaign's recordings in: OUT, date, client pid."""
+    out = os.path.dirname(os.path.dirname(os.path.abspath(paths[0]))) if paths else 'sweep'
+    return f'{os.path.basename(out)}-{time.strftime("%Y%m%d-%H%M%S")}-{os.getpid()}'
+
+
+#: where a worker keeps the recordings it does not send back (``HYBRID_CLUSTER_RUNS``)
+KEPT_ENV = 'HYBRID_CLUSTER_RUNS'
+
+
+def kept_folder(name):
+    """
+    Return (made) the folder ``name`` under the worker's folder of kept recordings.
+
+    ``$HYBRID_CLUSTER_RUNS``, else ``~/hybrid-cluster-runs``: a folder of the user's, never
+    swept as temporary.
+    """
+    base = os.environ.get(KEPT_ENV) or os.path.join(os.path.expanduser('~'),
+                                                    'hybrid-cluster-runs')
+    path = os.path.join(base, os.path.basename(name))
+    os.makedirs(path, exist_ok=True)
+    return path
+
+
+#: seconds a cluster sweep waits with no worker at all before its remaining points fail
+LOST_WORKERS_TIMEOUT = 30.0
+
+
+def _workers(client):
+    """Return how many workers the scheduler has (0 if it cannot say)."""
+    try:
+        return len(client.scheduler_info().get('workers', {}))
+    except Exception:            # the scheduler itself gone: no worker either
+        return 0
+
+
+def _fetched(future, path, force):
+    """Return a cluster point's result, its recording stored at ``path`` when fetched."""
+    from distributed import KilledWorker
+    try:
+        res, data, host = future.result()
+    except KilledWorker:
+        raise ToolError('its Dask worker died while running it, more than once') from None
+    if data is not None:
+        _write_recording(path, data, force)
+        res['file'] = path
+    else:
+        res['file'] = f'{host}:{res["file"]}'
+    return dict(res, worker=host)
 
 
 def _connect(scheduler):
@@ -223,26 +283,45 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
                           'error': f'internal error: {type(e).__name__}: {e}'}
 
     if scheduler is not None:
-        from distributed import as_completed as dask_completed
+        from distributed import wait as dask_wait
         client = _connect(scheduler)
         try:
+            keep_as = _kept_name(paths)
             futs = {client.submit(cluster_point, r.to_dict(), stall_timeout, fetch, reuse,
-                                  pure=False, key=f'hybrid-point-{i}-{os.getpid()}-{t0}'): i
+                                  keep_as, pure=False,
+                                  key=f'hybrid-point-{i}-{os.getpid()}-{t0}'): i
                     for i, r in enumerate(runs)}
-            for f in dask_completed(list(futs)):
-                i = futs[f]
+            pending, alone_since = set(futs), None
+            while pending:
+                try:
+                    done, pending = dask_wait(pending, timeout=1.0,
+                                              return_when='FIRST_COMPLETED')
+                except TimeoutError:                  # nothing finished in that second
+                    done = set()
+                for f in done:
+                    i = futs[f]
 
-                def get(f=f, i=i):
-                    res, data, host = f.result()
-                    path = paths[i]
-                    if data is not None:
-                        _write_recording(path, data, force)
-                        res['file'] = path
-                    else:
-                        res['file'] = f'{host}:{os.path.basename(res["file"])} (not fetched)'
-                    return dict(res, worker=host)
-                settle(i, get)
-                meter.step()
+                    def get(f=f, i=i):
+                        return _fetched(f, paths[i], force)
+                    settle(i, get)
+                    meter.step()
+                if done or not pending:
+                    continue
+                # nothing finished this second: a cluster without workers never will
+                if _workers(client):
+                    alone_since = None
+                    continue
+                alone_since = alone_since or time.monotonic()
+                if time.monotonic() - alone_since > LOST_WORKERS_TIMEOUT:
+                    for f in pending:
+                        i = futs[f]
+                        results[i] = {'n': runs[i].loop.samples_per_cycle, 'stable': None,
+                                      'error': f'not run: the cluster at {scheduler} has had no '
+                                               f'worker for {LOST_WORKERS_TIMEOUT:g} s (lost '
+                                               'or never started)'}
+                        f.cancel()
+                        meter.step()
+                    pending = set()
         finally:
             client.close()
     else:
