@@ -17,10 +17,13 @@ from concurrent.futures import as_completed, ThreadPoolExecutor
 import contextlib
 import dataclasses
 import os
+import signal
+import sys
 import threading
 import time
 
 from compensators import RunConfig, stability_limit
+from hybrid_common.files import OutputError, partial_in_use, partial_path, write_result
 
 from .analysis import analyze, is_verdict
 from .args import STALL_TIMEOUT
@@ -29,7 +32,7 @@ from .launch import private_folder, run_loop
 from .meter import Meter
 from .pool import LoopPool
 
-__all__ = ['bracket_path', 'bracketed', 'cluster_point', 'failure_summary',
+__all__ = ['bracket_path', 'bracketed', 'CampaignInterrupted', 'cluster_point', 'failure_summary',
            'interpolated_limit', 'measure_atlas', 'measured_limit', 'point_path', 'run_points',
            'run_sweep', 'sweep_table']
 
@@ -232,12 +235,10 @@ def _connect(scheduler):
 
 def _write_recording(path, data, force):
     """Store a point's recording fetched from a worker (never over a file without force)."""
-    if os.path.exists(path) and not force:
-        raise ToolError(f'{path} exists; give --force to replace it')
-    tmp = path + '.fetch'
-    with open(tmp, 'wb') as fh:
-        fh.write(data)
-    os.replace(tmp, path)
+    try:
+        write_result(path, lambda fh: fh.write(data), force)
+    except OutputError as e:
+        raise ToolError(str(e)) from None
 
 
 def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=False,
@@ -265,13 +266,21 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
 
     Returns ``(results, seconds)``: per run the analysis' result dict (or ``error`` and
     ``stable: None``), in the order of ``runs``.  The other arguments as :func:`run_sweep`.
+
+    The first SIGINT or SIGTERM (from the main thread's point of view) stops the campaign:
+    no new point starts, the running ones end (a terminal's Ctrl-C reaches their node
+    processes too, which end their runs), a recording that is not complete is removed, and
+    :class:`CampaignInterrupted` carries the results of the points that finished.  A second
+    SIGINT ends at once (KeyboardInterrupt), after the same clean-up.
     """
     for d in {os.path.dirname(p) for p in paths}:
         os.makedirs(d, exist_ok=True)
     jobs = jobs or max(1, min(len(runs), (os.cpu_count() or 2)))
     results = [None] * len(runs)
+    existed = [os.path.lexists(p) for p in paths]
     t0 = time.monotonic()
     meter = Meter(label, len(runs), enabled=progress)
+    stop = _StopOnSignal(label)
 
     def settle(i, get):
         try:
@@ -282,62 +291,168 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
             results[i] = {'n': runs[i].loop.samples_per_cycle, 'stable': None,
                           'error': f'internal error: {type(e).__name__}: {e}'}
 
-    if scheduler is not None:
-        from distributed import wait as dask_wait
-        client = _connect(scheduler)
-        try:
-            keep_as = _kept_name(paths)
-            futs = {client.submit(cluster_point, r.to_dict(), stall_timeout, fetch, reuse,
-                                  keep_as, pure=False,
-                                  key=f'hybrid-point-{i}-{os.getpid()}-{t0}'): i
-                    for i, r in enumerate(runs)}
-            pending, alone_since = set(futs), None
-            while pending:
-                try:
-                    done, pending = dask_wait(pending, timeout=1.0,
-                                              return_when='FIRST_COMPLETED')
-                except TimeoutError:                  # nothing finished in that second
-                    done = set()
-                for f in done:
-                    i = futs[f]
+    clean = False
+    try:
+        with stop:
+            if scheduler is not None:
+                _on_cluster(runs, paths, results, settle, meter, stop, scheduler, stall_timeout,
+                            fetch, reuse, force, t0)
+            else:
+                _on_this_host(runs, paths, settle, meter, stop, jobs, reuse, force,
+                              stall_timeout)
+        clean = True
+    finally:
+        meter.close()
+        if stop.is_set() or not clean:
+            _remove_unfinished(paths, results, existed)
+    secs = time.monotonic() - t0
+    if stop.is_set():
+        raise CampaignInterrupted(results, secs, stop.why)
+    return results, secs
 
-                    def get(f=f, i=i):
-                        return _fetched(f, paths[i], force)
-                    settle(i, get)
+
+class CampaignInterrupted(KeyboardInterrupt):
+    """A campaign stopped by a signal: ``results`` (None for points not run), ``seconds``."""
+
+    def __init__(self, results, seconds, why):
+        super().__init__(why)
+        self.results, self.seconds, self.why = results, seconds, why
+
+
+class _StopOnSignal:
+    """
+    The first SIGINT or SIGTERM sets the flag (and says so); a second SIGINT interrupts.
+
+    Installed only in the main thread (signal handlers live there); elsewhere the flag is
+    never set and the signals keep their handlers.
+    """
+
+    def __init__(self, label):
+        self.label, self.why, self._event = label, '', threading.Event()
+        self._old = {}
+
+    def is_set(self):
+        return self._event.is_set()
+
+    def _handler(self, signum, frame):
+        if self._event.is_set():
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            return
+        self.why = signal.Signals(signum).name
+        self._event.set()
+        sys.stderr.write(f'\nhybrid: {self.why}: no new {self.label} point starts; the running '
+                         'ones end, then the table of those that finished is written '
+                         '(Ctrl-C again: at once)\n')
+        sys.stderr.flush()
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
+
+
+def _remove_unfinished(paths, results, existed):
+    """
+    Remove what this campaign's unfinished points left under their final names.
+
+    A point whose run did not end with a result (interrupted, failed by the interruption) has
+    no row that vouches for its file, complete or not, so the file goes; files that were there
+    before the campaign (``existed``) are never touched.
+    """
+    deadline = time.monotonic() + 10.0           # an interrupted recorder is still finishing
+    for i, path in enumerate(paths):
+        if existed[i] or (results[i] is not None and not results[i].get('error')):
+            continue
+        while os.path.lexists(partial_path(path)) and partial_in_use(partial_path(path)) \
+                and time.monotonic() < deadline:
+            time.sleep(0.1)
+        for leftover in (path, partial_path(path)):
+            if os.path.lexists(leftover) and not partial_in_use(leftover):
+                try:
+                    os.unlink(leftover)
+                except OSError:
+                    pass
+
+
+def _on_this_host(runs, paths, settle, meter, stop, jobs, reuse, force, stall_timeout):
+    """Run the points here: at most ``jobs`` runs at once, none started after ``stop``."""
+    slots = _Slots(jobs, reuse)
+
+    def job(i):
+        if stop.is_set():
+            return None
+        return _one(runs[i], paths[i], force, stall_timeout, slots.take(runs[i]))
+    # twice the runs at once in threads: a point's analysis overlaps the next runs
+    ex = ThreadPoolExecutor(max_workers=2 * jobs)
+    try:
+        futs = {ex.submit(job, i): i for i in range(len(runs))}
+        for f in as_completed(futs):
+            if f.exception() is None and f.result() is None:
+                continue                                  # never started: not in the table
+            settle(futs[f], f.result)
+            meter.step()
+        ex.shutdown(wait=True)
+    except KeyboardInterrupt:                             # the second Ctrl-C: do not wait
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    finally:
+        slots.close()
+
+
+def _on_cluster(runs, paths, results, settle, meter, stop, scheduler, stall_timeout, fetch,
+                reuse, force, t0):
+    """Run the points on a Dask cluster; a stop cancels the points not finished."""
+    from distributed import wait as dask_wait
+    client = _connect(scheduler)
+    try:
+        keep_as = _kept_name(paths)
+        futs = {client.submit(cluster_point, r.to_dict(), stall_timeout, fetch, reuse,
+                              keep_as, pure=False,
+                              key=f'hybrid-point-{i}-{os.getpid()}-{t0}'): i
+                for i, r in enumerate(runs)}
+        pending, alone_since = set(futs), None
+        while pending:
+            if stop.is_set():
+                for f in pending:
+                    f.cancel()
+                break
+            try:
+                done, pending = dask_wait(pending, timeout=1.0, return_when='FIRST_COMPLETED')
+            except TimeoutError:                      # nothing finished in that second
+                done = set()
+            for f in done:
+                i = futs[f]
+
+                def get(f=f, i=i):
+                    return _fetched(f, paths[i], force)
+                settle(i, get)
+                meter.step()
+            if done or not pending:
+                continue
+            # nothing finished this second: a cluster without workers never will
+            if _workers(client):
+                alone_since = None
+                continue
+            alone_since = alone_since or time.monotonic()
+            if time.monotonic() - alone_since > LOST_WORKERS_TIMEOUT:
+                for f in pending:
+                    i = futs[f]
+                    results[i] = {'n': runs[i].loop.samples_per_cycle, 'stable': None,
+                                  'error': f'not run: the cluster at {scheduler} has had no '
+                                           f'worker for {LOST_WORKERS_TIMEOUT:g} s (lost '
+                                           'or never started)'}
+                    f.cancel()
                     meter.step()
-                if done or not pending:
-                    continue
-                # nothing finished this second: a cluster without workers never will
-                if _workers(client):
-                    alone_since = None
-                    continue
-                alone_since = alone_since or time.monotonic()
-                if time.monotonic() - alone_since > LOST_WORKERS_TIMEOUT:
-                    for f in pending:
-                        i = futs[f]
-                        results[i] = {'n': runs[i].loop.samples_per_cycle, 'stable': None,
-                                      'error': f'not run: the cluster at {scheduler} has had no '
-                                               f'worker for {LOST_WORKERS_TIMEOUT:g} s (lost '
-                                               'or never started)'}
-                        f.cancel()
-                        meter.step()
-                    pending = set()
-        finally:
-            client.close()
-    else:
-        slots = _Slots(jobs, reuse)
-        try:
-            # twice the runs at once in threads: a point's analysis overlaps the next runs
-            with ThreadPoolExecutor(max_workers=2 * jobs) as ex:
-                futs = {ex.submit(_one, r, paths[i], force, stall_timeout, slots.take(r)): i
-                        for i, r in enumerate(runs)}
-                for f in as_completed(futs):
-                    settle(futs[f], f.result)
-                    meter.step()
-        finally:
-            slots.close()
-    meter.close()
-    return results, time.monotonic() - t0
+                pending = set()
+    finally:
+        client.close()
 
 
 def measured_limit(results):

@@ -9,7 +9,8 @@ from ..analysis import timing_counts
 from ..args import (add_grid_options, add_loop_options, add_run_options, check_out_dir,
                     check_recording_out, check_results, parse_grid, run_config_from_args,
                     stall_timeout)
-from ..campaign import failure_summary, interpolated_limit, point_path, run_sweep, sweep_table
+from ..campaign import (CampaignInterrupted, failure_summary, interpolated_limit, point_path,
+                        run_sweep, sweep_table)
 from ..errors import ToolError, UsageError
 from ..figures import sweep_figure
 from ..launch import run_loop, write_params
@@ -78,17 +79,26 @@ def cmd_sweep(args):
     except OutputError as e:
         raise UsageError(f'--out: {e}') from None
     scheduler = _scheduler(args.scheduler)
-    results, secs = run_sweep(base, grid, runs_dir, jobs=args.jobs, progress=not args.json,
-                              force=args.force, stall_timeout=stall_timeout(args),
-                              scheduler=scheduler, fetch=not args.no_fetch,
-                              reuse=not args.fresh_processes)
+    stopped = None
+    try:
+        results, secs = run_sweep(base, grid, runs_dir, jobs=args.jobs, progress=not args.json,
+                                  force=args.force, stall_timeout=stall_timeout(args),
+                                  scheduler=scheduler, fetch=not args.no_fetch,
+                                  reuse=not args.fresh_processes)
+    except CampaignInterrupted as e:
+        # the table of what finished, marked partial; then the interruption's exit status
+        results, secs, stopped = [r for r in e.results if r is not None], e.seconds, e.why
     md, meas, al = sweep_table(base, results)
+    if stopped:
+        md += (f'\n\nPARTIAL: stopped by {stopped} after {len(results)} of {len(grid)} points '
+               '(the others did not run)')
     try:
         write_text(os.path.join(out, 'sweep.md'), md + '\n', args.force)
         write_text(os.path.join(out, 'sweep.json'), json.dumps(
             {'results': results, 'measured_limit': meas, 'analytic_limit': al,
              'measured_limit_interpolated': interpolated_limit(results), 'seconds': secs,
-             'config': base.to_dict()}), args.force)
+             'config': base.to_dict(), 'partial': bool(stopped), 'points': len(grid)}),
+            args.force)
         sweep_figure(base, results, os.path.join(out, 'sweep.png'))
     except OutputError as e:
         raise ToolError(str(e)) from None
@@ -99,6 +109,8 @@ def cmd_sweep(args):
     else:
         print(md)
         print(f'\n{len(results)} runs in {secs:.1f} s; table, figure and recordings in {out}')
+    if stopped:
+        raise KeyboardInterrupt
     failed = failure_summary(results)
     if failed:
         raise ToolError(failed)
