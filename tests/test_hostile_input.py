@@ -78,6 +78,9 @@ def test_a_name_too_long_is_refused_before_anything_starts(tmp_path, capsys):
     ['sweep', '--mq', '1', '-c', 'linear', '-N', '10,12'],
     ['sweep', '--mq', '-1', '-c', 'bogus', '-N', '10,12'],
     ['atlas', '--values=-2:-0.2:3', '--compensators', 'delay;bogus', '--measured'],
+    ['scenario', 'helicopter', '--clock', 'lockstep', '--time-scale', '2'],
+    ['run', '--mq', '1', '-N', '10'],
+    ['params', '--mq', '1', '-N', '10', '--record', 'r.mcap'],
 ])
 def test_a_refused_campaign_creates_nothing(tmp_path, capsys, argv):
     out = tmp_path / 'out'

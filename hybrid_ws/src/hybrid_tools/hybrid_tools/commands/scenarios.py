@@ -51,6 +51,13 @@ def print_scenario(summary):
 def cmd_scenario(args):
     """Run a named scenario: its runs, the analysis, one figure and the numbers."""
     out = args.out
+    if args.clock == 'lockstep' and args.time_scale != 1.0:
+        raise UsageError('--time-scale applies to --clock wall only')
+    try:
+        SCENARIOS[args.name].runs(args.clock, args.time_scale)
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
+    stall_timeout(args)                          # every check before the folder is made
     check_out_dir(out, '--out')
     recs, png, js = scenario_paths(args.name, out)
     try:
@@ -58,12 +65,6 @@ def cmd_scenario(args):
             check_output(path, args.force)
     except OutputError as e:
         raise UsageError(f'--out: {e}') from None
-    if args.clock == 'lockstep' and args.time_scale != 1.0:
-        raise UsageError('--time-scale applies to --clock wall only')
-    try:
-        SCENARIOS[args.name].runs(args.clock, args.time_scale)
-    except ConfigError as e:
-        raise UsageError(str(e)) from None
     progress = None if args.json else (lambda m: print(m, file=sys.stderr, flush=True))
     summary = run_scenario(args.name, out, clock=args.clock, time_scale=args.time_scale,
                            force=args.force, progress=progress,
