@@ -8,11 +8,11 @@ they compute (in-process through ``hybrid_tools.cli.main``: quick, exit 2 and on
 """
 
 import os
-import subprocess
 
 from hybrid_common.files import OutputError, write_result, write_text
 from hybrid_tools.cli import main
 import pytest
+from tinyfs import tiny_filesystem
 
 
 def _one_line(capsys):
@@ -78,21 +78,13 @@ def test_force_never_replaces_what_is_not_a_file(tmp_path, capsys, target):
 
 def test_a_full_disk_keeps_the_old_result(tmp_path):
     # a 64 KiB file system of our own: the new result does not fit, the old one must survive
-    mnt = tmp_path / 'tiny'
-    mnt.mkdir()
-    r = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=64k', 'tmpfs', str(mnt)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs here: {r.stderr.strip()}')
-    try:
+    with tiny_filesystem(tmp_path / 'tiny', '64k') as mnt:
         out = mnt / 'atlas.json'
         write_text(str(out), '{"valid": "old"}\n')
         with pytest.raises(OutputError, match='No space left on device.*the old file is kept'):
             write_text(str(out), 'x' * 200_000, force=True)
         assert out.read_text() == '{"valid": "old"}\n'
         assert sorted(p.name for p in mnt.iterdir()) == ['atlas.json']    # no partial left
-    finally:
-        subprocess.run(['umount', '-l', str(mnt)], capture_output=True)
 
 
 def test_a_failed_writer_leaves_nothing(tmp_path):

@@ -26,6 +26,7 @@ from hybrid_tools.recording import McapScan, read_recording
 import numpy as np
 from progress import when_recorded
 import pytest
+from tinyfs import tiny_filesystem
 
 pytestmark = pytest.mark.integration
 
@@ -380,13 +381,7 @@ def test_replay_of_a_cut_file_is_honest(good, tmp_path, cut):
 
 def test_full_disk_is_one_line_and_keeps_what_was_written(tmp_path):
     # a 256 KiB file system of our own: the recorder runs out of space mid-run
-    mnt = tmp_path / 'tiny'
-    mnt.mkdir()
-    r = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=256k', 'tmpfs', str(mnt)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs here: {r.stderr.strip()}')
-    try:
+    with tiny_filesystem(tmp_path / 'tiny', '256k') as mnt:
         out = mnt / 'full.mcap'
         p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'run', '-c', 'linear',
                             '--mq', '-1', '-N', '20', '--cycles', '20', '--out', str(out)],
@@ -395,5 +390,3 @@ def test_full_disk_is_one_line_and_keeps_what_was_written(tmp_path):
         assert 'No space left on device' in p.stderr and 'Traceback' not in p.stderr
         rec = read_recording(str(out))                 # what was flushed, put in place
         assert rec.truncated and rec.counts['/plant/state'] > 0
-    finally:
-        subprocess.run(['umount', '-l', str(mnt)], capture_output=True)
