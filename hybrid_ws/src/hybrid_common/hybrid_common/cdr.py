@@ -4,7 +4,7 @@ Direct CDR decoding of the loop's messages, and encoding of the plant's states (
 The loop topics are many and simple, so the recorder (for de-duplication) and the analysis
 decode them here instead of through a generic decoder, and the recorder writes the rows of the
 lockstep state blocks as single states with :class:`JointStateEncoder`;
-``tests/test_cdr.py`` checks every decoder and the encoder against rclpy's own serializer.
+``tests/unit/test_cdr.py`` checks every decoder and the encoder against rclpy's own serializer.
 """
 
 import math

@@ -10,9 +10,9 @@ import os
 
 from ament_flake8.main import main_with_errors
 from ament_pep257.main import main as pep257_main
+from paths import REPO as ROOT
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PATHS = ['tests'] + sorted(os.path.relpath(p, ROOT)
                            for p in glob.glob(os.path.join(ROOT, 'scripts', '*.py')))
 

@@ -28,7 +28,7 @@ from progress import when_recorded
 import pytest
 from tinyfs import tiny_filesystem
 
-pytestmark = pytest.mark.integration
+pytestmark = pytest.mark.usefixtures('nodes')
 
 
 def make_run(comp='linear', n=20.0, cycles=2.0, clock='lockstep', fine=20, **kw):
@@ -227,7 +227,7 @@ def test_edited_configuration_is_a_mismatch(good, tmp_path, edit):
     assert a['verdict'] == 'MISMATCH' and a['mismatch'], a['mismatch']
 
 
-def test_a_configuration_that_is_not_an_object_is_one_line(good, tmp_path):
+def test_a_configuration_that_is_not_an_object_is_one_line(cli, good, tmp_path):
     path = str(tmp_path / 'l.mcap')
     rewrite(good, path)
     from mcap.writer import Writer                       # the same file, its config a list
@@ -238,14 +238,13 @@ def test_a_configuration_that_is_not_an_object_is_one_line(good, tmp_path):
         w.start(profile='ros2', library='test')
         w.add_metadata('hybrid_run', meta)
         w.finish()
-    p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'analyze', path],
-                       capture_output=True, text=True, timeout=60)
+    p = cli('analyze', path)
     assert p.returncode == 1 and 'internal error' not in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and 'not an object' in p.stderr
 
 
 @pytest.mark.parametrize('what', ['status', 'tail', 'head'])
-def test_missing_parts_make_the_verdict_incomplete(good, tmp_path, what):
+def test_missing_parts_make_the_verdict_incomplete(cli, good, tmp_path, what):
     n_state = read_recording(good).counts['/plant/state']
     drops = {'status': lambda m, i: m.topic == '/run/status',
              'tail': lambda m, i: m.topic == '/plant/state' and m.sequence >= n_state - 50,
@@ -256,8 +255,7 @@ def test_missing_parts_make_the_verdict_incomplete(good, tmp_path, what):
     assert a['verdict'] == 'INCOMPLETE', a['incomplete']
     if what != 'status':
         assert a['timing']['messages']['/plant/state']['lost'] in (30, 50)
-    p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'analyze', path],
-                       capture_output=True, text=True, timeout=60)
+    p = cli('analyze', path)
     assert p.returncode == 1 and 'verdict: INCOMPLETE' in p.stdout, p.stdout + p.stderr
 
 
@@ -283,7 +281,7 @@ def _records(data):
     return out
 
 
-def test_damaged_chunk_with_zeroed_crc_is_never_read_as_data(good, tmp_path):
+def test_damaged_chunk_with_zeroed_crc_is_never_read_as_data(cli, good, tmp_path):
     data = bytearray(open(good, 'rb').read())
     op, off, ln = next(r for r in _records(data) if r[0] == 0x06)        # the chunk
     data[off + 9 + 24:off + 9 + 28] = b'\0\0\0\0'                       # its CRC zeroed
@@ -291,8 +289,7 @@ def test_damaged_chunk_with_zeroed_crc_is_never_read_as_data(good, tmp_path):
     data[mid:mid + 64] = bytes(64)                                       # and damage inside
     path = tmp_path / 'z.mcap'
     path.write_bytes(bytes(data))
-    p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'analyze', str(path)],
-                       capture_output=True, text=True, timeout=60)
+    p = cli('analyze', str(path), timeout=60)
     assert p.returncode != 0 and 'Traceback' not in p.stderr
     assert 'inf' not in p.stdout and 'e+177' not in p.stdout
 
@@ -333,7 +330,7 @@ def test_recordings_from_before_the_compensator_field_still_read(good, tmp_path)
     assert a['identified']['z'] == b['identified']['z']
 
 
-def test_foreign_joint_state_layout_is_one_line(good, tmp_path):
+def test_foreign_joint_state_layout_is_one_line(cli, good, tmp_path):
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     m = JointState()
@@ -353,14 +350,13 @@ def test_foreign_joint_state_layout_is_one_line(good, tmp_path):
         cid = w.register_channel('/plant/state', 'cdr', sid)
         w.add_message(cid, log_time=1, publish_time=1, data=bad, sequence=0)
         w.finish()
-    p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'analyze', path],
-                       capture_output=True, text=True, timeout=60)
+    p = cli('analyze', path)
     assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1
     assert 'layout' in p.stderr and 'Traceback' not in p.stderr
 
 
 @pytest.mark.parametrize('cut', [0.13, 0.37, 0.55, 0.81, 0.97, -40])
-def test_replay_of_a_cut_file_is_honest(good, tmp_path, cut):
+def test_replay_of_a_cut_file_is_honest(cli, good, tmp_path, cut):
     # a fraction of the file, or (negative) that many bytes short: inside the summary, where
     # every message is still there; a cut file is exit 1 all the same (it exited 0)
     data = open(good, 'rb').read()
@@ -368,9 +364,8 @@ def test_replay_of_a_cut_file_is_honest(good, tmp_path, cut):
     path.write_bytes(data[:int(len(data) * cut)] if cut > 0 else data[:cut])
     from hybrid_tools.launch import DomainLock
     with DomainLock() as lock:
-        p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'replay', str(path), '--rate',
-                            '50', '--wait', '0', '--domain', str(lock.domain)],
-                           capture_output=True, text=True, timeout=120)
+        p = cli('replay', str(path), '--rate', '50', '--wait', '0', '--domain', str(lock.domain),
+                timeout=120)
     assert 'Traceback' not in p.stderr
     assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert 'replayed the' in p.stderr or 'nothing could be recovered' in p.stderr, p.stderr
@@ -379,13 +374,12 @@ def test_replay_of_a_cut_file_is_honest(good, tmp_path, cut):
         assert f'replayed the {n} sound messages' in p.stderr, p.stderr
 
 
-def test_full_disk_is_one_line_and_keeps_what_was_written(tmp_path):
+def test_full_disk_is_one_line_and_keeps_what_was_written(cli, tmp_path):
     # a 256 KiB file system of our own: the recorder runs out of space mid-run
     with tiny_filesystem(tmp_path / 'tiny', '256k') as mnt:
         out = mnt / 'full.mcap'
-        p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'run', '-c', 'linear',
-                            '--mq', '-1', '-N', '20', '--cycles', '20', '--out', str(out)],
-                           capture_output=True, text=True, timeout=180)
+        p = cli('run', '-c', 'linear', '--mq', '-1', '-N', '20', '--cycles', '20',
+                '--out', str(out), timeout=180)
         assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1, p.stderr
         assert 'No space left on device' in p.stderr and 'Traceback' not in p.stderr
         rec = read_recording(str(out))                 # what was flushed, put in place

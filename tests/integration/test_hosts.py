@@ -22,16 +22,12 @@ from hybrid_tools.launch import run_loop, sweep_stale_folders
 from hybrid_tools.netns import our_namespaces, sweep_stale
 from hybrid_tools.recording import read_recording
 import numpy as np
+from paths import REPO
 from progress import wait_for_states
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HAVE_NFT = shutil.which('nft') is not None
-pytestmark = [
-    pytest.mark.integration,
-    pytest.mark.skipif(os.geteuid() != 0, reason='network namespaces need root'),
-    pytest.mark.skipif(shutil.which('ip') is None, reason='iproute2 (ip) is not installed'),
-]
+pytestmark = pytest.mark.usefixtures('netns_root')
 
 
 @pytest.fixture(autouse=True)

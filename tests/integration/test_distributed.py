@@ -21,7 +21,7 @@ import numpy as np
 from progress import when_recorded
 import pytest
 
-pytestmark = pytest.mark.integration
+pytestmark = pytest.mark.usefixtures('nodes')
 
 
 def make_run(comp, mq=-1.0, n=10.0, tau=None, cycles=2.0, clock='lockstep', fine=10, **kw):

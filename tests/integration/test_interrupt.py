@@ -15,10 +15,10 @@ import sys
 import time
 
 from hybrid_tools.recording import read_recording
+from paths import REPO
 import pytest
 
-pytestmark = pytest.mark.integration
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+pytestmark = pytest.mark.usefixtures('nodes')
 GRID = ','.join(str(n) for n in range(10, 22))                 # 12 points
 
 

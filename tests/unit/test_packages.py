@@ -22,9 +22,10 @@ import xml.etree.ElementTree as ET
 
 from hybrid_common import topics as tp
 from hybrid_tools.launch import NODES
+from paths import REPO
 import pytest
 
-SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'hybrid_ws',
+SRC = os.path.join(REPO, 'hybrid_ws',
                    'src')
 PACKAGES = sorted(d for d in os.listdir(SRC) if os.path.isfile(os.path.join(SRC, d,
                                                                             'package.xml')))

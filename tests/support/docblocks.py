@@ -31,7 +31,7 @@ import pathlib
 import re
 import shlex
 
-REPO = pathlib.Path(__file__).resolve().parent.parent
+REPO = pathlib.Path(__file__).resolve().parents[2]
 #: the pages whose blocks are checked
 PAGES = ('README.md',) + tuple(sorted(str(p.relative_to(REPO))
                                       for p in (REPO / 'docs').glob('*.md')))

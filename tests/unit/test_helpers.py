@@ -9,10 +9,7 @@ grids and paper tables.
 
 import dataclasses
 import json
-import os
 import signal
-import subprocess
-import sys
 from types import SimpleNamespace
 
 from compensators import (accuracy_bound, AccuracyBound, LoopConfig, roots, stability_limit,
@@ -178,14 +175,3 @@ def test_loop_nodes_have_no_services_and_no_event_handlers(monkeypatch):
     finally:
         rclpy.try_shutdown(context=ctx)
         lock.release()
-
-
-@pytest.mark.parametrize('given,expected', [(None, '1'), ('3', '3')])
-def test_one_blas_thread_unless_the_user_set_it(given, expected):
-    env = {k: v for k, v in os.environ.items() if k != 'OPENBLAS_NUM_THREADS'}
-    if given is not None:
-        env['OPENBLAS_NUM_THREADS'] = given
-    code = ('import compensators, os, numpy; print(os.environ["OPENBLAS_NUM_THREADS"])')
-    out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
-                         check=True).stdout.split()
-    assert out == [expected]

@@ -9,12 +9,10 @@ a lockstep run with a schedule equals the reference simulation to 1e-9 for every
 compensator, and the schedule travels through the recording's metadata.
 """
 
-from compensators import ConfigError, LoopConfig, RunConfig
+from compensators import ConfigError, LoopConfig
 from compensators.loop import loop_model
 from compensators.schedule import Schedule
 from compensators.sim import simulate
-from hybrid_tools.launch import run_loop
-from hybrid_tools.recording import read_recording
 import numpy as np
 import pytest
 
@@ -89,22 +87,3 @@ def test_a_constant_schedule_is_no_schedule():
     a, b = simulate(plain, 60), simulate(flat, 60)
     for f in ('q', 'alpha', 'm', 'y'):
         assert np.array_equal(getattr(a, f), getattr(b, f))
-
-
-@pytest.mark.integration
-@pytest.mark.parametrize('comp,tau', CASES)
-def test_lockstep_run_with_a_schedule_equals_the_reference(tmp_path, comp, tau):
-    loop = LoopConfig.make(samples_per_cycle=16, compensator=comp, tau_over_t=tau,
-                           schedule=RISE)
-    run = RunConfig(loop=loop, clock='lockstep', cycles=2.0, fine_steps=10)
-    s = run_loop(run, str(tmp_path / 's.mcap'))
-    assert s['outcome'] == 'done'
-    rec = read_recording(s['file'])
-    assert rec.config == run and rec.config.loop.schedule == loop.schedule
-    out = rec.output
-    assert out['j'].size == run.n_samples
-    ref = simulate(loop, out['j'].size)
-    scale = max(np.max(np.abs(ref.q)), np.max(np.abs(ref.alpha)), 1.0)
-    for ours, theirs in ((out['Q'], ref.q), (out['alpha'], ref.alpha), (out['m'], ref.m),
-                         (out['y'], ref.y)):
-        assert np.max(np.abs(ours - theirs)) <= 1e-9 * scale

@@ -20,7 +20,7 @@ from hybrid_tools.recording import read_recording
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.integration
+pytestmark = pytest.mark.usefixtures('nodes')
 
 
 def lockstep(tmp_path, comp, mq, n, tau=None, cycles=12.0, fine=10, name='r'):

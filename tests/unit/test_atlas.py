@@ -9,11 +9,9 @@ cycle at unity damping); the export against the reference simulation (python-con
 """
 
 import json
-import os
 import runpy
-import subprocess
-import sys
 
+from cliout import one_line_usage
 from compensators.atlas import advise, atlas_grid, evaluate_point, range_values
 from compensators.config import LoopConfig
 from compensators.export import export_loop, python_control_source
@@ -25,19 +23,10 @@ import control
 import numpy as np
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-
-def hybrid(*args, timeout=120):
-    return subprocess.run([sys.executable, '-m', 'hybrid_tools', *args], capture_output=True,
-                          text=True, timeout=timeout, cwd=REPO)
-
-
-def _one_line_usage(p):
-    assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and 'Traceback' not in p.stderr, p.stderr
-    return lines[0]
+@pytest.fixture
+def hybrid(hybrid_main):
+    return hybrid_main
 
 
 def test_atlas_points_are_the_limit_and_bound_of_their_loops():
@@ -68,16 +57,16 @@ def test_the_advisor_states_the_papers_conclusion_on_the_pitch_loop():
     assert rec['period'] == pytest.approx(2 * np.pi / rec['samples_per_cycle'])
 
 
-def test_advise_json_shape_and_text():
+def test_advise_json_shape_and_text(hybrid):
     p = hybrid('advise', '--range', 'mq=-2.0:-0.2', '--points', '4', '--compensators',
-               'delay linear', '--json')
+               'delay linear', '--jobs', '1', '--json')
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert [c['name'] for c in d['compensators']] == ['delay', 'linear']
     assert set(d['compensators'][0]) >= {'name', 'stable_from', 'accurate_from', 'worst'}
     assert d['recommended']['name'] == 'linear'
     p = hybrid('advise', '--plant', 'sdof-actuator', '--range', 'zeta_n=0.02:0.1',
-               '--points', '3', '--compensators', 'delay;input')
+               '--points', '3', '--compensators', 'delay;input', '--jobs', '1')
     assert p.returncode == 0, p.stderr
     assert 'recommended:' in p.stdout
 
@@ -101,8 +90,8 @@ def test_advise_json_shape_and_text():
     (('run', '--plant', 'two-storey', '-N', '20', '--schedule', 'mq=0:-1,1:-2', '--out',
       '/tmp/never.mcap'), 'schedules are for the pitch plant'),
 ])
-def test_design_commands_refuse_bad_input_in_one_line(args, words):
-    assert words in _one_line_usage(hybrid(*args))
+def test_design_commands_refuse_bad_input_in_one_line(hybrid, args, words):
+    assert words in one_line_usage(hybrid(*args))
 
 
 def _write(tmp_path, name, text):
@@ -136,23 +125,23 @@ initial: [1, 0]
     ('just text', 'mapping'),
     ('a: [1, 2', 'not valid YAML'),
 ])
-def test_every_bad_plant_file_is_one_line_and_exit_2(tmp_path, text, words):
+def test_every_bad_plant_file_is_one_line_and_exit_2(hybrid, tmp_path, text, words):
     path = _write(tmp_path, 'p.yaml', text)
-    assert words in _one_line_usage(hybrid('roots', '--plant', path, '-N', '20'))
+    assert words in one_line_usage(hybrid('roots', '--plant', path, '-N', '20'))
 
 
-def test_a_plant_file_runs_the_model_commands(tmp_path):
+def test_a_plant_file_runs_the_model_commands(hybrid, tmp_path):
     path = _write(tmp_path, 'p.yaml', GOOD)
     p = hybrid('limit', '--plant', path, '-c', 'linear', '--json')
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)['config']['plant']
     p = hybrid('roots', '--plant', path, '--set', 'c=0.1', '-N', '20')
     assert p.returncode == 0 and 'plant spring (c=0.1)' in p.stdout, p.stderr
-    assert 'no plant file' in _one_line_usage(hybrid('roots', '--plant', str(tmp_path / 'x.yaml'),
-                                                     '-N', '20'))
+    assert 'no plant file' in one_line_usage(hybrid('roots', '--plant', str(tmp_path / 'x.yaml'),
+                                                    '-N', '20'))
     bin_path = tmp_path / 'b.yaml'
     bin_path.write_bytes(b'\xff\xfe\x00\x01')
-    assert _one_line_usage(hybrid('roots', '--plant', str(bin_path), '-N', '20'))
+    assert one_line_usage(hybrid('roots', '--plant', str(bin_path), '-N', '20'))
 
 
 @pytest.mark.parametrize('plant', tuple(PRESETS))
@@ -179,7 +168,7 @@ def test_export_loads_in_python_control_with_the_same_poles_and_response(plant, 
     assert np.max(np.abs(resp.outputs - want) / scale) < 1e-9
 
 
-def test_export_command_writes_json_and_python_without_overwriting(tmp_path):
+def test_export_command_writes_json_and_python_without_overwriting(hybrid, tmp_path):
     out = tmp_path / 'loop.json'
     p = hybrid('export', '--format', 'json', '--plant', 'motor-load', '-N', '40', '-c',
                'input', '--out', str(out))
@@ -188,8 +177,8 @@ def test_export_command_writes_json_and_python_without_overwriting(tmp_path):
     assert d['dt'] == pytest.approx(2 * np.pi / (PRESETS['motor-load'].resolve().wn * 40))
     assert len(d['closed_loop']['A']) == len(d['closed_loop']['states'])
     before = out.read_text()
-    assert 'exists' in _one_line_usage(hybrid('export', '--plant', 'motor-load', '-N', '40',
-                                              '--out', str(out)))
+    assert 'exists' in one_line_usage(hybrid('export', '--plant', 'motor-load', '-N', '40',
+                                             '--out', str(out)))
     assert out.read_text() == before
     py = tmp_path / 'loop.py'
     p = hybrid('export', '--mq', '-1', '-N', '20', '-c', 'linear', '--out', str(py))
@@ -198,22 +187,7 @@ def test_export_command_writes_json_and_python_without_overwriting(tmp_path):
     assert ns['closed_loop'].nstates == len(ns['x0'])
 
 
-def test_atlas_command_writes_table_and_figures(tmp_path):
-    out = tmp_path / 'atlas'
-    p = hybrid('atlas', '--values=-1.5,-0.5', '--taus', '0.5,1', '--compensators',
-               'delay linear', '--out', str(out), '--jobs', '2', '--json')
-    assert p.returncode == 0, p.stderr
-    d = json.loads(p.stdout)
-    assert len(d['points']) == 2 * 2 * 2
-    assert (out / 'atlas.json').is_file() and (out / 'atlas_limits.png').stat().st_size > 1000
-    assert (out / 'atlas_map.png').is_file()
-    one = next(q for q in d['points'] if q['compensator'] == 'linear' and q['value'] == -0.5
-               and q['tau_over_t'] == 1.0)
-    cfg = LoopConfig.make(mq=-0.5, samples_per_cycle=20, compensator='linear')
-    assert one['limit'] == stability_limit(cfg).samples_per_cycle
-
-
-def test_a_run_file_names_the_plant_and_its_parameters(tmp_path):
+def test_a_run_file_names_the_plant_and_its_parameters(hybrid, tmp_path):
     from hybrid_tools.runfile import load_run_file
     path = tmp_path / 'run.yaml'
     path.write_text('plant: two-storey\nset: {k2: 2.0e7, c2: 1.0e4}\nsamples_per_cycle: 40\n')
@@ -221,40 +195,14 @@ def test_a_run_file_names_the_plant_and_its_parameters(tmp_path):
     assert words == ['--plant=two-storey', '--set=k2=2.0e7', '--set=c2=1.0e4',
                      '--samples-per-cycle=40']
     path.write_text('plant: two-storey\nset: 3\n')
-    assert 'mapping' in _one_line_usage(hybrid('run', '--config', str(path), '--out',
-                                               str(tmp_path / 'x.mcap')))
-
-
-def test_the_measured_column_confirms_limits_with_real_runs(tmp_path):
-    # pitch, M_Q = -1 and -0.5, tau = T: each limit bracketed by lockstep runs of the
-    # distributed loop at 0.9 and 1.1 times it; the analysis of each recording must find the
-    # run below unstable and the run above stable (the exact model's limit, measured)
-    out = tmp_path / 'atlas'
-    args = ('atlas', '--values=-1,-0.5', '--compensators', 'delay;linear', '--measured',
-            '--cycles', '12', '--fine-steps', '10', '--out', str(out))
-    p = hybrid(*args, timeout=600)
-    assert p.returncode == 0, p.stderr
-    assert '4 of 4 limits confirmed' in p.stdout and '0 run(s) failed' in p.stdout
-    table = json.loads((out / 'atlas.json').read_text())
-    assert table['measured']['margin'] == 0.1
-    for d in table['points']:
-        m = d['measured']
-        assert m['agrees'] is True
-        assert m['below']['stable'] is False and m['above']['stable'] is True
-        assert m['below']['n'] == pytest.approx(0.9 * d['limit'], rel=1e-12)
-        assert m['above']['n'] == pytest.approx(1.1 * d['limit'], rel=1e-12)
-        assert os.path.exists(m['below']['file']) and os.path.exists(m['above']['file'])
-        assert m['below']['analytic_radius'] > 1.0 > m['above']['analytic_radius']
-    # the recordings are never overwritten without --force
-    again = hybrid(*args)
-    line = _one_line_usage(again)
-    assert 'exists' in line and '--out' in line
+    assert 'mapping' in one_line_usage(hybrid('run', '--config', str(path), '--out',
+                                              str(tmp_path / 'x.mcap')))
 
 
 @pytest.mark.parametrize('extra, words', [(('--margin', '0.9'), '--margin must be'),
                                           (('--cycles', '-1'), '--measured'),
                                           (('--scheduler', 'nowhere'), 'tcp://HOST:PORT')])
-def test_atlas_measured_options_are_checked_before_anything_runs(tmp_path, extra, words):
+def test_atlas_measured_options_are_checked_before_anything_runs(hybrid, tmp_path, extra, words):
     p = hybrid('atlas', '--values=-1', '--measured', *extra, '--out', str(tmp_path / 'a'))
-    assert words in _one_line_usage(p)
+    assert words in one_line_usage(p)
     assert not (tmp_path / 'a' / 'runs').exists()

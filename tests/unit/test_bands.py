@@ -7,8 +7,6 @@ stability limit (both bisected to 0.005 samples/cycle, so they agree to 0.01).
 """
 
 import json
-import subprocess
-import sys
 
 from compensators import LoopConfig, stability_limit, unstable_bands
 from compensators.loop import eigenvalues
@@ -42,14 +40,11 @@ def test_bands_are_where_the_loop_is_unstable(plant, comp, tau, kw):
         assert len(bands) > 1            # the 28 Hz shaft resonance aliases in and out
 
 
-def test_limit_states_a_band_that_ends():
-    p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'limit', '--plant', 'motor-load',
-                        '-c', 'delay', '--tau-over-t', '2'], capture_output=True, text=True,
-                       timeout=60)
+def test_limit_states_a_band_that_ends(hybrid_main):
+    p = hybrid_main('limit', '--plant', 'motor-load', '-c', 'delay', '--tau-over-t', '2')
     assert p.returncode == 0, p.stderr
     assert 'not unstable at every lower rate: unstable in 88.05-289.48, ' in p.stdout
-    q = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'limit', '--mq', '-1', '-c',
-                        'linear', '--json'], capture_output=True, text=True, timeout=60)
+    q = hybrid_main('limit', '--mq', '-1', '-c', 'linear', '--json')
     d = json.loads(q.stdout)
     assert d['unstable_bands'][0][0] == 2.0 and abs(d['unstable_bands'][0][1] - 13.925) < 0.01
 

@@ -9,7 +9,6 @@ on a worker is reported failed while the others complete.
 
 import json
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -18,9 +17,11 @@ import time
 
 from hybrid_tools.recording import read_recording
 import numpy as np
+from paths import REPO
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+pytestmark = pytest.mark.usefixtures('nodes')
+
 SWEEP = ('sweep', '--mq', '-1', '-c', 'linear', '--cycles', '1.5', '--fine-steps', '4')
 
 
@@ -29,23 +30,15 @@ def hybrid(*args, timeout=300):
                           text=True, timeout=timeout, cwd=REPO)
 
 
-@pytest.fixture(scope='module')
-def cluster():
-    from distributed import LocalCluster
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as c:
-        yield c.scheduler_address
-
-
 def _table(out):
     d = json.loads((out / 'sweep.json').read_text())
     keep = ('n', 'outcome', 'stable', 'verdict', 'identified_radius', 'analytic_radius', 'error')
     return [{k: r.get(k) for k in keep} for r in d['results']], d
 
 
-def test_a_sweep_on_a_dask_cluster_gives_the_local_table(tmp_path, cluster):
+def test_a_sweep_on_a_dask_cluster_gives_the_local_table(tmp_path, dask_cluster):
     grid = ('--samples-per-cycle', '12,14,16')
-    p = hybrid(*SWEEP, *grid, '--scheduler', cluster, '--out', str(tmp_path / 'remote'))
+    p = hybrid(*SWEEP, *grid, '--scheduler', dask_cluster, '--out', str(tmp_path / 'remote'))
     assert p.returncode == 0, p.stderr
     q = hybrid(*SWEEP, *grid, '--out', str(tmp_path / 'local'))
     assert q.returncode == 0, q.stderr
@@ -61,10 +54,11 @@ def test_a_sweep_on_a_dask_cluster_gives_the_local_table(tmp_path, cluster):
         assert np.array_equal(a.state['alpha'], b.state['alpha'])
 
 
-def test_a_failed_point_on_a_worker_is_reported_and_the_sweep_goes_on(tmp_path, cluster):
+def test_a_failed_point_on_a_worker_is_reported_and_the_sweep_goes_on(tmp_path, dask_cluster):
     # at 3 samples per cycle a 1.5-cycle run has 5 samples: too few to analyse
     out = tmp_path / 'mixed'
-    p = hybrid(*SWEEP, '--samples-per-cycle', '3,14', '--scheduler', cluster, '--out', str(out))
+    p = hybrid(*SWEEP, '--samples-per-cycle', '3,14', '--scheduler', dask_cluster,
+               '--out', str(out))
     assert p.returncode == 1, p.stderr
     last = p.stderr.strip().splitlines()[-1]
     assert '1 run(s) of the sweep failed: ' in last and 'at least 8 are needed' in last, last
@@ -112,9 +106,7 @@ def _stop(procs):
             p.wait()
 
 
-@pytest.mark.integration
-@pytest.mark.skipif(os.geteuid() != 0, reason='network namespaces need root')
-@pytest.mark.skipif(shutil.which('ip') is None, reason='iproute2 (ip) is not installed')
+@pytest.mark.usefixtures('netns_root')
 def test_the_readme_cluster_on_hosts_of_their_own(tmp_path):
     # the README's recipe as a user takes it: scripts/hybrid-scheduler on one host,
     # scripts/hybrid-worker on two more, `scripts/hybrid sweep --scheduler` from a fourth; each
@@ -175,7 +167,6 @@ def _free_port():
         return s.getsockname()[1]
 
 
-@pytest.mark.integration
 def test_kept_recordings_exist_and_a_lost_worker_is_named(tmp_path):
     # the scripts' cluster on this host: --no-fetch leaves each recording on the worker at the
     # path the table gives (it named a folder already removed); then the only worker dies in

@@ -19,9 +19,10 @@ from hybrid_tools.launch import run_loop
 from hybrid_tools.pool import LoopPool
 from hybrid_tools.recording import read_recording
 import numpy as np
+from paths import REPO
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+pytestmark = pytest.mark.usefixtures('nodes')
 
 
 def make(comp='linear', n=20.0, cycles=2.0, fine=10, **kw):

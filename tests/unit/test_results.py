@@ -9,10 +9,9 @@ they compute (in-process through ``hybrid_tools.cli.main``: quick, exit 2 and on
 
 import os
 
-from hybrid_common.files import OutputError, write_result, write_text
+from hybrid_common.files import write_result
 from hybrid_tools.cli import main
 import pytest
-from tinyfs import tiny_filesystem
 
 
 def _one_line(capsys):
@@ -42,8 +41,8 @@ def test_atlas_with_force_replaces_its_files_whole(tmp_path, capsys):
     out = tmp_path / 'out'
     out.mkdir()
     (out / 'atlas.json').write_text('old')
-    assert main(['atlas', '--values=-2:-0.2:3', '--compensators', 'delay', '--force',
-                 '--out', str(out)]) == 0
+    assert main(['atlas', '--values=-2:-0.2:3', '--compensators', 'delay', '--jobs', '1',
+                 '--force', '--out', str(out)]) == 0
     assert (out / 'atlas.json').read_text().startswith('{')
     assert not [p for p in out.iterdir() if p.name.endswith('.part')]
 
@@ -74,17 +73,6 @@ def test_force_never_replaces_what_is_not_a_file(tmp_path, capsys, target):
                  '--force']) == 2
     assert 'is not a regular file' in _one_line(capsys)
     assert os.path.exists(target) and not os.path.isfile(target)
-
-
-def test_a_full_disk_keeps_the_old_result(tmp_path):
-    # a 64 KiB file system of our own: the new result does not fit, the old one must survive
-    with tiny_filesystem(tmp_path / 'tiny', '64k') as mnt:
-        out = mnt / 'atlas.json'
-        write_text(str(out), '{"valid": "old"}\n')
-        with pytest.raises(OutputError, match='No space left on device.*the old file is kept'):
-            write_text(str(out), 'x' * 200_000, force=True)
-        assert out.read_text() == '{"valid": "old"}\n'
-        assert sorted(p.name for p in mnt.iterdir()) == ['atlas.json']    # no partial left
 
 
 def test_a_failed_writer_leaves_nothing(tmp_path):

@@ -8,8 +8,6 @@ has exactly one period more margin than the same plain loop delayed by one perio
 """
 
 import json
-import subprocess
-import sys
 
 from compensators import LoopConfig, roots
 from compensators.rates import delay_margin
@@ -83,19 +81,16 @@ def test_unstable_or_never_unstable():
     assert robust.extra_delay_s is None
 
 
-def test_margin_command_json():
-    p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'margin', '--mq', '-1', '-N', '20',
-                        '-c', 'linear', '--json'], capture_output=True, text=True, timeout=60)
+def test_margin_command_json(hybrid_main):
+    p = hybrid_main('margin', '--mq', '-1', '-N', '20', '-c', 'linear', '--json')
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert d['extra_delay_over_t'] == pytest.approx(1.5807, abs=1e-3)
     assert d['extra_delay_s'] == pytest.approx(d['extra_delay_over_t'] * d['period'])
-    p = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'margin', '--mq', '-1', '-N', '20',
-                        '--all', '--json'], capture_output=True, text=True, timeout=120)
+    p = hybrid_main('margin', '--mq', '-1', '-N', '20', '--all', '--json')
     rows = json.loads(p.stdout)['margins']
     by = {r['compensator']: r for r in rows}
     assert by['quadratic']['extra_delay_over_t'] == 0.0 and not by['quadratic']['nominal_stable']
     assert by['corrected:mq=-1.0,ma=-1.0']['extra_delay_over_t'] is None
-    bad = subprocess.run([sys.executable, '-m', 'hybrid_tools', 'margin', '--mq', '-1'],
-                         capture_output=True, text=True, timeout=60)
+    bad = hybrid_main('margin', '--mq', '-1')
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1

@@ -2,20 +2,16 @@
 
 import json
 import os
-import subprocess
-import sys
 
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+@pytest.fixture
+def hybrid(hybrid_main):
+    return hybrid_main
 
 
-def hybrid(*args, timeout=60):
-    return subprocess.run([sys.executable, '-m', 'hybrid_tools', *args], capture_output=True,
-                          text=True, timeout=timeout, cwd=REPO)
-
-
-def test_roots_json_shape():
+def test_roots_json_shape(hybrid):
     p = hybrid('roots', '--mq', '-1', '--samples-per-cycle', '10', '--compensator', 'linear',
                '--json')
     assert p.returncode == 0, p.stderr
@@ -26,14 +22,14 @@ def test_roots_json_shape():
     assert d['stable'] is False          # 10 < 13.9 samples/cycle: unstable (model.md)
 
 
-def test_limit_json_and_null_when_stable():
+def test_limit_json_and_null_when_stable(hybrid):
     d = json.loads(hybrid('limit', '--mq', '-1', '-c', 'linear', '--json').stdout)
     assert 13.0 < d['samples_per_cycle'] < 14.5 and 2.5 < d['frequency'] < 2.9
     d = json.loads(hybrid('limit', '--mq', '-1', '-c', 'corrected', '--json').stdout)
     assert d['samples_per_cycle'] is None and d['frequency'] is None
 
 
-def test_bound_and_text_outputs():
+def test_bound_and_text_outputs(hybrid):
     p = hybrid('bound', '--mq', '-1', '-c', 'ideal', '--json')
     assert p.returncode == 0
     assert 15 < json.loads(p.stdout)['samples_per_cycle'] < 25
@@ -41,21 +37,21 @@ def test_bound_and_text_outputs():
     assert p.returncode == 0 and 'principal' in p.stdout and 'extra' in p.stdout
 
 
-def test_locus_writes_png(tmp_path):
+def test_locus_writes_png(hybrid, tmp_path):
     out = tmp_path / 'l.png'
     p = hybrid('locus', '-c', 'linear', '--out', str(out))
     assert p.returncode == 0, p.stderr
     assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
-def test_filter_json():
+def test_filter_json(hybrid):
     # linear predictor [2.5, -1.5]: noise gain 8.5, Nyquist gain 4 (hand computed)
     d = json.loads(hybrid('filter', '-c', 'linear', '--json').stdout)
     assert d['noise_gain'] == pytest.approx(8.5) and d['nyquist_gain'] == pytest.approx(4.0)
     assert d['gain'][0] == pytest.approx(1.0) and d['gain'][-1] == pytest.approx(4.0)
 
 
-def test_compare_json():
+def test_compare_json(hybrid):
     d = json.loads(hybrid('compare', '--mqs', '-1.0', '--json').stdout)
     by = {r['name']: r for r in d}
     # case III limit as in test_paper; the exact corrected-inputs model is stable everywhere
@@ -110,7 +106,7 @@ BAD = [
 
 
 @pytest.mark.parametrize('args,needle', BAD)
-def test_bad_input(args, needle):
+def test_bad_input(hybrid, args, needle):
     p = hybrid(*args)
     assert p.returncode == 2, (p.stdout, p.stderr)
     err = p.stderr.strip()
@@ -158,12 +154,12 @@ RUN_BAD = [
 
 
 @pytest.mark.parametrize('args,needle', RUN_BAD)
-def test_bad_run_sweep_replay_input(args, needle):
+def test_bad_run_sweep_replay_input(hybrid, args, needle):
     p = hybrid(*args)
     assert p.returncode in (1, 2), (p.stdout, p.stderr)
     err = p.stderr.strip()
     assert 'Traceback' not in p.stderr and len(err.splitlines()) == 1, err
-    assert needle.lower() in err.lower()
+    assert 'internal error' not in err and needle.lower() in err.lower()
 
 
 def test_hosts_netns_without_root_is_one_line_exit_2(monkeypatch, capsys, tmp_path):
@@ -181,7 +177,7 @@ def test_hosts_netns_without_root_is_one_line_exit_2(monkeypatch, capsys, tmp_pa
                                          ('outage=3', 'T:D'), ('rate=fast', 'bits/s'),
                                          ('dir=up', 'link dir'), ('bogus=1', 'unknown link'),
                                          ('loss=1,loss=2', 'twice')])
-def test_bad_link_faults(link, needle):
+def test_bad_link_faults(hybrid, link, needle):
     p = hybrid('run', '--mq', '-1', '-N', '12', '--hosts', 'netns', '--link', link, '--out',
                'x.mcap')
     assert p.returncode == 2 and needle in p.stderr, p.stderr
@@ -213,37 +209,7 @@ def test_an_unknown_option_is_still_an_option():
         build_parser().parse_args(['compare', '-q'])
 
 
-def test_a_negative_list_as_printed_in_the_readme():
+def test_a_negative_list_as_printed_in_the_readme(hybrid):
     p = hybrid('compare', '--mqs', '-0.2,-1.0,-2.0', '--json')
     assert p.returncode == 0, p.stderr
     assert {row['mq'] for row in json.loads(p.stdout)} == {-0.2, -1.0, -2.0}
-
-
-def _stderr_on_a_terminal(args, cwd):
-    """Run ``hybrid ARGS`` with standard error on a pseudo-terminal; (rc, stdout, stderr)."""
-    import pty
-    master, slave = pty.openpty()
-    p = subprocess.Popen([sys.executable, '-m', 'hybrid_tools', *args], stdout=subprocess.PIPE,
-                         stderr=slave, cwd=cwd)
-    os.close(slave)
-    err = b''
-    while True:
-        try:
-            chunk = os.read(master, 4096)
-        except OSError:                  # the terminal's other end closed: the command ended
-            break
-        if not chunk:
-            break
-        err += chunk
-    out = p.communicate(timeout=120)[0]
-    os.close(master)
-    return p.returncode, out.decode(), err.decode()
-
-
-def test_atlas_shows_progress_on_a_terminal_only(tmp_path):
-    args = ['atlas', '--values=-2:-0.2:3', '--compensators', 'delay;linear', '--out']
-    rc, out, err = _stderr_on_a_terminal(args + [str(tmp_path / 'a')], tmp_path)
-    assert rc == 0, err
-    assert '\rpoints [' in err and '6/6' in err
-    p = hybrid(*args, str(tmp_path / 'b'))
-    assert p.returncode == 0 and 'points [' not in p.stderr
