@@ -24,6 +24,7 @@ import time
 
 from compensators import LoopConfig, roots, RunConfig, stability_limit
 from compensators.guard import GuardSettings, StabilityGuard
+from compensators.search import bisect
 from compensators.sim import simulate
 from hybrid_tools.analysis import guard_final, timing
 from hybrid_tools.launch import run_loop
@@ -76,9 +77,7 @@ def replay_cost(rec):
 
 
 def crossing(loop, lo, hi):
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if roots(loop.at(mid)).stable else (lo, mid)
+    lo, hi = bisect(lambda t: not roots(loop.at(t)).stable, lo, hi, steps=50)
     return 0.5 * (lo + hi)
 
 

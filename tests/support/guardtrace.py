@@ -4,6 +4,7 @@ import math
 
 from compensators import roots
 from compensators.guard import StabilityGuard
+from compensators.search import bisect
 from compensators.sim import simulate
 
 
@@ -23,10 +24,5 @@ def run_guard(loop, n, **kw):
 def crossing(loop, t_lo, t_hi):
     """Problem time at which the exact model at the scheduled gains turns unstable."""
     assert roots(loop.at(t_lo)).stable and not roots(loop.at(t_hi)).stable
-    for _ in range(50):
-        mid = 0.5 * (t_lo + t_hi)
-        if roots(loop.at(mid)).stable:
-            t_lo = mid
-        else:
-            t_hi = mid
+    t_lo, t_hi = bisect(lambda t: not roots(loop.at(t)).stable, t_lo, t_hi, steps=50)
     return 0.5 * (t_lo + t_hi)

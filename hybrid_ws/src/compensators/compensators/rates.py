@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from .loop import eigenvalues, z_to_s
+from .search import bisect
 
 __all__ = ['AccuracyBound', 'accuracy_bound', 'complex_pairs', 'delay_margin', 'DelayMargin',
            'Locus', 'locus', 'MAX_EXTRA_DELAY', 'N_MAX', 'N_MIN', 'principal_measures', 'Roots',
@@ -291,13 +292,8 @@ def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues)
         return StabilityLimit(stable_everywhere=True, **rng)
     if i == 0:
         return StabilityLimit(unstable_everywhere=True, **rng)
-    lo, hi = grid[i], grid[i - 1]            # unstable at lo, stable at hi
-    while hi - lo > tol:
-        mid = 0.5 * (lo + hi)
-        if _radius(cfg, mid, solve)[0] >= 1.0:
-            lo = mid
-        else:
-            hi = mid
+    # stable at grid[i - 1], unstable at grid[i] (the rate falls along the grid)
+    hi, lo = bisect(lambda n: _radius(cfg, n, solve)[0] >= 1.0, grid[i - 1], grid[i], tol=tol)
     n_cross = 0.5 * (lo + hi)
     t = _periods(cfg, [n_cross])
     z = solve(cfg, t)[0]
@@ -327,13 +323,7 @@ def unstable_bands(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues):
                                for k in range(0, grid.size, _SCAN_BLOCK)])
 
     def edge(stable_n, unstable_n):
-        a, b = stable_n, unstable_n
-        while abs(a - b) > tol:
-            mid = 0.5 * (a + b)
-            if _radius(cfg, mid, solve)[0] >= 1.0:
-                b = mid
-            else:
-                a = mid
+        a, b = bisect(lambda n: _radius(cfg, n, solve)[0] >= 1.0, stable_n, unstable_n, tol=tol)
         return float(0.5 * (a + b))
 
     bands, high = [], (float(n_max) if unstable[0] else None)
@@ -569,12 +559,7 @@ def delay_margin(cfg, max_extra=MAX_EXTRA_DELAY, step=0.02, tol=1e-5):
         lo = float(x)
     if hi is None:
         return DelayMargin(max_extra=float(max_extra))
-    while hi - lo > tol:
-        mid = 0.5 * (lo + hi)
-        if radius(mid)[0] >= 1.0:
-            hi = mid
-        else:
-            lo = mid
+    lo, hi = bisect(lambda x: radius(x)[0] >= 1.0, lo, hi, tol=tol)
     x = 0.5 * (lo + hi)
     _, z = radius(hi)
     zc = z[int(np.argmax(np.abs(z)))]

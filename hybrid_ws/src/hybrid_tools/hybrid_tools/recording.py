@@ -27,15 +27,52 @@ from zstandard import ZstdError
 
 from .errors import ToolError
 
-__all__ = ['Recording', 'RecordingError', 'read_recording', 'scan_messages', 'McapScan']
+__all__ = ['LayoutDamage', 'McapScan', 'Recording', 'RecordingError', 'read_recording',
+           'scan_messages']
 
 MAGIC = b'\x89MCAP0\r\n'
 #: no record of ours is near this large; a longer length field is damage
 RECORD_LIMIT = 64 << 20
-#: what reading damaged bytes raises: the mcap reader's own errors, short reads, bad lengths
-#: and text, and the decompressors' errors (lz4's are RuntimeErrors)
-DAMAGE = (McapError, struct.error, ValueError, EOFError, OSError, KeyError, UnicodeDecodeError,
-          IndexError, MemoryError, StopIteration, RuntimeError, ZstdError)
+
+
+class LayoutDamage(McapError):
+    """A length or offset in the file points outside it: the file's layout is damaged."""
+
+
+#: what the file's CRCs and layout raise when its bytes are damaged: the mcap reader's own
+#: errors (its CRC checks and :class:`LayoutDamage` included), short reads, malformed numbers
+#: and text, I/O errors, and zstd's.  Nothing else: a ``KeyError`` or ``IndexError`` is a defect
+#: of ours and must not be reported as a damaged recording.  lz4 reports damage as a
+#: ``RuntimeError`` of its own (:func:`_lz4_damage` tells it from any other).
+DAMAGE = (McapError, struct.error, ValueError, EOFError, OSError, UnicodeDecodeError,
+          StopIteration, ZstdError)
+
+
+def _lz4_damage(e):
+    return isinstance(e, RuntimeError) and str(e).startswith('LZ4F_')
+
+
+class _Bounded:
+    """A binary stream that refuses a read past its end: a length field the file cannot hold."""
+
+    def __init__(self, fh, size):
+        self.fh, self.size = fh, size
+
+    @classmethod
+    def of_bytes(cls, data):
+        return cls(io.BytesIO(data), len(data))
+
+    def read(self, n=-1):
+        pos = self.fh.tell()
+        if n is not None and n > self.size - pos:
+            raise LayoutDamage(f'a record of {n} bytes at byte {pos} runs past the end')
+        return self.fh.read(n)
+
+    def tell(self):
+        return self.fh.tell()
+
+    def seek(self, offset, whence=os.SEEK_SET):
+        return self.fh.seek(offset, whence)
 
 
 class RecordingError(ToolError):
@@ -82,7 +119,7 @@ class McapScan:
         self._bad_chunks = 0
         self._check_file()
         with open(path, 'rb') as fh:
-            self._stream(fh)
+            self._stream(_Bounded(fh, os.fstat(fh.fileno()).st_size))
 
     def _check_file(self):
         path = self.path
@@ -125,7 +162,7 @@ class McapScan:
                 self.problems.append(f'index damaged ({type(e).__name__} in the summary): all '
                                      f'{len(self.messages)} messages read')
                 return
-            where = f'at byte {fh.tell()}' if not fh.closed else ''
+            where = f'at byte {fh.tell()}'
             self.problems.append(f'file ends early or is damaged {where} '
                                  f'({type(e).__name__})'.replace('  ', ' '))
         self._recover(fh)
@@ -160,7 +197,9 @@ class McapScan:
             self.truncated = True
             self.problems.append('a chunk fails its CRC: its messages were skipped')
             return
-        except DAMAGE as e:
+        except (*DAMAGE, RuntimeError) as e:
+            if not isinstance(e, DAMAGE) and not _lz4_damage(e):
+                raise
             self._bad_chunks += 1
             self.truncated = True
             self.problems.append(f'a chunk cannot be decompressed ({type(e).__name__}): its '
@@ -185,15 +224,16 @@ class McapScan:
             tail = fh.read(8 + 29)
             if tail[-8:] != MAGIC or tail[0] != 0x02:
                 raise ValueError('no footer')
-            reader = StreamReader(io.BytesIO(tail[:-8] + MAGIC), skip_magic=True)
+            reader = StreamReader(_Bounded.of_bytes(tail[:-8] + MAGIC), skip_magic=True)
             footer = next(iter(reader.records))
             if not isinstance(footer, Footer) or footer.summary_start == 0:
                 raise ValueError('no summary')
+            if not 0 < footer.summary_start < fh.size - 8:
+                raise LayoutDamage(f'the summary starts at byte {footer.summary_start}')
             fh.seek(footer.summary_start)
-            size = os.fstat(fh.fileno()).st_size - footer.summary_start - 8
-            summary = fh.read(size) + MAGIC
+            summary = fh.read(fh.size - footer.summary_start - 8) + MAGIC
             idx, stats = [], None
-            for r in StreamReader(io.BytesIO(summary), skip_magic=True,
+            for r in StreamReader(_Bounded.of_bytes(summary), skip_magic=True,
                                   record_size_limit=RECORD_LIMIT).records:
                 if isinstance(r, ChunkIndex):
                     idx.append(r)
@@ -212,9 +252,12 @@ class McapScan:
             if key in self._chunks_read:
                 continue
             try:
+                if not 0 < ci.chunk_start_offset < fh.size:
+                    raise LayoutDamage(f'a chunk indexed at byte {ci.chunk_start_offset}')
                 fh.seek(ci.chunk_start_offset)
                 raw = fh.read(ci.chunk_length)
-                rec = next(iter(StreamReader(io.BytesIO(raw + _FOOTER_STUB), skip_magic=True,
+                rec = next(iter(StreamReader(_Bounded.of_bytes(raw + _FOOTER_STUB),
+                                             skip_magic=True,
                                              emit_chunks=True,
                                              record_size_limit=RECORD_LIMIT).records))
                 self._chunk(rec)
