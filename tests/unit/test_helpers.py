@@ -14,6 +14,7 @@ from types import SimpleNamespace
 
 from compensators import (accuracy_bound, AccuracyBound, LoopConfig, roots, stability_limit,
                           StabilityLimit)
+from hybrid_common import exits
 from hybrid_common import topics as tp
 from hybrid_common.ros import pack, TOPIC_QOS
 from hybrid_recorder.schema import full_definition, qos_yaml
@@ -130,9 +131,9 @@ def test_measured_values_go_to_the_rows_of_their_case(monkeypatch, tmp_path):
 def test_exit_descriptions():
     assert describe_exit(None) == 'still running'
     assert describe_exit(-signal.SIGKILL) == 'killed by SIGKILL'
-    assert describe_exit(tp.EXIT_OVERLOAD) == 'exit status 3 (overload)'
-    assert describe_exit(tp.EXIT_SIGNAL) == 'exit status 130 (stopped by a signal)'
-    assert describe_exit(tp.EXIT_DONE) == 'exit status 0'
+    assert describe_exit(exits.EXIT_OVERLOAD) == 'exit status 3 (overload)'
+    assert describe_exit(exits.EXIT_SIGNAL) == 'exit status 130 (stopped by a signal)'
+    assert describe_exit(exits.EXIT_DONE) == 'exit status 0'
     assert describe_exit(77) == 'exit status 77'
 
 

@@ -16,18 +16,16 @@ import sys
 import threading
 import time
 
-from compensators import ConfigError
 from compensators.sim import AnalogPlant
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from hybrid_common import exits
 from hybrid_common import topics as tp
+from hybrid_common.exits import EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_node_parameters, declare_run_config, DIAG_QOS,
-                               init_or_report, LATCHED_QOS, LOOP_QOS, loop_reader_qos, LoopNode,
-                               make_process_realtime, make_thread_realtime, pack, status_json,
-                               unpack)
-from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER, EXIT_SIGNAL
+from hybrid_common.ros import (declare_node_parameters, declare_run_config, DIAG_QOS, LATCHED_QOS,
+                               LOOP_QOS, loop_reader_qos, LoopNode, make_process_realtime,
+                               make_thread_realtime, pack, run_node, status_json, unpack)
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
@@ -319,7 +317,7 @@ class AnalogPlantNode(LoopNode):
             self.get_logger().warning(f'stopped by the stability guard (ALARM on sample {j} '
                                       f'at t = {t:.6g})')
             self.publish_status('guard_stop', clock=clock, alarm_j=j, alarm_t=t)
-            return tp.EXIT_GUARD_STOP
+            return exits.EXIT_GUARD_STOP
         self.publish_status('done', clock=clock)
         return EXIT_DONE
 
@@ -430,32 +428,15 @@ class AnalogPlantNode(LoopNode):
         return self.result if self.result is not None else 1
 
 
-def main(args=None):
-    if not init_or_report(tp.PLANT, args):
-        return EXIT_BAD_PARAM
-    node = None
-    code = 1
-    try:
-        node = AnalogPlantNode()
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        node.wait_for_peers(ex)
-        code = node.run_lockstep(ex) if node.run.clock == 'lockstep' else node.run_wall(ex)
-        node.flush_publishers()
-    except ConfigError as e:
-        print(f'{tp.PLANT}: error: {e}', file=sys.stderr)
-        code = EXIT_BAD_PARAM
-    except PeerTimeout as e:
-        print(f'{tp.PLANT}: error: {e}', file=sys.stderr)
-        code = EXIT_PEER
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = EXIT_SIGNAL
-    finally:
-        if node is not None:
-            node.progress.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
+def _run(node, ex):
+    node.wait_for_peers(ex)
+    code = node.run_lockstep(ex) if node.run.clock == 'lockstep' else node.run_wall(ex)
+    node.flush_publishers()
     return code
+
+
+def main(args=None):
+    return run_node(tp.PLANT, AnalogPlantNode, args, run=_run, errors={PeerTimeout: EXIT_PEER})
 
 
 if __name__ == '__main__':

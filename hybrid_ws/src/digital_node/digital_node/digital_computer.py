@@ -26,19 +26,16 @@ import sys
 import threading
 import time
 
-from compensators import ConfigError
 from compensators.sim import DigitalComputer
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
+from hybrid_common.exits import EXIT_DONE, EXIT_SIGNAL
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone, init_or_report,
-                               LATCHED_QOS, LOOP_QOS, loop_reader_qos, LoopNode,
-                               make_process_realtime, make_thread_realtime, pack, status_json,
-                               unpack)
-from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
+from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone, LATCHED_QOS,
+                               LOOP_QOS, loop_reader_qos, LoopNode, make_process_realtime,
+                               make_thread_realtime, pack, run_node, status_json, unpack)
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -369,42 +366,31 @@ class DigitalComputerNode(LoopNode):
         self.pub_diag.publish(arr)
 
 
-def main(args=None):
-    if not init_or_report(tp.COMPUTER, args):
-        return EXIT_BAD_PARAM
-    node = None
-    code = EXIT_DONE
+def _run(node, ex):
+    if node.run.clock == 'wall':
+        node.start_wall()
+    ex.spin()
+    # spin() returns when a signal shut the context down, or when a node started without a
+    # supervisor ended itself after the run
+    return EXIT_DONE if node.exited_alone else EXIT_SIGNAL
+
+
+def _finish(node, code):
+    # stop and join the frame thread before the last report and the destruction
+    node.stopped = True
+    if node.thread is not None:
+        node.thread.join(timeout=5.0)
     try:
-        node = DigitalComputerNode()
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        if node.run.clock == 'wall':
-            node.start_wall()
-        ex.spin()
-        # spin() returns when a signal shut the context down, or when a node started
-        # without a supervisor ended itself after the run
-        code = EXIT_DONE if node.exited_alone else EXIT_SIGNAL
-    except ConfigError as e:
-        print(f'{tp.COMPUTER}: error: {e}', file=sys.stderr)
-        code = EXIT_BAD_PARAM
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = EXIT_SIGNAL          # stopped by a signal (the normal end of a run)
-    finally:
-        if node is not None:
-            # stop and join the frame thread before the last report and the destruction
-            node.stopped = True
-            if node.thread is not None:
-                node.thread.join(timeout=5.0)
-            node.progress.stop()
-            try:
-                node.publish_diag()
-            except RuntimeError:      # the context may already be shut down
-                pass
-            if node.io_node is not None:
-                node.io_node.destroy_node()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        node.publish_diag()
+    except RuntimeError:              # the context may already be shut down
+        pass
+    if node.io_node is not None:
+        node.io_node.destroy_node()
     return code
+
+
+def main(args=None):
+    return run_node(tp.COMPUTER, DigitalComputerNode, args, run=_run, finish=_finish)
 
 
 if __name__ == '__main__':

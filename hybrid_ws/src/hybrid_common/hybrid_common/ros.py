@@ -9,13 +9,16 @@ import time
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.params import LOOP_FIELDS, Param, RUN_FIELDS, RUN_PARAMETERS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from . import exits
 from . import topics as tp
 
 #: loop topics: reliable, deep queue; transient local, so that a peer that lost its match
@@ -193,7 +196,6 @@ def init_or_report(name, args=None):
     dies) and shortens the interpreter's thread switch interval so that the real-time frame
     threads get the interpreter promptly when their deadline comes.
     """
-    import rclpy
     die_with_parent()
     sys.setswitchinterval(2e-4)
     try:
@@ -202,6 +204,54 @@ def init_or_report(name, args=None):
     except (RuntimeError, ValueError) as e:   # every rclpy init error is a RuntimeError
         print(f'{name}: error: ' + ' '.join(str(e).split())[:300], file=sys.stderr)
         return False
+
+
+def run_node(name, make, args=None, run=None, finish=None, errors=None):
+    """
+    Run a node process's whole life and return its exit status (the pattern every node shares).
+
+    ``rclpy.init`` first (bad ``--ros-args``: one line, :data:`~exits.EXIT_BAD_PARAM`), then
+    ``make()`` builds the node and ``run(node, executor)`` returns the status.  By default it
+    spins until the context shuts down: :data:`~exits.EXIT_DONE` when the node ended itself
+    (``node.exited_alone``), :data:`~exits.EXIT_SIGNAL` when a signal or the supervisor
+    ended it.  ``finish(node, code)`` tears down what the node started (threads, files) before
+    the node is destroyed and may change the status (a recording that could not be closed).
+
+    A :class:`~compensators.ConfigError` is one line and ``EXIT_BAD_PARAM``; ``errors`` maps
+    other exception types to a status (an exception without a message was reported where it
+    was raised).  Ctrl-C and an external shutdown are ``EXIT_SIGNAL``.  Anything else is a
+    defect and keeps its traceback.
+    """
+    if not init_or_report(name, args):
+        return exits.EXIT_BAD_PARAM
+    table = {ConfigError: exits.EXIT_BAD_PARAM, **(errors or {})}
+    node = None
+    code = exits.EXIT_FAILED
+    try:
+        node = make()
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        code = (run or _spin_until_shutdown)(node, ex)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = exits.EXIT_SIGNAL
+    except tuple(table) as e:
+        code = next(c for kind, c in table.items() if isinstance(e, kind))
+        if str(e):
+            print(f'{name}: error: {e}', file=sys.stderr)
+    finally:
+        if node is not None:
+            node.progress.stop()
+            if finish is not None:
+                code = finish(node, code)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _spin_until_shutdown(node, ex):
+    ex.spin()
+    # spin() returns when a signal shut the context down, or when the node ended itself
+    return exits.EXIT_DONE if getattr(node, 'exited_alone', False) else exits.EXIT_SIGNAL
 
 
 def die_with_parent():
@@ -221,7 +271,7 @@ def die_with_parent():
     except (OSError, AttributeError):
         return
     if str(os.getppid()) != parent:
-        sys.exit(tp.EXIT_SIGNAL)
+        sys.exit(exits.EXIT_SIGNAL)
 
 
 def make_thread_realtime(priority=20):

@@ -6,6 +6,8 @@ Loop values travel in ``sensor_msgs/msg/JointState``: ``name`` labels every entr
 per-publisher counter from which a lost or reordered message is detected.
 """
 
+from . import exits
+
 #: ROS node names of a run's processes (each is also the executable's and the module's name)
 PLANT = 'analog_plant'
 COMPUTER = 'digital_computer'
@@ -114,20 +116,9 @@ RUN_DOMAINS = range(1, 101)
 #: environment variable by which a supervisor tells its node processes its pid
 PARENT_ENV = 'HYBRID_PARENT_PID'
 
-# exit statuses of the node processes
-EXIT_DONE = 0
-EXIT_FAILED = 1
-EXIT_BAD_PARAM = 2
-EXIT_OVERLOAD = 3
-EXIT_PEER = 4
-EXIT_GUARD_STOP = 5
-EXIT_SIGNAL = 130
-EXIT_MEANING = {EXIT_DONE: 'run complete', EXIT_FAILED: 'failed', EXIT_BAD_PARAM: 'bad parameter',
-                EXIT_OVERLOAD: 'overload', EXIT_PEER: 'peer not responding',
-                EXIT_GUARD_STOP: 'stopped by the stability guard',
-                EXIT_SIGNAL: 'stopped by a signal'}
 #: the plant's end-of-run states and the exit status that goes with each
-PLANT_FINAL = {'done': EXIT_DONE, 'overload': EXIT_OVERLOAD, 'guard_stop': EXIT_GUARD_STOP}
+PLANT_FINAL = {'done': exits.EXIT_DONE, 'overload': exits.EXIT_OVERLOAD,
+               'guard_stop': exits.EXIT_GUARD_STOP}
 
 
 def is_plant_final(status):

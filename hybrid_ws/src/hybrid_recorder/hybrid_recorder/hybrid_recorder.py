@@ -28,14 +28,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from hybrid_common import topics as tp
 from hybrid_common.cdr import (CdrError, decode_clock, decode_joint_state, decode_string,
                                JointStateEncoder, PositionReader)
+from hybrid_common.exits import EXIT_DONE, EXIT_FAILED
 from hybrid_common.files import finalize, open_partial, OutputError, partial_path
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_node_parameters, declare_run_config, init_or_report,
-                               LATCHED_QOS, LoopNode, pack, TOPIC_QOS)
-from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_FAILED, EXIT_SIGNAL
+from hybrid_common.ros import (declare_node_parameters, declare_run_config, LATCHED_QOS, LoopNode,
+                               pack, run_node, TOPIC_QOS)
 from mcap.writer import CompressionType, Writer
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
@@ -50,7 +48,12 @@ _ACK_EVERY = 200
 
 
 class WriteFailed(RuntimeError):
-    """The recording could not be written (disk full, I/O error)."""
+    """
+    The recording could not be written (disk full, I/O error); it ends the node.
+
+    It carries no message of its own: the reason is in ``node.failed``, and :meth:`close`
+    reports it once, with where what was written is.
+    """
 
 
 class HybridRecorderNode(LoopNode):
@@ -59,6 +62,7 @@ class HybridRecorderNode(LoopNode):
     def __init__(self):
         super().__init__(tp.RECORDER)
         self.run, self.run_id, progress = declare_run_config(self)
+        self.exited_alone = False       # set when the recorder ends itself after the run
         layouts = tp.layouts(self.run.loop.model.states)
         self.seq_at = {topic: fields.index('seq') for topic, fields in layouts.items()}
         self.state_layout = layouts[tp.STATE]
@@ -172,7 +176,7 @@ class HybridRecorderNode(LoopNode):
                                     sequence=self.counts[topic])
         except OSError as e:
             self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
-            raise WriteFailed(self.failed) from None
+            raise WriteFailed() from None
         self.counts[topic] += 1
 
     def _new_seq(self, topic, seq):
@@ -238,7 +242,7 @@ class HybridRecorderNode(LoopNode):
                 self.writer.flush()
             except OSError as e:
                 self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
-                raise WriteFailed(self.failed) from None
+                raise WriteFailed() from None
 
     def missing(self):
         """Return what the recording still lacks of what the publishers said they sent (dict)."""
@@ -259,7 +263,8 @@ class HybridRecorderNode(LoopNode):
                                           '(digital final report '
                                           f'{"received" if self.final_digital else "missing"}); '
                                           'closing anyway')
-            raise SystemExit(EXIT_DONE)
+            self.exited_alone = True
+            self.context.try_shutdown()
 
     def close(self):
         """Finish the file and put it in place; returns an exit status."""
@@ -299,36 +304,16 @@ class HybridRecorderNode(LoopNode):
         return code
 
 
+def _finish(node, code):
+    closed = node.close()
+    return code if closed == EXIT_DONE else closed
+
+
 def main(args=None):
-    if not init_or_report(tp.RECORDER, args):
-        return EXIT_BAD_PARAM
-    node = None
-    code = EXIT_DONE
-    try:
-        node = HybridRecorderNode()
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        ex.spin()
-        # spin() also returns (rather than raising) when a signal shut the context down; the
-        # recorder's own end is the SystemExit below, so a return is a signal
-        code = EXIT_SIGNAL
-    except ConfigError as e:
-        print(f'{tp.RECORDER}: error: {e}', file=sys.stderr)
-        code = EXIT_BAD_PARAM
-    except WriteFailed:
-        code = EXIT_FAILED
-    except SystemExit as e:
-        code = int(e.code or 0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = EXIT_SIGNAL  # stopped by a signal before the run ended (the file is complete)
-    finally:
-        if node is not None:
-            node.progress.stop()
-            closed = node.close()
-            code = code if closed == EXIT_DONE else closed
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    # the recorder ends itself once the run's final reports are in (exited_alone: status 0);
+    # a return of spin() before that is a signal, and the file is complete either way
+    return run_node(tp.RECORDER, HybridRecorderNode, args, finish=_finish,
+                    errors={WriteFailed: EXIT_FAILED})
 
 
 if __name__ == '__main__':

@@ -8,9 +8,11 @@ something that started (a run, a damaged recording) with one line and exit statu
 import os
 import sys
 
+from hybrid_common.exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE
+
 from .args import Parser
 from .commands import GROUPS
-from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, ToolError, UsageError
+from .errors import ToolError, UsageError
 from .runfile import expand_config
 
 __all__ = ['build_parser', 'main']

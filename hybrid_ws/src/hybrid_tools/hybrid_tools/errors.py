@@ -2,18 +2,10 @@
 Errors that the command line reports as one line (never a traceback).
 
 ``UsageError`` exits with status 2, every ``ToolError`` with status 1
-(:data:`EXIT_USAGE`, :data:`EXIT_FAILED`).
+(``EXIT_USAGE``, ``EXIT_FAILED``; the statuses live in :mod:`hybrid_common.exits`).
 """
 
-__all__ = ['EXIT_FAILED', 'EXIT_INTERRUPTED', 'EXIT_USAGE', 'RunFailed', 'RunIncomplete',
-           'ToolError', 'UsageError']
-
-#: exit status of the ``hybrid`` command for bad input
-EXIT_USAGE = 2
-#: exit status for something that started and failed
-EXIT_FAILED = 1
-#: exit status after Ctrl-C
-EXIT_INTERRUPTED = 130
+__all__ = ['RunFailed', 'RunIncomplete', 'ToolError', 'UsageError']
 
 
 class UsageError(Exception):

@@ -27,6 +27,7 @@ import threading
 import time
 
 from compensators import RunConfig
+from hybrid_common import exits
 from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
 from hybrid_common.files import (check_output, finalize, OutputError, partial_in_use,
@@ -185,8 +186,8 @@ def describe_exit(code):
             return f'killed by {signal.Signals(-code).name}'
         except ValueError:
             return f'killed by signal {-code}'
-    if code in tp.EXIT_MEANING and code != tp.EXIT_DONE:
-        return f'exit status {code} ({tp.EXIT_MEANING[code]})'
+    if code in exits.EXIT_MEANING and code != exits.EXIT_DONE:
+        return f'exit status {code} ({exits.EXIT_MEANING[code]})'
     return f'exit status {code}'
 
 
@@ -406,7 +407,7 @@ def _run(run, out, logs_at, tmp, params, t_start, domain, on_start, force, stall
             # another run's: ours created one only if it got past its parameters, and a
             # partial still locked belongs to a live recorder)
             rec_p = procs.get(tp.RECORDER)
-            if rec_p is not None and rec_p.returncode != tp.EXIT_BAD_PARAM and \
+            if rec_p is not None and rec_p.returncode != exits.EXIT_BAD_PARAM and \
                     os.path.lexists(partial_path(out)) and not partial_in_use(partial_path(out)):
                 try:
                     finalize(out, force)
@@ -570,11 +571,11 @@ def _supervise(procs, logs, tmp, stall_timeout):
                 continue
             if name == tp.PLANT and code in tp.PLANT_FINAL.values():
                 continue
-            if name == tp.RECORDER and code == tp.EXIT_DONE:  # it closes itself at the end
+            if name == tp.RECORDER and code == exits.EXIT_DONE:  # it closes itself at the end
                 continue
             why = _last_error(logs[name])
             how = describe_exit(code) + (' before the run finished'
-                                         if code in (tp.EXIT_DONE, tp.EXIT_SIGNAL) else '')
+                                         if code in (exits.EXIT_DONE, exits.EXIT_SIGNAL) else '')
             return {'outcome': 'failed', 'reason': f'{name} {how}' + (f': {why}' if why else '')}
         if plant.poll() in tp.PLANT_FINAL.values():
             break
@@ -591,7 +592,7 @@ def _supervise(procs, logs, tmp, stall_timeout):
         time.sleep(0.02)
     if rec.poll() is None:
         stop_process(rec)
-    if rec.returncode != tp.EXIT_DONE:
+    if rec.returncode != exits.EXIT_DONE:
         return {'outcome': 'failed', 'reason': f'{tp.RECORDER} {describe_exit(rec.returncode)}: '
                                                f'{_last_error(logs[tp.RECORDER])}'}
     return {'outcome': outcome}

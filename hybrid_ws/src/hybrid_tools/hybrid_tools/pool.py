@@ -20,14 +20,15 @@ import subprocess
 import sys
 import time
 
+from hybrid_common import exits
 from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
 
 __all__ = ['LoopPool', 'ServedRun']
 
 #: how each node ends a run the normal way (any other ending replaces the pool's processes)
-_STOPPED = {tp.EXIT_SIGNAL, tp.EXIT_DONE}
-NORMAL_END = {tp.PLANT: set(tp.PLANT_FINAL.values()), tp.RECORDER: {tp.EXIT_DONE},
+_STOPPED = {exits.EXIT_SIGNAL, exits.EXIT_DONE}
+NORMAL_END = {tp.PLANT: set(tp.PLANT_FINAL.values()), tp.RECORDER: {exits.EXIT_DONE},
               tp.COMPUTER: _STOPPED, tp.GUARD: _STOPPED, tp.LINK: _STOPPED}
 
 

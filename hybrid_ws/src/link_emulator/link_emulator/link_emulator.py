@@ -19,11 +19,8 @@ import time
 from compensators import ConfigError
 from hybrid_common import topics as tp
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import declare_run_config, init_or_report, LOOP_QOS, LoopNode
-from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
+from hybrid_common.ros import declare_run_config, LOOP_QOS, LoopNode, run_node
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
 
@@ -99,29 +96,13 @@ class LinkEmulatorNode(LoopNode):
         self.thread.join(timeout=5.0)
 
 
-def main(args=None):
-    if not init_or_report(tp.LINK, args):
-        return EXIT_BAD_PARAM
-    node = None
-    code = EXIT_DONE
-    try:
-        node = LinkEmulatorNode()
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        ex.spin()
-        code = EXIT_SIGNAL          # spin() returns when a signal shut the context down
-    except ConfigError as e:
-        print(f'{tp.LINK}: error: {e}', file=sys.stderr)
-        code = EXIT_BAD_PARAM
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = EXIT_SIGNAL          # stopped by a signal (the normal end of a run)
-    finally:
-        if node is not None:
-            node.stop()
-            node.progress.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
+def _finish(node, code):
+    node.stop()
     return code
+
+
+def main(args=None):
+    return run_node(tp.LINK, LinkEmulatorNode, args, finish=_finish)
 
 
 if __name__ == '__main__':

@@ -24,16 +24,13 @@ import math
 import sys
 import time
 
-from compensators import ConfigError
 from compensators.guard import GuardSettings, LEVELS, StabilityGuard
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
+from hybrid_common.exits import EXIT_BAD_PARAM
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone, init_or_report,
-                               LATCHED_QOS, LOOP_QOS, LoopNode, pack, status_json, unpack)
-from hybrid_common.topics import EXIT_BAD_PARAM, EXIT_DONE, EXIT_SIGNAL
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone, LATCHED_QOS,
+                               LOOP_QOS, LoopNode, pack, run_node, status_json, unpack)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -157,29 +154,8 @@ def _percentiles(name, values):
 
 
 def main(args=None):
-    if not init_or_report(tp.GUARD, args):
-        return EXIT_BAD_PARAM
-    node = None
-    code = EXIT_DONE
-    try:
-        node = StabilityGuardNode()
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        ex.spin()
-        # spin() returns when a signal shut the context down, or when a node started
-        # without a supervisor ended itself after the run
-        code = EXIT_DONE if node.exited_alone else EXIT_SIGNAL
-    except (ConfigError, ValueError) as e:
-        print(f'{tp.GUARD}: error: {e}', file=sys.stderr)
-        code = EXIT_BAD_PARAM
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = EXIT_SIGNAL          # stopped by a signal (the normal end of a run)
-    finally:
-        if node is not None:
-            node.progress.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    # a guard setting out of range is a ValueError of compensators.guard: a bad parameter
+    return run_node(tp.GUARD, StabilityGuardNode, args, errors={ValueError: EXIT_BAD_PARAM})
 
 
 if __name__ == '__main__':

@@ -3,13 +3,14 @@
 import json
 import math
 
+from hybrid_common.exits import EXIT_FAILED
 from hybrid_common.files import OutputError
 from hybrid_common.topics import DOMAIN_RANGE
 import numpy as np
 
 from ..analysis import analyze, is_verdict, timing_counts
 from ..args import check_png
-from ..errors import EXIT_FAILED, ToolError, UsageError
+from ..errors import ToolError, UsageError
 from ..figures import run_figure
 from ..recording import read_recording
 from ..replay import replay
