@@ -24,8 +24,9 @@ import tempfile
 from compensators import LoopConfig, RunConfig
 from compensators.link import LinkFaults
 from hybrid_tools.faults import LinkFaultsApplied
-from hybrid_tools.launch import DomainLock, netns_env, ros_env, run_loop
+from hybrid_tools.launch import netns_env, run_loop
 from hybrid_tools.netns import Netns
+from hybrid_tools.processes import DomainLock, ros_env
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SECONDS = 5.0

@@ -25,7 +25,8 @@ from compensators import LoopConfig, RunConfig
 from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
 from hybrid_tools.analysis import timing
-from hybrid_tools.launch import DomainLock, ros_env, run_loop
+from hybrid_tools.launch import run_loop
+from hybrid_tools.processes import DomainLock, ros_env
 from hybrid_tools.recording import read_recording
 import numpy as np
 

@@ -216,7 +216,7 @@ def test_replay_republishes(good_recording, wall_recording, which, monkeypatch):
     import rclpy
     from sensor_msgs.msg import JointState
     from hybrid_common.ros import LOOP_QOS
-    from hybrid_tools.launch import DomainLock
+    from hybrid_tools.processes import DomainLock
     with DomainLock() as lock:
         monkeypatch.setenv('ROS_DOMAIN_ID', str(lock.domain))
         monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

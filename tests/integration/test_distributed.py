@@ -15,7 +15,8 @@ import time
 from compensators import LoopConfig, RunConfig
 from compensators.sim import simulate
 from hybrid_common import topics as tp
-from hybrid_tools.launch import run_loop, RunFailed
+from hybrid_tools.errors import RunFailed
+from hybrid_tools.launch import run_loop
 from hybrid_tools.recording import read_recording
 import numpy as np
 from progress import when_recorded

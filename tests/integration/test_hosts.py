@@ -18,8 +18,9 @@ import time
 
 from compensators import LoopConfig, RunConfig
 from compensators.sim import simulate
-from hybrid_tools.launch import run_loop, sweep_stale_folders
+from hybrid_tools.launch import run_loop
 from hybrid_tools.netns import our_namespaces, sweep_stale
+from hybrid_tools.processes import sweep_stale_folders
 from hybrid_tools.recording import read_recording
 import numpy as np
 from paths import REPO
@@ -185,7 +186,7 @@ def test_a_session_of_nodes_started_on_their_own_hosts(tmp_path):
     # every node ended by itself, with success
     assert {r: q.returncode for r, q in procs.items()} == dict.fromkeys(procs, 0)
     rec = read_recording(str(record))
-    from hybrid_tools.launch import check_outcome
+    from hybrid_tools.outcome import check_outcome
     assert check_outcome(rec.config, rec) == []
     _matches_reference(rec, rec.config.loop)
 

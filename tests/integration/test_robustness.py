@@ -20,8 +20,10 @@ from compensators import LoopConfig, RunConfig
 from compensators.sim import simulate
 from hybrid_common.files import OutputError
 from hybrid_tools.analysis import analyze
+from hybrid_tools.errors import RunFailed, RunIncomplete
 from hybrid_tools.integrity import sequence_check
-from hybrid_tools.launch import check_outcome, run_loop, RunFailed, RunIncomplete
+from hybrid_tools.launch import run_loop
+from hybrid_tools.outcome import check_outcome
 from hybrid_tools.recording import McapScan, read_recording
 import numpy as np
 from progress import when_recorded
@@ -362,7 +364,7 @@ def test_replay_of_a_cut_file_is_honest(cli, good, tmp_path, cut):
     data = open(good, 'rb').read()
     path = tmp_path / 'cut.mcap'
     path.write_bytes(data[:int(len(data) * cut)] if cut > 0 else data[:cut])
-    from hybrid_tools.launch import DomainLock
+    from hybrid_tools.processes import DomainLock
     with DomainLock() as lock:
         p = cli('replay', str(path), '--rate', '50', '--wait', '0', '--domain', str(lock.domain),
                 timeout=120)

@@ -21,7 +21,7 @@ from hybrid_recorder.schema import full_definition, qos_yaml
 from hybrid_tools import paper
 from hybrid_tools.args import mq_list, parse_grid
 from hybrid_tools.errors import ToolError, UsageError
-from hybrid_tools.launch import describe_exit
+from hybrid_tools.processes import describe_exit
 from mcap_ros2.decoder import DecoderFactory
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
@@ -150,7 +150,7 @@ def test_a_failed_run_ends_a_measurement(monkeypatch, tmp_path):
 def test_loop_nodes_have_no_services_and_no_event_handlers(monkeypatch):
     # a run's nodes: nothing a run does not use in every wait of their executors
     from hybrid_common.ros import LoopNode
-    from hybrid_tools.launch import DomainLock
+    from hybrid_tools.processes import DomainLock
     import rclpy
     from rclpy.context import Context
     from sensor_msgs.msg import JointState

@@ -11,7 +11,10 @@ Rules checked:
 * every third-party or ROS import of a package's code is an ``exec_depend`` of its
   ``package.xml``, and every import of its ``test/`` a ``test_depend``;
 * each node's executable, module file and ROS node name are one name, and its class is
-  that name in CamelCase plus ``Node``.
+  that name in CamelCase plus ``Node``;
+* inside ``hybrid_tools`` the command-line layer (:data:`COMMAND_LINE`: the parser, the
+  options, the commands) sits on top: no other module imports it or raises its
+  ``UsageError`` (a lower module says what is wrong; the command line turns it into exit 2).
 """
 
 import ast
@@ -21,7 +24,6 @@ import sys
 import xml.etree.ElementTree as ET
 
 from hybrid_common import topics as tp
-from hybrid_tools.launch import NODES
 from paths import REPO
 import pytest
 
@@ -40,6 +42,10 @@ ALLOWED = {
     'link_emulator': {'compensators', 'hybrid_common'},
     'hybrid_tools': {'compensators', 'hybrid_common'},
 }
+#: the modules of hybrid_tools' command-line layer (options, validators, the commands)
+COMMAND_LINE = ('hybrid_tools.cli', 'hybrid_tools.commands', 'hybrid_tools.args',
+                'hybrid_tools.runfile', 'hybrid_tools.plantfile', 'hybrid_tools.startnode',
+                'hybrid_tools.__main__')
 #: Python import name -> the manifest key that provides it (where the two differ)
 MANIFEST_KEY = {'numpy': 'python3-numpy', 'matplotlib': 'python3-matplotlib',
                 'mcap': 'python3-mcap', 'mcap_ros2': 'python3-mcap-ros2-support',
@@ -153,6 +159,30 @@ def test_packages_import_downwards_only():
     assert wrong == []
 
 
+def _in_command_line(mod):
+    return any(mod == m or mod.startswith(m + '.') for m in COMMAND_LINE)
+
+
+def test_hybrid_tools_command_line_is_the_top_layer():
+    wrong = []
+    for mod, edges in _graph().items():
+        if mod.startswith('hybrid_tools') and not _in_command_line(mod):
+            wrong += [f'{mod} imports {e}' for e in sorted(edges) if _in_command_line(e)]
+            tree = ast.parse(open(ALL_MODULES[mod], encoding='utf-8').read())
+            wrong += [f"{mod} line {n.lineno}: UsageError is the command line's" for n in
+                      ast.walk(tree) if isinstance(n, ast.Name) and n.id == 'UsageError'
+                      and not mod.endswith('.errors')]
+    assert wrong == []
+
+
+def test_the_layer_check_finds_a_violation(monkeypatch):
+    graph = _graph()
+    graph['hybrid_tools.launch'] = graph['hybrid_tools.launch'] | {'hybrid_tools.args'}
+    monkeypatch.setattr(sys.modules[__name__], '_graph', lambda: graph)
+    with pytest.raises(AssertionError, match='launch imports hybrid_tools.args'):
+        test_hybrid_tools_command_line_is_the_top_layer()
+
+
 def _manifest(pkg):
     root = ET.parse(os.path.join(SRC, pkg, 'package.xml')).getroot()
     assert root.get('format') == '3', f'{pkg}: package.xml format 3'
@@ -191,7 +221,7 @@ def test_every_import_is_declared(pkg):
         assert linter in test_deps, f'{pkg}: test_depend {linter}'
 
 
-@pytest.mark.parametrize('name,module', NODES)
+@pytest.mark.parametrize('name,module', tp.NODE_MODULES)
 def test_node_names_agree(name, module):
     pkg, mod = module.split('.')
     assert mod == name                                  # module file = node name

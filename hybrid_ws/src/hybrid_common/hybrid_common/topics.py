@@ -15,6 +15,16 @@ RECORDER = 'hybrid_recorder'
 GUARD = 'stability_guard'
 LINK = 'link_emulator'
 
+#: the processes of a run, in start order: ROS node name (= executable = module name), module
+NODE_MODULES = ((RECORDER, 'hybrid_recorder.hybrid_recorder'),
+                (GUARD, 'stability_guard.stability_guard'),
+                (LINK, 'link_emulator.link_emulator'),
+                (COMPUTER, 'digital_node.digital_computer'),
+                (PLANT, 'analog_node.analog_plant'))
+#: each node's role: its host (network namespace) with ``--hosts netns``, and the name
+#: ``scripts/start-node ROLE`` takes on a machine of its own
+ROLE = {PLANT: 'plant', COMPUTER: 'computer', RECORDER: 'recorder', GUARD: 'guard', LINK: 'link'}
+
 STATE = '/plant/state'
 #: lockstep: the plant's fine-step states in blocks, one block per sample interval (every row
 #: a state in the ``/plant/state`` layout, ``name`` the layout once, ``position`` the rows one

@@ -17,17 +17,14 @@ from compensators.plant import PRESETS
 from hybrid_common.files import check_output, check_result, OutputError, probe_writable
 
 from .errors import UsageError
-from .netns import require_netns
+from .netns import netns_unavailable
 from .plantfile import load_plant, parse_sets
+from .supervise import STALL_RANGE, STALL_TIMEOUT
 
 __all__ = ['add_grid_options', 'add_loop_options', 'add_run_options', 'check_out_dir',
            'check_png', 'check_recording_out', 'check_results', 'loop_config_from_args',
-           'mq_list', 'number', 'parse_grid', 'Parser', 'run_config_from_args', 'stall_timeout',
-           'STALL_TIMEOUT']
+           'mq_list', 'number', 'parse_grid', 'Parser', 'run_config_from_args', 'stall_timeout']
 
-#: seconds without progress after which a process of a run is declared stalled
-STALL_TIMEOUT = 60.0
-STALL_RANGE = (1.0, 86400.0)
 #: most points a sweep grid may have
 MAX_GRID_POINTS = 500
 
@@ -205,8 +202,9 @@ def run_config_from_args(args):
                         loop_reader=args.loop_reader)
     except ConfigError as e:
         raise UsageError(str(e)) from None
-    if run.hosts == 'netns':
-        require_netns()
+    why = netns_unavailable() if run.hosts == 'netns' else None
+    if why:
+        raise UsageError(f'--hosts netns {why}')
     return run
 
 

@@ -26,11 +26,12 @@ from compensators import RunConfig, stability_limit
 from hybrid_common.files import OutputError, partial_in_use, partial_path, write_result
 
 from .analysis import analyze, is_verdict
-from .args import STALL_TIMEOUT
 from .errors import ToolError
-from .launch import private_folder, run_loop
+from .launch import run_loop
 from .meter import Meter
 from .pool import LoopPool
+from .processes import private_folder
+from .supervise import STALL_TIMEOUT
 
 __all__ = ['bracket_path', 'bracketed', 'CampaignInterrupted', 'cluster_point', 'failure_summary',
            'interpolated_limit', 'measure_atlas', 'measured_limit', 'point_path', 'run_points',

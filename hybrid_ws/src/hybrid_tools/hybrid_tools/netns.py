@@ -16,9 +16,11 @@ import re
 import shutil
 import subprocess
 
-from .errors import RunFailed, UsageError
+from hybrid_common import topics as tp
 
-__all__ = ['HOST_NAMES', 'Netns', 'NetnsError', 'our_namespaces', 'require_netns', 'SUBNET',
+from .errors import RunFailed
+
+__all__ = ['HOST_NAMES', 'Netns', 'NetnsError', 'netns_unavailable', 'our_namespaces', 'SUBNET',
            'sweep_stale']
 
 #: the addresses the hosts get: 198.18.<slot>.<k>/24 (the benchmarking range, RFC 2544)
@@ -27,19 +29,20 @@ SUBNET = '198.18.0.0/15'
 PREFIX = 'hyb-'
 _NAME = re.compile(r'^hyb-(\d+)-([a-z]+)$')
 #: host names in address order (k = index + 1)
-HOST_NAMES = ('plant', 'computer', 'recorder', 'guard', 'link')
+HOST_NAMES = tuple(tp.ROLE.values())
 
 
 class NetnsError(RunFailed):
     """A namespace, link or rule could not be made (what was made is removed again)."""
 
 
-def require_netns():
-    """Refuse, as a usage error, where namespaces cannot be made (not root, no ``ip``)."""
+def netns_unavailable():
+    """Say why namespaces cannot be made here (not root, no ``ip``), or None if they can."""
     if os.geteuid() != 0:
-        raise UsageError('--hosts netns needs root (it makes network namespaces and links)')
+        return 'needs root (it makes network namespaces and links)'
     if shutil.which('ip') is None:
-        raise UsageError("--hosts netns needs the 'ip' command (iproute2)")
+        return "needs the 'ip' command (iproute2)"
+    return None
 
 
 def _ip(*args, check=True):

@@ -102,7 +102,7 @@ class LoopPool:
     """
 
     def __init__(self):
-        from .launch import DomainLock, private_folder, ros_env
+        from .processes import DomainLock, private_folder, ros_env
         self.lock = DomainLock()
         self.domain = self.lock.domain
         self.folder = private_folder('pool')

@@ -17,15 +17,14 @@ import tempfile
 from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
 
-from .launch import NODES
 from .yamlfile import load_yaml, YamlRefused
 
 __all__ = ['main', 'ROLES']
 
 #: a parameters file is a few dozen lines
 MAX_PARAMS_BYTES = 1 << 20
-#: role name -> (node name, module)
-ROLES = {'plant': tp.PLANT, 'computer': tp.COMPUTER, 'recorder': tp.RECORDER, 'guard': tp.GUARD}
+#: role name -> node name (``topics.ROLE``); the link emulator runs inside ``--hosts netns`` only
+ROLES = {role: node for node, role in tp.ROLE.items() if node != tp.LINK}
 
 
 def _fail(msg):
@@ -87,7 +86,7 @@ def main(argv=None):
     lo, hi = tp.DOMAIN_RANGE
     if not lo <= domain <= hi:
         return _fail(f'--domain must be {lo}..{hi}, got {domain}')
-    module = dict(NODES)[ROLES[args.role]]
+    module = dict(tp.NODE_MODULES)[ROLES[args.role]]
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST' if args.localhost else 'SUBNET'
