@@ -24,6 +24,7 @@ import time
 
 from compensators import LoopConfig, roots, RunConfig, stability_limit
 from compensators.guard import GuardSettings, StabilityGuard
+from compensators.schedule import HELICOPTER
 from compensators.search import bisect
 from compensators.sim import simulate
 from hybrid_tools.analysis import guard_final, timing
@@ -31,7 +32,6 @@ from hybrid_tools.launch import run_loop
 from hybrid_tools.recording import read_recording
 import numpy as np
 
-HELICOPTER = 'mq=0:-0.2,40:-0.2,80:-1.0'
 COMPENSATORS = ('delay', 'linear', 'quadratic', 'miura-iwata', 'foh', 'input',
                 'munroe:taps=4,degree=2', 'corrected:mq=0,ma=-0.5', 'coeffs:1.8,-0.8')
 

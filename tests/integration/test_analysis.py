@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 
+from cases import ANALYSED
 from compensators import LoopConfig, roots, RunConfig, stability_limit
 from compensators.identify import identify_modes
 from hybrid_tools.analysis import analyze
@@ -69,10 +70,7 @@ def test_lockstep_sweep_locates_case3_boundary(tmp_path):
     assert meas is not None and abs(meas - ana) <= 1.0
 
 
-ALL = [('ideal', None, 12.0), ('delay', 1.0, 40.0), ('linear', 1.0, 20.0),
-       ('quadratic', 0.4, 30.0), ('munroe:taps=4,degree=2', 1.0, 60.0),
-       ('coeffs:1.8,-0.8', 1.0, 20.0), ('miura-iwata', 1.0, 20.0), ('foh', 0.5, 20.0),
-       ('input', 1.0, 20.0), ('corrected:mq=-0.6,ma=-0.7', 1.5, 10.0)]
+ALL = ANALYSED
 
 
 @pytest.mark.parametrize('comp,tau,n', ALL)

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 
+from cases import LOCKSTEP
 from compensators import LoopConfig, RunConfig
 from compensators.sim import simulate
 from hybrid_common import topics as tp
@@ -42,9 +43,7 @@ def check_matches_reference(rec, loop):
         assert np.max(np.abs(ours - theirs)) <= 1e-9 * scale
 
 
-CASES = [('ideal', None), ('delay', 1.0), ('linear', 1.0), ('quadratic', 0.4),
-         ('munroe:taps=4,degree=2', 2.3), ('coeffs:1.8,-0.8', 1.0), ('miura-iwata', 1.0),
-         ('foh', 0.5), ('input', 1.0), ('corrected:mq=-0.6,ma=-0.7', 1.5)]
+CASES = LOCKSTEP
 
 
 @pytest.mark.parametrize('comp,tau', CASES)

@@ -11,8 +11,6 @@ from hybrid_tools.recording import read_recording
 import numpy as np
 import pytest
 
-HELICOPTER = 'mq=0:-0.2,40:-0.2,80:-1.0'
-
 
 @pytest.mark.usefixtures('nodes')
 def test_helicopter_scenario_end_to_end(cli, tmp_path):

@@ -1,7 +1,9 @@
 """The stability guard as a node: guarded lockstep and wall runs, the stop policy."""
 
 
+from cases import GUARDED
 from compensators import LoopConfig, RunConfig, stability_limit
+from compensators.schedule import HELICOPTER
 from guardtrace import crossing, run_guard
 from hybrid_tools.analysis import analyze, guard_events
 from hybrid_tools.launch import run_loop
@@ -9,10 +11,7 @@ from hybrid_tools.recording import read_recording
 import numpy as np
 import pytest
 
-HELICOPTER = 'mq=0:-0.2,40:-0.2,80:-1.0'
-COMPENSATORS = [('delay', 1.0), ('linear', 1.0), ('quadratic', 1.0), ('miura-iwata', 1.0),
-                ('foh', 1.0), ('input', 1.0), ('munroe:taps=4,degree=2', 2.0),
-                ('corrected:mq=0,ma=-0.5', 1.0)]
+COMPENSATORS = GUARDED
 
 
 def _guarded(tmp_path, name, loop, **kw):

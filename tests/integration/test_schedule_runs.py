@@ -1,5 +1,6 @@
 """Scheduled plant parameters in lockstep runs: the recording equals the reference."""
 
+from cases import SCHEDULED
 from compensators import LoopConfig, RunConfig
 from compensators.sim import simulate
 from hybrid_tools.launch import run_loop
@@ -8,9 +9,7 @@ import numpy as np
 import pytest
 
 RISE = 'mq=0:-0.2,3:-0.2,8:-1.0;ma=0:-1,6:-1.5'
-CASES = [('ideal', None), ('delay', 1.0), ('linear', 1.0), ('quadratic', 0.4),
-         ('munroe:taps=4,degree=2', 2.3), ('coeffs:1.8,-0.8', 1.0), ('miura-iwata', 1.0),
-         ('foh', 0.5), ('input', 1.0), ('corrected', 1.0), ('corrected:mq=-0.6', 1.5)]
+CASES = SCHEDULED
 
 
 @pytest.mark.usefixtures('nodes')

@@ -17,12 +17,11 @@ from compensators import ConfigError, LoopConfig, RunConfig, stability_limit
 from compensators.config import AUTO_FALLBACKS, GuardPolicy
 from compensators.guard import simulate_guarded
 from compensators.loop import loop_matrix
+from compensators.schedule import HELICOPTER
 from compensators.sim import BUMPLESS_SAMPLES, ideal_solution, simulate
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-
-HELICOPTER = 'mq=0:-0.2,40:-0.2,80:-1.0'
 
 
 def _loop(comp='quadratic', **kw):
@@ -162,7 +161,7 @@ def test_a_fixed_fallback_can_be_the_wrong_choice_and_the_guard_says_so():
 
 
 def test_scheduled_ideal_solution_matches_scipy():
-    loop = _loop(schedule='mq=0:-0.2,40:-0.2,80:-1.0;ma=0:-1,50:-1,90:-2.5')
+    loop = _loop(schedule=HELICOPTER + ';ma=0:-1,50:-1,90:-2.5')
     t = np.linspace(0.0, 120.0, 901)
 
     def f(tt, x):

@@ -10,16 +10,15 @@ the barrier, deterministic, equal to the offline guard; wall: beside the loop).
 
 import json
 
+from cases import GUARDED
 from compensators import LoopConfig, roots, stability_limit
 from compensators.guard import GuardSettings, StabilityGuard
+from compensators.schedule import HELICOPTER
 from guardtrace import crossing, run_guard
 import numpy as np
 import pytest
 
-HELICOPTER = 'mq=0:-0.2,40:-0.2,80:-1.0'
-COMPENSATORS = [('delay', 1.0), ('linear', 1.0), ('quadratic', 1.0), ('miura-iwata', 1.0),
-                ('foh', 1.0), ('input', 1.0), ('munroe:taps=4,degree=2', 2.0),
-                ('corrected:mq=0,ma=-0.5', 1.0)]
+COMPENSATORS = GUARDED
 
 
 def test_helicopter_warns_before_and_alarms_at_the_crossing():

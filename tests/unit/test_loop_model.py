@@ -12,6 +12,7 @@ The exact discrete loop model.
   of that independent trajectory matches the largest root's modulus.
 """
 
+from cases import LOOP_LAWS
 from compensators import loop_matrix, LoopConfig, roots
 from compensators.sim import iterate_loop, simulate
 import numpy as np
@@ -46,8 +47,7 @@ def test_ideal_case_is_second_order_with_a0():
     np.testing.assert_allclose(np.concatenate([ours, [0, 0, 0]]), ref, atol=1e-12)
 
 
-CASES = ['ideal', 'delay', 'linear', 'quadratic', 'munroe:taps=4,degree=2', 'coeffs:1.8,-0.8',
-         'miura-iwata', 'foh', 'input', 'corrected:mq=-0.6,ma=-0.7']
+CASES = LOOP_LAWS
 
 
 def _rk4(cfg, n):

@@ -9,6 +9,7 @@ a lockstep run with a schedule equals the reference simulation to 1e-9 for every
 compensator, and the schedule travels through the recording's metadata.
 """
 
+from cases import SCHEDULED
 from compensators import ConfigError, LoopConfig
 from compensators.loop import loop_model
 from compensators.schedule import Schedule
@@ -17,9 +18,7 @@ import numpy as np
 import pytest
 
 RISE = 'mq=0:-0.2,3:-0.2,8:-1.0;ma=0:-1,6:-1.5'
-CASES = [('ideal', None), ('delay', 1.0), ('linear', 1.0), ('quadratic', 0.4),
-         ('munroe:taps=4,degree=2', 2.3), ('coeffs:1.8,-0.8', 1.0), ('miura-iwata', 1.0),
-         ('foh', 0.5), ('input', 1.0), ('corrected', 1.0), ('corrected:mq=-0.6', 1.5)]
+CASES = SCHEDULED
 
 
 def test_values_and_text():

@@ -13,12 +13,15 @@ schedule takes its extreme values there).
 from dataclasses import dataclass
 import math
 
-__all__ = ['GAINS', 'MAX_POINTS', 'Schedule']
+__all__ = ['GAINS', 'HELICOPTER', 'MAX_POINTS', 'Schedule']
 
 #: gains a schedule may drive, in canonical order
 GAINS = ('mq', 'ma')
 #: most breakpoints per gain
 MAX_POINTS = 1000
+#: the damping of a helicopter's pitch loop from hover (M_Q = -0.2) to top speed (M_Q = -1.0):
+#: the schedule of the ``helicopter`` scenario, its tests and ``scripts/bench_guard``
+HELICOPTER = 'mq=0:-0.2,40:-0.2,80:-1.0'
 
 
 @dataclass(frozen=True)

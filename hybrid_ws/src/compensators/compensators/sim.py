@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from .config import SWITCHABLE_KINDS
 from .linalg import expm
 from .loop import analog_model, law_gains, loop_model, ordered_sum, plant_ab
 
@@ -191,7 +192,7 @@ class DigitalComputer:
 
     def _law(self, i):
         comp = self.table[i]
-        if i and comp.kind not in ('filter', 'input'):
+        if i and comp.kind not in SWITCHABLE_KINDS:
             raise ValueError(f'cannot switch to {comp.spec}: it acts in the analog plant')
         self.kind = comp.kind
         self.c = np.asarray(comp.filter_coeffs(self.cfg.tau_over_t), dtype=float)

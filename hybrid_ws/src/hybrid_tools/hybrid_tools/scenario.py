@@ -17,6 +17,7 @@ import os
 
 from compensators import LoopConfig, RunConfig
 from compensators.guard import simulate_guarded
+from compensators.schedule import HELICOPTER
 from compensators.sim import simulate
 from hybrid_common.files import write_text
 import numpy as np
@@ -69,7 +70,7 @@ SCENARIOS = {
         text='quadratic prediction at 16 samples/cycle while the damping rises from hover '
              '(M_Q = -0.2) to top speed (M_Q = -1.0)',
         loop={'samples_per_cycle': 16.0, 'ma': -1.0, 'compensator': 'quadratic',
-              'schedule': 'mq=0:-0.2,40:-0.2,80:-1.0'},
+              'schedule': HELICOPTER},
         policies=(('no guard', ''), ('guard: warn', 'warn'),
                   ('guard: fallback:auto', 'fallback:auto'))),
 }
