@@ -21,8 +21,8 @@ import sys
 import time
 
 from compensators.atlas import atlas_grid, evaluate_point, point_loop
-from compensators.config import LoopConfig
 from compensators.loop import eigenvalues
+from compensators.loopconfig import LoopConfig
 from compensators.rates import accuracy_bound, stability_limit
 from hybrid_tools.commands.design import evaluate_points
 import numpy as np

@@ -4,7 +4,7 @@ import json
 import os
 
 from cliout import one_line_usage
-from compensators.config import LoopConfig
+from compensators.loopconfig import LoopConfig
 from compensators.rates import stability_limit
 import pytest
 

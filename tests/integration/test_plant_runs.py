@@ -1,7 +1,7 @@
 """Other plants in real runs: each preset equals the reference, the guard falls back."""
 
 
-from compensators.config import LoopConfig
+from compensators.loopconfig import LoopConfig
 from compensators.plant import PRESETS
 from compensators.sim import simulate
 import numpy as np
@@ -19,7 +19,7 @@ ZOH_COMPENSATORS = ('delay', 'linear', 'quadratic', 'munroe:taps=4,degree=2', 'i
     ('two-storey', 'quadratic', 1.0), ('two-storey', 'input', 1.4),
     ('motor-load', 'foh', 0.5), ('motor-load', 'corrected', 1.0)])
 def test_lockstep_run_of_each_preset_equals_the_reference(tmp_path, plant, comp, tau):
-    from compensators.config import RunConfig
+    from compensators.runconfig import RunConfig
     from hybrid_tools.analysis import analyze
     from hybrid_tools.launch import run_loop
     from hybrid_tools.recording import read_recording
@@ -48,7 +48,7 @@ def test_lockstep_run_of_each_preset_equals_the_reference(tmp_path, plant, comp,
 def test_guarded_lockstep_run_of_another_plant_falls_back_like_the_offline_guard(tmp_path):
     # two-storey at 30 samples per cycle: linear prediction is unstable (limit 34.6), the
     # guard's model says so at once and fallback:auto picks the law with the largest margin
-    from compensators.config import RunConfig
+    from compensators.runconfig import RunConfig
     from compensators.guard import simulate_guarded
     from hybrid_tools.analysis import analyze
     from hybrid_tools.launch import run_loop

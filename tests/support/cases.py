@@ -2,7 +2,7 @@
 The compensator tables of the tests, in one home.
 
 ``tests/unit/test_cases.py`` checks that each covers every kind of
-``compensators.config.KINDS``, so a new kind cannot be left out of them.
+``compensators.compensator.KINDS``, so a new kind cannot be left out of them.
 
 Each row pairs a law with the delay (tau/T) it is tested at, and where a table needs it the
 samples per cycle; ``None`` for tau: the law's own (ideal has no delay).

@@ -45,7 +45,7 @@ def key(comp, r, mq, sched):
 
 def values():
     """Return {case: {'matrix', 'trajectory', 'ideal'}} as float arrays."""
-    from compensators.config import LoopConfig
+    from compensators.loopconfig import LoopConfig
     from compensators.loop import loop_matrix
     from compensators.sim import ideal_solution, simulate
     out = {}

@@ -13,9 +13,9 @@ import runpy
 
 from cliout import one_line_usage
 from compensators.atlas import advise, atlas_grid, evaluate_point, range_values
-from compensators.config import LoopConfig
 from compensators.export import export_loop, python_control_source
 from compensators.loop import eigenvalues
+from compensators.loopconfig import LoopConfig
 from compensators.plant import PRESETS
 from compensators.rates import accuracy_bound, stability_limit
 from compensators.sim import simulate

@@ -1,7 +1,7 @@
 """The tests' compensator tables (``tests/support/cases.py``) cover every kind the core has."""
 
 from cases import specs, TABLES
-from compensators.config import KINDS, parse_compensator
+from compensators.compensator import KINDS, parse_compensator
 import pytest
 
 

@@ -14,9 +14,10 @@ import json
 import os
 
 from compensators import ConfigError, LoopConfig, RunConfig, stability_limit
-from compensators.config import AUTO_FALLBACKS, GuardPolicy
+from compensators.compensator import AUTO_FALLBACKS
 from compensators.guard import simulate_guarded
 from compensators.loop import loop_matrix
+from compensators.runconfig import GuardPolicy
 from compensators.schedule import HELICOPTER
 from compensators.sim import BUMPLESS_SAMPLES, ideal_solution, simulate
 import numpy as np

@@ -19,10 +19,11 @@ Provenance and tolerances:
 
 import json
 
-from compensators.config import ConfigError, LoopConfig
 from compensators.loop import eigenvalues, law_gains, measurement, plant_ab
+from compensators.loopconfig import LoopConfig
 from compensators.plant import PlantError, PlantSpec, PRESETS
 from compensators.sim import iterate_loop, simulate
+from compensators.validate import ConfigError
 import control
 import golden_pitch
 import numpy as np

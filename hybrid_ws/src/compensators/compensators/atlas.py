@@ -20,8 +20,9 @@ import math
 
 import numpy as np
 
-from .config import ConfigError, parse_compensator, standard_compensators, SWITCHABLE_KINDS
+from .compensator import parse_compensator, standard_compensators, SWITCHABLE_KINDS
 from .rates import accuracy_bound, N_MAX, N_MIN, stability_limit
+from .validate import ConfigError
 
 __all__ = ['AtlasPoint', 'advise', 'Advice', 'atlas_grid', 'evaluate_point', 'point_loop',
            'CompensatorAdvice', 'range_values']

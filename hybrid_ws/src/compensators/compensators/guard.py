@@ -20,7 +20,7 @@ A lightly damped principal pair at a high sample rate has |z| close to 1 legitim
 criteria never use |z| alone below 1.
 
 With a fallback policy (a table of compensators,
-:attr:`~compensators.config.RunConfig.compensators`) the first ALARM also names a law to
+:attr:`~compensators.runconfig.RunConfig.compensators`) the first ALARM also names a law to
 switch to (``switch_to``): the fallback given, or for ``auto`` the untried law with the
 largest margin at the current gains and timing (the smaller largest |z| on a tie) if the
 model says it is stable.  The verdicts repeat the choice until an output computed by the new

@@ -1,8 +1,8 @@
 """
 The one table of run parameters: name, type, default, allowed range, description.
 
-The configuration objects (:class:`~compensators.config.LoopConfig`,
-:class:`~compensators.config.RunConfig`) validate against it, the ROS nodes build their
+The configuration objects (:class:`~compensators.loopconfig.LoopConfig`,
+:class:`~compensators.runconfig.RunConfig`) validate against it, the ROS nodes build their
 parameter descriptors from it, and the command line goes through the configuration objects,
 so a value is allowed or refused the same way everywhere.  Ranges are closed intervals.
 """
@@ -25,7 +25,8 @@ HOSTS = ('local', 'netns')
 #: stays lost); the recorder always reads reliably
 LOOP_READERS = ('reliable', 'reliable_newest', 'best_effort')
 #: what the stability guard does on ALARM ('' runs no guard); ``fallback:COMPENSATOR`` and
-#: ``fallback:auto`` switch the computer's compensator (:class:`~compensators.config.GuardPolicy`)
+#: ``fallback:auto`` switch the computer's compensator
+#: (:class:`~compensators.runconfig.GuardPolicy`)
 GUARD_POLICIES = ('', 'warn', 'stop', 'fallback:COMPENSATOR', 'fallback:auto')
 
 #: largest run accepted up front: plant state messages (about 250 bytes each with /clock)

@@ -534,7 +534,7 @@ def delay_margin(cfg, max_extra=MAX_EXTRA_DELAY, step=0.02, tol=1e-5):
 
     The delay is tau + x T with any fractional x (the exact model splits it into whole and
     fractional periods); the compensator's taps or lead stay those designed for tau
-    (:meth:`~compensators.config.LoopConfig.with_design_pinned`).  Scans x upwards in
+    (:meth:`~compensators.loopconfig.LoopConfig.with_design_pinned`).  Scans x upwards in
     ``step`` and bisects the first crossing to ``tol`` periods.
 
     Returns

@@ -6,7 +6,7 @@ metadata): ``mq=T0:V0,T1:V1,...`` with further gains after ``;``, e.g.
 ``mq=0:-0.2,40:-0.2,80:-1.0;ma=0:-1,80:-2``.  Times are problem seconds, strictly
 increasing from ``T0 >= 0``; before the first breakpoint the first value holds, after the
 last the last.  Whether a value is an allowed gain is decided where the gains' rules live
-(:class:`~compensators.config.LoopConfig`), at every breakpoint (a piecewise-linear
+(:class:`~compensators.loopconfig.LoopConfig`), at every breakpoint (a piecewise-linear
 schedule takes its extreme values there).
 """
 

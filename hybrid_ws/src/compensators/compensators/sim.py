@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from .config import SWITCHABLE_KINDS
+from .compensator import SWITCHABLE_KINDS
 from .linalg import expm
 from .loop import analog_model, law_gains, loop_model, ordered_sum, plant_ab
 

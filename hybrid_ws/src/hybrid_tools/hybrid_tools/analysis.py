@@ -9,12 +9,12 @@ lockstep, timing jitter for wall runs); the fit is never given the analytic root
 """
 
 from compensators import ConfigError
-from compensators.config import config_digest
 from compensators.guard import GuardSettings
 from compensators.identify import (fit_residual, IdentificationError, identify_modes,
                                    scaled_channels)
 from compensators.loop import z_to_s
 from compensators.rates import complex_pairs, delay_margin, roots as analytic_roots
+from compensators.runconfig import config_digest
 from compensators.sim import BUMPLESS_SAMPLES, DigitalComputer, ideal_solution
 from hybrid_common import topics as tp
 import numpy as np

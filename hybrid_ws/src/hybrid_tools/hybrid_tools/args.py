@@ -11,7 +11,7 @@ import os
 import re
 
 from compensators import ConfigError, LoopConfig, RunConfig
-from compensators.config import COMPENSATOR_HELP
+from compensators.compensator import COMPENSATOR_HELP
 from compensators.params import CLOCKS, HOSTS, LOOP_READERS
 from compensators.plant import PRESETS
 from hybrid_common.files import check_output, check_result, OutputError, probe_writable

@@ -8,7 +8,7 @@ import time
 
 from compensators import ConfigError, RunConfig
 from compensators.atlas import advise, atlas_grid, evaluate_point, point_loop, range_values
-from compensators.config import standard_compensators
+from compensators.compensator import standard_compensators
 from compensators.export import export_loop, python_control_source
 from hybrid_common.files import check_output, OutputError, write_text
 

@@ -6,7 +6,7 @@ import os
 
 from compensators import (accuracy_bound, ConfigError, frequency_response, LoopConfig, noise_gain,
                           nyquist_gain, roots, stability_limit, unstable_bands)
-from compensators.config import STANDARD_COMPENSATORS, standard_compensators
+from compensators.compensator import STANDARD_COMPENSATORS, standard_compensators
 from compensators.rates import delay_margin, MAX_EXTRA_DELAY
 import numpy as np
 

@@ -1,0 +1,483 @@
+"""
+Validated description of one hybrid loop: plant, sample period, delay, compensator.
+
+The same object is used by the analysis, the reference simulation and (serialised with
+:meth:`LoopConfig.to_dict`) the ROS nodes and the MCAP recordings, so that what is simulated
+is exactly what is analysed.
+"""
+
+from dataclasses import dataclass, field
+import json
+import math
+
+import numpy as np
+
+from .compensator import Compensator, parse_compensator
+from .params import param
+from .plant import PITCH, plant_spec, PlantError
+from .schedule import Schedule
+from .validate import checked, ConfigError, finite
+
+__all__ = ['default_tau_over_t', 'LoopConfig']
+
+
+def _gain(name, value, where=''):
+    """Check a gain (``mq`` <= 0, ``ma`` < 0, both within the table's range)."""
+    v = finite(name + where, value)
+    if name == 'ma' and v >= 0:
+        raise ConfigError(f'ma (M_alpha){where} must be < 0 for an oscillatory plant, got {v!r}')
+    if name == 'mq' and v > 0:
+        raise ConfigError(f'mq (M_Q){where} must be <= 0 (a stable or undamped plant), '
+                          f'got {v!r}')
+    label = {'mq': 'mq (M_Q)', 'ma': 'ma (M_alpha)'}[name]
+    return checked(name, v, label + where)
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """
+    One hybrid loop.
+
+    Parameters
+    ----------
+    mq : float
+        Damping derivative M_Q (1/s), ``<= 0`` (the pitch plant's; None for another plant).
+    ma : float
+        Stiffness derivative M_alpha (1/s^2), ``< 0`` (the pitch plant's; default -1).
+    period : float
+        Sample period T (problem seconds), ``> 0``.
+    tau_over_t : float
+        Computation delay as a multiple of T, ``>= 0`` (fractional and several samples allowed);
+        default :func:`default_tau_over_t` (one sample, none for ``ideal``).
+    compensator : Compensator or str
+    q0, alpha0 : float
+        Initial state of the pitch plant (defaults Q = 0, alpha = 1, as in the paper-style
+        runs); another plant starts from its document's ``initial``.
+    schedule : Schedule or str, optional
+        Gains that change with problem time (:mod:`compensators.schedule`); ``mq``/``ma``
+        must then equal the schedule's values at t = 0.  Every breakpoint is checked like
+        ``mq``/``ma``.  With a schedule, ``corrected`` without an explicit analog model
+        follows the scheduled gains.  Pitch plant only.
+    plant : PlantSpec or str, optional
+        The plant (:mod:`compensators.plant`): None or ``pitch`` for the paper's loop, whose
+        parameters are ``mq`` and ``ma``; a preset name, a document or its canonical text
+        otherwise.
+    plant_params : mapping or tuple of (name, value), optional
+        Values of the plant document's parameters (another plant than pitch).
+
+    """
+
+    mq: float = None
+    ma: float = None
+    period: float = None
+    tau_over_t: float = None
+    compensator: Compensator = field(default_factory=lambda: parse_compensator('delay'))
+    q0: float = None
+    alpha0: float = None
+    schedule: Schedule = None
+    plant: object = None
+    plant_params: tuple = ()
+
+    def __post_init__(self):
+        comp = parse_compensator(self.compensator)
+        object.__setattr__(self, 'compensator', comp)
+        try:
+            spec = plant_spec(self.plant)
+        except PlantError as e:
+            raise ConfigError(str(e)) from None
+        object.__setattr__(self, 'plant', spec)
+        if not spec.is_pitch:
+            self._init_general(spec, comp)
+            return
+        if self.plant_params:
+            raise ConfigError("the pitch plant's parameters are mq (M_Q) and ma (M_alpha)")
+        if self.mq is None:
+            raise ConfigError('mq (M_Q) must be given')
+        object.__setattr__(self, 'ma', -1.0 if self.ma is None else self.ma)
+        object.__setattr__(self, 'q0', 0.0 if self.q0 is None else self.q0)
+        object.__setattr__(self, 'alpha0', 1.0 if self.alpha0 is None else self.alpha0)
+        ma, mq = _gain('ma', self.ma), _gain('mq', self.mq)
+        sched = self.schedule
+        if not isinstance(sched, Schedule):
+            sched = Schedule.parse('' if sched is None else sched, error=ConfigError)
+        if sched is not None:
+            for name, pts in sched.gains:
+                for t, v in pts:
+                    _gain(name, v, f' (schedule, t = {t:g})')
+                at0, own = sched.value(name, 0.0), {'mq': mq, 'ma': ma}[name]
+                if at0 != own:
+                    raise ConfigError(f'{name} = {own!r} disagrees with the schedule, which '
+                                      f'gives {at0!r} at t = 0')
+        object.__setattr__(self, 'schedule', sched)
+        t, r = self._timing(comp)
+        object.__setattr__(self, 'mq', mq)
+        object.__setattr__(self, 'ma', ma)
+        object.__setattr__(self, 'period', t)
+        object.__setattr__(self, 'tau_over_t', r)
+        object.__setattr__(self, 'q0', float(checked('q0', self.q0)))
+        object.__setattr__(self, 'alpha0', float(checked('alpha0', self.alpha0)))
+        if comp.kind == 'corrected':
+            # an omitted analog-model gain is the plant's own; a scheduled one follows the
+            # schedule (left None, resolved at each sample by model_at)
+            follow = sched.names if sched is not None else ()
+            mqh = comp.mq_hat if comp.mq_hat is not None or 'mq' in follow else mq
+            mah = comp.ma_hat if comp.ma_hat is not None or 'ma' in follow else ma
+            kv = ','.join(f'{k}={v!r}' for k, v in (('mq', mqh), ('ma', mah)) if v is not None)
+            object.__setattr__(self, 'compensator', Compensator(
+                spec='corrected' + (':' + kv if kv else ''), kind='corrected', mq_hat=mqh,
+                ma_hat=mah))
+
+    def _init_general(self, spec, comp):
+        """Validate a loop of a plant other than pitch (its parameters, no pitch fields)."""
+        name = spec.name
+        for field_name in ('mq', 'ma', 'q0', 'alpha0'):
+            if getattr(self, field_name) is not None:
+                raise ConfigError(f'{field_name} belongs to the pitch plant; plant {name} takes '
+                                  f'its own parameters ({", ".join(spec.parameter_names)})')
+        if self.schedule:
+            raise ConfigError(f'gain schedules are for the pitch plant; plant {name} has none')
+        object.__setattr__(self, 'schedule', None)
+        raw = self.plant_params
+        pairs = raw.items() if isinstance(raw, dict) else raw
+        try:
+            params = spec.params(dict(pairs))
+            model = spec.resolve(params)
+        except (PlantError, TypeError, ValueError) as e:
+            raise ConfigError(str(e)) from None
+        object.__setattr__(self, 'plant_params', tuple(
+            (k, v) for k, v in params.items() if v != dict(spec.defaults)[k]))
+        object.__setattr__(self, '_model', model)
+        if comp.kind == 'corrected' and (comp.mq_hat is not None or comp.ma_hat is not None):
+            raise ConfigError(f"corrected:mq=,ma= name the pitch plant's gains; plant {name} "
+                              'takes plain corrected (its analog model is its own law)')
+        if comp.kind == 'corrected' and model.dynamic_law:
+            raise ConfigError(f'corrected needs a static law m = K y; plant {name} has a '
+                              'discrete law with states of its own')
+        t, r = self._timing(comp)
+        object.__setattr__(self, 'period', t)
+        object.__setattr__(self, 'tau_over_t', r)
+
+    def _timing(self, comp):
+        """Return the checked (period, tau/T) for compensator ``comp``."""
+        if self.period is None:
+            raise ConfigError('period T (or samples per cycle) must be given')
+        t = finite('period', self.period)
+        if t <= 0:
+            raise ConfigError(f'period T must be > 0, got {t!r}')
+        t = checked('period', t, 'period T')
+        r = finite('tau/T', default_tau_over_t(comp) if self.tau_over_t is None
+                   else self.tau_over_t)
+        if r < 0:
+            raise ConfigError(f'tau/T must be >= 0, got {r!r}')
+        r = checked('tau_over_t', r, 'tau/T')
+        if comp.preset == 'ideal' and r != 0:
+            raise ConfigError('compensator ideal means no computation delay; tau/T must be 0, '
+                              f'got {r!r}')
+        return t, r
+
+    @property
+    def model(self):
+        """Return the plant at this loop's parameters (:class:`~compensators.plant.Plant`)."""
+        m = getattr(self, '_model', None)
+        if m is None:
+            m = PITCH.resolve({'mq': self.mq, 'ma': self.ma})
+            object.__setattr__(self, '_model', m)
+        return m
+
+    @property
+    def is_pitch(self):
+        """Tell whether the plant is the paper's pitch loop."""
+        return self.plant.is_pitch
+
+    @property
+    def plant_text(self):
+        """Short label of the plant and its parameters (pitch: 'M_Q=-1 M_alpha=-1')."""
+        if self.is_pitch:
+            return f'M_Q={self.mq:g} M_alpha={self.ma:g}'
+        changed = ', '.join(f'{k}={v:g}' for k, v in self.plant_params)
+        return f'plant {self.plant.name}' + (f' ({changed})' if changed else '')
+
+    @property
+    def short_label(self):
+        """Return the plant in a few characters (pitch: 'M_Q=-1'; else :attr:`plant_text`)."""
+        return f'M_Q={self.mq:g}' if self.is_pitch else self.plant_text
+
+    @property
+    def x0(self):
+        """Return the initial plant state (pitch: (q0, alpha0))."""
+        if self.is_pitch:
+            return np.array([self.q0, self.alpha0], dtype=float)
+        return self.model.x0.copy()
+
+    def replace(self, **changes):
+        """Return the same loop with some constructor fields changed."""
+        kw = {'mq': self.mq, 'ma': self.ma, 'period': self.period,
+              'tau_over_t': self.tau_over_t, 'compensator': self.compensator, 'q0': self.q0,
+              'alpha0': self.alpha0, 'schedule': self.schedule, 'plant': self.plant,
+              'plant_params': self.plant_params}
+        kw.update(changes)
+        new = LoopConfig(**kw)
+        m = getattr(self, '_model', None)
+        if m is not None and getattr(new, '_model', None) is None and all(
+                kw[k] == getattr(self, k) for k in ('mq', 'ma', 'plant', 'plant_params')):
+            object.__setattr__(new, '_model', m)      # the same plant: resolved once
+        return new
+
+    # ---- the schedule ---------------------------------------------------------------------
+    def gains_at(self, t):
+        """(M_Q, M_alpha) at problem time ``t`` (constant without a schedule)."""
+        if self.schedule is None:
+            return self.mq, self.ma
+        return (self.schedule.value('mq', t, self.mq), self.schedule.value('ma', t, self.ma))
+
+    def model_at(self, t):
+        """Analog model (M_Q_hat, M_alpha_hat) of ``corrected`` at ``t``; None otherwise."""
+        comp = self.compensator
+        if comp.kind != 'corrected':
+            return None
+        mq, ma = self.gains_at(t)
+        return (mq if comp.mq_hat is None else comp.mq_hat,
+                ma if comp.ma_hat is None else comp.ma_hat)
+
+    def at(self, t):
+        """Return the loop with the gains of time ``t`` held (no schedule): the model there."""
+        if self.schedule is None:
+            return self
+        mq, ma = self.gains_at(t)
+        comp = self.compensator
+        if comp.kind == 'corrected':
+            mqh, mah = self.model_at(t)
+            comp = f'corrected:mq={mqh!r},ma={mah!r}'
+        return LoopConfig(mq=mq, ma=ma, period=self.period, tau_over_t=self.tau_over_t,
+                          compensator=comp, q0=self.q0, alpha0=self.alpha0)
+
+    def for_compensator(self, compensator, tau_over_t=None):
+        """
+        Return the loop under another compensator for a comparison of compensators.
+
+        The delay is ``tau_over_t`` (default this loop's; 0 for ``ideal``, the no-delay
+        reference) and the gain schedule is left out (the gains of t = 0).
+        """
+        comp = parse_compensator(compensator)
+        tau = self.tau_over_t if tau_over_t is None else tau_over_t
+        return self.replace(compensator=comp, schedule=None,
+                            tau_over_t=0.0 if comp.preset == 'ideal' else tau)
+
+    def with_compensator(self, compensator):
+        """Return the same loop (gains, schedule, timing, initial state), another compensator."""
+        return self.replace(compensator=compensator)
+
+    # ---- derived quantities -------------------------------------------------------------
+    @property
+    def wn(self):
+        """
+        Natural frequency samples per cycle count (rad/s): the plant document's.
+
+        The pitch document gives ``sqrt(-ma)``, the same number the loop computed itself.
+        """
+        return self.model.wn
+
+    @property
+    def zeta(self):
+        """Continuous damping ratio -M_Q / (2 wn) (pitch plant)."""
+        return -self.mq / (2.0 * self.wn)
+
+    @property
+    def samples_per_cycle(self):
+        """N = 2 pi / (wn T)."""
+        return 2.0 * math.pi / (self.wn * self.period)
+
+    @property
+    def tau(self):
+        """Return the computation delay tau in problem seconds."""
+        return self.tau_over_t * self.period
+
+    @property
+    def lead(self):
+        """Lead k / T of Miura-Iwata and input compensation: as given, or tau/T + 1/2."""
+        lead = self.compensator.lead
+        return self.tau_over_t + 0.5 if lead is None else lead
+
+    @property
+    def k_comp(self):
+        """Compensation lead k = lead T (tau + T/2 unless the compensator pins it)."""
+        return self.lead * self.period
+
+    def with_design_pinned(self, tau_over_t, period=None):
+        """
+        Return the loop with another delay (and period) and the compensator as designed here.
+
+        A filter keeps its taps (``coeffs:``), Miura-Iwata and input compensation their lead
+        k in seconds; ``ideal`` (no delay) becomes the plain ``c = [1]``.  What a link's extra
+        delay, or a realised timing, does to a loop designed for the nominal one.
+        """
+        comp = self.compensator
+        period = self.period if period is None else period
+        if comp.kind == 'filter':
+            spec = 'coeffs:' + ','.join(repr(float(v)) for v in self.coeffs)
+        elif comp.kind in ('miura-iwata', 'input'):
+            spec = f'{comp.kind}:lead={self.k_comp / period!r}'
+        else:
+            spec = comp
+        return self.replace(period=period, tau_over_t=tau_over_t, compensator=spec)
+
+    def sample_time(self, j):
+        """Problem time of sample j, j T."""
+        return j * self.period
+
+    def release_time(self, j):
+        """
+        Problem time at which output j takes effect, (j + tau/T) T.
+
+        Computed this one way everywhere, so that a release and a sample that fall on the
+        same instant (tau a multiple of T) compare equal and the tie rule applies.
+        """
+        return (j + self.tau_over_t) * self.period
+
+    @property
+    def coeffs(self):
+        """Output filter taps c_0..c_{n-1} of the digital side."""
+        return self.compensator.filter_coeffs(self.tau_over_t)
+
+    def continuous_roots(self):
+        """
+        Roots of the ideal continuous loop (complex array).
+
+        Pitch: M_Q/2 +- sqrt(M_alpha + M_Q^2/4); another plant: the eigenvalues of A + B K C.
+        """
+        if not self.is_pitch:
+            return self.model.continuous_roots()
+        disc = complex(self.ma + self.mq * self.mq / 4.0)
+        r = np.sqrt(disc)
+        return np.array([self.mq / 2.0 + r, self.mq / 2.0 - r])
+
+    def with_samples_per_cycle(self, n):
+        """Copy at another sample rate (same tau/T)."""
+        if not self.is_pitch:
+            return self.replace(period=_period_for(self.wn, n))
+        return LoopConfig.make(self.mq, self.ma, samples_per_cycle=n, tau_over_t=self.tau_over_t,
+                               compensator=self.compensator, q0=self.q0, alpha0=self.alpha0,
+                               schedule=self.schedule)
+
+    def with_plant_params(self, **params):
+        """Copy with plant parameters changed (pitch: mq, ma), the period kept."""
+        if self.is_pitch:
+            return self.replace(**params)
+        return self.replace(plant_params=dict(self.plant_params, **params))
+
+    @classmethod
+    def make(cls, mq=None, ma=None, samples_per_cycle=None, period=None, tau_over_t=None,
+             compensator='delay', q0=None, alpha0=None, schedule=None, plant=None,
+             plant_params=None):
+        """
+        Build from either a period or samples per cycle; tau/T defaults to 1 (0 for ideal).
+
+        ``mq`` may be omitted when the schedule drives it (its value at t = 0 is taken);
+        ``ma`` likewise, and defaults to -1 otherwise.  Another plant than pitch takes its
+        parameters in ``plant_params``; without a period or samples per cycle it runs at its
+        document's period, if it gives one.
+        """
+        comp = parse_compensator(compensator)
+        try:
+            spec = plant_spec(plant)
+        except PlantError as e:
+            raise ConfigError(str(e)) from None
+        if not spec.is_pitch:
+            if (samples_per_cycle is not None) and (period is not None):
+                raise ConfigError('give exactly one of period T or samples per cycle')
+            cfg_t = cls(plant=spec, plant_params=plant_params or (), mq=mq, ma=ma,
+                        compensator=comp, q0=q0, alpha0=alpha0, schedule=schedule,
+                        period=1.0 if period is None else period)
+            if samples_per_cycle is not None:
+                period = _period_for(cfg_t.wn, _samples_per_cycle(samples_per_cycle))
+            elif period is None:
+                period = cfg_t.model.period
+                if period is None:
+                    raise ConfigError('give exactly one of period T or samples per cycle')
+            return cfg_t.replace(period=period, tau_over_t=tau_over_t)
+        if plant_params:
+            raise ConfigError("the pitch plant's parameters are mq (M_Q) and ma (M_alpha)")
+        q0 = 0.0 if q0 is None else q0
+        alpha0 = 1.0 if alpha0 is None else alpha0
+        if not isinstance(schedule, Schedule):
+            schedule = Schedule.parse(schedule or '', error=ConfigError)
+        if mq is None:
+            if schedule is None or 'mq' not in schedule.names:
+                raise ConfigError('mq (M_Q) must be given (or scheduled)')
+            mq = schedule.value('mq', 0.0)
+        if ma is None:
+            ma = -1.0 if schedule is None else schedule.value('ma', 0.0, -1.0)
+        if (samples_per_cycle is None) == (period is None):
+            raise ConfigError('give exactly one of period T or samples per cycle')
+        ma_f = finite('ma', ma)
+        if samples_per_cycle is not None:
+            n = _samples_per_cycle(samples_per_cycle)
+            if ma_f >= 0:
+                raise ConfigError('ma (M_alpha) must be < 0 for an oscillatory plant, '
+                                  f'got {ma_f!r}')
+            period = _period_for(math.sqrt(-ma_f), n)
+        return cls(mq=mq, ma=ma_f, period=period, tau_over_t=tau_over_t, compensator=comp,
+                   q0=q0, alpha0=alpha0, schedule=schedule)
+
+    def to_dict(self):
+        """
+        Plain-JSON form (what recordings and node parameters carry).
+
+        The pitch plant is written as before (``plant`` ''); another plant carries its
+        document's canonical text and its parameters, and no pitch fields.
+        """
+        if not self.is_pitch:
+            return {'plant': self.plant.text, 'plant_params': json.dumps(
+                        dict(self.plant_params), sort_keys=True) if self.plant_params else '',
+                    'period': self.period, 'tau_over_t': self.tau_over_t,
+                    'compensator': self.compensator.spec, 'schedule': ''}
+        return {'mq': self.mq, 'ma': self.ma, 'period': self.period,
+                'tau_over_t': self.tau_over_t, 'compensator': self.compensator.spec,
+                'q0': self.q0, 'alpha0': self.alpha0,
+                'schedule': '' if self.schedule is None else self.schedule.text(),
+                'plant': '', 'plant_params': ''}
+
+    @classmethod
+    def from_dict(cls, d):
+        """Inverse of :meth:`to_dict`; raises :class:`ConfigError` on a missing or bad field."""
+        try:
+            plant = d.get('plant', '')
+            if plant:
+                raw = d.get('plant_params', '')
+                try:
+                    params = json.loads(raw) if raw else {}
+                except ValueError:
+                    raise ConfigError(f'plant parameters are not JSON: {raw!r}') from None
+                if not isinstance(params, dict):
+                    raise ConfigError(f'plant parameters must be a mapping, got {raw!r}')
+                return cls(plant=plant, plant_params=params, period=d['period'],
+                           tau_over_t=d['tau_over_t'], compensator=d['compensator'])
+            return cls(mq=d['mq'], ma=d['ma'], period=d['period'], tau_over_t=d['tau_over_t'],
+                       compensator=d['compensator'], q0=d.get('q0', 0.0),
+                       alpha0=d.get('alpha0', 1.0), schedule=d.get('schedule', ''))
+        except KeyError as e:
+            raise ConfigError(f'loop configuration lacks field {e.args[0]!r}') from None
+        except TypeError as e:
+            raise ConfigError(f'loop configuration is malformed: {e}') from None
+
+
+def default_tau_over_t(comp):
+    """Return the delay a loop takes when none is given: one sample, none for ``ideal``."""
+    return 0.0 if comp.preset == 'ideal' else 1.0
+
+
+def _samples_per_cycle(value):
+    n = finite('samples per cycle', value)
+    if n < 2:
+        raise ConfigError(f'samples per cycle must be >= 2, got {n!r}')
+    return n
+
+
+def _period_for(wn, n):
+    """Sample period of ``n`` samples per cycle of ``wn``, checked against the table."""
+    period = 2.0 * math.pi / (wn * n)
+    p = param('period')
+    if not p.lo <= period <= p.hi:
+        raise ConfigError(f'samples per cycle {n:g} gives T = {period:.3g} s, outside the '
+                          f'allowed period {p.describe_range()} s')
+    return period
