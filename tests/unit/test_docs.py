@@ -6,7 +6,9 @@ A documented command that stops working fails the suite.  The rules of the annot
 ``scripts`` link to this repository's scripts, with the environment of a fresh login shell (no
 ROS or virtual environment sourced), so a command works here exactly when it works for a user
 who types it at the top of a clone.  Links and images of the pages must point at files and
-headings that exist.
+headings that exist.  Here, in the fast tier: the rules, the links, and the facts that drift
+when code moves (every module named in ``docs/architecture.md``, every command and every
+compensator in the pages, every test file they name present).
 """
 
 import os
@@ -120,3 +122,64 @@ def test_every_hybrid_command_in_the_prose_parses():
             seen += 1
     assert not bad, '\n'.join(bad)
     assert seen >= 15
+
+
+def _pages_text():
+    return '\n'.join((REPO / page).read_text(encoding='utf-8') for page in docblocks.PAGES)
+
+
+def _package_modules():
+    """Each module of the workspace's packages as architecture.md names it (``commands/x.py``)."""
+    src = REPO / 'hybrid_ws' / 'src'
+    out = []
+    for pkg in sorted(p.parent.name for p in src.glob('*/package.xml')):
+        root = src / pkg / pkg
+        for path in sorted(root.rglob('*.py')):
+            rel = path.relative_to(root).as_posix()
+            if rel != '__init__.py':
+                out.append((pkg, rel))
+    return out
+
+
+def test_every_module_is_named_in_the_architecture_page():
+    text = (REPO / 'docs' / 'architecture.md').read_text(encoding='utf-8')
+    missing = [f'{pkg}/{rel}' for pkg, rel in _package_modules() if f'`{rel}`' not in text]
+    assert not missing, f'docs/architecture.md does not name: {", ".join(missing)}'
+
+
+def test_every_command_is_in_the_pages():
+    from hybrid_tools.cli import build_parser
+    sub = next(a for a in build_parser()._actions if a.dest == 'cmd')
+    text = _pages_text()
+    arch = (REPO / 'docs' / 'architecture.md').read_text(encoding='utf-8')
+    missing = [c for c in sorted(sub.choices)
+               if f'hybrid {c}' not in text or f'`{c}`' not in arch]
+    assert not missing, f'commands the pages (or the architecture page) do not name: {missing}'
+
+
+def test_every_compensator_is_in_the_table_of_the_analysis_page():
+    from compensators.compensator import COMPENSATOR_HELP, KINDS, parse_compensator
+    rows = re.findall(r'^\| `([^`]+)` \|', (REPO / 'docs' / 'analysis.md').read_text(
+        encoding='utf-8'), re.M)
+    names = [n.strip().split(':')[0].split('[')[0] for n in COMPENSATOR_HELP.split(', ')]
+    table = {r.split(':')[0] for r in rows}
+    assert set(names) <= table, f'not in the table: {sorted(set(names) - table)}'
+    kinds = {parse_compensator(r.replace('[,advance=A]', '').replace('N', '3').replace(
+        'Q', '1').replace('C0,C1,...', '1').replace('X', '0').replace('Y', '-1')).kind
+        for r in rows if r.split(':')[0] in names}
+    assert kinds == set(KINDS)
+
+
+def test_every_test_file_the_pages_name_exists():
+    named = set(re.findall(r'\btests/[a-z_/]+\.py', _pages_text()))     # not tests/FILE.py
+    assert named, 'the pages name no test file: the pattern is wrong'
+    missing = sorted(p for p in named if not (REPO / p).is_file())
+    assert not missing, f'the pages name test files that do not exist: {missing}'
+
+
+def test_the_module_check_finds_a_module_left_out(monkeypatch):
+    import sys
+    mod = sys.modules[__name__]
+    monkeypatch.setattr(mod, '_package_modules', lambda: [('compensators', 'brand_new.py')])
+    with pytest.raises(AssertionError, match='compensators/brand_new.py'):
+        test_every_module_is_named_in_the_architecture_page()

@@ -4,8 +4,9 @@
   <name>analog_node</name>
   <version>0.1.0</version>
   <description>
-    The analog computer: integrates the pitch dynamics exactly for the input it holds and
-    publishes its state at a fine problem-time step; overload stops it cleanly.
+    The analog computer: integrates any linear plant of the run (the paper's pitch loop by
+    default) exactly for the input it holds and publishes its state at a fine problem-time
+    step; overload stops it cleanly.
   </description>
   <maintainer email="maintainers@users.noreply.hybriddelay.example">Hybrid loop maintainers</maintainer>
   <license>Apache-2.0</license>

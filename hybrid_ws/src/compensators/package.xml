@@ -4,8 +4,9 @@
   <name>compensators</name>
   <version>0.1.0</version>
   <description>
-    ROS-free numeric core of the hybrid-loop workspace: delay-compensator design, the exact
-    discrete closed-loop model, the reference sampled simulation and root-locus sweeps.
+    ROS-free numeric core of the hybrid-loop workspace: plant documents, delay-compensator
+    design, the exact discrete closed-loop model of any linear plant, the reference sampled
+    simulation, root-locus sweeps, the stability guard's judgement and the design atlas.
   </description>
   <maintainer email="maintainers@users.noreply.hybriddelay.example">Hybrid loop maintainers</maintainer>
   <license>Apache-2.0</license>

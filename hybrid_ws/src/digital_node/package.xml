@@ -4,8 +4,9 @@
   <name>digital_node</name>
   <version>0.1.0</version>
   <description>
-    The digital computer: samples every T on a timer, computes M = M_Q Q + M_alpha alpha,
-    releases it after a timer-driven delay tau through the configured compensator.
+    The digital computer: samples every T on a timer, computes the plant's law (for the pitch
+    loop M = M_Q Q + M_alpha alpha), releases it after a timer-driven delay tau through the
+    configured compensator, and switches law when the stability guard falls back.
   </description>
   <maintainer email="maintainers@users.noreply.hybriddelay.example">Hybrid loop maintainers</maintainer>
   <license>Apache-2.0</license>

@@ -4,8 +4,9 @@
   <name>hybrid_common</name>
   <version>0.1.0</version>
   <description>
-    What the hybrid-loop nodes share: topic names, message field layouts, QoS profiles and the
-    declared, range-checked run parameters (one run configuration for every process).
+    What the hybrid-loop nodes share: topic names, message field layouts, exit statuses, QoS
+    profiles, the declared, range-checked run parameters (one run configuration for every
+    process), the node main loop and the reused-process server.
   </description>
   <maintainer email="maintainers@users.noreply.hybriddelay.example">Hybrid loop maintainers</maintainer>
   <license>Apache-2.0</license>
