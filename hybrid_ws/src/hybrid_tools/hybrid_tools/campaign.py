@@ -1,7 +1,7 @@
 """
 Campaigns: distributed runs over a grid of samples per cycle, several at once.
 
-Each run takes its own ROS domain (:class:`~hybrid_tools.launch.DomainLock`) and is analysed
+Each run takes its own ROS domain (:class:`~hybrid_tools.processes.DomainLock`) and is analysed
 from its recording; the measured stability limit is the boundary between the runs found
 unstable and stable, set against the exact model's.  Locally the points run on reused loop
 processes (:class:`~hybrid_tools.pool.LoopPool`, one pool per point running at once: the

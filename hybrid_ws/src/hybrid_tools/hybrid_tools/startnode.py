@@ -6,7 +6,7 @@ read (the same file ``hybrid run`` writes), and on each machine ``start-node pla
 recorder|guard --params RUN.yaml --domain N`` runs that node with discovery on the subnet
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``), the shared ROS domain id, and the fast-repair Fast
 DDS profile of :mod:`hybrid_common.dds`.  The node replaces this process (exec), so its exit
-status is the node's (:data:`hybrid_common.topics.EXIT_MEANING`).
+status is the node's (:data:`hybrid_common.exits.EXIT_MEANING`).
 """
 
 import argparse

@@ -62,7 +62,7 @@ def _compensators(args, loop):
 
 
 def _check_param(loop, name, option):
-    names = ('mq', 'ma') if loop.is_pitch else loop.plant.parameter_names
+    names = loop.plant.parameter_names            # the pitch document's are ma, mq
     if name not in names:
         raise UsageError(f'{option}: {loop.plant.name} has no parameter {name!r} '
                          f'(parameters: {", ".join(names)})')
