@@ -90,7 +90,7 @@ class LaunchOptions:
     Attributes
     ----------
     domain : int, optional
-        ROS domain id to run on (default: a free one, see :class:`DomainLock`).
+        ROS domain id to run on (default: a free one, see :class:`~hybrid_tools.processes.DomainLock`).
     force : bool
         Replace an existing ``out`` (never the target of a symlink).
     log_dir : str, optional
@@ -109,7 +109,6 @@ class LaunchOptions:
     pool : LoopPool, optional
         Run on the pool's reused processes and its domain (``domain`` is then ignored) instead
         of starting new ones; runs across network namespaces always start their own.
-
 
     """
 
