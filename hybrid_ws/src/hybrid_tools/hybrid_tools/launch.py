@@ -90,7 +90,8 @@ class LaunchOptions:
     Attributes
     ----------
     domain : int, optional
-        ROS domain id to run on (default: a free one, see :class:`~hybrid_tools.processes.DomainLock`).
+        ROS domain id to run on (default: a free one, see
+        :class:`~hybrid_tools.processes.DomainLock`).
     force : bool
         Replace an existing ``out`` (never the target of a symlink).
     log_dir : str, optional
