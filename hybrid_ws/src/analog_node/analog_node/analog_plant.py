@@ -32,6 +32,8 @@ from std_msgs.msg import Bool, String
 
 _ACK_STATE = tp.ACK_FIELDS.index('state')
 _ACK_CLOCK = tp.ACK_FIELDS.index('clock')
+_ACK_OUTPUT = tp.ACK_FIELDS.index('output')
+_ACK_APPLIED = tp.ACK_FIELDS.index('applied')
 _GUARD_J = tp.GUARD_FIELDS.index('j')
 _GUARD_T = tp.GUARD_FIELDS.index('t')
 _GUARD_LEVEL = tp.GUARD_FIELDS.index('level')
@@ -83,6 +85,8 @@ class AnalogPlantNode(LoopNode):
                           if self.guarded or self.stop_on_alarm else None)
         # lockstep window: states the recorder has taken, last sample state the computer answered
         self.recorder_taken = -1
+        self.outputs_taken = 0          # outputs and applied inputs the recorder has taken
+        self.applied_taken = 0
         self.answered_seq = -1
         self.waiting = None
         self.received = {}
@@ -111,6 +115,8 @@ class AnalogPlantNode(LoopNode):
         if len(msg.position) == len(tp.ACK_FIELDS):
             self.recorder_taken = max(self.recorder_taken, int(msg.position[_ACK_STATE]) - 1)
             self.clock_taken = max(self.clock_taken, int(msg.position[_ACK_CLOCK]))
+            self.outputs_taken = max(self.outputs_taken, int(msg.position[_ACK_OUTPUT]))
+            self.applied_taken = max(self.applied_taken, int(msg.position[_ACK_APPLIED]))
 
     def on_guard(self, msg):
         j = int(msg.position[_GUARD_J])
@@ -325,11 +331,14 @@ class AnalogPlantNode(LoopNode):
         """
         Lockstep: publish state ``seq`` only within the window of what the peers have taken.
 
-        The recorder must have taken every state up to ``seq - LOCKSTEP_WINDOW`` and the
+        The recorder must have taken every state up to ``seq - LOCKSTEP_WINDOW``, and the
+        computer's outputs and the plant's applied inputs up to that many back, and the
         computer must have answered a sample state at most ``LOCKSTEP_WINDOW`` states back,
-        so no queue of the run ever holds more than the window: nothing can be dropped,
-        whatever the load.  Waits as long as it takes (the supervisor's watchdog decides
-        when a peer has stopped making progress).
+        so no queue of the run ever holds more than the window (the history depth is twice
+        it): nothing can be dropped, whatever the load.  The outputs count too: a recorder
+        that rematched the plant after a stop but not yet the computer would otherwise lose
+        every output past the computer's history while the run went on.  Waits as long as it
+        takes (the supervisor's watchdog decides when a peer has stopped making progress).
         """
         w = tp.LOCKSTEP_WINDOW
         while True:
@@ -339,6 +348,12 @@ class AnalogPlantNode(LoopNode):
             elif self.wait_for_recorder and self.clocks - self.clock_taken > w:
                 self.waiting = (f'{tp.RECORDER} (took {self.clock_taken} of {tp.CLOCK}, '
                                 f'plant at {self.clocks})')
+            elif self.wait_for_recorder and self.outputs_received - self.outputs_taken > w:
+                self.waiting = (f'{tp.RECORDER} (took {self.outputs_taken} of {tp.OUTPUT}, '
+                                f'plant received {self.outputs_received})')
+            elif self.wait_for_recorder and self.applied_seq - self.applied_taken > w:
+                self.waiting = (f'{tp.RECORDER} (took {self.applied_taken} of {tp.APPLIED}, '
+                                f'plant applied {self.applied_seq})')
             elif self.seq - self.answered_seq > w:
                 self.waiting = (f'{tp.COMPUTER} (answered state {self.answered_seq}, plant at '
                                 f'{self.seq})')
