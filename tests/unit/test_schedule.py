@@ -38,7 +38,7 @@ def test_values_and_text():
     ('mq=0:-0.2,10:0.5', 'mq (M_Q) (schedule, t = 10) must be <= 0'),
     ('mq=0:-0.2,10:-5000', 'mq (M_Q) (schedule, t = 10)'),
     ('mq=0:-1;ma=0:-1,5:0', 'ma (M_alpha) (schedule, t = 5) must be < 0'),
-    ('mq=0:nan', 'finite'), ('mq=0:-1,2', 'T:V'), ('kq=0:1', 'GAIN'), ('mq', 'GAIN'),
+    ('mq=0:nan', 'finite'), ('mq=0:-1,2', 'T:V'), ('kq=0:1', 'NAME'), ('mq', 'NAME'),
     ('mq=0:-1;mq=1:-1', 'twice')])
 def test_bad_schedules_are_one_line(text, needle):
     with pytest.raises(ConfigError) as ei:

@@ -27,6 +27,12 @@ model says it is stable.  The verdicts repeat the choice until an output compute
 law arrives; from then on the model is the new law's, and the identification window starts
 again after the switch's transient.  ``auto`` may switch again
 on a later ALARM, never back to a law it has left.
+
+The model is always the design in use: a law keeps the taps or lead it was designed with
+for the nominal delay, whatever the realised delay (the computer does not re-design it), and
+an adaptive computer's outputs carry the advance that computed them
+(:mod:`compensators.adapt`), which the model then takes.  A lockstep guard's nominal delay
+follows a tau schedule.
 """
 
 from dataclasses import asdict, dataclass, field
@@ -34,6 +40,7 @@ import math
 
 import numpy as np
 
+from .adapt import adaptable, with_advance
 from .identify import fit_residual, IdentificationError, identify_modes, scaled_channels
 from .loop import eigenvalues
 from .sim import BUMPLESS_SAMPLES, simulate
@@ -127,6 +134,8 @@ class GuardReport:
     reasons: tuple = field(default_factory=tuple)
     compensator: int = 0
     switch_to: int = None
+    advance: float = None
+    delay_se: float = 0.0
 
     def to_dict(self):
         """Plain dict (JSON-ready; ``reasons`` as a list)."""
@@ -174,6 +183,7 @@ class StabilityGuard:
         self._cache = {}         # (law, gains) -> (timing, the model's roots there)
         self._limits = {}        # (law, gains) -> (tau/T, rate, stability limit there)
         self._floor = {}         # per store: the lowest index not yet dropped
+        self.adaptive = adaptable(loop.compensator)
 
     def warm_up(self):
         """
@@ -228,22 +238,32 @@ class StabilityGuard:
              else (loop.tau, 0.0, loop.tau, loop.tau))
         return p + d
 
-    def model(self, t, period, delay, law=None):
-        """Return the loop at time ``t``'s gains with the given timing (the model there)."""
-        now = self._loop(self.active if law is None else law).at(t)
+    def model(self, t, period, delay, law=None, advance=None):
+        """
+        Return the loop at time ``t``'s gains with the given timing (the model there).
+
+        The compensator keeps its design (:meth:`LoopConfig.with_design_pinned`); the
+        configured law at ``advance`` if given (an adaptive computer's design in use).
+        """
+        i = self.active if law is None else law
+        if advance is not None and i == 0 and self.adaptive:
+            now = with_advance(self.base.held_gains(t), advance)
+        else:
+            now = self._loop(i).at(t)
         if period == now.period and delay == now.tau:
             return now
-        return now.replace(period=period, tau_over_t=delay / period)
+        return now.with_design_pinned(delay / period, period)
 
     def add_sample(self, j, t_sample, q, alpha, m, law=0):
         """Take sample ``j`` of the pitch plant, (Q, alpha): :meth:`add_state`."""
         return self.add_state(j, t_sample, (q, alpha), m, law)
 
-    def add_state(self, j, t_sample, x, m, law=0):
+    def add_state(self, j, t_sample, x, m, law=0, advance=None):
         """
         Take sample ``j`` (the sampled state ``x`` and the computed ``m``), return the report.
 
-        ``law`` is the index in the compensator table of the law that computed it.  The
+        ``law`` is the index in the compensator table of the law that computed it and
+        ``advance`` its design advance (an adaptive computer's; None: as configured).  The
         report is a :class:`GuardReport`.
         """
         st = self.settings
@@ -261,15 +281,19 @@ class StabilityGuard:
             self.growing = 0
         self.samples[j] = (float(t_sample),) + tuple(float(v) for v in x) + (float(m),)
         self._trim(self.samples, j)
+        if advance is not None and not (self.adaptive and law == 0):
+            advance = None
         if self.nominal:          # exact by construction (and the same every time)
-            per, dl = self.loop.period, self.loop.tau
+            per = self.loop.period
+            dl = self.base.tau_over_t_at(float(t_sample)) * per
             per_sd, dl_sd, dl_lo, dl_hi = 0.0, 0.0, dl, dl
         else:
             per, per_sd, dl, dl_sd, dl_lo, dl_hi = self.timing(j)
         # re-evaluate the model only when the timing moved by more than half the standard
         # error of its own estimate (the window mean's), and never by less than the bins
         se = 0.5 * max(per_sd / per, dl_sd / max(dl, 1e-300)) / math.sqrt(st.window)
-        cfg, z_now, radius, margin = self._model_now(t_sample, per, dl, tol=se)
+        cfg, z_now, radius, margin = self._model_now(t_sample, per, dl, tol=se,
+                                                     advance=advance)
         n_now = cfg.samples_per_cycle
         reasons = []
         level = 0
@@ -296,7 +320,8 @@ class StabilityGuard:
                            delay_min=dl_lo, delay_max=dl_hi, samples_per_cycle=n_now,
                            predicted_radius=radius, margin=margin, identified_radius=id_radius,
                            residual=resid, reasons=tuple(reasons), compensator=self.active,
-                           switch_to=self.pending)
+                           switch_to=self.pending, advance=advance,
+                           delay_se=dl_sd / math.sqrt(st.window))
 
     def _choose(self, t, period, delay, reasons):
         """Return the law to fall back to now (None: none left, or for auto none stable)."""
@@ -315,7 +340,7 @@ class StabilityGuard:
                        f'|z| {radius:.4f})')
         return best
 
-    def _model_now(self, t, period, delay, law=None, tol=0.0):
+    def _model_now(self, t, period, delay, law=None, tol=0.0, advance=None):
         """
         Return (loop, roots, largest |z|, margin) at time ``t``'s gains and this timing.
 
@@ -330,12 +355,12 @@ class StabilityGuard:
         law = self.active if law is None else law
         mq, ma = self.base.gains_at(t)
         ratio = max(delay, 0.0) / period
-        key = (law, mq, ma)
+        key = (law, mq, ma, advance if law == 0 else None)
         hit = self._cache.get(key)
         tol_now = max(TIMING_BIN, tol)
         if hit is None or not (_near(period, hit[0], tol_now) and
                                _near(delay, hit[1], tol_now)):
-            cfg = self.model(t, period, delay, law)
+            cfg = self.model(t, period, delay, law, advance if law == 0 else None)
             z = eigenvalues(cfg, np.array([period]))[0]
             z = z[~np.isnan(z)]
             hit = (period, delay, cfg, z, float(np.max(np.abs(z))) if z.size else 0.0)
@@ -422,13 +447,16 @@ def simulate_guarded(run, n_samples=None, settings=None):
                            auto=policy is not None and policy.auto)
     reports = []
 
-    def judge(j, t, x, m, law):
-        r = guard.add_state(j, t, x, m, law)
+    adaptive = run.adaptation.active
+
+    def judge(j, t, x, m, law, advance):
+        r = guard.add_state(j, t, x, m, law, advance if adaptive else None)
         reports.append(r)
         return r.switch_to
 
     tr = simulate(run.loop, run.n_samples if n_samples is None else n_samples,
-                  overload=run.overload, compensators=run.compensators, on_sample=judge)
+                  overload=run.overload, compensators=run.compensators, on_sample=judge,
+                  adapt=run.adaptation)
     return tr, reports
 
 

@@ -54,10 +54,14 @@ class LoopConfig:
         Initial state of the pitch plant (defaults Q = 0, alpha = 1, as in the paper-style
         runs); another plant starts from its document's ``initial``.
     schedule : Schedule or str, optional
-        Gains that change with problem time (:mod:`compensators.schedule`); ``mq``/``ma``
-        must then equal the schedule's values at t = 0.  Every breakpoint is checked like
-        ``mq``/``ma``.  With a schedule, ``corrected`` without an explicit analog model
-        follows the scheduled gains.  Pitch plant only.
+        Gains and delay that change with problem time (:mod:`compensators.schedule`);
+        ``mq``/``ma``/``tau_over_t`` must then equal the schedule's values at t = 0 (an
+        omitted ``tau_over_t`` is taken from it).  Every breakpoint is checked like
+        ``mq``/``ma``/``tau_over_t``.  With a schedule, ``corrected`` without an explicit
+        analog model follows the scheduled gains.  Gains: pitch plant only; the delay: any
+        plant.  Output j takes effect at (j + tau/T at jT) T; a delay that falls by a period
+        or more per period would let an output overtake the one before and is refused.  The
+        compensator is designed once, for tau/T at t = 0 (:meth:`at`).
     plant : PlantSpec or str, optional
         The plant (:mod:`compensators.plant`): None or ``pitch`` for the paper's loop, whose
         parameters are ``mq`` and ``ma``; a preset name, a document or its canonical text
@@ -97,11 +101,11 @@ class LoopConfig:
         object.__setattr__(self, 'q0', 0.0 if self.q0 is None else self.q0)
         object.__setattr__(self, 'alpha0', 1.0 if self.alpha0 is None else self.alpha0)
         ma, mq = _gain('ma', self.ma), _gain('mq', self.mq)
-        sched = self.schedule
-        if not isinstance(sched, Schedule):
-            sched = Schedule.parse('' if sched is None else sched, error=ConfigError)
+        sched = _parse_schedule(self.schedule)
         if sched is not None:
             for name, pts in sched.gains:
+                if name == 'tau':
+                    continue
                 for t, v in pts:
                     _gain(name, v, f' (schedule, t = {t:g})')
                 at0, own = sched.value(name, 0.0), {'mq': mq, 'ma': ma}[name]
@@ -134,9 +138,11 @@ class LoopConfig:
             if getattr(self, field_name) is not None:
                 raise ConfigError(f'{field_name} belongs to the pitch plant; plant {name} takes '
                                   f'its own parameters ({", ".join(spec.parameter_names)})')
-        if self.schedule:
-            raise ConfigError(f'gain schedules are for the pitch plant; plant {name} has none')
-        object.__setattr__(self, 'schedule', None)
+        sched = _parse_schedule(self.schedule)
+        if sched is not None and sched.gain_names:
+            raise ConfigError(f'gain schedules are for the pitch plant; plant {name} has none '
+                              '(its delay may follow one: tau=T:V,...)')
+        object.__setattr__(self, 'schedule', sched)
         raw = self.plant_params
         pairs = raw.items() if isinstance(raw, dict) else raw
         try:
@@ -165,11 +171,28 @@ class LoopConfig:
         if t <= 0:
             raise ConfigError(f'period T must be > 0, got {t!r}')
         t = checked('period', t, 'period T')
-        r = finite('tau/T', default_tau_over_t(comp) if self.tau_over_t is None
-                   else self.tau_over_t)
-        if r < 0:
-            raise ConfigError(f'tau/T must be >= 0, got {r!r}')
-        r = checked('tau_over_t', r, 'tau/T')
+        sched = self.schedule
+        pts = sched.points('tau') if sched is not None else ()
+        given = self.tau_over_t
+        if given is None:
+            given = pts[0][1] if pts else default_tau_over_t(comp)
+        r = _tau(given)
+        if pts:
+            if comp.preset == 'ideal':
+                raise ConfigError('compensator ideal means no computation delay; it takes no '
+                                  'tau schedule')
+            for tb, v in pts:
+                _tau(v, f' (schedule, t = {tb:g})')
+            at0 = sched.value('tau', 0.0)
+            if at0 != r:
+                raise ConfigError(f'tau/T = {r!r} disagrees with the schedule, which gives '
+                                  f'{at0!r} at t = 0')
+            for (t0, v0), (t1, v1) in zip(pts, pts[1:]):
+                if (v1 - v0) / (t1 - t0) * t <= -1.0:
+                    raise ConfigError(
+                        f'tau schedule falls from {v0:g} T to {v1:g} T between t = {t0:g} and '
+                        f'{t1:g}: a period or more per period, so an output would overtake the '
+                        'one before; let it fall more slowly')
         if comp.preset == 'ideal' and r != 0:
             raise ConfigError('compensator ideal means no computation delay; tau/T must be 0, '
                               f'got {r!r}')
@@ -239,17 +262,47 @@ class LoopConfig:
         return (mq if comp.mq_hat is None else comp.mq_hat,
                 ma if comp.ma_hat is None else comp.ma_hat)
 
-    def at(self, t):
-        """Return the loop with the gains of time ``t`` held (no schedule): the model there."""
+    def tau_over_t_at(self, t):
+        """Return the delay tau/T at problem time ``t`` (constant without a tau schedule)."""
+        if self.schedule is None:
+            return self.tau_over_t
+        return self.schedule.value('tau', t, self.tau_over_t)
+
+    @property
+    def tau_scheduled(self):
+        """Tell whether the delay follows a schedule."""
+        return self.schedule is not None and 'tau' in self.schedule.names
+
+    def held_gains(self, t):
+        """Return the loop at the gains of time ``t`` (no schedule), its nominal delay."""
         if self.schedule is None:
             return self
+        if not self.is_pitch:
+            return self.replace(schedule=None)
         mq, ma = self.gains_at(t)
-        comp = self.compensator
-        if comp.kind == 'corrected':
-            mqh, mah = self.model_at(t)
-            comp = f'corrected:mq={mqh!r},ma={mah!r}'
-        return LoopConfig(mq=mq, ma=ma, period=self.period, tau_over_t=self.tau_over_t,
-                          compensator=comp, q0=self.q0, alpha0=self.alpha0)
+        return self.replace(mq=mq, ma=ma, schedule=None)
+
+    def at(self, t):
+        """
+        Return the loop with the gains and delay of time ``t`` held (no schedule).
+
+        The model there: with a tau schedule the compensator keeps the design made for tau/T
+        at t = 0 (:meth:`with_design_pinned`), as the computer does.
+        """
+        if self.schedule is None:
+            return self
+        r = self.tau_over_t_at(t)
+        if not self.is_pitch:
+            held = self.replace(schedule=None)
+        else:
+            mq, ma = self.gains_at(t)
+            comp = self.compensator
+            if comp.kind == 'corrected':
+                mqh, mah = self.model_at(t)
+                comp = f'corrected:mq={mqh!r},ma={mah!r}'
+            held = LoopConfig(mq=mq, ma=ma, period=self.period, tau_over_t=self.tau_over_t,
+                              compensator=comp, q0=self.q0, alpha0=self.alpha0)
+        return held.with_design_pinned(r) if self.tau_scheduled else held
 
     def for_compensator(self, compensator, tau_over_t=None):
         """
@@ -327,12 +380,12 @@ class LoopConfig:
 
     def release_time(self, j):
         """
-        Problem time at which output j takes effect, (j + tau/T) T.
+        Problem time at which output j takes effect, (j + tau/T) T (tau/T at jT).
 
         Computed this one way everywhere, so that a release and a sample that fall on the
         same instant (tau a multiple of T) compare equal and the tie rule applies.
         """
-        return (j + self.tau_over_t) * self.period
+        return (j + self.tau_over_t_at(j * self.period)) * self.period
 
     @property
     def coeffs(self):
@@ -385,8 +438,12 @@ class LoopConfig:
         if not spec.is_pitch:
             if (samples_per_cycle is not None) and (period is not None):
                 raise ConfigError('give exactly one of period T or samples per cycle')
+            schedule = _parse_schedule(schedule)
+            if schedule is not None and schedule.gain_names:
+                raise ConfigError(f'gain schedules are for the pitch plant; plant {spec.name} '
+                                  'has none (its delay may follow one: tau=T:V,...)')
             cfg_t = cls(plant=spec, plant_params=plant_params or (), mq=mq, ma=ma,
-                        compensator=comp, q0=q0, alpha0=alpha0, schedule=schedule,
+                        compensator=comp, q0=q0, alpha0=alpha0,
                         period=1.0 if period is None else period)
             if samples_per_cycle is not None:
                 period = _period_for(cfg_t.wn, _samples_per_cycle(samples_per_cycle))
@@ -394,7 +451,7 @@ class LoopConfig:
                 period = cfg_t.model.period
                 if period is None:
                     raise ConfigError('give exactly one of period T or samples per cycle')
-            return cfg_t.replace(period=period, tau_over_t=tau_over_t)
+            return cfg_t.replace(period=period, tau_over_t=tau_over_t, schedule=schedule)
         if plant_params:
             raise ConfigError("the pitch plant's parameters are mq (M_Q) and ma (M_alpha)")
         q0 = 0.0 if q0 is None else q0
@@ -430,7 +487,8 @@ class LoopConfig:
             return {'plant': self.plant.text, 'plant_params': json.dumps(
                         dict(self.plant_params), sort_keys=True) if self.plant_params else '',
                     'period': self.period, 'tau_over_t': self.tau_over_t,
-                    'compensator': self.compensator.spec, 'schedule': ''}
+                    'compensator': self.compensator.spec,
+                    'schedule': '' if self.schedule is None else self.schedule.text()}
         return {'mq': self.mq, 'ma': self.ma, 'period': self.period,
                 'tau_over_t': self.tau_over_t, 'compensator': self.compensator.spec,
                 'q0': self.q0, 'alpha0': self.alpha0,
@@ -451,7 +509,8 @@ class LoopConfig:
                 if not isinstance(params, dict):
                     raise ConfigError(f'plant parameters must be a mapping, got {raw!r}')
                 return cls(plant=plant, plant_params=params, period=d['period'],
-                           tau_over_t=d['tau_over_t'], compensator=d['compensator'])
+                           tau_over_t=d['tau_over_t'], compensator=d['compensator'],
+                           schedule=d.get('schedule', ''))
             return cls(mq=d['mq'], ma=d['ma'], period=d['period'], tau_over_t=d['tau_over_t'],
                        compensator=d['compensator'], q0=d.get('q0', 0.0),
                        alpha0=d.get('alpha0', 1.0), schedule=d.get('schedule', ''))
@@ -459,6 +518,20 @@ class LoopConfig:
             raise ConfigError(f'loop configuration lacks field {e.args[0]!r}') from None
         except TypeError as e:
             raise ConfigError(f'loop configuration is malformed: {e}') from None
+
+
+def _parse_schedule(sched):
+    if isinstance(sched, Schedule):
+        return sched
+    return Schedule.parse('' if sched is None else sched, error=ConfigError)
+
+
+def _tau(value, where=''):
+    """Check a delay tau/T (>= 0, within the table's range)."""
+    r = finite('tau/T' + where, value)
+    if r < 0:
+        raise ConfigError(f'tau/T{where} must be >= 0, got {r!r}')
+    return checked('tau_over_t', r, 'tau/T' + where)
 
 
 def default_tau_over_t(comp):

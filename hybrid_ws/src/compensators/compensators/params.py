@@ -13,6 +13,7 @@ import math
 __all__ = ['Param', 'RUN_PARAMETERS', 'LOOP_FIELDS', 'RUN_FIELDS', 'check_value', 'MAX_STATES',
            'GUARD_POLICIES',
            'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'HOSTS', 'LOOP_READERS',
+           'ADAPT_MODES',
            'param', 'finite_number']
 
 #: clocks a run can use
@@ -28,6 +29,9 @@ LOOP_READERS = ('reliable', 'reliable_newest', 'best_effort')
 #: ``fallback:auto`` switch the computer's compensator
 #: (:class:`~compensators.runconfig.GuardPolicy`)
 GUARD_POLICIES = ('', 'warn', 'stop', 'fallback:COMPENSATOR', 'fallback:auto')
+#: how the computer's design follows a moving delay (:mod:`compensators.adapt`): not at all
+#: (designed once, for the nominal tau), the field's rule, or the exact model's choice
+ADAPT_MODES = ('none', 'match', 'model')
 
 #: largest run accepted up front: plant state messages (about 250 bytes each with /clock)
 MAX_STATES = 2_000_000
@@ -114,6 +118,11 @@ RUN_PARAMETERS = (
           text='how the plant reads outputs and the computer states in a wall run: reliable '
                '(every message, repaired when lost), reliable_newest (reliable, history depth '
                '1) or best_effort (what is lost stays lost)'),
+    Param('adapt', 'str', 'none', choices=ADAPT_MODES,
+          text="how the computer re-designs its law's advance as the realised delay moves: "
+               'none, match (tau_hat/T + 1/2) or model (the exact model picks it)'),
+    Param('adapt_window', 'int', 20, 4, 1000,
+          text='samples per delay-estimation window and between re-designs'),
 )
 
 _BY_NAME = {p.name: p for p in RUN_PARAMETERS}
@@ -121,7 +130,7 @@ _BY_NAME = {p.name: p for p in RUN_PARAMETERS}
 LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0', 'schedule',
                'plant', 'plant_params')
 RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload', 'guard',
-                            'hosts', 'link', 'loop_reader')
+                            'hosts', 'link', 'loop_reader', 'adapt', 'adapt_window')
 
 
 def param(name):

@@ -10,6 +10,7 @@ import hashlib
 import json
 import math
 
+from .adapt import ADAPT_WINDOW, Adaptation
 from .compensator import AUTO_FALLBACKS, Compensator, parse_compensator, SWITCHABLE_KINDS
 from .link import LinkFaults
 from .loopconfig import LoopConfig
@@ -111,6 +112,11 @@ class RunConfig:
     loop_reader : {'reliable', 'reliable_newest', 'best_effort'}
         How the plant reads the outputs and the computer the states in a wall run (lockstep
         needs ``reliable``: it waits for every message).
+    adapt : {'none', 'match', 'model'}
+        How the computer's design follows the realised delay (:mod:`compensators.adapt`);
+        needs a law with a design advance unless ``none``.
+    adapt_window : int
+        Samples per estimation window and between re-designs.
 
     """
 
@@ -124,10 +130,15 @@ class RunConfig:
     hosts: str = 'local'
     link: str = ''
     loop_reader: str = 'reliable'
+    adapt: str = 'none'
+    adapt_window: int = ADAPT_WINDOW
 
     def __post_init__(self):
         if not isinstance(self.loop, LoopConfig):
             raise ConfigError('run configuration needs a loop configuration')
+        ad = Adaptation(mode=self.adapt, window=self.adapt_window)
+        ad.check(self.loop.compensator)
+        object.__setattr__(self, 'adapt_window', ad.window)
         policy = GuardPolicy.parse(self.guard)
         object.__setattr__(self, 'guard', '' if policy is None else policy.text)
         checked('hosts', self.hosts, 'hosts')
@@ -168,6 +179,11 @@ class RunConfig:
     def link_faults(self):
         """Return the :class:`~compensators.link.LinkFaults` (None: a clean link)."""
         return LinkFaults.parse(self.link, error=ConfigError)
+
+    @property
+    def adaptation(self):
+        """Return the :class:`~compensators.adapt.Adaptation` of the computer."""
+        return Adaptation(mode=self.adapt, window=self.adapt_window)
 
     @property
     def guard_policy(self):
@@ -224,6 +240,8 @@ class RunConfig:
         d.update(clock=self.clock, time_scale=self.time_scale, cycles=self.cycles,
                  fine_steps=self.fine_steps, overload=self.overload, guard=self.guard,
                  hosts=self.hosts, link=self.link, loop_reader=self.loop_reader)
+        if self.adapt != 'none':          # a run without adaptation keeps its old text
+            d.update(adapt=self.adapt, adapt_window=self.adapt_window)
         return d
 
     def to_json(self):
@@ -246,7 +264,9 @@ class RunConfig:
             return cls(loop=loop, clock=d['clock'], time_scale=d['time_scale'], cycles=d['cycles'],
                        fine_steps=d['fine_steps'], overload=d['overload'],
                        guard=d.get('guard', ''), hosts=d.get('hosts', 'local'),
-                       link=d.get('link', ''), loop_reader=d.get('loop_reader', 'reliable'))
+                       link=d.get('link', ''), loop_reader=d.get('loop_reader', 'reliable'),
+                       adapt=d.get('adapt', 'none'),
+                       adapt_window=d.get('adapt_window', ADAPT_WINDOW))
         except KeyError as e:
             raise ConfigError(f'run configuration lacks field {e.args[0]!r}') from None
 

@@ -1,38 +1,43 @@
 """
-Gain schedules: M_Q(t) and M_alpha(t), piecewise linear in problem time.
+Schedules: M_Q(t), M_alpha(t) and the delay tau(t)/T, piecewise linear in problem time.
 
 Text form (the ``--schedule`` option, the ``schedule`` run parameter and the recordings'
-metadata): ``mq=T0:V0,T1:V1,...`` with further gains after ``;``, e.g.
-``mq=0:-0.2,40:-0.2,80:-1.0;ma=0:-1,80:-2``.  Times are problem seconds, strictly
-increasing from ``T0 >= 0``; before the first breakpoint the first value holds, after the
-last the last.  Whether a value is an allowed gain is decided where the gains' rules live
-(:class:`~compensators.loopconfig.LoopConfig`), at every breakpoint (a piecewise-linear
-schedule takes its extreme values there).
+metadata): ``mq=T0:V0,T1:V1,...`` with further quantities after ``;``, e.g.
+``mq=0:-0.2,40:-0.2,80:-1.0;ma=0:-1,80:-2`` or ``tau=0:1,10:1,60:2`` (tau/T rising from one
+sample to two).  Times are problem seconds, strictly increasing from ``T0 >= 0``; before the
+first breakpoint the first value holds, after the last the last.  Whether a value is allowed
+is decided where the loop's rules live (:class:`~compensators.loopconfig.LoopConfig`), at
+every breakpoint (a piecewise-linear schedule takes its extreme values there).
 """
 
 from dataclasses import dataclass
 import math
 
-__all__ = ['GAINS', 'HELICOPTER', 'MAX_POINTS', 'Schedule']
+__all__ = ['DRIFT', 'GAINS', 'HELICOPTER', 'MAX_POINTS', 'QUANTITIES', 'Schedule']
 
-#: gains a schedule may drive, in canonical order
+#: gains a schedule may drive (the pitch plant's), in canonical order
 GAINS = ('mq', 'ma')
+#: everything a schedule may drive, in canonical order: the gains and the delay tau/T
+QUANTITIES = GAINS + ('tau',)
 #: most breakpoints per gain
 MAX_POINTS = 1000
 #: the damping of a helicopter's pitch loop from hover (M_Q = -0.2) to top speed (M_Q = -1.0):
 #: the schedule of the ``helicopter`` scenario, its tests and ``scripts/bench_guard``
 HELICOPTER = 'mq=0:-0.2,40:-0.2,80:-1.0'
+#: the delay of the ``drift`` scenario: one sample for 10 s, rising to two by 60 s
+DRIFT = 'tau=0:1,10:1,60:2'
 
 
 @dataclass(frozen=True)
 class Schedule:
     """
-    Piecewise-linear gains in problem time.
+    Piecewise-linear gains and delay in problem time.
 
     Attributes
     ----------
     gains : tuple of (str, tuple of (float, float))
-        For each scheduled gain (in :data:`GAINS` order) its breakpoints (t, value).
+        For each scheduled quantity (in :data:`QUANTITIES` order) its breakpoints
+        (t, value).
 
     """
 
@@ -56,25 +61,35 @@ class Schedule:
                 continue
             name, sep, body = part.partition('=')
             name = name.strip()
-            if not sep or name not in GAINS:
-                raise error(f'schedule {part!r}: expected GAIN=T:V,T:V,... with GAIN one of '
-                            f'{", ".join(GAINS)}')
+            if not sep or name not in QUANTITIES:
+                raise error(f'schedule {part!r}: expected NAME=T:V,T:V,... with NAME one of '
+                            f'{", ".join(QUANTITIES)}')
             if name in found:
                 raise error(f'schedule gives {name} twice')
             found[name] = _points(name, body, error)
-        return cls(gains=tuple((g, found[g]) for g in GAINS if g in found))
+        return cls(gains=tuple((g, found[g]) for g in QUANTITIES if g in found))
 
     @property
     def names(self):
-        """Return the names of the scheduled gains."""
+        """Return the names of the scheduled quantities."""
         return tuple(g for g, _ in self.gains)
+
+    @property
+    def gain_names(self):
+        """Return the names of the scheduled gains (not the delay)."""
+        return tuple(g for g in self.names if g in GAINS)
+
+    def without(self, name):
+        """Return the schedule less quantity ``name`` (None if nothing is left)."""
+        rest = tuple((g, pts) for g, pts in self.gains if g != name)
+        return Schedule(gains=rest) if rest else None
 
     def points(self, name):
         """Return the breakpoints of gain ``name`` as (t, value) pairs (empty: not scheduled)."""
         return dict(self.gains).get(name, ())
 
     def value(self, name, t, default=None):
-        """Gain ``name`` at problem time ``t`` (``default`` if it is not scheduled)."""
+        """Quantity ``name`` at problem time ``t`` (``default`` if it is not scheduled)."""
         pts = self.points(name)
         if not pts:
             return default

@@ -11,7 +11,10 @@ import math
 
 import numpy as np
 
+from .adapt import (adaptable, Adaptation, DelayEstimator, Design, design_advance, redesign,
+                    with_advance)
 from .compensator import SWITCHABLE_KINDS
+from .design import munroe
 from .linalg import expm
 from .loop import analog_model, law_gains, loop_model, ordered_sum, plant_ab
 
@@ -163,21 +166,37 @@ class DigitalComputer:
     state.  A discrete law (``law`` of the plant document) keeps a state of its own, advanced
     with the outputs the law in use was given.
 
+    The computer notes its sample instants and, through :meth:`released`, the instants its
+    outputs take effect, and keeps the estimate of the realised timing over the window
+    (:attr:`estimate`, :mod:`compensators.adapt`).  With an adaptation, every ``window``
+    samples it re-designs the configured law from that estimate, and a new
+    design takes effect at the next sample, bumplessly as a switch does (:attr:`designs`).
+    After a switch to another law of the table the design is left alone.
+
     Parameters
     ----------
     cfg : LoopConfig
     compensators : sequence of Compensator, optional
         The laws :meth:`switch` may select by index; the configured one first (the default:
         only it).
+    adapt : Adaptation, optional
+        How the design follows the delay (default: it does not).
 
     """
 
-    def __init__(self, cfg, compensators=None):
+    def __init__(self, cfg, compensators=None, adapt=None):
         self.cfg = cfg
         self.model = cfg.model
         self.table = tuple(compensators) if compensators else (cfg.compensator,)
         if self.table[0].spec != cfg.compensator.spec:
             raise ValueError('the first compensator of the table must be the configured one')
+        self.adapt = adapt if adapt is not None else Adaptation()
+        self.adapt.check(cfg.compensator)
+        self.estimator = DelayEstimator(self.adapt.window)
+        self.estimate = None                      # the newest estimate of the realised timing
+        self.advance = design_advance(cfg) if adaptable(cfg.compensator) else 0.0
+        self.designs = []                         # Design, one per change
+        self.pending_design = None
         self.k = cfg.k_comp
         self.active = 0
         self.pending = None
@@ -195,7 +214,15 @@ class DigitalComputer:
         if i and comp.kind not in SWITCHABLE_KINDS:
             raise ValueError(f'cannot switch to {comp.spec}: it acts in the analog plant')
         self.kind = comp.kind
-        self.c = np.asarray(comp.filter_coeffs(self.cfg.tau_over_t), dtype=float)
+        self.k = self.cfg.k_comp
+        if i == 0 and self.adapt.active:           # the design in use
+            if comp.kind == 'input':
+                self.k = self.advance * self.cfg.period
+                self.c = np.array([1.0])
+            else:
+                self.c = np.asarray(munroe(comp.taps, comp.degree, self.advance), dtype=float)
+        else:
+            self.c = np.asarray(comp.filter_coeffs(self.cfg.tau_over_t), dtype=float)
         if self.c.size > MAX_TAPS:
             raise ValueError(f'{comp.spec}: more than {MAX_TAPS} filter taps')
 
@@ -244,6 +271,7 @@ class DigitalComputer:
         """
         if self.cfg.schedule is not None:
             self.gains = self._gains(t)
+        self.estimator.sampled(t)
         x = tuple(float(v) for v in x)
         y = _outputs(self.model, x)
         m_plain = self._law_out(y)
@@ -257,6 +285,18 @@ class DigitalComputer:
             self._law(nxt)
             _, y_new = self._output(x, y, u_now, m_plain)
             self.offset, self.since_switch = y_old - y_new, 0
+        elif self.pending_design is not None and self.active == 0:
+            _, y_old = self._output(x, y, u_now, m_plain)
+            new, radius, err, est = self.pending_design
+            self.designs.append(Design(j=self.samples, t=float(t), old=self.advance, new=new,
+                                       predicted_radius=radius, error=err,
+                                       delay=math.nan if est is None else est.delay,
+                                       period=math.nan if est is None else est.period))
+            self.advance = new
+            self._law(0)
+            _, y_new = self._output(x, y, u_now, m_plain)
+            self.offset, self.since_switch = y_old - y_new, 0
+        self.pending_design = None
         m, out = self._output(x, y, u_now, m_plain)
         if self.model.dynamic_law:
             seen = self._extrapolated(x, u_now) if self.kind == 'input' else y
@@ -265,7 +305,30 @@ class DigitalComputer:
             out += self.offset * (1.0 - self.since_switch / BUMPLESS_SAMPLES)
             self.since_switch += 1
         self.samples += 1
+        self._adapt(t)
         return float(m), float(out)
+
+    def use_design(self, advance):
+        """Use the configured law at ``advance`` from the next sample on, bumplessly."""
+        self.pending_design = (float(advance), math.nan, math.nan, None)
+
+    def released(self, t_sample, t_release):
+        """Note that the output of the sample of ``t_sample`` takes effect at ``t_release``."""
+        self.estimator.released(t_sample, t_release)
+
+    def _adapt(self, t):
+        """At the end of a window: estimate the timing, re-design from the next sample on."""
+        self.estimate = est = self.estimator.estimate(t)
+        if not self.adapt.active or self.samples % self.adapt.window or est is None:
+            return
+        if self.active != 0:
+            return
+        if est.delays < self.adapt.window:
+            return
+        loop = with_advance(self.cfg.held_gains(t), self.advance)
+        new, radius, err = redesign(self.adapt.mode, loop, est, self.adapt.margin)
+        if new != self.advance:
+            self.pending_design = (new, radius, err, est)
 
 
 @dataclass
@@ -276,7 +339,9 @@ class Trajectory:
     ``x`` holds the sampled states as the digital side received them (one column per state of
     the plant, ``names``), ``m`` the computed values, ``y`` the released outputs (released at
     ``t + tau``); ``switches`` the compensator switches made, (sample j, from index, to
-    index).  ``q`` and ``alpha`` are the pitch plant's two columns.
+    index); ``advance`` the design advance in use at each sample and ``designs`` the changes
+    of design (:class:`~compensators.adapt.Design`) of an adaptive run.  ``q`` and ``alpha``
+    are the pitch plant's two columns.
     """
 
     t: np.ndarray
@@ -286,6 +351,8 @@ class Trajectory:
     overload_at: float = None
     switches: tuple = ()
     names: tuple = ('Q', 'alpha')
+    advance: np.ndarray = None
+    designs: tuple = ()
 
     @property
     def q(self):
@@ -302,7 +369,8 @@ class Trajectory:
         return self.x[:, self.names.index(name)]
 
 
-def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_sample=None):
+def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_sample=None,
+             adapt=None):
     """
     Simulate the sampled loop event by event (the reference the distributed runs must match).
 
@@ -323,10 +391,12 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
     compensators : sequence of Compensator, optional
         The laws the switches name (e.g. ``RunConfig.compensators``).
     on_sample : callable, optional
-        ``on_sample(j, t, x, m, law)`` after each sample (``x``: the sampled state as a
-        tuple; ``law``: the index in use);
+        ``on_sample(j, t, x, m, law, advance)`` after each sample (``x``: the sampled state
+        as a tuple; ``law``: the index in use; ``advance``: its design advance);
         a returned index is a switch from sample j + 1 on (how a guard in the loop acts,
         :func:`compensators.guard.simulate_guarded`).
+    adapt : Adaptation, optional
+        How the computer's design follows the delay (``RunConfig.adaptation``).
 
     Returns
     -------
@@ -334,10 +404,10 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
 
     """
     plant = AnalogPlant(cfg)
-    comp = DigitalComputer(cfg, compensators)
+    comp = DigitalComputer(cfg, compensators, adapt)
     at = dict(switches)
     r = cfg.tau_over_t
-    ts, xs, ms, ys = [], [], [], []
+    ts, xs, ms, ys, adv = [], [], [], [], []
     pending = []                                  # (time, y)
     over_at = None
     for j in range(n_samples):
@@ -354,19 +424,21 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
         if j in at:
             comp.switch(at[j])
         m, y = comp.compute(x, plant.input_at(), t_s)
-        ts.append(t_s), xs.append(x), ms.append(m), ys.append(y)
+        ts.append(t_s), xs.append(x), ms.append(m), ys.append(y), adv.append(comp.advance)
         if on_sample is not None:
-            nxt = on_sample(j, t_s, x, m, comp.active)
+            nxt = on_sample(j, t_s, x, m, comp.active, comp.advance)
             if nxt is not None:
                 comp.switch(nxt)
         pending.append((cfg.release_time(j), y))
-        if r == 0:
+        comp.released(t_s, pending[-1][0])
+        if r == 0 and not cfg.tau_scheduled:
             tr, yv = pending.pop(0)
             plant.release(yv)
     n = cfg.model.n
     return Trajectory(t=np.array(ts), x=np.array(xs, dtype=float).reshape(len(xs), n),
                       m=np.array(ms), y=np.array(ys), overload_at=over_at,
-                      switches=tuple(comp.switches), names=cfg.model.states)
+                      switches=tuple(comp.switches), names=cfg.model.states,
+                      advance=np.array(adv), designs=tuple(comp.designs))
 
 
 def iterate_loop(cfg, n_samples):
@@ -409,7 +481,7 @@ def ideal_solution(cfg, t, q0=None, alpha0=None):
         e = expm(cfg.model.closed_loop()[None, :, :] * t[:, None, None])
         return e @ cfg.x0
     x0 = np.array([cfg.q0 if q0 is None else q0, cfg.alpha0 if alpha0 is None else alpha0])
-    if cfg.schedule is None:
+    if cfg.schedule is None or not cfg.schedule.gain_names:     # the delay plays no part
         a = np.array([[cfg.mq, cfg.ma], [1.0, 0.0]])
         e = expm(a[None, :, :] * t[:, None, None])
         return e @ x0
@@ -420,7 +492,7 @@ def ideal_solution(cfg, t, q0=None, alpha0=None):
     sched = cfg.schedule
     ma_min = min([cfg.ma] + [v for _, v in sched.points('ma')])
     h_max = 2.0 * math.pi / math.sqrt(-ma_min) / 200.0
-    breaks = sorted({tb for name in sched.names for tb, _ in sched.points(name)})
+    breaks = sorted({tb for name in sched.gain_names for tb, _ in sched.points(name)})
     knots = np.unique(np.concatenate([[0.0], t, [b for b in breaks if 0.0 < b < t[-1]]]))
     grid = [knots[0]]
     for lo, hi in zip(knots[:-1], knots[1:]):

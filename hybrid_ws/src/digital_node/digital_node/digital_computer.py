@@ -17,6 +17,14 @@ compensator to switch to (``switch_to``) takes effect at the next sample the com
 the law that computed it, and the switch is announced on /run/status (``state: switch``).  In
 lockstep sample j + 1 is computed only once the verdict on sample j is in, so a guarded run
 with a fallback is deterministic and equals :func:`compensators.guard.simulate_guarded`.
+
+A tau schedule moves the delay in both clocks: lockstep releases output j at
+(j + tau/T at jT) T, the frame thread tau(t) after the sampled state's instant.  The computer
+estimates the realised period and delay over its window (from its own sample and release
+instants) and publishes the estimate on /diagnostics; an adaptive computer
+(``adapt`` match or model) re-designs its law from it every window, bumplessly, announces
+each change on /run/status (``state: redesign``) and stamps every output with the advance
+that computed it, which the guard's model takes.
 """
 
 import collections
@@ -51,7 +59,8 @@ class DigitalComputerNode(LoopNode):
         self.run, self.run_id, progress = declare_run_config(self)
         self.cfg = self.run.loop
         self.table = self.run.compensators
-        self.computer = DigitalComputer(self.cfg, self.table)
+        self.computer = DigitalComputer(self.cfg, self.table, self.run.adaptation)
+        self.designs_seen = 0
         self.state_names = self.cfg.model.states
         self.out_layout = tp.output_fields(self.state_names)
         self.state_layout = tp.state_fields(self.state_names)
@@ -153,6 +162,19 @@ class DigitalComputerNode(LoopNode):
             state='switch', node=tp.COMPUTER, run_id=self.run_id, j=j, t=t,
             from_compensator=self.table[a].spec, to_compensator=self.table[b].spec)))
 
+    def _announce_design(self):
+        """Log and publish the design changes the last computation made."""
+        designs = self.computer.designs
+        while self.designs_seen < len(designs):
+            d = designs[self.designs_seen]
+            self.designs_seen += 1
+            self.get_logger().info(f're-designed ({self.run.adapt}) at sample {d.j}, '
+                                   f't = {d.t:.6g}: advance {d.old:.4g} -> {d.new:.4g}, '
+                                   f'predicted largest |z| {d.predicted_radius:.4f}')
+            self.pub_status.publish(String(data=status_json(
+                state='redesign', node=tp.COMPUTER, run_id=self.run_id, mode=self.run.adapt,
+                **d.to_dict())))
+
     def _wait_outputs_matched(self):
         deadline = time.monotonic() + 10.0
         need = 3 if self.run.guard else 2         # plant, recorder (and the guard)
@@ -196,8 +218,12 @@ class DigitalComputerNode(LoopNode):
             if self.out_seq == 0:
                 self._wait_outputs_matched()
             m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'])
-            self._publish(j, y, m, d, d['t'], self.cfg.release_time(j), self.computer.active)
+            t_rel = self.cfg.release_time(j)
+            self.computer.released(d['t'], t_rel)
+            self._publish(j, y, m, d, d['t'], t_rel, self.computer.active,
+                          self.computer.advance)
             self._announce_switch(j, d['t'])
+            self._announce_design()
 
     def start_wall(self):
         """Start the frame thread (wall clock), the rest of the process real-time too."""
@@ -239,10 +265,10 @@ class DigitalComputerNode(LoopNode):
         age = (time.time_ns() - sent) * 1e-9
         return age if 0.0 <= age <= most else 0.0
 
-    def _publish(self, j, y, m, d, t_sample, t_rel, law):
+    def _publish(self, j, y, m, d, t_sample, t_rel, law, advance):
         x = tuple(d[k] for k in self.state_names)
         self.pub_out.publish(pack(self.out_layout, (j, y, m) + x + (
-            d['u'], t_sample, self.out_seq, d['seq'], law), t_rel))
+            d['u'], t_sample, self.out_seq, d['seq'], law, advance), t_rel))
         self.out_seq += 1
 
     def _wall_loop(self):
@@ -257,8 +283,8 @@ class DigitalComputerNode(LoopNode):
             self._take_latest()            # the plant's first state starts the frame
             time.sleep(0.001)
         self.realtime = make_thread_realtime()
-        scale, period, tau = self.run.time_scale, self.cfg.period, self.cfg.tau
-        t_wall, tau_wall = period / scale, tau / scale
+        scale, period = self.run.time_scale, self.cfg.period
+        t_wall = period / scale
         start = time.monotonic()
         self.t0_wall = start
         events = [(start, 0, 'sample', 0)]         # (deadline, order, kind, payload)
@@ -283,7 +309,8 @@ class DigitalComputerNode(LoopNode):
                 heapq.heappush(events, (start + nxt * t_wall, order, 'sample', nxt))
                 order += 1
                 if res is not None:
-                    due = res[5] + tau_wall          # tau after the sampled state's instant
+                    # tau (at the sample's problem time) after the sampled state's instant
+                    due = res[5] + self.cfg.tau_over_t_at(res[4]) * t_wall
                     if due <= time.monotonic():
                         self._release(*res)
                     else:
@@ -314,15 +341,17 @@ class DigitalComputerNode(LoopNode):
         self.used_seq = seq
         m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'])
         self._announce_switch(j, d['t'])
-        return (j, y, m, d, d['t'], sampled, self.computer.active)
+        self._announce_design()
+        return (j, y, m, d, d['t'], sampled, self.computer.active, self.computer.advance)
 
-    def _release(self, j, y, m, d, t_sample, sample_wall, law, now=None):
+    def _release(self, j, y, m, d, t_sample, sample_wall, law, advance, now=None):
         now = time.monotonic() if now is None else now
         delay = (now - sample_wall) * self.run.time_scale
         self.delays.append(delay)
-        if delay > self.cfg.tau + 0.5 * self.cfg.period:
+        if delay > (self.cfg.tau_over_t_at(t_sample) + 0.5) * self.cfg.period:
             self.late_releases += 1
-        self._publish(j, y, m, d, t_sample, t_sample + delay, law)
+        self.computer.released(t_sample, t_sample + delay)
+        self._publish(j, y, m, d, t_sample, t_sample + delay, law, advance)
 
     def timing(self):
         """Realised timing in problem seconds (wall clock) as a dict."""
@@ -330,6 +359,12 @@ class DigitalComputerNode(LoopNode):
                'duplicates_dropped': self.duplicates, 'sample_gaps': self.sample_gaps}
         if self.bad_blocks:
             out['bad_blocks'] = self.bad_blocks
+        est = self.computer.estimate        # the live estimate over the computer's window
+        if est is not None:
+            out.update(delay_estimate=est.delay, delay_estimate_se=est.delay_se,
+                       period_estimate=est.period, period_estimate_se=est.period_se)
+        if self.run.adaptation.active:
+            out.update(advance=self.computer.advance, designs=len(self.computer.designs))
         if self.run.clock != 'wall':
             return out
         sw = np.asarray(self.sample_wall) * self.run.time_scale

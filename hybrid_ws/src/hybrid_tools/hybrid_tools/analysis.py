@@ -9,6 +9,7 @@ lockstep, timing jitter for wall runs); the fit is never given the analytic root
 """
 
 from compensators import ConfigError
+from compensators.adapt import with_advance
 from compensators.guard import GuardSettings
 from compensators.identify import (fit_residual, IdentificationError, identify_modes,
                                    scaled_channels)
@@ -19,6 +20,7 @@ from compensators.sim import BUMPLESS_SAMPLES, DigitalComputer, ideal_solution
 from hybrid_common import topics as tp
 import numpy as np
 
+from .adaptreport import adapt_block, delay_track
 from .errors import ToolError
 from .integrity import sequence_check
 
@@ -64,14 +66,14 @@ def guard_final(rec):
     return next((s for s in reversed(rec.status) if tp.is_guard_final(s)), None)
 
 
-def _unapplied(out, ap, tau, t_state):
+def _unapplied(out, ap, loop, t_state):
     """Count the outputs never applied: due inside the run, and due after its end."""
     applied = set(ap['j'].astype(int).tolist())
     end = float(np.max(t_state)) if np.size(t_state) else -np.inf
     inside = after = 0
     for j, ts in zip(out['j'].astype(int).tolist(), out['t_sample'].tolist()):
         if j not in applied:
-            if ts + tau > end:
+            if ts + loop.tau_over_t_at(ts) * loop.period > end:
                 after += 1
             else:
                 inside += 1
@@ -123,7 +125,7 @@ def timing(rec, stretch=None):
            # outputs the plant never applied (a best-effort reader does not wait for a resend)
            # among those due inside the run; the last samples' outputs fall due after the
            # plant's last step and are counted apart, as nothing went wrong with them
-           **_unapplied(out, ap, loop.tau, rec.state['t'])}
+           **_unapplied(out, ap, loop, rec.state['t'])}
     plant, comp = final_reports(rec)
     sent = tp.sent_counts(plant, comp, rec.config.clock, guard_final(rec))
     integrity = {}
@@ -260,15 +262,18 @@ def consistency(rec, mask):
         if per.size and not 0.5 * loop.period <= np.median(per) <= 2.0 * loop.period:
             bad.append(f'the realised sample period {np.median(per):.4g} s is far from the '
                        f'configured T = {loop.period:.4g} s')
-    comp = DigitalComputer(loop, run.compensators)
+    comp = DigitalComputer(loop, run.compensators, run.adaptation)
+    adaptive = run.adaptation.active
     ms, ys = [], []
     laws = o['compensator'].astype(int)
     if laws.size and (laws.min() < 0 or laws.max() >= len(run.compensators)):
         bad.append(f'outputs name compensator {int(laws.max())}, which the run does not have')
         return bad
     xs = np.c_[tuple(o[k] for k in loop.model.states)]
-    for x, u, t, law in zip(xs, o['u_now'], o['t_sample'], laws):
+    for x, u, t, law, adv in zip(xs, o['u_now'], o['t_sample'], laws, o['advance']):
         comp.switch(law)          # the law the output says computed it (a fallback's switch)
+        if adaptive and law == 0 and adv != comp.advance:
+            comp.use_design(adv)  # and the design it says it used (an adaptive computer's)
         m, y = comp.compute(x, u, t)
         ms.append(m)
         ys.append(y)
@@ -422,7 +427,11 @@ def analyze(rec, rel_tol=None):
     result['identified']['spectral_radius'] = rho
     result['overload'] = overloaded
     result['switches'] = switches(rec)
-    varying = loop.schedule is not None or bool(result['switches'])
+    result['adapt'] = None
+    if run.adaptation.active or loop.tau_scheduled:
+        result['adapt'] = adapt_block(rec, delay_track(rec))
+    varying = (loop.schedule is not None or bool(result['switches']) or
+               run.adaptation.active)
     result['windows'] = windowed_roots(rec, o, t_real, rel_tol) if varying else None
     if varying:
         # the gains or the law changed: the loop's state at the end is in the last windows
@@ -496,10 +505,11 @@ def windowed_roots(rec, o, period, rel_tol, window=None):
     """
     Largest identified and predicted |z| over sliding windows of the clean stretch.
 
-    For a run whose gains follow a schedule or whose compensator switched: each window of
-    ``window`` samples (default the guard's) is identified on its own (the same matrix-pencil
-    fit as the whole run, on Q and alpha), and compared with the exact model at the gains and
-    law of its last sample.  Windows over a switch's transient are left out.  Returns a dict
+    For a run whose gains or delay follow a schedule, whose compensator switched or whose
+    design adapted: each window of ``window`` samples (default the guard's) is identified on
+    its own (the same matrix-pencil fit as the whole run, on Q and alpha), and compared with
+    the exact model at the gains, delay, law and design in use of its last sample.  Windows
+    over a switch's transient are left out.  Returns a dict
     of lists: ``j``, ``t`` (the window's last sample), ``mq``, ``compensator``,
     ``identified_radius`` and ``residual`` (None where the window could not be identified),
     ``predicted_radius``.
@@ -514,6 +524,8 @@ def windowed_roots(rec, o, period, rel_tol, window=None):
         return out
     sig = state_signals(o, loop)
     laws = o['compensator'].astype(int)
+    advs = o['advance'].astype(float)
+    adaptive = run.adaptation.active
     floor = 0
     step = max(1, (n - w + 1) // 2000)
     models = {}
@@ -524,9 +536,13 @@ def windowed_roots(rec, o, period, rel_tol, window=None):
             continue
         t = float(o['t_sample'][k])
         mq, ma = loop.gains_at(t)
-        key = (int(laws[k]), mq, ma)
+        adv = float(advs[k]) if adaptive and laws[k] == 0 else None
+        key = (int(laws[k]), mq, ma, adv, loop.tau_over_t_at(t))
         if key not in models:
             here = loop.with_compensator(run.compensators[key[0]]).at(t)
+            if adv is not None:            # the design the output says it used
+                here = with_advance(loop.held_gains(t), adv).with_design_pinned(
+                    loop.tau_over_t_at(t))
             if period != loop.period:      # the realised period, the design kept
                 here = here.with_design_pinned(here.tau_over_t, period=period)
             models[key] = analytic_roots(here).spectral_radius

@@ -11,6 +11,7 @@ import os
 import re
 
 from compensators import ConfigError, LoopConfig, RunConfig
+from compensators.adapt import ADAPT_MODES, ADAPT_WINDOW
 from compensators.compensator import COMPENSATOR_HELP
 from compensators.params import CLOCKS, HOSTS, LOOP_READERS
 from compensators.plant import PRESETS
@@ -89,8 +90,9 @@ def _loop_rest(g):
     g.add_argument('--q0', type=number('--q0'), default=None,
                    help="the pitch plant's initial Q (rad/s, default 0)")
     g.add_argument('--schedule', default='',
-                   help="gains against problem time, piecewise linear: 'mq=T:V,T:V,...' "
-                        "(and ';ma=...'), e.g. 'mq=0:-0.2,40:-0.2,80:-1.0'")
+                   help='gains and delay against problem time, piecewise linear: '
+                        "'mq=T:V,T:V,...' (and ';ma=...', ';tau=...' in periods), e.g. "
+                        "'mq=0:-0.2,40:-0.2,80:-1.0' or 'tau=0:1,10:1,60:2'")
     g.add_argument('--json', action='store_true', help='machine-readable output')
 
 
@@ -141,6 +143,15 @@ def add_run_options(p):
                         'fallback:COMPENSATOR or fallback:auto (switch the computer to that '
                         'compensator, or to the one the exact model gives the largest margin, '
                         'at the next sample, bumplessly)')
+    g.add_argument('--adapt', choices=ADAPT_MODES, default='none',
+                   help='how the computer re-designs its law as the realised delay moves: '
+                        'none (default: designed once, for the nominal tau), match (the '
+                        'advance follows the estimate: tau/T + 1/2) or model (the exact '
+                        "model's most accurate design that stays stable); for linear, "
+                        'quadratic, munroe and input')
+    g.add_argument('--adapt-window', type=int, default=ADAPT_WINDOW, metavar='N',
+                   help=f'samples per delay-estimation window and between re-designs '
+                        f'(default {ADAPT_WINDOW})')
     g.add_argument('--hosts', choices=HOSTS, default='local',
                    help='local (default: every node on this host) or netns (each node in a '
                         'network namespace of its own, joined by a bridge; needs root)')
@@ -199,7 +210,8 @@ def run_config_from_args(args):
         run = RunConfig(loop=loop, clock=args.clock, time_scale=args.time_scale,
                         cycles=cycles, fine_steps=args.fine_steps, overload=args.overload,
                         guard=args.guard, hosts=args.hosts, link=args.link,
-                        loop_reader=args.loop_reader)
+                        loop_reader=args.loop_reader, adapt=args.adapt,
+                        adapt_window=args.adapt_window)
     except ConfigError as e:
         raise UsageError(str(e)) from None
     why = netns_unavailable() if run.hosts == 'netns' else None

@@ -6,6 +6,7 @@ nothing start without it.
 """
 
 import math
+import textwrap
 
 from compensators import locus, LoopConfig, stability_limit
 from compensators.loop import eigenvalues
@@ -13,9 +14,11 @@ from compensators.sim import ideal_solution
 from hybrid_common.files import write_result
 import numpy as np
 
+from .adaptreport import delay_track
 from .campaign import interpolated_limit
 
-__all__ = ['locus_figure', 'MARKS', 'run_figure', 'sweep_figure']
+__all__ = ['drift_figure', 'locus_figure', 'MARKS', 'run_figure', 'scenario_figure',
+           'sweep_figure']
 
 #: samples per cycle annotated along each locus
 MARKS = (4, 6, 8, 10, 13, 16, 20, 28, 40, 64, 100)
@@ -368,6 +371,72 @@ def scenario_figure(scenario, results, path):
         ax.grid(True, lw=0.3)
     fig.suptitle(f'{scenario.name}: {scenario.text}\n(dashed: first WARN olive, first ALARM '
                  'red, fallback green)', fontsize=10)
+    fig.tight_layout()
+    _save(fig, path, 90)
+    plt.close(fig)
+    return path
+
+
+_MODE_STYLE = {'none': ('tab:blue', '-'), 'match': ('tab:orange', '-'),
+               'model': ('tab:green', '-')}
+
+
+def drift_figure(scenario, results, path):
+    """
+    Draw the ``drift`` scenario: one column per compensator, its three adaptations overlaid.
+
+    Rows: tau/T (scheduled, and each run's live estimate), the design advance in use, the
+    largest |z| of the design in use at the realised delay (exact model; a dashed line where
+    the guard first raised ALARM), and the error |alpha - ideal alpha| (log scale).
+    ``results`` holds (label, RunConfig, summary, Recording, analysis) per run.
+    """
+    plt = _plt()
+    comps = []
+    for _, run, *_ in results:
+        if run.loop.compensator.spec not in comps:
+            comps.append(run.loop.compensator.spec)
+    fig, axes = plt.subplots(4, len(comps), figsize=(6.0 * len(comps), 10.5), sharex=True,
+                             squeeze=False)
+    for label, run, summary, rec, res in results:
+        loop = run.loop
+        c = comps.index(loop.compensator.spec)
+        colour, ls = _MODE_STYLE.get(run.adapt, ('k', '-'))
+        tr = delay_track(rec)
+        t = tr['t']
+        if run.adapt == 'none':
+            grid = np.linspace(0.0, run.t_end, 400)
+            axes[0, c].plot(grid, [loop.tau_over_t_at(v) for v in grid], 'k-', lw=1.2,
+                            label='tau/T (scheduled)')
+        axes[0, c].plot(t, tr['estimate'] / loop.period, color=colour, ls='--', lw=0.9,
+                        label=f'estimate ({run.adapt})')
+        axes[1, c].step(t, tr['advance'], where='post', color=colour, lw=1.0, label=run.adapt)
+        ok = np.isfinite(tr['radius'])
+        axes[2, c].plot(t[ok], tr['radius'][ok], color=colour, lw=1.0, label=run.adapt)
+        alarm = (res.get('guard') or {}).get('first_alarm_t')
+        if alarm is not None:
+            axes[2, c].axvline(alarm, color=colour, lw=0.8, ls=':')
+        st = rec.state
+        if st['t'].size:
+            order = np.argsort(st['t'], kind='stable')
+            ts = st['t'][order]
+            err = np.abs(st['alpha'][order] - ideal_solution(loop, ts)[:, 1])
+            floor = max(float(np.max(err)) * 1e-12, 1e-300)   # the exact start: no decades
+            axes[3, c].semilogy(ts, np.maximum(err, floor), color=colour, lw=0.8,
+                                label=run.adapt)
+        axes[0, c].set_title(f'{loop.compensator.spec}, {loop.short_label}, '
+                             f'{loop.samples_per_cycle:.3g} samples/cycle', fontsize=10)
+    for c in range(len(comps)):
+        axes[0, c].set_ylabel('tau / T')
+        axes[1, c].set_ylabel('advance in use (steps)')
+        axes[2, c].axhline(1.0, color='tab:gray', lw=0.8)
+        axes[2, c].set_ylabel('largest |z|, design in use')
+        axes[3, c].set_ylabel('|alpha - ideal| (rad)')
+        axes[3, c].set_xlabel('problem time (s)')
+        for r in range(4):
+            axes[r, c].grid(True, lw=0.3)
+            axes[r, c].legend(fontsize=7, loc='upper left')
+    text = textwrap.fill(f'{scenario.name}: {scenario.text}', 110)
+    fig.suptitle(f"{text}\n(dotted: the guard's first ALARM)", fontsize=10)
     fig.tight_layout()
     _save(fig, path, 90)
     plt.close(fig)

@@ -6,6 +6,14 @@ hover (light damping, M_Q = -0.2) and oscillates at top speed (M_Q = -1.0).  The
 along a schedule, and the same loop runs three times: without the guard (it overloads), with
 the guard's ``warn`` policy (how long before the overload it warned, in cycles) and with
 ``fallback:auto`` (the compensator it chose, when, and the error against the ideal solution).
+
+``drift`` is a delay that moves: tau/T rises from one sample to two while the loop runs, for
+the linear predictor at M_Q = -1 and the quadratic at M_Q = -0.2 (20 samples per cycle), each
+with the computer's three adaptations (``none``, ``match``, ``model``) and the guard's
+``warn`` policy beside it.  The exact model says which design stays stable: matching the
+advance to the delay destabilises the linear predictor, keeping it fixed destabilises the
+quadratic one, and the model's own choice keeps both stable.
+
 Each run is also checked against the reference simulation with the guard in the loop
 (:func:`compensators.guard.simulate_guarded`) when it is a lockstep run.
 """
@@ -17,23 +25,46 @@ import os
 
 from compensators import LoopConfig, RunConfig
 from compensators.guard import simulate_guarded
-from compensators.schedule import HELICOPTER
+from compensators.schedule import DRIFT, HELICOPTER
 from compensators.sim import simulate
 from hybrid_common.files import write_text
 import numpy as np
 
 from .analysis import analyze
-from .figures import scenario_figure
+from .figures import drift_figure, scenario_figure
 from .launch import run_loop
 from .recording import read_recording
 
-__all__ = ['Scenario', 'SCENARIOS', 'run_scenario', 'scenario_paths']
+__all__ = ['Scenario', 'SCENARIOS', 'run_scenario', 'scenario_paths', 'Variant']
+
+
+@dataclass(frozen=True)
+class Variant:
+    """
+    One run of a scenario.
+
+    Attributes
+    ----------
+    label : str
+    slug : str
+        Its recording is ``NAME_SLUG.mcap``.
+    loop : dict
+        Arguments of :meth:`compensators.LoopConfig.make` on top of the scenario's.
+    run : dict
+        Arguments of :class:`compensators.RunConfig` (``guard``, ``adapt``, ...).
+
+    """
+
+    label: str
+    slug: str
+    loop: dict
+    run: dict
 
 
 @dataclass(frozen=True)
 class Scenario:
     """
-    One named scenario: a loop and the guard policies it is run with.
+    One named scenario: a loop and the variants it is run in.
 
     Attributes
     ----------
@@ -41,27 +72,40 @@ class Scenario:
     text : str
         One line on what it shows.
     loop : dict
-        Arguments of :meth:`compensators.LoopConfig.make`.
-    policies : tuple of (str, str)
-        (label, guard policy) per run; '' runs no guard.
+        Arguments of :meth:`compensators.LoopConfig.make` every variant shares.
+    variants : tuple of Variant
     cycles : float
     fine_steps : int
+    kind : {'guard', 'drift'}
+        What its summary and figure tell: the guard's lead and fallback, or a moving delay
+        and the adaptations.
 
     """
 
     name: str
     text: str
     loop: dict
-    policies: tuple
+    variants: tuple
     cycles: float = 20.0
     fine_steps: int = 10
+    kind: str = 'guard'
 
     def runs(self, clock='lockstep', time_scale=1.0):
         """Return the (label, RunConfig) pairs of the scenario."""
-        loop = LoopConfig.make(**self.loop)
-        return [(label, RunConfig(loop=loop, clock=clock, time_scale=time_scale,
-                                  cycles=self.cycles, fine_steps=self.fine_steps, guard=policy))
-                for label, policy in self.policies]
+        return [(v.label, RunConfig(loop=LoopConfig.make(**dict(self.loop, **v.loop)),
+                                    clock=clock, time_scale=time_scale, cycles=self.cycles,
+                                    fine_steps=self.fine_steps, **v.run))
+                for v in self.variants]
+
+
+def _drift_variants():
+    out = []
+    for comp, mq in (('linear', -1.0), ('quadratic', -0.2)):
+        for mode in ('none', 'match', 'model'):
+            out.append(Variant(label=f'{comp} M_Q={mq:g}, adapt {mode}', slug=f'{comp}_{mode}',
+                               loop={'mq': mq, 'compensator': comp},
+                               run={'adapt': mode, 'guard': 'warn'}))
+    return tuple(out)
 
 
 SCENARIOS = {
@@ -71,20 +115,25 @@ SCENARIOS = {
              '(M_Q = -0.2) to top speed (M_Q = -1.0)',
         loop={'samples_per_cycle': 16.0, 'ma': -1.0, 'compensator': 'quadratic',
               'schedule': HELICOPTER},
-        policies=(('no guard', ''), ('guard: warn', 'warn'),
-                  ('guard: fallback:auto', 'fallback:auto'))),
+        variants=tuple(Variant(label=label, slug=slug, loop={}, run={'guard': policy})
+                       for label, slug, policy in (
+                           ('no guard', 'plain', ''), ('guard: warn', 'warn', 'warn'),
+                           ('guard: fallback:auto', 'fallback_auto', 'fallback:auto')))),
+    'drift': Scenario(
+        name='drift',
+        text='tau/T rising from 1 to 2 at 20 samples/cycle: linear (M_Q = -1) and quadratic '
+             '(M_Q = -0.2) prediction, designed once, matched to the delay, or chosen by the '
+             'exact model',
+        loop={'samples_per_cycle': 20.0, 'ma': -1.0, 'schedule': DRIFT},
+        variants=_drift_variants(), cycles=13.0, kind='drift'),
 }
 
 
 def scenario_paths(name, out_dir):
     """Return the files a scenario writes: one recording per run, the figure, the JSON."""
     sc = SCENARIOS[name]
-    recs = [os.path.join(out_dir, f'{name}_{_slug(p) or "plain"}.mcap') for _, p in sc.policies]
+    recs = [os.path.join(out_dir, f'{name}_{v.slug}.mcap') for v in sc.variants]
     return recs, os.path.join(out_dir, f'{name}.png'), os.path.join(out_dir, f'{name}.json')
-
-
-def _slug(policy):
-    return policy.replace('fallback:', 'fallback_').replace(':', '_')
 
 
 def _cycles(loop, t):
@@ -110,8 +159,12 @@ def run_scenario(name, out_dir, clock='lockstep', time_scale=1.0, force=False,
         rec = read_recording(path)
         res = analyze(rec)
         results.append((label, run, s, rec, res))
-    summary = _summarise(sc, results)
-    scenario_figure(sc, results, png)
+    if sc.kind == 'drift':
+        summary = _summarise_drift(sc, results)
+        drift_figure(sc, results, png)
+    else:
+        summary = _summarise(sc, results)
+        scenario_figure(sc, results, png)
     summary.update(figure=png, recordings=recs)
     write_text(js, json.dumps(summary, indent=1), force=force)
     summary['json'] = js
@@ -135,14 +188,9 @@ def _summarise(sc, results):
                 'mq_at_fallback': g.get('mq_at_fallback'), 'verdict': res['verdict'],
                 'error': res['error'], 'wall_seconds': s['wall_seconds']}
         if run.clock == 'lockstep':
-            tr = (simulate_guarded(run)[0] if run.guard else
-                  simulate(loop, run.n_samples, overload=run.overload))
-            alpha = rec.output['alpha'][np.argsort(rec.output['j'], kind='stable')]
-            n = min(alpha.size, tr.alpha.size)
-            scale = max(float(np.max(np.abs(tr.alpha[:n]))), 1e-300)
-            item['reference_max_relative'] = float(np.max(np.abs(alpha[:n] - tr.alpha[:n])) /
-                                                   scale)
-            item['reference_switches'] = [list(x) for x in tr.switches]
+            ref = _reference(run, rec)[1]
+            item.update(reference_max_relative=ref['reference_max_relative'],
+                        reference_switches=ref['reference_switches'])
         runs.append(item)
     loop = results[0][1].loop
     for item in runs:
@@ -152,5 +200,49 @@ def _summarise(sc, results):
             t = item[f'first_{key}_t']
             item[f'{key}_lead_cycles'] = (None if t is None or over is None else
                                           _cycles(loop, over - t))
-    return {'scenario': sc.name, 'text': sc.text, 'config': results[0][1].to_dict(),
-            'runs': runs}
+    return {'scenario': sc.name, 'kind': sc.kind, 'text': sc.text,
+            'config': results[0][1].to_dict(), 'runs': runs}
+
+
+def _reference(run, rec):
+    """Compare a lockstep recording with the reference (guard in the loop): a dict."""
+    if run.guard:
+        tr = simulate_guarded(run)[0]
+    else:
+        tr = simulate(run.loop, run.n_samples, overload=run.overload, adapt=run.adaptation)
+    order = np.argsort(rec.output['j'], kind='stable')
+    alpha = rec.output['alpha'][order]
+    n = min(alpha.size, tr.alpha.size)
+    scale = max(float(np.max(np.abs(tr.alpha[:n]))), 1e-300)
+    out = {'reference_max_relative': float(np.max(np.abs(alpha[:n] - tr.alpha[:n])) / scale),
+           'reference_switches': [list(x) for x in tr.switches]}
+    if tr.advance is not None:
+        adv = rec.output['advance'][order][:n]
+        out['reference_advance_max_difference'] = float(np.max(np.abs(adv - tr.advance[:n])))
+    return tr, out
+
+
+def _summarise_drift(sc, results):
+    runs = []
+    for label, run, s, rec, res in results:
+        ad = res.get('adapt') or {}
+        g = res.get('guard') or {}
+        e = res.get('error') or {}
+        designs = ad.get('designs') or []
+        said = [d['predicted_radius'] for d in designs if d['predicted_radius'] is not None]
+        item = {'label': label, 'compensator': run.loop.compensator.spec, 'mq': run.loop.mq,
+                'adapt': run.adapt, 'outcome': s['outcome'], 'file': s['file'],
+                'verdict': res['verdict'], 'wall_seconds': s['wall_seconds'],
+                'designs': len(designs), 'advance_last': (designs[-1]['advance'] if designs
+                                                          else None),
+                'predicted_radius_max': max(said) if said else None,
+                'radius_max': ad.get('radius_max'), 'min_margin': ad.get('min_margin'),
+                'first_unstable_t': ad.get('first_unstable_t'),
+                'first_alarm_t': g.get('first_alarm_t'),
+                'estimate_error_max_over_t': ad.get('estimate_error_max_over_t'),
+                'error_rms_alpha': e.get('rms_alpha'), 'error_max_alpha': e.get('max_alpha')}
+        if run.clock == 'lockstep':
+            item.update(_reference(run, rec)[1])
+        runs.append(item)
+    return {'scenario': sc.name, 'kind': sc.kind, 'text': sc.text,
+            'schedule': results[0][1].loop.schedule.text(), 'runs': runs}

@@ -13,7 +13,8 @@ delay and its verdicts are deterministic; the plant does not publish sample j + 
 verdict on sample j is in (the guard is part of the barrier).  In wall mode the guard runs
 beside the loop on the realised timing and never delays it.  With the ``stop`` policy the
 plant itself reads the verdicts and ends the run at the first ALARM; with a fallback policy the
-verdicts name the compensator to switch to (``switch_to``) and the computer follows them.  When
+verdicts name the compensator to switch to (``switch_to``) and the computer follows them.  The
+model is the design in use: an adaptive computer's outputs carry their advance.  When
 the computer's final
 report is in and every output it counted has been judged, the guard publishes its own final
 report (``reports``) on ``/run/status``.
@@ -53,6 +54,7 @@ class StabilityGuardNode(LoopNode):
                                     nominal_timing=lockstep, compensators=self.table,
                                     auto=policy is not None and policy.auto)
         self.guard.warm_up()              # numpy's first calls are slow: pay before the run
+        self.adaptive = self.run.adaptation.active
         self.announced = None
         self.pub_status = self.create_publisher(JointState, tp.GUARD_STATUS, LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
@@ -85,7 +87,7 @@ class StabilityGuardNode(LoopNode):
         self.next_j = j + 1
         t0, c0 = time.perf_counter(), time.thread_time()
         r = self.guard.add_state(j, d['t_sample'], [d[k] for k in self.state_names], d['m'],
-                                 int(d['compensator']))
+                                 int(d['compensator']), d['advance'] if self.adaptive else None)
         self.compute_s.append(time.thread_time() - c0)        # CPU time of the judgement
         self.latency_s.append(time.perf_counter() - t0)       # and the wall time it took
         self.levels[r.level] += 1
@@ -94,7 +96,8 @@ class StabilityGuardNode(LoopNode):
                 r.predicted_radius, r.margin,
                 -1.0 if r.identified_radius is None else r.identified_radius,
                 -1.0 if r.residual is None else r.residual, self.seq, r.compensator,
-                -1 if r.switch_to is None else r.switch_to)
+                -1 if r.switch_to is None else r.switch_to,
+                0.0 if r.advance is None else r.advance, r.delay_se)
         self.pub_status.publish(pack(tp.GUARD_FIELDS, vals, r.t))
         self.seq += 1
         self.publish_diag(r)

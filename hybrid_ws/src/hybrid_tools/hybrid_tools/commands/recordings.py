@@ -98,6 +98,23 @@ def cmd_analyze(args):
     for sw in res.get('switches') or []:
         print(f'switch: {sw["from"]} -> {sw["to"]} from sample {sw["j"]}, t = {sw["t"]:.6g} s'
               f'{_mq_text(sw["mq"])}')
+    ad = res.get('adapt')
+    if ad:
+        err = ad['estimate_error_max_over_t']
+        unstable = ad['first_unstable_t']
+        print(f'adapt {ad["mode"]} (window {ad["window"]} samples): {len(ad["designs"])} '
+              f're-designs; delay estimate error max '
+              f'{"-" if err is None else f"{err:.4f} T"}; design in use at the realised delay: '
+              f'largest |z| max {_num(ad["radius_max"])}, '
+              + ('never unstable' if unstable is None else f'unstable from t = {unstable:.6g} s'))
+        for d in ad['designs'][:3] + (['...'] if len(ad['designs']) > 4 else []) + (
+                ad['designs'][-1:] if len(ad['designs']) > 3 else []):
+            if d == '...':
+                print('  ...')
+                continue
+            pr = d['predicted_radius']
+            print(f'  t = {d["t"]:9.4f} s  advance {d["advance"]:.4f}  predicted largest |z| '
+                  f'{"-" if pr is None else f"{pr:.4f}"}')
     win = res.get('windows')
     if win and win['t']:
         print(f'windowed roots ({win["window"]} samples, {len(win["t"])} windows): largest |z| '
@@ -115,6 +132,10 @@ def cmd_analyze(args):
         print(f'verdict: {res["verdict"]} (the identified stretch alone looks {ident}'
               f'{", overload" if res["overload"] else ""}; not a verdict on the whole run)')
     return code
+
+
+def _num(v):
+    return '-' if v is None else f'{v:.4f}'
 
 
 def cmd_replay(args):

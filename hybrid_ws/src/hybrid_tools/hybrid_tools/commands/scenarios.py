@@ -19,8 +19,30 @@ def _fmt(v, spec='.4g', none='-'):
     return none if v is None else format(v, spec)
 
 
+def print_drift(summary):
+    """Print the numbers of a moving-delay scenario: one row per run."""
+    print(f'{summary["scenario"]}: {summary["text"]}\nschedule: {summary["schedule"]}\n')
+    head = (f'{"run":34} {"designs":>7} {"max |z|":>8} {"unstable":>9} {"ALARM":>8} '
+            f'{"est.err":>8} {"alpha RMS":>10} {"vs ref":>8}')
+    print(head + '\n' + '-' * len(head))
+    for r in summary['runs']:
+        print(f'{r["label"]:34} {r["designs"]:7d} {_fmt(r["radius_max"], ".4f"):>8} '
+              f'{_fmt(r["first_unstable_t"], ".2f"):>9} {_fmt(r["first_alarm_t"], ".2f"):>8} '
+              f'{_fmt(r["estimate_error_max_over_t"], ".4f"):>8} '
+              f'{_fmt(r["error_rms_alpha"], ".3g"):>10} '
+              f'{_fmt(r.get("reference_max_relative"), ".1e"):>8}')
+    print('\nmax |z|: the design in use at the realised delay (exact model); unstable, ALARM: '
+          'first time (s) the model says |z| >= 1 and the guard raised ALARM; est.err: the '
+          "delay estimate's largest error in T; vs ref: largest relative difference from the "
+          'reference simulation')
+    print(f'\nfigure: {summary["figure"]}\nnumbers: {summary["json"]}')
+
+
 def print_scenario(summary):
     """Print a scenario's numbers, one run per paragraph."""
+    if summary.get('kind') == 'drift':
+        print_drift(summary)
+        return
     print(f'{summary["scenario"]}: {summary["text"]}')
     for r in summary['runs']:
         print(f'\n{r["label"]}: outcome {r["outcome"]}, verdict {r["verdict"]}'
