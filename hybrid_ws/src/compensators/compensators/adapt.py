@@ -32,7 +32,8 @@ from .params import ADAPT_MODES, param
 from .validate import checked, ConfigError
 
 __all__ = ['ADAPT_MODES', 'ADAPT_WINDOW', 'adaptable', 'Adaptation', 'ADAPTABLE_TEXT',
-           'DelayEstimate', 'DelayEstimator', 'design_advance', 'Design', 'family_roots',
+           'DelayEstimate', 'DelayEstimator', 'design_advance', 'Design', 'family_matrices',
+           'family_roots',
            'MARGIN', 'principal_error', 'redesign', 'with_advance']
 
 #: samples in the estimation window (and between re-designs) by default (the run parameter
@@ -224,9 +225,9 @@ def principal_error(cfg, z):
     return np.max(np.min(d, axis=1) / np.maximum(np.abs(sc), 1e-300), axis=1)
 
 
-def family_roots(cfg, advances):
+def family_matrices(cfg, advances):
     """
-    Return the roots (rows) of ``cfg``'s loop re-designed at each of ``advances``.
+    Return the loop matrices (stacked) of ``cfg``'s loop re-designed at each of ``advances``.
 
     Exact to rounding: the loop matrix is interpolated in the advance from degree + 1 loop
     models at Chebyshev nodes over the range asked (degree 1 for input compensation).
@@ -247,7 +248,12 @@ def family_roots(cfg, advances):
                 if m != i:
                     weights[:, i] *= (adv - nodes[m]) / (nodes[i] - nodes[m])
         mats = np.einsum('gk,kab->gab', weights, basis)
-    return np.linalg.eigvals(mats)
+    return mats
+
+
+def family_roots(cfg, advances):
+    """Return the roots (rows) of ``cfg``'s loop re-designed at each of ``advances``."""
+    return np.linalg.eigvals(family_matrices(cfg, advances))
 
 
 def _evaluate(cfg, advances):

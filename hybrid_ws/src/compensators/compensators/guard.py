@@ -350,14 +350,16 @@ class StabilityGuard:
         the limit (in samples per cycle) depends on the gains and tau/T only: it is evaluated
         again when tau/T has moved by more than :data:`LIMIT_BIN` or ``tol``, or the rate by
         more than a factor 1.5, so period jitter alone never re-evaluates it.  (A lockstep
-        guard's timing is nominal: every evaluation after the first at given gains is reused.)
+        guard's timing is nominal: its roots are reused only at the same timing.)
         """
         law = self.active if law is None else law
         mq, ma = self.base.gains_at(t)
         ratio = max(delay, 0.0) / period
         key = (law, mq, ma, advance if law == 0 else None)
         hit = self._cache.get(key)
-        tol_now = max(TIMING_BIN, tol)
+        # nominal (lockstep) timing is exact: a delay that follows a schedule is evaluated
+        # afresh at every sample it moves, so the verdict is the model's at that very sample
+        tol_now = 0.0 if self.nominal else max(TIMING_BIN, tol)
         if hit is None or not (_near(period, hit[0], tol_now) and
                                _near(delay, hit[1], tol_now)):
             cfg = self.model(t, period, delay, law, advance if law == 0 else None)

@@ -362,17 +362,20 @@ class LoopConfig:
 
         A filter keeps its taps (``coeffs:``), Miura-Iwata and input compensation their lead
         k in seconds; ``ideal`` (no delay) becomes the plain ``c = [1]``.  What a link's extra
-        delay, or a realised timing, does to a loop designed for the nominal one.
+        delay, or a realised timing, does to a loop designed for the nominal one.  A tau
+        schedule gives way to the delay given (the gains keep theirs).
         """
         comp = self.compensator
         period = self.period if period is None else period
+        sched = self.schedule.without('tau') if self.tau_scheduled else self.schedule
         if comp.kind == 'filter':
             spec = 'coeffs:' + ','.join(repr(float(v)) for v in self.coeffs)
         elif comp.kind in ('miura-iwata', 'input'):
             spec = f'{comp.kind}:lead={self.k_comp / period!r}'
         else:
             spec = comp
-        return self.replace(period=period, tau_over_t=tau_over_t, compensator=spec)
+        return self.replace(period=period, tau_over_t=tau_over_t, compensator=spec,
+                            schedule=sched)
 
     def sample_time(self, j):
         """Problem time of sample j, j T."""

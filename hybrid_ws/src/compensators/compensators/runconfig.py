@@ -240,7 +240,8 @@ class RunConfig:
         d.update(clock=self.clock, time_scale=self.time_scale, cycles=self.cycles,
                  fine_steps=self.fine_steps, overload=self.overload, guard=self.guard,
                  hosts=self.hosts, link=self.link, loop_reader=self.loop_reader)
-        if self.adapt != 'none':          # a run without adaptation keeps its old text
+        if self.adapt != 'none' or self.adapt_window != ADAPT_WINDOW:
+            # only then: a run of the defaults keeps the text (and digest) it had before
             d.update(adapt=self.adapt, adapt_window=self.adapt_window)
         return d
 
