@@ -59,7 +59,9 @@ def test_the_demo_runs_as_printed(tmp_path):
     cwd = _folder(tmp_path)
     p = _sh('./scripts/demo', cwd)
     assert p.returncode == 0, (p.stdout + p.stderr)[-3000:]
-    assert p.stdout.startswith('demo: about a minute')
+    assert p.stdout.startswith('demo: about a minute and a half')
+    for part in ('scenario/drift.json', 'scenario/drift.png', 'scenario/helicopter.json'):
+        assert (cwd / 'out' / part).exists(), part
     for part in ('paper/paper.md', 'runs/case3_n10.mcap', 'runs/case3_n20.mcap'):
         assert (cwd / 'out' / part).exists(), part
     assert 'verdict: UNSTABLE' in p.stdout and 'verdict: stable' in p.stdout

@@ -8,6 +8,7 @@ lockstep distributed run must reproduce it to rounding.
 
 from dataclasses import dataclass
 import math
+import time
 
 import numpy as np
 
@@ -196,6 +197,7 @@ class DigitalComputer:
         self.estimate = None                      # the newest estimate of the realised timing
         self.advance = design_advance(cfg) if adaptable(cfg.compensator) else 0.0
         self.designs = []                         # Design, one per change
+        self.redesign_seconds = []                # the wall time of each re-design
         self.pending_design = None
         self.k = cfg.k_comp
         self.active = 0
@@ -325,8 +327,10 @@ class DigitalComputer:
             return
         if est.delays < self.adapt.window:
             return
+        t0 = time.perf_counter()
         loop = with_advance(self.cfg.held_gains(t), self.advance)
         new, radius, err = redesign(self.adapt.mode, loop, est, self.adapt.margin)
+        self.redesign_seconds.append(time.perf_counter() - t0)
         if new != self.advance:
             self.pending_design = (new, radius, err, est)
 

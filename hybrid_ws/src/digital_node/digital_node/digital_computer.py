@@ -138,7 +138,9 @@ class DigitalComputerNode(LoopNode):
                                last_output_seq=self.out_seq - 1,
                                **{k: tm[k] for k in ('outputs', 'samples', 'overruns', 'missed',
                                                      'stale', 'late_releases', 'sample_gaps',
-                                                     'duplicates_dropped') if k in tm})
+                                                     'duplicates_dropped', 'designs', 'redesigns',
+                                                     'redesign_p50', 'redesign_p99',
+                                                     'redesign_max') if k in tm})
         self.pub_status.publish(out)
 
     def on_guard(self, msg):
@@ -365,6 +367,11 @@ class DigitalComputerNode(LoopNode):
                        period_estimate=est.period, period_estimate_se=est.period_se)
         if self.run.adaptation.active:
             out.update(advance=self.computer.advance, designs=len(self.computer.designs))
+            cost = sorted(self.computer.redesign_seconds)
+            if cost:                          # wall seconds per re-design, in this process
+                out.update(redesigns=len(cost), redesign_p50=cost[len(cost) // 2],
+                           redesign_p99=cost[min(len(cost) - 1, int(0.99 * len(cost)))],
+                           redesign_max=cost[-1])
         if self.run.clock != 'wall':
             return out
         sw = np.asarray(self.sample_wall) * self.run.time_scale

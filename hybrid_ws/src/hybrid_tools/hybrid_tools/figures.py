@@ -420,9 +420,8 @@ def drift_figure(scenario, results, path):
             order = np.argsort(st['t'], kind='stable')
             ts = st['t'][order]
             err = np.abs(st['alpha'][order] - ideal_solution(loop, ts)[:, 1])
-            floor = max(float(np.max(err)) * 1e-12, 1e-300)   # the exact start: no decades
-            axes[3, c].semilogy(ts, np.maximum(err, floor), color=colour, lw=0.8,
-                                label=run.adapt)
+            keep = err > 0.0                      # the exact start has no error to show
+            axes[3, c].semilogy(ts[keep], err[keep], color=colour, lw=0.8, label=run.adapt)
         axes[0, c].set_title(f'{loop.compensator.spec}, {loop.short_label}, '
                              f'{loop.samples_per_cycle:.3g} samples/cycle', fontsize=10)
     for c in range(len(comps)):
