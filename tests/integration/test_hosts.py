@@ -217,6 +217,25 @@ def test_added_delay_beyond_the_margin_destabilises_as_predicted(tmp_path):
     assert small['identified']['spectral_radius'] < 1.0 < large['identified']['spectral_radius']
 
 
+def test_a_drifting_link_delay_moves_the_realised_delay(tmp_path):
+    # the link's latency rises from none to one period (wall) over 6 s after its first
+    # message: the realised delay of the outputs follows it, from tau to tau + T
+    from hybrid_tools.adaptreport import delay_track
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='delay')
+    wall_t = loop.period / 2.0
+    run = RunConfig(loop=loop, clock='wall', time_scale=2.0, cycles=4.0, fine_steps=10,
+                    hosts='netns', link=f'delay=0:0/6:{wall_t!r},dir=to_plant')
+    s = run_loop(run, str(tmp_path / 'drift.mcap'))
+    assert s['outcome'] == 'done' and s['timing']['lost'] == 0
+    tr = delay_track(read_recording(s['file']))
+    ok = np.isfinite(tr['delay'])
+    t, extra = tr['t'][ok], tr['delay'][ok] / loop.period - 1.0
+    early, late = extra[t < 3.0], extra[t > 16.0]
+    assert early.size >= 5 and late.size >= 20
+    assert np.median(early) < 0.3
+    assert 0.85 < np.median(late) < 1.4
+
+
 @pytest.mark.skipif(not HAVE_NFT, reason='nftables (nft) is not installed')
 def test_best_effort_loop_readers_under_loss(tmp_path):
     # the plant takes what arrives and never waits for a resend; the recorder still reads

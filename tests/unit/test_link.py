@@ -46,3 +46,24 @@ def test_loop_readers_of_wall_runs(reader):
     if reader != 'reliable':
         with pytest.raises(ConfigError, match='lockstep run waits'):
             RunConfig(loop=LOOP, clock='lockstep', loop_reader=reader)
+
+
+def test_a_drifting_link_delay():
+    f = LinkFaults.parse('delay=0:0/2:40ms/4:0.01,dir=to_plant')
+    assert f.delay_schedule == ((0.0, 0.0), (2.0, 0.04), (4.0, 0.01)) and f.emulated
+    assert f.delay == 0.04                          # the largest: what the run must allow
+    for t, want in ((-1.0, 0.0), (1.0, 0.02), (2.0, 0.04), (3.0, 0.025), (9.0, 0.01)):
+        assert f.delay_at(t) == pytest.approx(want, abs=1e-15)
+    assert LinkFaults.parse(f.text()) == f
+    assert LinkFaults.parse('delay=5ms').delay_at(123.0) == 0.005
+
+
+@pytest.mark.parametrize('text,needle', [
+    ('delay=0:0/0:1ms', 'increase'), ('delay=1:0/0.5:1ms', 'increase'),
+    ('delay=0:0/x', 'T:D'), ('delay=0:11', 'link delay must be 0 .. 10'),
+    ('delay=-1:0', 'increase'), ('delay=0:nan', 'finite'),
+])
+def test_bad_drifting_delays_are_one_line(text, needle):
+    with pytest.raises(ValueError) as ei:
+        LinkFaults.parse(text)
+    assert needle in str(ei.value) and '\n' not in str(ei.value)

@@ -11,7 +11,10 @@ Text form: comma-separated ``key=value`` items, e.g. ``loss=5,outage=20:0.5,rate
 * ``delay=D``, ``jitter=J``, ``dist=normal|uniform``, ``seed=S``: every message between the
   two is held D wall seconds (``ms`` suffix allowed) plus a jitter of scale J (normal: standard
   deviation J; uniform: within +-J), never below zero and never out of order, drawn from a
-  generator seeded with S (default 0) by the project's link emulator;
+  generator seeded with S (default 0) by the project's link emulator; a latency that drifts
+  is ``delay=T0:D0/T1:D1/...``: piecewise linear in wall seconds after the first message the
+  link carries (the plant's first state), the first value before ``T0`` and the last after
+  the last breakpoint (``/`` between breakpoints, as ``,`` separates the faults);
 * ``dir=both|to_plant|to_computer``: the directions that ``loss``, ``rate``, ``delay`` and
   ``jitter`` act in (default both; an outage takes the whole link down).
 
@@ -23,7 +26,8 @@ from dataclasses import dataclass
 import math
 import re
 
-__all__ = ['DIRECTIONS', 'DISTRIBUTIONS', 'LinkFaults', 'LOSS_STEP', 'MAX_DELAY']
+__all__ = ['DIRECTIONS', 'DISTRIBUTIONS', 'LinkFaults', 'LOSS_STEP', 'MAX_DELAY',
+           'MAX_DELAY_POINTS']
 
 #: the resolution of ``loss`` (percent): the drop rule counts packets in millionths
 LOSS_STEP = 1e-4
@@ -34,6 +38,8 @@ DIRECTIONS = ('both', 'to_plant', 'to_computer')
 DISTRIBUTIONS = ('normal', 'uniform')
 #: the largest added delay or jitter (wall seconds)
 MAX_DELAY = 10.0
+#: most breakpoints of a drifting delay
+MAX_DELAY_POINTS = 1000
 _RATE = re.compile(r'^\s*([0-9.]+(?:[eE][-+]?[0-9]+)?)\s*(bit|kbit|mbit|gbit)?\s*$')
 _UNITS = {None: 1.0, 'bit': 1.0, 'kbit': 1e3, 'mbit': 1e6, 'gbit': 1e9}
 
@@ -60,6 +66,10 @@ class LinkFaults:
         One of :data:`DISTRIBUTIONS`.
     seed : int
         Seed of the jitter's generator.
+    delay_schedule : tuple of (float, float)
+        A drifting delay's breakpoints (wall seconds after the link's first message, delay in
+        wall seconds); empty: ``delay`` holds throughout (with a schedule ``delay`` is its
+        largest value).
 
     """
 
@@ -72,6 +82,19 @@ class LinkFaults:
     jitter: float = 0.0
     distribution: str = 'normal'
     seed: int = 0
+    delay_schedule: tuple = ()
+
+    def delay_at(self, t):
+        """Return the added delay (wall seconds) ``t`` wall seconds after the first message."""
+        pts = self.delay_schedule
+        if not pts:
+            return self.delay
+        if t <= pts[0][0]:
+            return pts[0][1]
+        for (t0, v0), (t1, v1) in zip(pts, pts[1:]):
+            if t <= t1:
+                return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+        return pts[-1][1]
 
     @property
     def emulated(self):
@@ -125,13 +148,11 @@ class LinkFaults:
                 if val not in DIRECTIONS:
                     raise error(f'link dir must be one of {", ".join(DIRECTIONS)}, got {val!r}')
                 kw['direction'] = val
+            elif key == 'delay' and ':' in val:
+                kw['delay_schedule'] = pts = _delay_points(error, val)
+                kw['delay'] = max(v for _, v in pts)
             elif key in ('delay', 'jitter'):
-                scale = 1e-3 if val.endswith('ms') else 1.0
-                v = _number(error, key, val[:-2] if val.endswith('ms') else
-                            val[:-1] if val.endswith('s') else val) * scale
-                if not 0 <= v <= MAX_DELAY:
-                    raise error(f'link {key} must be 0 .. {MAX_DELAY:g} s, got {val!r}')
-                kw[key] = v
+                kw[key] = _seconds(error, key, val)
             elif key == 'dist':
                 if val not in DISTRIBUTIONS:
                     raise error(f'link dist must be one of {", ".join(DISTRIBUTIONS)}, '
@@ -158,7 +179,9 @@ class LinkFaults:
             parts.append(f'outage={self.outage_at!r}:{self.outage_for!r}')
         if self.rate is not None:
             parts.append(f'rate={self.rate!r}')
-        if self.delay:
+        if self.delay_schedule:
+            parts.append('delay=' + '/'.join(f'{t!r}:{v!r}' for t, v in self.delay_schedule))
+        elif self.delay:
             parts.append(f'delay={self.delay!r}')
         if self.jitter:
             parts.append(f'jitter={self.jitter!r}')
@@ -169,6 +192,33 @@ class LinkFaults:
         if self.direction != 'both':
             parts.append(f'dir={self.direction}')
         return ','.join(parts)
+
+
+def _seconds(error, key, val):
+    scale = 1e-3 if val.endswith('ms') else 1.0
+    v = _number(error, key, val[:-2] if val.endswith('ms') else
+                val[:-1] if val.endswith('s') else val) * scale
+    if not 0 <= v <= MAX_DELAY:
+        raise error(f'link {key} must be 0 .. {MAX_DELAY:g} s, got {val!r}')
+    return v
+
+
+def _delay_points(error, val):
+    """Read a drifting delay, ``T:D/T:D/...`` (T in wall seconds, D with an optional ms)."""
+    pts = []
+    for item in val.split('/'):
+        t_text, sep, d_text = item.partition(':')
+        if not sep:
+            raise error(f'link delay schedule: expected T:D/T:D/..., got {item.strip()!r}')
+        t = _number(error, 'delay schedule time', t_text.strip())
+        if t < 0 or (pts and t <= pts[-1][0]):
+            raise error(f'link delay schedule: times must be >= 0 and increase, got {t!r}'
+                        + (f' after {pts[-1][0]!r}' if pts else ''))
+        pts.append((t, _seconds(error, 'delay', d_text.strip())))
+    if len(pts) > MAX_DELAY_POINTS:
+        raise error(f'link delay schedule: {len(pts)} breakpoints is more than '
+                    f'{MAX_DELAY_POINTS}')
+    return tuple(pts)
 
 
 def _number(error, label, text):

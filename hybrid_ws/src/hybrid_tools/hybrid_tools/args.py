@@ -158,8 +158,9 @@ def add_run_options(p):
     g.add_argument('--link', default='', metavar='FAULTS',
                    help="faults of the computer-plant link with --hosts netns: 'loss=P' "
                         "(percent), 'outage=T:D' (down at T s after the first state, for D s), "
-                        "'rate=R' (bits/s, kbit/mbit), 'dir=both|to_plant|to_computer'; "
-                        'comma-separated')
+                        "'rate=R' (bits/s, kbit/mbit), 'delay=D' and 'jitter=J' (s or ms; "
+                        "'delay=T:D/T:D/...' drifts, T in s after the first message), "
+                        "'dir=both|to_plant|to_computer'; comma-separated")
     g.add_argument('--loop-reader', choices=LOOP_READERS, default='reliable',
                    help='wall clock: how the plant reads outputs and the computer states: '
                         'reliable (default: every message, repaired when lost) or best_effort '

@@ -6,7 +6,8 @@ this node on a host of its own: it takes ``/computer/output`` (direction ``to_pl
 ``/plant/state`` or, in lockstep, the state blocks ``/plant/states`` (``to_computer``), holds
 each message D wall seconds plus a jitter drawn from a generator seeded by the run's link
 settings, and republishes it on the delayed topic (``hybrid_common.topics.LINKED``) the
-receiving node is remapped to.  A message is never sent
+receiving node is remapped to.  A drifting delay (``delay=T:D/T:D/...``) is taken at the
+wall time since the first message the link carried.  A message is never sent
 before the one received ahead of it (a FIFO link: the jitter delays, it does not reorder).
 The recorder keeps the originals; what the link did shows in the plant's applied instants.
 """
@@ -41,6 +42,7 @@ class LinkEmulatorNode(LoopNode):
         self.order = 0
         self.last_due = {}
         self.relayed = 0
+        self.t0 = None            # the first message's arrival: a drifting delay's origin
         self.stopped = False
         self.pubs = {}
         for topic, direction in tp.LINK_DIRECTION.items():
@@ -53,20 +55,23 @@ class LinkEmulatorNode(LoopNode):
         self.thread.start()
         self.progress = ProgressReporter(progress, lambda: (self.relayed, None))
 
-    def _delay(self):
+    def _delay(self, now):
         f = self.faults
+        base = f.delay_at(now - self.t0)
         if f.jitter <= 0:
-            return f.delay
+            return base
         if f.distribution == 'uniform':
-            d = f.delay + self.rng.uniform(-f.jitter, f.jitter)
+            d = base + self.rng.uniform(-f.jitter, f.jitter)
         else:
-            d = f.delay + self.rng.normal(0.0, f.jitter)
+            d = base + self.rng.normal(0.0, f.jitter)
         return max(d, 0.0)
 
     def on_message(self, topic, msg):
         now = time.monotonic()
         with self.wake:
-            due = max(now + self._delay(), self.last_due.get(topic, 0.0))
+            if self.t0 is None:
+                self.t0 = now
+            due = max(now + self._delay(now), self.last_due.get(topic, 0.0))
             self.last_due[topic] = due
             heapq.heappush(self.queue, (due, self.order, topic, msg))
             self.order += 1
