@@ -339,3 +339,25 @@ def test_cli_bad_schedules_and_adaptations_exit_2(hybrid_main, tmp_path, args, n
     assert needle in p.stderr and 'Traceback' not in p.stderr
     assert len([ln for ln in lines if 'error' in ln or needle in ln]) >= 1
     assert not (tmp_path / 'x.mcap').exists()
+
+
+# ---- the wall clock's release and late outputs (issue 24) ---------------------------------
+
+def test_release_and_late_output_settings():
+    loop = _loop(schedule='')
+    run = RunConfig(loop=loop, clock='wall', release='latched', late_output='newest')
+    assert RunConfig.from_dict(json.loads(run.to_json())) == run
+    assert 'release' not in RunConfig(loop=loop, clock='wall').to_dict()
+    for kw, needle in (({'release': 'plant'}, 'release must be one of'),
+                       ({'late_output': 'drop'}, 'late output must be one of')):
+        with pytest.raises(ConfigError, match=needle):
+            RunConfig(loop=loop, clock='wall', **kw)
+    with pytest.raises(ConfigError, match='wall-clock settings'):
+        RunConfig(loop=loop, release='latched')
+
+
+def test_cli_release_options(hybrid_main, tmp_path):
+    p = hybrid_main('run', '--mq', '-1', '-N', '20', '--release', 'latched', '--out',
+                    str(tmp_path / 'x.mcap'))
+    assert p.returncode == 2 and 'wall-clock settings' in p.stderr
+    assert 'Traceback' not in p.stderr and not (tmp_path / 'x.mcap').exists()

@@ -100,6 +100,11 @@ class AnalogPlantNode(LoopNode):
         self.finished = False
         self.state_rate_cap = None
         self.lock = threading.Lock()
+        self.latched = self.run.release == 'latched'
+        self.newest_only = self.run.late_output == 'newest'
+        self.due = []                   # latched release: (due instant, j, y) not yet applied
+        self.late_outputs = 0           # arrived after their due instant (wall)
+        self.skipped_stale = 0          # ... and skipped: their successor was due (newest)
         self.t0_wall = None
         self.late_ticks = 0
         self.samples_flagged = 0
@@ -153,9 +158,7 @@ class AnalogPlantNode(LoopNode):
                     self.duplicates += 1
                     return
                 self.outputs_received += 1
-                t = self._wall_problem_time()
-                self._advance(t)
-                self._apply(j, d['y'], t)
+                self._take_wall(j, d)
 
     def publish_state(self, sample_j):
         x = self.plant.measured()
@@ -195,6 +198,44 @@ class AnalogPlantNode(LoopNode):
             self.pub_state.publish(pack(self.state_layout, self.block, self.block_t))
             self.block = []
 
+    def _due_of(self, t_sample):
+        """Return the instant an output of the sample taken at ``t_sample`` is due."""
+        return t_sample + self.cfg.tau_over_t_at(t_sample) * self.cfg.period
+
+    def _take_wall(self, j, d):
+        """
+        Wall clock (under the lock): an output arrived.
+
+        Latched release: one due later than the plant has integrated waits for its instant
+        (the ticker applies it exactly then); otherwise it is late, and is applied now, or
+        with the ``newest`` policy skipped once its successor is due (a hold would have been
+        overwritten by then).
+        """
+        due = self._due_of(d['t_sample'])
+        if self.latched and due > self.plant.t:
+            self.due.append((due, j, d['y']))
+            self.due.sort()
+            return
+        t = self._wall_problem_time()
+        if self.latched:
+            self._apply_due(t)            # those due before it first, in their order
+        if t > due + 0.5 * self.cfg.period:
+            self.late_outputs += 1
+            if self.newest_only and t >= due + self.cfg.period:
+                self.skipped_stale += 1
+                return
+        self._advance(t)
+        self._apply(j, d['y'], t)
+
+    def _apply_due(self, t):
+        """Latched release (under the lock): apply every output due by ``t`` at its instant."""
+        while self.due and self.due[0][0] <= t:
+            due, j, y = self.due.pop(0)
+            if j <= self.held_j:
+                continue
+            self._advance(due)
+            self._apply(j, y, max(due, self.plant.t))
+
     def _apply(self, j, y, t):
         self.plant.release(y)
         self.held_j = j
@@ -210,6 +251,8 @@ class AnalogPlantNode(LoopNode):
         msg = String()
         if self.lockstep:
             extra['clocks'] = self.clocks
+        else:
+            extra.update(late_outputs=self.late_outputs, skipped_stale=self.skipped_stale)
         msg.data = status_json(state=state, node=tp.PLANT, run_id=self.run_id, t=self.plant.t,
                                last_state_seq=self.seq - 1, last_applied_seq=self.applied_seq - 1,
                                outputs_received=self.outputs_received,
@@ -234,6 +277,8 @@ class AnalogPlantNode(LoopNode):
             if el > 0:
                 vals['state_rate_per_wall_s'] = self.seq / el
             vals['late_ticks'] = self.late_ticks
+            vals['late_outputs'] = self.late_outputs
+            vals['skipped_stale'] = self.skipped_stale
         st.values = [KeyValue(key=k, value=repr(v)) for k, v in vals.items()]
         arr.status = [st]
         self.pub_diag.publish(arr)
@@ -424,6 +469,7 @@ class AnalogPlantNode(LoopNode):
                     if self.result is not None:
                         return
                     t = min(self._wall_problem_time(), run.t_end)
+                    self._apply_due(t)
                     self._advance(t)
                     if self.publish_state(-1):
                         self.result = self.stop_overload()

@@ -13,7 +13,7 @@ import math
 __all__ = ['Param', 'RUN_PARAMETERS', 'LOOP_FIELDS', 'RUN_FIELDS', 'check_value', 'MAX_STATES',
            'GUARD_POLICIES',
            'MAX_WALL_SECONDS', 'STATE_MESSAGE_BYTES', 'CLOCKS', 'HOSTS', 'LOOP_READERS',
-           'ADAPT_MODES',
+           'ADAPT_MODES', 'LATE_OUTPUTS', 'RELEASES',
            'param', 'finite_number']
 
 #: clocks a run can use
@@ -32,6 +32,13 @@ GUARD_POLICIES = ('', 'warn', 'stop', 'fallback:COMPENSATOR', 'fallback:auto')
 #: how the computer's design follows a moving delay (:mod:`compensators.adapt`): not at all
 #: (designed once, for the nominal tau), the field's rule, or the exact model's choice
 ADAPT_MODES = ('none', 'match', 'model')
+#: who times a wall run's release: the computer sends each output tau after its sample (the
+#: link's latency adds to the delay), or sends it at once stamped with its due instant and the
+#: plant latches it then (a timed hold: latency within the slack is hidden)
+RELEASES = ('computer', 'latched')
+#: what the plant does with an output that arrives after its due instant: apply it late, or
+#: apply only the newest and skip one whose successor is already due (a hold circuit)
+LATE_OUTPUTS = ('apply', 'newest')
 
 #: largest run accepted up front: plant state messages (about 250 bytes each with /clock)
 MAX_STATES = 2_000_000
@@ -123,6 +130,12 @@ RUN_PARAMETERS = (
                'none, match (tau_hat/T + 1/2) or model (the exact model picks it)'),
     Param('adapt_window', 'int', 20, 4, 1000,
           text='samples per delay-estimation window and between re-designs'),
+    Param('release', 'str', 'computer', choices=RELEASES,
+          text='wall runs: computer (it sends each output tau after its sample) or latched '
+               '(it sends at once, stamped; the plant applies it at its due instant)'),
+    Param('late_output', 'str', 'apply', choices=LATE_OUTPUTS,
+          text='wall runs: an output arriving after its due instant is applied late (apply) '
+               'or, once its successor is due, skipped (newest)'),
 )
 
 _BY_NAME = {p.name: p for p in RUN_PARAMETERS}
@@ -130,7 +143,8 @@ _BY_NAME = {p.name: p for p in RUN_PARAMETERS}
 LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0', 'schedule',
                'plant', 'plant_params')
 RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload', 'guard',
-                            'hosts', 'link', 'loop_reader', 'adapt', 'adapt_window')
+                            'hosts', 'link', 'loop_reader', 'adapt', 'adapt_window', 'release',
+                            'late_output')
 
 
 def param(name):

@@ -117,6 +117,12 @@ class RunConfig:
         needs a law with a design advance unless ``none``.
     adapt_window : int
         Samples per estimation window and between re-designs.
+    release : {'computer', 'latched'}
+        Wall runs: the computer sends each output tau after its sample, or at once with its
+        due instant, which the plant latches.
+    late_output : {'apply', 'newest'}
+        Wall runs: an output that arrives after its due instant is applied late, or skipped
+        once its successor is due.
 
     """
 
@@ -132,6 +138,8 @@ class RunConfig:
     loop_reader: str = 'reliable'
     adapt: str = 'none'
     adapt_window: int = ADAPT_WINDOW
+    release: str = 'computer'
+    late_output: str = 'apply'
 
     def __post_init__(self):
         if not isinstance(self.loop, LoopConfig):
@@ -139,6 +147,11 @@ class RunConfig:
         ad = Adaptation(mode=self.adapt, window=self.adapt_window)
         ad.check(self.loop.compensator)
         object.__setattr__(self, 'adapt_window', ad.window)
+        checked('release', self.release, 'release')
+        checked('late_output', self.late_output, 'late output')
+        if self.clock == 'lockstep' and (self.release, self.late_output) != ('computer', 'apply'):
+            raise ConfigError('release and late output are wall-clock settings: a lockstep run '
+                              'applies every output at its instant exactly')
         policy = GuardPolicy.parse(self.guard)
         object.__setattr__(self, 'guard', '' if policy is None else policy.text)
         checked('hosts', self.hosts, 'hosts')
@@ -243,6 +256,8 @@ class RunConfig:
         if self.adapt != 'none' or self.adapt_window != ADAPT_WINDOW:
             # only then: a run of the defaults keeps the text (and digest) it had before
             d.update(adapt=self.adapt, adapt_window=self.adapt_window)
+        if (self.release, self.late_output) != ('computer', 'apply'):
+            d.update(release=self.release, late_output=self.late_output)
         return d
 
     def to_json(self):
@@ -267,7 +282,9 @@ class RunConfig:
                        guard=d.get('guard', ''), hosts=d.get('hosts', 'local'),
                        link=d.get('link', ''), loop_reader=d.get('loop_reader', 'reliable'),
                        adapt=d.get('adapt', 'none'),
-                       adapt_window=d.get('adapt_window', ADAPT_WINDOW))
+                       adapt_window=d.get('adapt_window', ADAPT_WINDOW),
+                       release=d.get('release', 'computer'),
+                       late_output=d.get('late_output', 'apply'))
         except KeyError as e:
             raise ConfigError(f'run configuration lacks field {e.args[0]!r}') from None
 

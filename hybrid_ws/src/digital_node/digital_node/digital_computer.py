@@ -102,6 +102,8 @@ class DigitalComputerNode(LoopNode):
         # realised timing (problem seconds)
         self.sample_wall = []
         self.delays = []
+        self.leads = []                   # latched release: how early each output left
+        self.lateness = 0.0
         self.overruns = 0
         self.missed = 0
         self.stale = 0
@@ -267,10 +269,10 @@ class DigitalComputerNode(LoopNode):
         age = (time.time_ns() - sent) * 1e-9
         return age if 0.0 <= age <= most else 0.0
 
-    def _publish(self, j, y, m, d, t_sample, t_rel, law, advance):
+    def _publish(self, j, y, m, d, t_sample, t_rel, law, advance, late=0.0):
         x = tuple(d[k] for k in self.state_names)
         self.pub_out.publish(pack(self.out_layout, (j, y, m) + x + (
-            d['u'], t_sample, self.out_seq, d['seq'], law, advance), t_rel))
+            d['u'], t_sample, self.out_seq, d['seq'], law, advance, late), t_rel))
         self.out_seq += 1
 
     def _wall_loop(self):
@@ -310,7 +312,9 @@ class DigitalComputerNode(LoopNode):
                 self.missed += nxt - (j + 1)
                 heapq.heappush(events, (start + nxt * t_wall, order, 'sample', nxt))
                 order += 1
-                if res is not None:
+                if res is not None and self.run.release == 'latched':
+                    self._send_latched(*res)
+                elif res is not None:
                     # tau (at the sample's problem time) after the sampled state's instant
                     due = res[5] + self.cfg.tau_over_t_at(res[4]) * t_wall
                     if due <= time.monotonic():
@@ -344,7 +348,17 @@ class DigitalComputerNode(LoopNode):
         m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'])
         self._announce_switch(j, d['t'])
         self._announce_design()
+        self.lateness = (now - deadline) * scale
         return (j, y, m, d, d['t'], sampled, self.computer.active, self.computer.advance)
+
+    def _send_latched(self, j, y, m, d, t_sample, sample_wall, law, advance):
+        """Send an output at once, stamped with its due instant, for the plant to latch."""
+        t_due = t_sample + self.cfg.tau_over_t_at(t_sample) * self.cfg.period
+        # how early it leaves: the slack the link and the plant have (problem seconds)
+        self.leads.append((sample_wall - time.monotonic()) * self.run.time_scale +
+                          (t_due - t_sample))
+        self.computer.released(t_sample, t_due)
+        self._publish(j, y, m, d, t_sample, t_due, law, advance, self.lateness)
 
     def _release(self, j, y, m, d, t_sample, sample_wall, law, advance, now=None):
         now = time.monotonic() if now is None else now
@@ -353,7 +367,7 @@ class DigitalComputerNode(LoopNode):
         if delay > (self.cfg.tau_over_t_at(t_sample) + 0.5) * self.cfg.period:
             self.late_releases += 1
         self.computer.released(t_sample, t_sample + delay)
-        self._publish(j, y, m, d, t_sample, t_sample + delay, law, advance)
+        self._publish(j, y, m, d, t_sample, t_sample + delay, law, advance, self.lateness)
 
     def timing(self):
         """Realised timing in problem seconds (wall clock) as a dict."""
@@ -377,7 +391,7 @@ class DigitalComputerNode(LoopNode):
         sw = np.asarray(self.sample_wall) * self.run.time_scale
         per = np.diff(sw)
         dl = np.asarray(self.delays)
-        for name, v in (('period', per), ('delay', dl)):
+        for name, v in (('period', per), ('delay', dl), ('lead', np.asarray(self.leads))):
             if v.size:
                 out[f'{name}_mean'] = float(v.mean())
                 out[f'{name}_p50'] = float(np.percentile(v, 50))

@@ -71,8 +71,9 @@ STATE_TAIL = ('u', 'moment', 'seq', 'sample', 'overload', 'held_j')
 #: (one entry per state), the held input, the seq of the plant state it sampled (the plant's
 #: lockstep window counts from it), the compensator that computed it (its index in
 #: ``RunConfig.compensators``; 0: the configured one) and its design advance in use (Munroe
-#: steps, or input compensation's lead in periods; 0 for a law without one)
-OUTPUT_TAIL = ('u_now', 't_sample', 'seq', 'state_seq', 'compensator', 'advance')
+#: steps, or input compensation's lead in periods; 0 for a law without one), and how late its
+#: frame started (problem seconds after its deadline; wall runs, 0 in lockstep)
+OUTPUT_TAIL = ('u_now', 't_sample', 'seq', 'state_seq', 'compensator', 'advance', 'lateness')
 
 
 def state_fields(states=PITCH_STATES):
@@ -97,7 +98,8 @@ GUARD_FIELDS = ('j', 't', 'level', 'mq', 'ma', 'period', 'delay', 'delay_spread'
                 'predicted_radius', 'margin', 'identified_radius', 'residual', 'seq',
                 'compensator', 'switch_to', 'advance', 'delay_se')
 #: fields added to a layout later, and their value in recordings made before
-FIELD_DEFAULTS = {'compensator': 0.0, 'switch_to': -1.0, 'advance': 0.0, 'delay_se': 0.0}
+FIELD_DEFAULTS = {'compensator': 0.0, 'switch_to': -1.0, 'advance': 0.0, 'delay_se': 0.0,
+                  'lateness': 0.0}
 #: the recorder's acknowledgement: messages taken per loop topic
 ACK_FIELDS = ('state', 'clock', 'output', 'applied')
 

@@ -93,6 +93,8 @@ def timing_counts(t):
             f'stale {t.get("stale", 0)}, late holds {t.get("late_holds", 0)}, '
             f'not applied {t.get("not_applied", 0)}{late}, messages lost {t.get("lost", 0)}, '
             f'reordered {t.get("reordered", 0)}')
+    if t.get('skipped_stale'):
+        line += f', stale outputs skipped {t["skipped_stale"]} (newest-output policy)'
     return line
 
 
@@ -110,17 +112,20 @@ def timing(rec, stretch=None):
     if stretch is not None:
         j_s, t_s = j_s[stretch], t_s[stretch]
     period = np.diff(t_s)
-    delay = []
+    delay, behind = [], []
+    loop = rec.config.loop
     if ap['j'].size and j_s.size:
         ts_by_j = dict(zip(j_s.astype(int), t_s))
-        delay = [ta - ts_by_j[int(j)] for j, ta in zip(ap['j'], ap['t_applied'])
+        pairs = [(ta, ts_by_j[int(j)]) for j, ta in zip(ap['j'], ap['t_applied'])
                  if int(j) in ts_by_j]
-    loop = rec.config.loop
+        delay = [ta - ts for ta, ts in pairs]
+        # how long after its due instant (the scheduled delay's) each output took effect
+        behind = [ta - ts - loop.tau_over_t_at(ts) * loop.period for ta, ts in pairs]
     res = {'period': _stats(period), 'delay': _stats(delay),
            'nominal_period': loop.period, 'nominal_delay': loop.tau,
            # outputs that took effect more than half a period after their due instant: the
            # plant held the one before for that long (a late or lost-and-resent output)
-           'late_holds': int(np.sum(np.asarray(delay) > loop.tau + 0.5 * loop.period))
+           'late_holds': int(np.sum(np.asarray(behind) > 0.5 * loop.period))
            if rec.config.clock == 'wall' else 0,
            # outputs the plant never applied (a best-effort reader does not wait for a resend)
            # among those due inside the run; the last samples' outputs fall due after the
@@ -148,6 +153,12 @@ def timing(rec, stretch=None):
     for k in ('overruns', 'missed', 'stale', 'late_releases'):
         if k in src:
             res[k] = int(src[k])
+    for k in ('late_outputs', 'skipped_stale'):       # the plant's count (wall runs)
+        if plant is not None and k in plant:
+            res[k] = int(plant[k])
+    if rec.config.clock == 'wall' and out['lateness'].size:
+        # each frame's lateness after its deadline (problem seconds), from the outputs
+        res['lateness'] = _stats(out['lateness'])
     return res
 
 

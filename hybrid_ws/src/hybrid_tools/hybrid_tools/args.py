@@ -13,7 +13,7 @@ import re
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.adapt import ADAPT_MODES, ADAPT_WINDOW
 from compensators.compensator import COMPENSATOR_HELP
-from compensators.params import CLOCKS, HOSTS, LOOP_READERS
+from compensators.params import CLOCKS, HOSTS, LATE_OUTPUTS, LOOP_READERS, RELEASES
 from compensators.plant import PRESETS
 from hybrid_common.files import check_output, check_result, OutputError, probe_writable
 
@@ -152,6 +152,15 @@ def add_run_options(p):
     g.add_argument('--adapt-window', type=int, default=ADAPT_WINDOW, metavar='N',
                    help=f'samples per delay-estimation window and between re-designs '
                         f'(default {ADAPT_WINDOW})')
+    g.add_argument('--release', choices=RELEASES, default='computer',
+                   help='wall clock: computer (default: the computer sends each output tau '
+                        "after its sample; the link's latency adds to the delay) or latched "
+                        '(it sends at once, stamped with the due instant, and the plant applies '
+                        'it exactly then: a timed hold)')
+    g.add_argument('--late-output', choices=LATE_OUTPUTS, default='apply',
+                   help='wall clock: an output that arrives after its due instant is applied '
+                        'late (apply, default) or, once its successor is due, skipped (newest: '
+                        'what a hold circuit does)')
     g.add_argument('--hosts', choices=HOSTS, default='local',
                    help='local (default: every node on this host) or netns (each node in a '
                         'network namespace of its own, joined by a bridge; needs root)')
@@ -212,7 +221,8 @@ def run_config_from_args(args):
                         cycles=cycles, fine_steps=args.fine_steps, overload=args.overload,
                         guard=args.guard, hosts=args.hosts, link=args.link,
                         loop_reader=args.loop_reader, adapt=args.adapt,
-                        adapt_window=args.adapt_window)
+                        adapt_window=args.adapt_window, release=args.release,
+                        late_output=args.late_output)
     except ConfigError as e:
         raise UsageError(str(e)) from None
     why = netns_unavailable() if run.hosts == 'netns' else None

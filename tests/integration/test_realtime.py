@@ -1,0 +1,73 @@
+"""
+The wall-clock loop at real-time hybrid simulation rates, and what a late output does.
+
+A 2 ms wall run with the latched release keeps every message (0 lost on every topic, from
+the sequence counters to the publishers' final counts), records each frame's lateness, and
+applies every output that arrived in time at its due instant exactly (the plant latches it in
+problem time); across hosts with an outage, the ``newest`` policy applies no output once its
+successor is due, where ``apply`` applies the backlog late, one after the other.
+"""
+
+import math
+
+from compensators import LoopConfig, RunConfig
+from hybrid_tools.analysis import final_reports, timing
+from hybrid_tools.launch import run_loop
+from hybrid_tools.recording import read_recording
+import numpy as np
+import pytest
+
+
+def _fast_loop(t_wall):
+    ma = -(2 * math.pi / (20 * t_wall)) ** 2          # 20 samples per cycle, time scale 1
+    return LoopConfig(mq=-math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=1.0,
+                      compensator='delay')
+
+
+@pytest.mark.usefixtures('nodes')
+def test_a_2ms_wall_run_keeps_every_message_and_latches_on_time(tmp_path):
+    loop = _fast_loop(0.002)
+    run = RunConfig(loop=loop, clock='wall', cycles=5.0 / (20 * 0.002), fine_steps=2,
+                    release='latched')
+    s = run_loop(run, str(tmp_path / 'w.mcap'), verify=False)   # missed frames are counted
+    rec = read_recording(s['file'])
+    plant, comp = final_reports(rec)
+    assert plant is not None and plant['state'] == 'done'          # it ran to its end
+    tm = timing(rec)
+    assert tm['lost'] == 0 and tm['reordered'] == 0
+    for topic, v in tm['messages'].items():
+        assert v['sent'] and v['lost'] == 0, (topic, v)
+    out = rec.output
+    assert out['j'].size == comp['outputs'] > 2000
+    assert np.all(np.isfinite(out['lateness'])) and tm['lateness']['n'] == out['j'].size
+    # outputs that arrived before their instant took effect exactly then
+    ts = dict(zip(out['j'].astype(int), out['t_sample']))
+    behind = np.array([ta - (ts[int(j)] + loop.tau) for j, ta in
+                       zip(rec.applied['j'], rec.applied['t_applied'])])
+    on_time = np.abs(behind) <= 1e-12 * loop.period * 1e3
+    assert on_time.mean() > 0.9, behind
+    assert tm['late_outputs'] == int(np.sum(behind > 0.5 * loop.period))
+
+
+@pytest.mark.usefixtures('netns_root')
+@pytest.mark.parametrize('policy', ['apply', 'newest'])
+def test_newest_output_policy_after_an_outage(tmp_path, policy):
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=12, compensator='linear')
+    run = RunConfig(loop=loop, clock='wall', cycles=2.5, fine_steps=10, hosts='netns',
+                    link='outage=4:1.5', late_output=policy)
+    s = run_loop(run, str(tmp_path / f'{policy}.mcap'))
+    assert s['timing']['lost'] == 0
+    rec = read_recording(s['file'])
+    tm = timing(rec)
+    ts = dict(zip(rec.output['j'].astype(int), rec.output['t_sample']))
+    aj = rec.applied['j'].astype(int)
+    assert np.all(np.diff(aj) > 0)                  # never an older output after a newer
+    behind = np.array([ta - ts[int(j)] - loop.tau for j, ta in
+                       zip(aj, rec.applied['t_applied'])])
+    if policy == 'newest':
+        # nothing applied once its successor was due; the backlog's stale ones skipped
+        assert behind.max() < loop.period
+        assert tm['skipped_stale'] >= 1
+        assert tm['not_applied'] >= tm['skipped_stale']
+    else:
+        assert behind.max() >= loop.period and tm.get('skipped_stale', 0) == 0
