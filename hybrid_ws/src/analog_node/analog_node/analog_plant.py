@@ -1,7 +1,10 @@
 """
 Analog-plant node: exact integration for the held input, fine-step state publication.
 
-In a wall run every fine-step state is its own ``/plant/state`` message.  In lockstep the
+In a wall run every fine-step state is its own ``/plant/state`` message for the computer, and
+the recorder takes them in blocks (``/plant/states``, one per ``WALL_BLOCK_SECONDS`` of wall
+time or ``BLOCK_ROWS`` states), so that it keeps up at real-time hybrid simulation rates with
+one message where there were ten or more.  In lockstep the
 states travel in blocks on ``/plant/states`` (``hybrid_common.topics.STATE_BLOCK``): a block
 ends with each sample state and before the plant waits for a peer, so the computer gets each
 sample state at once and the recorder every state, at one message per sample interval instead
@@ -24,7 +27,8 @@ from hybrid_common.exits import EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (declare_node_parameters, declare_run_config, DIAG_QOS, LATCHED_QOS,
                                LOOP_QOS, loop_reader_qos, LoopNode, make_process_realtime,
-                               make_thread_realtime, pack, run_node, status_json, unpack)
+                               make_thread_realtime, pack, quiet_memory, run_node, status_json,
+                               unpack)
 import rclpy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -60,7 +64,11 @@ class AnalogPlantNode(LoopNode):
         self.lockstep = self.run.clock == 'lockstep'
         self.pub_state = self.create_publisher(
             JointState, tp.STATE_BLOCK if self.lockstep else tp.STATE, LOOP_QOS)
-        self.block = []                 # lockstep: the states not yet sent (rows, flattened)
+        # wall: the recorder's blocks of states (lockstep: pub_state carries the blocks)
+        self.pub_block = (self.pub_state if self.lockstep else
+                          self.create_publisher(JointState, tp.STATE_BLOCK, LOOP_QOS))
+        self.block_rows = tp.BLOCK_ROWS
+        self.block = []                 # the states not yet sent in a block (rows, flattened)
         self.block_t = 0.0
         self.clocks = 0
         self.clock_taken = 0
@@ -175,6 +183,11 @@ class AnalogPlantNode(LoopNode):
         self.seq += 1
         if not self.lockstep:
             self.pub_state.publish(pack(self.state_layout, row, t))
+            if not self.block:
+                self.block_t = t
+            self.block.extend(row)
+            if len(self.block) >= self.block_rows * len(row):
+                self.flush_block()
         else:
             if not self.block:
                 self.block_t = t
@@ -193,9 +206,9 @@ class AnalogPlantNode(LoopNode):
         return over
 
     def flush_block(self):
-        """Lockstep: send the states not yet sent as one block (nothing if there are none)."""
+        """Send the states not yet sent in a block as one (nothing if there are none)."""
         if self.block:
-            self.pub_state.publish(pack(self.state_layout, self.block, self.block_t))
+            self.pub_block.publish(pack(self.state_layout, self.block, self.block_t))
             self.block = []
 
     def _due_of(self, t_sample):
@@ -295,11 +308,15 @@ class AnalogPlantNode(LoopNode):
 
     # ---- start-up ----------------------------------------------------------------------
     def wait_for_peers(self, ex):
-        need = 2 if self.wait_for_recorder else 1
+        # lockstep: the computer and the recorder read the blocks; wall: the computer the
+        # states, the recorder the blocks
+        need = 2 if self.wait_for_recorder and self.lockstep else 1
         deadline = time.monotonic() + self.startup_timeout
         self.waiting = f'peers at start ({tp.COMPUTER}, {tp.RECORDER})'
         while True:
             ok = (self.pub_state.get_subscription_count() >= need
+                  and (self.lockstep or not self.wait_for_recorder
+                       or self.pub_block.get_subscription_count() >= 1)
                   and self.sub_out.get_publisher_count() >= 1 and self.recorder_ready
                   and (self.sub_guard is None or self.sub_guard.get_publisher_count() >= 1))
             if self.wait_for_recorder:
@@ -441,7 +458,10 @@ class AnalogPlantNode(LoopNode):
             self.get_logger().warning(
                 f'state rate capped at {self.max_state_rate:g} per wall second '
                 f'(asked {run.fine_steps / (cfg.period / run.time_scale):.0f})')
+        # a block every WALL_BLOCK_SECONDS of wall time (at least one state, at most BLOCK_ROWS)
+        self.block_rows = min(tp.BLOCK_ROWS, max(1, round(tp.WALL_BLOCK_SECONDS / h_wall)))
         make_process_realtime()
+        quiet_memory()
         self.t0_wall = time.monotonic()
         self.publish_state(0)
         self.publish_status('started', clock='wall', time_scale=run.time_scale,

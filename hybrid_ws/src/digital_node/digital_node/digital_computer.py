@@ -41,13 +41,16 @@ from hybrid_common.exits import EXIT_DONE, EXIT_SIGNAL
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone, LATCHED_QOS,
                                LOOP_QOS, loop_reader_qos, LoopNode, make_process_realtime,
-                               make_thread_realtime, pack, run_node, status_json, unpack)
+                               make_thread_realtime, pack, quiet_memory, run_node, status_json,
+                               unpack)
 import numpy as np
 import rclpy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 _GUARD_J = tp.GUARD_FIELDS.index('j')
+#: the live diagnostics' statistics cover this many recent samples (the final report all)
+_LIVE_WINDOW = 1000
 _GUARD_SWITCH = tp.GUARD_FIELDS.index('switch_to')
 
 
@@ -232,6 +235,11 @@ class DigitalComputerNode(LoopNode):
     def start_wall(self):
         """Start the frame thread (wall clock), the rest of the process real-time too."""
         make_process_realtime()
+        # the first diagnostics message loads and sizes what its publication needs (about
+        # 10 ms here): paid now, not by a frame
+        self.publish_diag()
+        self.last_diag = time.monotonic()
+        quiet_memory()
         self.thread = threading.Thread(target=self._wall_loop, name='sampler', daemon=True)
         self.thread.start()
 
@@ -369,8 +377,14 @@ class DigitalComputerNode(LoopNode):
         self.computer.released(t_sample, t_sample + delay)
         self._publish(j, y, m, d, t_sample, t_sample + delay, law, advance, self.lateness)
 
-    def timing(self):
-        """Realised timing in problem seconds (wall clock) as a dict."""
+    def timing(self, recent=None):
+        """
+        Realised timing in problem seconds (wall clock) as a dict.
+
+        ``recent``: the statistics of the last that many samples only (what the live
+        diagnostics show, at a cost that does not grow with the run: the frame thread
+        publishes them); None: of the whole run (the final report).
+        """
         out = {'samples': self.computer.samples, 'outputs': self.out_seq,
                'duplicates_dropped': self.duplicates, 'sample_gaps': self.sample_gaps}
         if self.bad_blocks:
@@ -388,18 +402,20 @@ class DigitalComputerNode(LoopNode):
                            redesign_max=cost[-1])
         if self.run.clock != 'wall':
             return out
-        sw = np.asarray(self.sample_wall) * self.run.time_scale
+        cut = slice(None) if recent is None else slice(-recent, None)
+        sw = np.asarray(self.sample_wall[cut]) * self.run.time_scale
         per = np.diff(sw)
-        dl = np.asarray(self.delays)
-        for name, v in (('period', per), ('delay', dl), ('lead', np.asarray(self.leads))):
+        dl = np.asarray(self.delays[cut])
+        for name, v in (('period', per), ('delay', dl), ('lead', np.asarray(self.leads[cut]))):
             if v.size:
                 out[f'{name}_mean'] = float(v.mean())
                 out[f'{name}_p50'] = float(np.percentile(v, 50))
                 out[f'{name}_p99'] = float(np.percentile(v, 99))
                 out[f'{name}_max'] = float(v.max())
         if self.period_err:
-            out['period_error_p99'] = float(np.percentile(self.period_err, 99))
-            out['period_error_max'] = float(np.max(self.period_err))
+            err = self.period_err[cut]
+            out['period_error_p99'] = float(np.percentile(err, 99))
+            out['period_error_max'] = float(np.max(err))
         out.update(overruns=self.overruns, missed=self.missed, stale=self.stale,
                    duplicates_dropped=self.duplicates, sample_gaps=self.sample_gaps,
                    realtime_thread=int(self.realtime),
@@ -413,7 +429,7 @@ class DigitalComputerNode(LoopNode):
         st = DiagnosticStatus()
         st.name = tp.COMPUTER
         st.hardware_id = 'digital'
-        tm = self.timing()
+        tm = self.timing(recent=None if self.finished or self.stopped else _LIVE_WINDOW)
         bad = tm.get('overruns', 0) or tm.get('missed', 0)
         st.level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
         st.message = 'overruns' if bad else ('stopped' if self.stopped else 'running')

@@ -288,6 +288,21 @@ def make_thread_realtime(priority=20):
         return False
 
 
+def quiet_memory():
+    """
+    Keep long garbage-collection passes out of a wall-clock loop.
+
+    Collects once and moves every object made during start-up out of the collector's sight
+    (``gc.freeze``): a later pass looks only at what the run allocates, which reference
+    counting mostly frees.  Collection stays on (a run may last a day).  Memory is not locked:
+    ``mlockall`` made the loop processes' allocations fault in eagerly and the recorder lost
+    messages at 2 ms in two runs of five.
+    """
+    import gc
+    gc.collect()
+    gc.freeze()
+
+
 def make_process_realtime(priority=10):
     """
     Give every thread of this process SCHED_FIFO priority where the OS allows it (True if so).

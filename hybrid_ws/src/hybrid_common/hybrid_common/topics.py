@@ -34,6 +34,8 @@ STATE = '/plant/state'
 STATE_BLOCK = '/plant/states'
 #: the most states one block carries
 BLOCK_ROWS = 256
+#: wall runs: the plant sends the recorder a block of states about this often (wall seconds)
+WALL_BLOCK_SECONDS = 0.01
 APPLIED = '/plant/applied'
 OUTPUT = '/computer/output'
 DIAGNOSTICS = '/diagnostics'

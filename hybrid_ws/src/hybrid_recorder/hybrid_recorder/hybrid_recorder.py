@@ -103,7 +103,7 @@ class HybridRecorderNode(LoopNode):
                 topic=topic, message_encoding='cdr', schema_id=sid,
                 metadata={'offered_qos_profiles': qos_yaml(TOPIC_QOS[topic])})
             self.counts[topic] = 0
-            if topic == tp.STATE and self.run.clock == 'lockstep':
+            if topic == tp.STATE:             # both clocks: the plant's blocks of states
                 self.sub_specs[topic] = (JointState, tp.STATE_BLOCK, self._block_cb(),
                                          TOPIC_QOS[topic])
             else:
@@ -143,9 +143,16 @@ class HybridRecorderNode(LoopNode):
         return cb
 
     def _block_cb(self):
-        """Lockstep: write each state of a block as its own ``/plant/state`` message."""
+        """
+        Write each state of a block as its own ``/plant/state`` message.
+
+        Wall runs: each state's log time is the block's receipt less how much earlier, in wall
+        time, the state was made than the block's last (a replay is paced as the states were).
+        """
         topic, cid = tp.STATE, self.channels[tp.STATE]
         layout = self.state_layout
+        wall = self.run.clock == 'wall'
+        per_s = 1e9 / self.run.time_scale
         n, at = len(layout), self.seq_at[tp.STATE]
         encoder = JointStateEncoder(layout, tp.FRAME_ID)
 
@@ -164,12 +171,14 @@ class HybridRecorderNode(LoopNode):
                 return
             now = time.time_ns()
             before = self.counts[topic]
+            t_last = pos[len(pos) - n]
             for r in range(0, len(pos), n):
                 row = pos[r:r + n]
                 if not self._new_seq(topic, int(row[at])):
                     self.duplicates[topic] += 1
                     continue
-                self._write(topic, cid, now, encoder.encode(*tp.to_stamp(row[0]), row))
+                when = now - int((t_last - row[0]) * per_s) if wall else now
+                self._write(topic, cid, when, encoder.encode(*tp.to_stamp(row[0]), row))
             if self.counts[topic] // _ACK_EVERY != before // _ACK_EVERY:
                 self._ack()
         return cb

@@ -45,8 +45,10 @@ class LinkEmulatorNode(LoopNode):
         self.t0 = None            # the first message's arrival: a drifting delay's origin
         self.stopped = False
         self.pubs = {}
+        # the computer reads the state blocks in lockstep, the single states in wall runs
+        skip = tp.STATE if self.run.clock == 'lockstep' else tp.STATE_BLOCK
         for topic, direction in tp.LINK_DIRECTION.items():
-            if f.direction in ('both', direction):
+            if topic != skip and f.direction in ('both', direction):
                 pub = self.create_publisher(JointState, tp.LINKED[topic], LOOP_QOS)
                 self.pubs[topic] = pub
                 self.create_subscription(JointState, topic,
