@@ -8,7 +8,8 @@ wall run of the loop with each release (``computer``: the computer sends tau aft
 ``latched``: it sends at once and the plant applies at the due instant), and prints: realised
 delay p50 / p99 / max (from the plant's applied instants), the loop's excess (p99 - tau less
 the floor's p99), period error p99, missed frames, stale samples, late outputs, recorded and
-expected states, messages lost; and at 10 ms the guard's cost per sample (a guarded run).
+expected states, messages lost; and the guard's compute per verdict at 10 ms and at 2 ms,
+judging every sample and every fifth (``guard_every``).
 ``--seconds S`` sets each run's length (default 10; the 2 ms aim is for 20).
 """
 
@@ -49,13 +50,13 @@ def floor(period, seconds=3.0):
             'over_T': int(np.sum(late > period)), 'n': int(late.size), 'rt': rt}
 
 
-def loop_run(tmp, t_wall, seconds, release, guard=''):
+def loop_run(tmp, t_wall, seconds, release, guard='', every=1):
     """One wall run at ``t_wall`` seconds per sample; its timing and integrity."""
     ma = -(2 * math.pi / (20 * t_wall)) ** 2          # 20 samples per cycle, time scale 1
     loop = LoopConfig(mq=-math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=1.0,
                       compensator='delay')
     run = RunConfig(loop=loop, clock='wall', cycles=seconds / (20 * t_wall), fine_steps=2,
-                    release=release, guard=guard)
+                    release=release, guard=guard, guard_every=every)
     path = os.path.join(tmp, f'w{t_wall * 1e3:g}{release}{guard}.mcap')
     s = run_loop(run, path, verify=False, force=True)
     rec = read_recording(path)
@@ -71,7 +72,8 @@ def loop_run(tmp, t_wall, seconds, release, guard=''):
            'lost': tm['lost']}
     if guard:
         g = guard_final(rec)
-        out['guard'] = (g['compute_p50'] / t_wall, g['compute_p99'] / t_wall)
+        out['guard'] = (g['compute_p50'] / t_wall, g['compute_p99'] / t_wall, g['reports'],
+                        g.get('noted', 0))
     return out
 
 
@@ -97,9 +99,14 @@ def main():
                       f'{r["period_err_p99"]:7.3f} {r["missed"]:6d} {r["stale"]:5d} '
                       f'{r["late"] if r["late"] is not None else "-":>5} '
                       f'{r["states"]:>6}/{r["expected"]:<6} {r["lost"]:4d}')
-        g = loop_run(tmp, 0.010, args.seconds, 'latched', guard='warn')
-        print(f'\nguard at T = 10 ms wall (latched): compute per sample p50 '
-              f'{g["guard"][0]:.3f} T, p99 {g["guard"][1]:.3f} T')
+        print()
+        for t_wall, every in ((0.010, 1), (0.002, 1), (0.002, 5)):
+            g = loop_run(tmp, t_wall, args.seconds, 'latched', guard='warn', every=every)
+            p50, p99, reports, noted = g['guard']
+            print(f'guard at T = {t_wall * 1e3:g} ms wall (latched), a verdict every {every} '
+                  f'sample(s): compute per verdict p50 {p50:.3f} T, p99 {p99:.3f} T '
+                  f'({reports} verdicts, {noted} samples only noted); missed {g["missed"]}, '
+                  f'lost {g["lost"]}')
     print('\nfloor: a bare SCHED_FIFO thread sleeping to absolute deadlines at T, measured just '
           'before each run (p99 and max lateness in T; >T: wake-ups later than T); excess: '
           'delay p99 - tau - floor p99')

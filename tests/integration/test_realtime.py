@@ -40,13 +40,32 @@ def test_a_2ms_wall_run_keeps_every_message_and_latches_on_time(tmp_path):
     out = rec.output
     assert out['j'].size == comp['outputs'] > 2000
     assert np.all(np.isfinite(out['lateness'])) and tm['lateness']['n'] == out['j'].size
-    # outputs that arrived before their instant took effect exactly then
+    # every output that arrived before the plant passed its instant took effect exactly then,
+    # every other one later (how many arrive in time moves with the machine's load)
     ts = dict(zip(out['j'].astype(int), out['t_sample']))
     behind = np.array([ta - (ts[int(j)] + loop.tau) for j, ta in
                        zip(rec.applied['j'], rec.applied['t_applied'])])
-    on_time = np.abs(behind) <= 1e-12 * loop.period * 1e3
-    assert on_time.mean() > 0.9, behind
+    exact = np.abs(behind) <= 1e-9 * loop.period
+    assert np.all(behind[~exact] > 0)
+    assert int(np.sum(~exact)) == tm['arrived_late']
+    assert exact.mean() > 0.5
     assert tm['late_outputs'] == int(np.sum(behind > 0.5 * loop.period))
+
+
+@pytest.mark.usefixtures('nodes')
+def test_a_2ms_guard_judging_every_fifth_sample_keeps_up(tmp_path):
+    loop = _fast_loop(0.002)
+    run = RunConfig(loop=loop, clock='wall', cycles=3.0 / (20 * 0.002), fine_steps=2,
+                    release='latched', guard='warn', guard_every=5)
+    s = run_loop(run, str(tmp_path / 'g.mcap'), verify=False)
+    rec = read_recording(s['file'])
+    tm = timing(rec)
+    assert tm['lost'] == 0 and tm['messages']['/guard/status']['lost'] == 0
+    g = rec.guard
+    assert g['j'].size > 200 and np.all(g['j'].astype(int) % 5 == 0)
+    # every judged sample of the run has its verdict (none fell behind and was dropped)
+    judged = {int(j) for j in rec.output['j'] if int(j) % 5 == 0}
+    assert judged == set(g['j'].astype(int).tolist())
 
 
 @pytest.mark.usefixtures('netns_root')

@@ -361,3 +361,29 @@ def test_cli_release_options(hybrid_main, tmp_path):
                     str(tmp_path / 'x.mcap'))
     assert p.returncode == 2 and 'wall-clock settings' in p.stderr
     assert 'Traceback' not in p.stderr and not (tmp_path / 'x.mcap').exists()
+
+
+def test_guard_every_kth_sample_is_a_wall_setting_and_keeps_the_windows():
+    loop = _loop(schedule='')
+    run = RunConfig(loop=loop, clock='wall', guard='warn', guard_every=5)
+    assert RunConfig.from_dict(json.loads(run.to_json())) == run
+    for kw in ({'clock': 'lockstep', 'guard': 'warn'}, {'clock': 'wall'}):
+        with pytest.raises(ConfigError, match='guard every'):
+            RunConfig(loop=loop, guard_every=3, **kw)
+    with pytest.raises(ConfigError, match='guard every'):
+        RunConfig(loop=loop, clock='wall', guard='warn', guard_every=0)
+    # a guard fed every sample and one judging every 4th give the same verdict there
+    tr = simulate(loop, 80)
+    full, every = StabilityGuard(loop), StabilityGuard(loop)
+    for j in range(80):
+        every.add_applied(j, tr.t[j] + loop.tau)
+        full.add_applied(j, tr.t[j] + loop.tau)
+        a = full.add_state(j, tr.t[j], tr.x[j], tr.m[j])
+        if j % 4:
+            every.note_sample(j, tr.t[j], tr.x[j], tr.m[j])
+            continue
+        b = every.add_state(j, tr.t[j], tr.x[j], tr.m[j])
+        assert b.predicted_radius == pytest.approx(a.predicted_radius, rel=1e-12)
+        assert (b.identified_radius is None) == (a.identified_radius is None)
+        if a.identified_radius is not None:
+            assert b.identified_radius == pytest.approx(a.identified_radius, rel=1e-9)

@@ -111,7 +111,8 @@ class AnalogPlantNode(LoopNode):
         self.latched = self.run.release == 'latched'
         self.newest_only = self.run.late_output == 'newest'
         self.due = []                   # latched release: (due instant, j, y) not yet applied
-        self.late_outputs = 0           # arrived after their due instant (wall)
+        self.late_outputs = 0           # took effect over half a period after their instant
+        self.arrived_late = 0           # latched: arrived once the plant had passed their instant
         self.skipped_stale = 0          # ... and skipped: their successor was due (newest)
         self.t0_wall = None
         self.late_ticks = 0
@@ -231,6 +232,7 @@ class AnalogPlantNode(LoopNode):
             return
         t = self._wall_problem_time()
         if self.latched:
+            self.arrived_late += 1
             self._apply_due(t)            # those due before it first, in their order
         if t > due + 0.5 * self.cfg.period:
             self.late_outputs += 1
@@ -265,7 +267,8 @@ class AnalogPlantNode(LoopNode):
         if self.lockstep:
             extra['clocks'] = self.clocks
         else:
-            extra.update(late_outputs=self.late_outputs, skipped_stale=self.skipped_stale)
+            extra.update(late_outputs=self.late_outputs, skipped_stale=self.skipped_stale,
+                         arrived_late=self.arrived_late)
         msg.data = status_json(state=state, node=tp.PLANT, run_id=self.run_id, t=self.plant.t,
                                last_state_seq=self.seq - 1, last_applied_seq=self.applied_seq - 1,
                                outputs_received=self.outputs_received,
@@ -292,6 +295,7 @@ class AnalogPlantNode(LoopNode):
             vals['late_ticks'] = self.late_ticks
             vals['late_outputs'] = self.late_outputs
             vals['skipped_stale'] = self.skipped_stale
+            vals['arrived_late'] = self.arrived_late
         st.values = [KeyValue(key=k, value=repr(v)) for k, v in vals.items()]
         arr.status = [st]
         self.pub_diag.publish(arr)
@@ -461,6 +465,13 @@ class AnalogPlantNode(LoopNode):
         # a block every WALL_BLOCK_SECONDS of wall time (at least one state, at most BLOCK_ROWS)
         self.block_rows = min(tp.BLOCK_ROWS, max(1, round(tp.WALL_BLOCK_SECONDS / h_wall)))
         make_process_realtime()
+        # the first exact steps (matrix exponentials) and numpy's first calls cost
+        # milliseconds: paid on a spare plant now, not by the run's first steps
+        spare = AnalogPlant(cfg)
+        for k in range(1, 4 * run.fine_steps + 1):
+            spare.advance_to(k * h_wall * run.time_scale)
+            spare.release(0.0)
+            spare.measured(), spare.applied_moment()
         quiet_memory()
         self.t0_wall = time.monotonic()
         self.publish_state(0)

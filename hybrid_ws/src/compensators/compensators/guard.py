@@ -254,6 +254,12 @@ class StabilityGuard:
             return now
         return now.with_design_pinned(delay / period, period)
 
+    def note_sample(self, j, t_sample, x, m):
+        """Keep sample ``j`` for the timing and identification windows, without a verdict."""
+        j = int(j)
+        self.samples[j] = (float(t_sample),) + tuple(float(v) for v in x) + (float(m),)
+        self._trim(self.samples, j)
+
     def add_sample(self, j, t_sample, q, alpha, m, law=0):
         """Take sample ``j`` of the pitch plant, (Q, alpha): :meth:`add_state`."""
         return self.add_state(j, t_sample, (q, alpha), m, law)

@@ -130,6 +130,9 @@ RUN_PARAMETERS = (
                'none, match (tau_hat/T + 1/2) or model (the exact model picks it)'),
     Param('adapt_window', 'int', 20, 4, 1000,
           text='samples per delay-estimation window and between re-designs'),
+    Param('guard_every', 'int', 1, 1, 1000,
+          text='wall runs: the guard judges every k-th sample (the others only feed its '
+               'windows), by design, where it could not keep up with every one'),
     Param('release', 'str', 'computer', choices=RELEASES,
           text='wall runs: computer (it sends each output tau after its sample) or latched '
                '(it sends at once, stamped; the plant applies it at its due instant)'),
@@ -144,7 +147,7 @@ LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0'
                'plant', 'plant_params')
 RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload', 'guard',
                             'hosts', 'link', 'loop_reader', 'adapt', 'adapt_window', 'release',
-                            'late_output')
+                            'late_output', 'guard_every')
 
 
 def param(name):

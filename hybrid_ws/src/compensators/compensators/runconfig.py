@@ -123,6 +123,8 @@ class RunConfig:
     late_output : {'apply', 'newest'}
         Wall runs: an output that arrives after its due instant is applied late, or skipped
         once its successor is due.
+    guard_every : int
+        Wall runs: the guard judges every k-th sample (the others feed its windows only).
 
     """
 
@@ -140,6 +142,7 @@ class RunConfig:
     adapt_window: int = ADAPT_WINDOW
     release: str = 'computer'
     late_output: str = 'apply'
+    guard_every: int = 1
 
     def __post_init__(self):
         if not isinstance(self.loop, LoopConfig):
@@ -152,6 +155,11 @@ class RunConfig:
         if self.clock == 'lockstep' and (self.release, self.late_output) != ('computer', 'apply'):
             raise ConfigError('release and late output are wall-clock settings: a lockstep run '
                               'applies every output at its instant exactly')
+        every = checked('guard_every', self.guard_every, 'guard every')
+        object.__setattr__(self, 'guard_every', every)
+        if every != 1 and (self.clock == 'lockstep' or not self.guard):
+            raise ConfigError('guard every k samples is for a guarded wall run (a lockstep '
+                              'guard judges every sample: it is part of the barrier)')
         policy = GuardPolicy.parse(self.guard)
         object.__setattr__(self, 'guard', '' if policy is None else policy.text)
         checked('hosts', self.hosts, 'hosts')
@@ -258,6 +266,8 @@ class RunConfig:
             d.update(adapt=self.adapt, adapt_window=self.adapt_window)
         if (self.release, self.late_output) != ('computer', 'apply'):
             d.update(release=self.release, late_output=self.late_output)
+        if self.guard_every != 1:
+            d.update(guard_every=self.guard_every)
         return d
 
     def to_json(self):
@@ -284,7 +294,8 @@ class RunConfig:
                        adapt=d.get('adapt', 'none'),
                        adapt_window=d.get('adapt_window', ADAPT_WINDOW),
                        release=d.get('release', 'computer'),
-                       late_output=d.get('late_output', 'apply'))
+                       late_output=d.get('late_output', 'apply'),
+                       guard_every=d.get('guard_every', 1))
         except KeyError as e:
             raise ConfigError(f'run configuration lacks field {e.args[0]!r}') from None
 

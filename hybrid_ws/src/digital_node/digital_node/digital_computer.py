@@ -235,8 +235,14 @@ class DigitalComputerNode(LoopNode):
     def start_wall(self):
         """Start the frame thread (wall clock), the rest of the process real-time too."""
         make_process_realtime()
-        # the first diagnostics message loads and sizes what its publication needs (about
-        # 10 ms here): paid now, not by a frame
+        # numpy's first calls and the first diagnostics message (which loads and sizes what
+        # its publication needs) cost milliseconds each: paid now, not by the first frames
+        spare = DigitalComputer(self.cfg, self.table, self.run.adaptation)
+        x0 = tuple(float(v) for v in self.cfg.x0)
+        for j in range(2 * self.run.adapt_window + 2):
+            t = self.cfg.sample_time(j)
+            spare.compute(x0, 0.0, t)
+            spare.released(t, self.cfg.release_time(j))
         self.publish_diag()
         self.last_diag = time.monotonic()
         quiet_memory()

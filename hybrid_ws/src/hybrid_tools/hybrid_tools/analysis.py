@@ -153,7 +153,7 @@ def timing(rec, stretch=None):
     for k in ('overruns', 'missed', 'stale', 'late_releases'):
         if k in src:
             res[k] = int(src[k])
-    for k in ('late_outputs', 'skipped_stale'):       # the plant's count (wall runs)
+    for k in ('late_outputs', 'skipped_stale', 'arrived_late'):   # the plant's (wall runs)
         if plant is not None and k in plant:
             res[k] = int(plant[k])
     if rec.config.clock == 'wall' and out['lateness'].size:

@@ -152,6 +152,9 @@ def add_run_options(p):
     g.add_argument('--adapt-window', type=int, default=ADAPT_WINDOW, metavar='N',
                    help=f'samples per delay-estimation window and between re-designs '
                         f'(default {ADAPT_WINDOW})')
+    g.add_argument('--guard-every', type=int, default=1, metavar='K',
+                   help='wall clock with --guard: a verdict on every K-th sample only, the '
+                        'others feed its windows (for rates where it cannot judge each one)')
     g.add_argument('--release', choices=RELEASES, default='computer',
                    help='wall clock: computer (default: the computer sends each output tau '
                         "after its sample; the link's latency adds to the delay) or latched "
@@ -222,7 +225,7 @@ def run_config_from_args(args):
                         guard=args.guard, hosts=args.hosts, link=args.link,
                         loop_reader=args.loop_reader, adapt=args.adapt,
                         adapt_window=args.adapt_window, release=args.release,
-                        late_output=args.late_output)
+                        late_output=args.late_output, guard_every=args.guard_every)
     except ConfigError as e:
         raise UsageError(str(e)) from None
     why = netns_unavailable() if run.hosts == 'netns' else None

@@ -148,13 +148,16 @@ def run_figure(rec, result, path):
     """
     Draw a run's time histories (with the held-output staircase) and its s-plane.
 
-    ``result`` is :func:`~hybrid_tools.analysis.analyze`'s result for ``rec``.
+    A run with windowed roots gets a panel of the largest |z| against time, a wall run one of
+    where it lost real time (:func:`lateness_panel`).  ``result`` is
+    :func:`~hybrid_tools.analysis.analyze`'s result for ``rec``.
     """
     plt = _plt()
     loop = rec.config.loop
     st = rec.state
     win = result.get('windows')
-    cols = 3 if win else 2
+    wall = rec.config.clock == 'wall' and rec.output['j'].size > 0
+    cols = 2 + bool(win) + wall
     fig = plt.figure(figsize=(6.5 * cols, 5.5))
     ax1 = fig.add_subplot(1, cols, 1)
     t = st['t']
@@ -209,9 +212,45 @@ def run_figure(rec, result, path):
     ax2.grid(True, lw=0.3)
     if win:
         radius_panel(fig.add_subplot(1, cols, 3), rec, result)
+    if wall:
+        lateness_panel(fig.add_subplot(1, cols, cols), rec)
     fig.tight_layout()
     _save(fig, path, 100)
     plt.close(fig)
+
+
+def lateness_panel(ax, rec):
+    """
+    Where a wall run lost real time, in sample periods against problem time.
+
+    Each frame's lateness after its deadline (the outputs' ``lateness``), each output's delay
+    beyond its due instant (applied minus due), and the missed frames (the samples no output
+    has) as marks at their instants.
+    """
+    loop = rec.config.loop
+    per = loop.period
+    o = rec.output
+    order = np.argsort(o['j'], kind='stable')
+    j, ts = o['j'][order].astype(int), o['t_sample'][order]
+    ax.plot(ts, o['lateness'][order] / per, '.', ms=1.5, color='tab:blue',
+            label='frame lateness')
+    t_of = dict(zip(j.tolist(), ts.tolist()))
+    ap = rec.applied
+    pairs = [(t_of[int(k)], ta) for k, ta in zip(ap['j'], ap['t_applied']) if int(k) in t_of]
+    if pairs:
+        t_s, t_a = np.array(pairs).T
+        due = t_s + np.array([loop.tau_over_t_at(v) for v in t_s]) * per
+        ax.plot(t_s, (t_a - due) / per, '.', ms=1.5, color='tab:orange',
+                label='applied after its due instant')
+    missed = sorted(set(range(int(j.min()), int(j.max()) + 1)) - set(j.tolist())) if j.size else []
+    if missed:
+        ax.plot(np.array(missed) * per, np.zeros(len(missed)), 'x', color='tab:red', ms=6,
+                label=f'missed frames ({len(missed)})')
+    ax.set_xlabel('problem time (s)')
+    ax.set_ylabel('T')
+    ax.set_title('where the run lost real time', fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(True, lw=0.3)
 
 
 def radius_panel(ax, rec, result):

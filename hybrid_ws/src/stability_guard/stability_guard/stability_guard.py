@@ -14,7 +14,9 @@ verdict on sample j is in (the guard is part of the barrier).  In wall mode the 
 beside the loop on the realised timing and never delays it.  With the ``stop`` policy the
 plant itself reads the verdicts and ends the run at the first ALARM; with a fallback policy the
 verdicts name the compensator to switch to (``switch_to``) and the computer follows them.  The
-model is the design in use: an adaptive computer's outputs carry their advance.  When
+model is the design in use: an adaptive computer's outputs carry their advance.  A wall run
+may ask for a verdict on every k-th sample only (``guard_every``); the others feed its
+windows.  When
 the computer's final
 report is in and every output it counted has been judged, the guard publishes its own final
 report (``reports``) on ``/run/status``.
@@ -55,6 +57,8 @@ class StabilityGuardNode(LoopNode):
                                     auto=policy is not None and policy.auto)
         self.guard.warm_up()              # numpy's first calls are slow: pay before the run
         self.adaptive = self.run.adaptation.active
+        self.every = self.run.guard_every
+        self.noted = 0
         self.announced = None
         self.pub_status = self.create_publisher(JointState, tp.GUARD_STATUS, LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
@@ -85,6 +89,10 @@ class StabilityGuardNode(LoopNode):
         if j < self.next_j:
             return                        # sent again after a rematch
         self.next_j = j + 1
+        if j % self.every:                # judged every k-th sample only (guard_every)
+            self.guard.note_sample(j, d['t_sample'], [d[k] for k in self.state_names], d['m'])
+            self.noted += 1
+            return
         t0, c0 = time.perf_counter(), time.thread_time()
         r = self.guard.add_state(j, d['t_sample'], [d[k] for k in self.state_names], d['m'],
                                  int(d['compensator']), d['advance'] if self.adaptive else None)
@@ -144,6 +152,7 @@ class StabilityGuardNode(LoopNode):
             self.finished = True
             self.pub_run.publish(String(data=status_json(
                 state='final', node=tp.GUARD, run_id=self.run_id, reports=self.seq,
+                every=self.every, noted=self.noted,
                 levels=self.levels, first=self.first, **_percentiles('compute', self.compute_s),
                 compute_top=sorted(((round(c, 6), k) for k, c in enumerate(self.compute_s)),
                                    reverse=True)[:5],
