@@ -53,6 +53,25 @@ def test_a_2ms_wall_run_keeps_every_message_and_latches_on_time(tmp_path):
 
 
 @pytest.mark.usefixtures('nodes')
+def test_a_1ms_latched_run_reaches_its_end_with_its_lateness_counted(tmp_path):
+    # steps of 0.5 ms: the plant's ticker takes the outputs itself (POLL_BELOW)
+    loop = _fast_loop(0.001)
+    run = RunConfig(loop=loop, clock='wall', cycles=3.0 / (20 * 0.001), fine_steps=2,
+                    release='latched')
+    s = run_loop(run, str(tmp_path / 'w1.mcap'), verify=False)
+    rec = read_recording(s['file'])
+    plant, comp = final_reports(rec)
+    assert plant is not None and plant['state'] == 'done', plant
+    tm = timing(rec)
+    assert tm['lost'] == 0 and rec.output['j'].size == comp['outputs'] > 2000
+    ts = dict(zip(rec.output['j'].astype(int), rec.output['t_sample']))
+    behind = np.array([ta - (ts[int(j)] + loop.tau) for j, ta in
+                       zip(rec.applied['j'], rec.applied['t_applied'])])
+    exact = np.abs(behind) <= 1e-9 * loop.period
+    assert np.all(behind[~exact] > 0) and int(np.sum(~exact)) == tm['arrived_late']
+
+
+@pytest.mark.usefixtures('nodes')
 def test_a_2ms_guard_judging_every_fifth_sample_keeps_up(tmp_path):
     loop = _fast_loop(0.002)
     run = RunConfig(loop=loop, clock='wall', cycles=3.0 / (20 * 0.002), fine_steps=2,

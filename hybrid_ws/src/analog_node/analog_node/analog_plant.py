@@ -47,6 +47,13 @@ class PeerTimeout(RuntimeError):
     pass
 
 
+#: wall seconds: a latched plant whose fine step is shorter takes its outputs in the ticker
+#: (T = 1 ms, steps of 0.5 ms: the run completes, 55 % on time, instead of overloading in
+#: 40 ms); with longer steps the executor applies them on arrival (T = 2 ms, steps of 1 ms:
+#: 99-100 % on time against 96 % when polled at the steps)
+POLL_BELOW = 0.75e-3
+
+
 class AnalogPlantNode(LoopNode):
     """The plant: holds the last output, integrates exactly, publishes its state."""
 
@@ -77,8 +84,19 @@ class AnalogPlantNode(LoopNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
         self.pub_clock = (self.create_publisher(Clock, tp.CLOCK, LOOP_QOS)
                           if self.lockstep else None)
-        self.sub_out = self.create_subscription(JointState, tp.OUTPUT, self.on_output,
-                                                loop_reader_qos(self.run))
+        self.io_node = None
+        h_wall = cfg.period / self.run.fine_steps / self.run.time_scale
+        if (self.run.clock == 'wall' and self.run.release == 'latched'
+                and max(h_wall, 1.0 / self.max_state_rate) < POLL_BELOW):
+            # latched, fine steps under POLL_BELOW: the ticker takes the outputs itself at
+            # each step, from a reader on a node no executor spins (at 2 kHz the executor's
+            # thread waits for the interpreter behind the ticker and holds the outputs late)
+            self.io_node = rclpy.create_node(tp.PLANT + '_io', context=self.context)
+            self.sub_out = self.io_node.create_subscription(
+                JointState, tp.OUTPUT, lambda m: None, loop_reader_qos(self.run))
+        else:
+            self.sub_out = self.create_subscription(JointState, tp.OUTPUT, self.on_output,
+                                                    loop_reader_qos(self.run))
         self.recorder_ready = not self.wait_for_recorder
         self.sub_ready = self.create_subscription(Bool, tp.READY, self.on_ready, LATCHED_QOS)
         self.sub_ack = self.create_subscription(JointState, tp.ACK, self.on_ack, LATCHED_QOS)
@@ -241,6 +259,25 @@ class AnalogPlantNode(LoopNode):
                 return
         self._advance(t)
         self._apply(j, d['y'], t)
+
+    def _poll_outputs(self):
+        """Latched (ticker, under the lock): take every output that has arrived."""
+        sub = self.sub_out
+        try:
+            with sub.handle:
+                while True:
+                    info = sub.handle.take_message(sub.msg_type, False)
+                    if info is None:
+                        return
+                    d = unpack(info[0])
+                    j = int(d['j'])
+                    if j <= self.held_j or any(k == j for _, k, _ in self.due):
+                        self.duplicates += 1
+                        continue
+                    self.outputs_received += 1
+                    self._take_wall(j, d)
+        except RuntimeError:          # InvalidHandle: destroyed at shutdown
+            return
 
     def _apply_due(self, t):
         """Latched release (under the lock): apply every output due by ``t`` at its instant."""
@@ -500,6 +537,8 @@ class AnalogPlantNode(LoopNode):
                     if self.result is not None:
                         return
                     t = min(self._wall_problem_time(), run.t_end)
+                    if self.io_node is not None:
+                        self._poll_outputs()
                     self._apply_due(t)
                     self._advance(t)
                     if self.publish_state(-1):
@@ -517,6 +556,9 @@ class AnalogPlantNode(LoopNode):
         while self.result is None and th.is_alive():
             ex.spin_once(timeout_sec=0.1)
         th.join(timeout=5.0)
+        if self.io_node is not None:
+            self.io_node.destroy_node()
+            self.io_node = None
         return self.result if self.result is not None else 1
 
 
