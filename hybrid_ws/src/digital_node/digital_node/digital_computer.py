@@ -243,6 +243,7 @@ class DigitalComputerNode(LoopNode):
             t = self.cfg.sample_time(j)
             spare.compute(x0, 0.0, t)
             spare.released(t, self.cfg.release_time(j))
+        np.percentile(np.arange(8.0), [50.0, 99.0])   # the diagnostics' statistics, once
         self.publish_diag()
         self.last_diag = time.monotonic()
         quiet_memory()
