@@ -17,8 +17,8 @@ import argparse
 import math
 import os
 import tempfile
-import time
 
+from bench_scale import sleep_lateness
 from compensators import LoopConfig, RunConfig
 from hybrid_common import topics as tp
 from hybrid_tools.analysis import final_reports, guard_final, timing
@@ -29,23 +29,7 @@ import numpy as np
 
 def floor(period, seconds=3.0):
     """Lateness of a bare real-time thread sleeping to absolute deadlines at ``period``."""
-    late = []
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
-        rt = True
-    except (AttributeError, OSError):
-        rt = False
-    try:
-        t0 = time.monotonic()
-        for k in range(1, int(seconds / period) + 1):
-            left = t0 + k * period - time.monotonic()
-            if left > 0:
-                time.sleep(left)
-            late.append(time.monotonic() - (t0 + k * period))
-    finally:
-        if rt:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    late = np.array(late)
+    late, rt = sleep_lateness(seconds, period)
     return {'p99': float(np.percentile(late, 99)), 'max': float(late.max()),
             'over_T': int(np.sum(late > period)), 'n': int(late.size), 'rt': rt}
 

@@ -57,8 +57,8 @@ def _realtime():
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
-def timer_floor(seconds, period=0.010):
-    """Lateness (s) of a bare real-time thread sleeping to absolute deadlines: p50, p99."""
+def sleep_lateness(seconds, period):
+    """Return each wake-up's lateness (s) of a real-time thread sleeping to deadlines; rt."""
     late = []
     with _realtime() as rt:
         t0 = time.monotonic()
@@ -67,6 +67,12 @@ def timer_floor(seconds, period=0.010):
             if left > 0:
                 time.sleep(left)
             late.append(time.monotonic() - (t0 + k * period))
+    return np.array(late), rt
+
+
+def timer_floor(seconds, period=0.010):
+    """Lateness (s) of a bare real-time thread sleeping to absolute deadlines: p50, p99."""
+    late, rt = sleep_lateness(seconds, period)
     return float(np.percentile(late, 50)), float(np.percentile(late, 99)), rt
 
 

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import math
 import re
 
+from .schedule import piecewise_linear
+
 __all__ = ['DIRECTIONS', 'DISTRIBUTIONS', 'LinkFaults', 'LOSS_STEP', 'MAX_DELAY',
            'MAX_DELAY_POINTS']
 
@@ -87,14 +89,7 @@ class LinkFaults:
     def delay_at(self, t):
         """Return the added delay (wall seconds) ``t`` wall seconds after the first message."""
         pts = self.delay_schedule
-        if not pts:
-            return self.delay
-        if t <= pts[0][0]:
-            return pts[0][1]
-        for (t0, v0), (t1, v1) in zip(pts, pts[1:]):
-            if t <= t1:
-                return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
-        return pts[-1][1]
+        return piecewise_linear(pts, t) if pts else self.delay
 
     @property
     def emulated(self):

@@ -13,7 +13,8 @@ every breakpoint (a piecewise-linear schedule takes its extreme values there).
 from dataclasses import dataclass
 import math
 
-__all__ = ['DRIFT', 'GAINS', 'HELICOPTER', 'MAX_POINTS', 'QUANTITIES', 'Schedule']
+__all__ = ['DRIFT', 'GAINS', 'HELICOPTER', 'MAX_POINTS', 'piecewise_linear', 'QUANTITIES',
+           'Schedule']
 
 #: gains a schedule may drive (the pitch plant's), in canonical order
 GAINS = ('mq', 'ma')
@@ -91,19 +92,22 @@ class Schedule:
     def value(self, name, t, default=None):
         """Quantity ``name`` at problem time ``t`` (``default`` if it is not scheduled)."""
         pts = self.points(name)
-        if not pts:
-            return default
-        if t <= pts[0][0]:
-            return pts[0][1]
-        for (t0, v0), (t1, v1) in zip(pts, pts[1:]):
-            if t <= t1:
-                return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
-        return pts[-1][1]
+        return piecewise_linear(pts, t) if pts else default
 
     def text(self):
         """Canonical text form (parses back to an equal schedule)."""
         return ';'.join(f'{g}=' + ','.join(f'{t!r}:{v!r}' for t, v in pts)
                         for g, pts in self.gains)
+
+
+def piecewise_linear(pts, t):
+    """Value at ``t`` of breakpoints ``pts`` ((t, v), times increasing): held outside them."""
+    if t <= pts[0][0]:
+        return pts[0][1]
+    for (t0, v0), (t1, v1) in zip(pts, pts[1:]):
+        if t <= t1:
+            return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+    return pts[-1][1]
 
 
 def _points(name, body, error):
