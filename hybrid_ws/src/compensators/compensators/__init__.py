@@ -7,6 +7,7 @@ _blas        One BLAS thread per process unless the user chose (imported first).
 params       The one table of run parameters: names, defaults, ranges, descriptions.
 validate     ConfigError and the checks every configuration value passes.
 schedule     Gain schedules, piecewise linear in problem time.
+excite       Excitations (chirp, sine, record, synthetic): a known signal that drives the loop.
 plant        Plant documents (PlantSpec) and their presets; a Plant at one choice.
 design       Munroe predictor design and filter frequency response.
 compensator  Compensator names, their grammar and where each kind acts.

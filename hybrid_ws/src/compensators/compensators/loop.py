@@ -34,7 +34,7 @@ from .linalg import expm
 
 __all__ = ['LoopModel', 'loop_model', 'loop_matrix', 'eigenvalues', 'z_to_s', 'delay_split',
            'segment_maps', 'ZERO_TOL', 'plant_ab', 'measurement', 'law_gains', 'analog_model',
-           'ordered_sum']
+           'ordered_sum', 'excitation_response']
 
 #: eigenvalues with modulus below this are treated as the structural zero roots
 ZERO_TOL = 1e-8
@@ -161,6 +161,10 @@ class LoopModel:
         Lengths of the output and computed-value histories in the state.
     n, nw : int
         Plant states and the digital law's own states (the first n + nw entries of s).
+    exc0, exc1 : ndarray (P, S) or None
+        With an excitation: s_{j+1} = matrix @ s_j + exc0 g_j + exc1 g_{j+1} (g_j = g(jT)).
+    m_exc, y_exc : ndarray (P,) or None
+        With an excitation: m_j = m_row @ s_j + m_exc g_j, likewise y_j.
 
     """
 
@@ -173,10 +177,19 @@ class LoopModel:
     nm: int
     n: int = 2
     nw: int = 0
+    exc0: np.ndarray = None
+    exc1: np.ndarray = None
+    m_exc: np.ndarray = None
+    y_exc: np.ndarray = None
 
     @property
     def size(self):
         return self.matrix.shape[-1]
+
+    @property
+    def excited(self):
+        """Tell whether the model has the excitation's input columns."""
+        return self.exc0 is not None
 
     def initial_state(self, cfg):
         """s_0 for the configured initial state with all histories zero."""
@@ -286,8 +299,49 @@ def loop_model(cfg, periods=None):
     meas[:, :, :n] = np.eye(n)
     if cfg.compensator.kind == 'miura-iwata':
         meas[:, :, iy(lag_now)] += (periods * cfg.lead)[:, None] * model.b[None, :]
+    exc = {}
+    if getattr(cfg, 'excited', False):
+        exc = _excitation_columns(cfg, a, periods, segs, g.get(0), s, nx, ny, nm, c[0])
     return LoopModel(periods=periods, matrix=mat, m_row=m_row, y_row=y_row, meas_rows=meas,
-                     ny=ny, nm=nm, n=n, nw=nw)
+                     ny=ny, nm=nm, n=n, nw=nw, **exc)
+
+
+def _excitation_columns(cfg, a, periods, segs, g_now, s, nx, ny, nm, c0):
+    """
+    Return the excitation's input columns of the loop (``exc0, exc1, m_exc, y_exc``).
+
+    The analog side integrates g(jT + sigma T) = (1 - sigma) g_j + sigma g_{j+1}; the law
+    takes ``F g_j`` (a discrete law's state ``B_e g_j``); a filter's output ``c_0 F g_j``.
+    """
+    model = cfg.model
+    p, n = periods.shape[0], model.n
+    e_vec = np.broadcast_to(model.exc_e, (p, n)).copy()
+    cg0 = np.zeros((p, n))
+    cg1 = np.zeros((p, n))
+    start = 0.0
+    for frac, _, _ in segs:
+        e, f0, f1 = segment_maps(a, e_vec, periods * frac)
+        cg0 = np.einsum('pij,pj->pi', e, cg0)
+        cg1 = np.einsum('pij,pj->pi', e, cg1)
+        # over this segment g = g_j + (g_{j+1} - g_j) (start + s/T): value and slope
+        cg0 += f0 * (1.0 - start) - f1 / periods[:, None]
+        cg1 += f0 * start + f1 / periods[:, None]
+        start += frac
+    m_exc = np.full(p, float(model.exc_law_d))
+    y_exc = c0 * m_exc
+    exc0 = np.zeros((p, s))
+    exc1 = np.zeros((p, s))
+    exc0[:, :n] = cg0
+    exc1[:, :n] = cg1
+    if g_now is not None:                 # y_j itself acts within period j (tau < T)
+        exc0[:, :n] += g_now * y_exc[:, None]
+    if nx > n:
+        exc0[:, n:nx] = model.exc_law_b
+    if ny >= 1:
+        exc0[:, nx] = y_exc               # y_{j-1} of s_{j+1} is y_j
+    if nm >= 1:
+        exc0[:, nx + ny] = m_exc          # m_{j-1} of s_{j+1} is m_j
+    return {'exc0': exc0, 'exc1': exc1, 'm_exc': m_exc, 'y_exc': y_exc}
 
 
 def loop_matrix(cfg):
@@ -305,3 +359,48 @@ def z_to_s(z, period):
     """Map z-plane roots to s = ln(z) / T (principal branch); NaN passes through."""
     with np.errstate(divide='ignore', invalid='ignore'):
         return np.log(z) / period
+
+
+def excitation_response(cfg, freqs):
+    """
+    Frequency response of the sampled loop from its excitation to every sampled quantity.
+
+    For g_j = exp(i w j T) the loop settles to s_j = S exp(i w j T) with
+    ``S = (z I - M)^-1 (N0 + N1 z)``, z = exp(i w T) (:class:`LoopModel`'s excitation
+    columns): the response of each plant state at the samples (as the plant reports them), of
+    the computed value m and of the held output y, per unit of excitation.  Meaningful for a
+    stable loop (the largest |z| of ``M`` below 1).
+
+    Parameters
+    ----------
+    cfg : LoopConfig
+        An excited loop (its excitation's kind does not matter, only where it enters).
+    freqs : array_like
+        Frequencies in Hz, each below the Nyquist frequency 1/(2T).
+
+    Returns
+    -------
+    dict
+        name -> complex ndarray (len(freqs),): the plant's states by name, ``'m'``, ``'y'``.
+
+    """
+    lm = loop_model(cfg)
+    if not lm.excited:
+        raise ValueError('the loop has no excitation (--excite, and a plant that declares one)')
+    f = np.atleast_1d(np.asarray(freqs, dtype=float))
+    if f.size and (np.any(f < 0) or np.any(f >= 0.5 / cfg.period)):
+        raise ValueError(f'frequencies must be in [0, {0.5 / cfg.period:g}) Hz (below the '
+                         'Nyquist frequency of T)')
+    z = np.exp(2j * math.pi * f * cfg.period)
+    mat = lm.matrix[0]
+    size = mat.shape[0]
+    rhs = lm.exc0[0][None, :] + z[:, None] * lm.exc1[0][None, :]
+    sys = z[:, None, None] * np.eye(size)[None, :, :] - mat[None, :, :]
+    big = np.linalg.solve(sys, rhs[:, :, None])[:, :, 0]          # (F, S)
+    out = {}
+    meas = lm.meas_rows[0]
+    for i, name in enumerate(cfg.model.states):
+        out[name] = big @ meas[i]
+    out['m'] = big @ lm.m_row[0] + lm.m_exc[0]
+    out['y'] = big @ lm.y_row[0] + lm.y_exc[0]
+    return out

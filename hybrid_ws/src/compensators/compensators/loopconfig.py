@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from .compensator import Compensator, parse_compensator
+from .excite import Excitation, ExcitationError, parse_excitation
 from .params import param
 from .plant import PITCH, plant_spec, PlantError
 from .schedule import Schedule
@@ -68,6 +69,10 @@ class LoopConfig:
         otherwise.
     plant_params : mapping or tuple of (name, value), optional
         Values of the plant document's parameters (another plant than pitch).
+    excitation : Excitation or str, optional
+        A known signal that drives the loop (:mod:`compensators.excite`), where the plant
+        document's ``excitation`` says; refused for a plant that declares none, and for a
+        signal at or above the Nyquist frequency of T.
 
     """
 
@@ -81,9 +86,24 @@ class LoopConfig:
     schedule: Schedule = None
     plant: object = None
     plant_params: tuple = ()
+    excitation: Excitation = None
 
     def __post_init__(self):
         comp = parse_compensator(self.compensator)
+        object.__setattr__(self, 'excitation', parse_excitation(self.excitation))
+        self._post_init(comp)
+        ex = self.excitation
+        if ex is not None:
+            if not self.model.excitable:
+                raise ExcitationError(f'plant {self.plant.name} declares no excitation input '
+                                      '(excitation: in its document says where one enters)')
+            ex.check_period(self.period)
+            if self.compensator.kind == 'miura-iwata' and np.any(self.model.exc_e):
+                raise ExcitationError('miura-iwata modifies the analog integrator; an '
+                                      'excitation of the analog side is not defined with it')
+
+    def _post_init(self, comp):
+        """Validate the plant, the gains, the schedule and the timing."""
         object.__setattr__(self, 'compensator', comp)
         try:
             spec = plant_spec(self.plant)
@@ -237,7 +257,7 @@ class LoopConfig:
         kw = {'mq': self.mq, 'ma': self.ma, 'period': self.period,
               'tau_over_t': self.tau_over_t, 'compensator': self.compensator, 'q0': self.q0,
               'alpha0': self.alpha0, 'schedule': self.schedule, 'plant': self.plant,
-              'plant_params': self.plant_params}
+              'plant_params': self.plant_params, 'excitation': self.excitation}
         kw.update(changes)
         new = LoopConfig(**kw)
         m = getattr(self, '_model', None)
@@ -377,6 +397,15 @@ class LoopConfig:
         return self.replace(period=period, tau_over_t=tau_over_t, compensator=spec,
                             schedule=sched)
 
+    @property
+    def excited(self):
+        """Tell whether a known signal drives the loop."""
+        return self.excitation is not None
+
+    def excitation_at(self, t):
+        """Return the excitation g at problem time ``t`` (0 without one)."""
+        return 0.0 if self.excitation is None else self.excitation.at(t)
+
     def sample_time(self, j):
         """Problem time of sample j, j T."""
         return j * self.period
@@ -424,7 +453,7 @@ class LoopConfig:
     @classmethod
     def make(cls, mq=None, ma=None, samples_per_cycle=None, period=None, tau_over_t=None,
              compensator='delay', q0=None, alpha0=None, schedule=None, plant=None,
-             plant_params=None):
+             plant_params=None, excitation=None):
         """
         Build from either a period or samples per cycle; tau/T defaults to 1 (0 for ideal).
 
@@ -454,9 +483,13 @@ class LoopConfig:
                 period = cfg_t.model.period
                 if period is None:
                     raise ConfigError('give exactly one of period T or samples per cycle')
-            return cfg_t.replace(period=period, tau_over_t=tau_over_t, schedule=schedule)
+            return cfg_t.replace(period=period, tau_over_t=tau_over_t, schedule=schedule,
+                                 excitation=excitation)
         if plant_params:
             raise ConfigError("the pitch plant's parameters are mq (M_Q) and ma (M_alpha)")
+        if excitation:
+            raise ExcitationError('the pitch plant declares no excitation input (a plant '
+                                  "document's excitation: says where one enters)")
         q0 = 0.0 if q0 is None else q0
         alpha0 = 1.0 if alpha0 is None else alpha0
         if not isinstance(schedule, Schedule):
@@ -487,11 +520,14 @@ class LoopConfig:
         document's canonical text and its parameters, and no pitch fields.
         """
         if not self.is_pitch:
-            return {'plant': self.plant.text, 'plant_params': json.dumps(
-                        dict(self.plant_params), sort_keys=True) if self.plant_params else '',
-                    'period': self.period, 'tau_over_t': self.tau_over_t,
-                    'compensator': self.compensator.spec,
-                    'schedule': '' if self.schedule is None else self.schedule.text()}
+            d = {'plant': self.plant.text, 'plant_params': json.dumps(
+                     dict(self.plant_params), sort_keys=True) if self.plant_params else '',
+                 'period': self.period, 'tau_over_t': self.tau_over_t,
+                 'compensator': self.compensator.spec,
+                 'schedule': '' if self.schedule is None else self.schedule.text()}
+            if self.excitation is not None:      # only then: older runs keep their digest
+                d['excitation'] = self.excitation.to_text()
+            return d
         return {'mq': self.mq, 'ma': self.ma, 'period': self.period,
                 'tau_over_t': self.tau_over_t, 'compensator': self.compensator.spec,
                 'q0': self.q0, 'alpha0': self.alpha0,
@@ -513,10 +549,12 @@ class LoopConfig:
                     raise ConfigError(f'plant parameters must be a mapping, got {raw!r}')
                 return cls(plant=plant, plant_params=params, period=d['period'],
                            tau_over_t=d['tau_over_t'], compensator=d['compensator'],
-                           schedule=d.get('schedule', ''))
+                           schedule=d.get('schedule', ''),
+                           excitation=d.get('excitation', '') or None)
             return cls(mq=d['mq'], ma=d['ma'], period=d['period'], tau_over_t=d['tau_over_t'],
                        compensator=d['compensator'], q0=d.get('q0', 0.0),
-                       alpha0=d.get('alpha0', 1.0), schedule=d.get('schedule', ''))
+                       alpha0=d.get('alpha0', 1.0), schedule=d.get('schedule', ''),
+                       excitation=d.get('excitation', '') or None)
         except KeyError as e:
             raise ConfigError(f'loop configuration lacks field {e.args[0]!r}') from None
         except TypeError as e:

@@ -17,6 +17,11 @@ family of plants (the atlas and the advisor vary a parameter over a range)::
     law: {A: .., B: .., C: .., D: ..}   # a discrete state-space law on the samples
     natural_frequency: 'sqrt((k + kn)/mass)'   # rad/s: what "samples per cycle" counts
     initial: [0.01, 0, 0]
+    excitation:                # optional: where a known signal g(t) (--excite) enters
+      name: ground_acceleration
+      unit: m/s^2
+      plant: [0, -1, 0]        # E of dx/dt = A x + B u + E g (default zeros)
+      law: 0                   # F of m = K y + F g; a discrete law: {B: [...], D: ...}
 
 :class:`PlantSpec` is the validated document (canonical JSON text kept, so a recording and a
 node carry the very same plant); :meth:`PlantSpec.resolve` gives a :class:`Plant`: the
@@ -47,7 +52,10 @@ RESERVED_NAMES = frozenset(('t', 'u', 'y', 'm', 'j', 'seq', 'sample', 'overload'
 MAX_PLANT_STATES = 12
 #: documents' top-level keys
 _KEYS = ('name', 'description', 'source', 'parameters', 'states', 'input', 'outputs', 'A', 'B',
-         'C', 'K', 'law', 'natural_frequency', 'period', 'initial', 'allow_unstable')
+         'C', 'K', 'law', 'natural_frequency', 'period', 'initial', 'allow_unstable',
+         'excitation')
+#: keys of a document's ``excitation``
+_EXCITATION_KEYS = ('name', 'unit', 'plant', 'law')
 
 _BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.Div: operator.truediv, ast.Pow: operator.pow}
@@ -184,6 +192,14 @@ class Plant:
     identity_c : bool
         The outputs are the states (``C`` the identity).
     params : dict
+    exc_e : ndarray (n,)
+        How the excitation enters the analog side (``E``; zeros: it does not).
+    exc_law_b : ndarray (w,)
+        How it enters a discrete law's state (``B_e``).
+    exc_law_d : float
+        How it enters the law's output (``F`` of a static law, ``D_e`` of a discrete one).
+    excitation : tuple of str
+        (name, unit) of the excitation the document declares; () if it declares none.
 
     """
 
@@ -203,6 +219,15 @@ class Plant:
     x0: np.ndarray
     identity_c: bool
     params: dict
+    exc_e: np.ndarray = None
+    exc_law_b: np.ndarray = None
+    exc_law_d: float = 0.0
+    excitation: tuple = ()
+
+    @property
+    def excitable(self):
+        """Tell whether the document declares an excitation input."""
+        return bool(self.excitation)
 
     @property
     def n(self):
@@ -418,10 +443,50 @@ def _build(doc, env):
                          'or an explicit period must be given')
     if not wn > 0:
         raise PlantError(f'plant {name}: natural_frequency must be > 0, got {wn!r}')
+    exc = _excitation(doc, env, n, la.shape[0])
     return Plant(name=name, states=states, outputs=outputs, input=inp, a=a, b=b, c=c, k=k,
                  law_a=la, law_b=lb, law_c=lc, wn=float(wn), period=period, x0=x0,
                  identity_c=bool(c.shape == (n, n) and np.array_equal(c, np.eye(n))),
-                 params=dict(env))
+                 params=dict(env), exc_e=exc[0], exc_law_b=exc[1], exc_law_d=exc[2],
+                 excitation=exc[3])
+
+
+def _excitation(doc, env, n, w):
+    """Read a document's ``excitation``: (E (n,), B_e (w,), D_e, (name, unit))."""
+    name = doc['name']
+    ex = doc.get('excitation')
+    if ex is None:
+        return np.zeros(n), np.zeros(w), 0.0, ()
+    if not isinstance(ex, dict):
+        raise PlantError(f'plant {name}: excitation must be a mapping (name, unit, plant, law)')
+    unknown = [k for k in ex if k not in _EXCITATION_KEYS]
+    if unknown:
+        raise PlantError(f'plant {name}: excitation: unknown key {unknown[0]!r} (allowed: '
+                         f'{", ".join(_EXCITATION_KEYS)})')
+    label = ex.get('name', 'excitation')
+    unit = ex.get('unit', '')
+    if not isinstance(label, str) or not label.isidentifier() or not isinstance(unit, str):
+        raise PlantError(f'plant {name}: excitation name must be a name (letters, digits, _) '
+                         'and unit text')
+    e = (_matrix(ex['plant'], n, 1, env, f'plant {name}: excitation plant')[:, 0]
+         if 'plant' in ex else np.zeros(n))
+    law = ex.get('law', 0.0)
+    if isinstance(law, dict):
+        if set(law) - {'B', 'D'}:
+            raise PlantError(f'plant {name}: excitation law must be a number (a static law) or '
+                             '{B: [...], D: ...} (a discrete law)')
+        if w == 0 and 'B' in law:
+            raise PlantError(f'plant {name}: excitation law B is for a discrete law; this law '
+                             'is static (give a number)')
+        lb = (_matrix(law['B'], w, 1, env, f'plant {name}: excitation law B')[:, 0]
+              if 'B' in law else np.zeros(w))
+        d = _expr(law.get('D', 0.0), env, f'plant {name}: excitation law D')
+    else:
+        lb = np.zeros(w)
+        d = _expr(law, env, f'plant {name}: excitation law')
+    if not np.any(e) and not np.any(lb) and d == 0.0:
+        raise PlantError(f'plant {name}: excitation enters nowhere (plant, law all zero)')
+    return e, lb, float(d), (label, unit)
 
 
 # ---- presets ---------------------------------------------------------------------------------
@@ -458,6 +523,8 @@ _SDOF_DOC = {
     'C': [[1, 0, 0], [0, 1, 0]],
     'K': ['-kn', '-2*zeta_n*sqrt((ks + kn)*mass)'],
     'natural_frequency': 'sqrt((ks + kn)/mass)', 'initial': [0.01, 0, 0],
+    # the ground acceleration acts on the specimen's mass: -mass a_g on its storey
+    'excitation': {'name': 'ground_acceleration', 'unit': 'm/s^2', 'plant': [0, -1, 0]},
 }
 
 _TWO_STOREY_DOC = {

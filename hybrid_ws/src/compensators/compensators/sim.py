@@ -50,6 +50,12 @@ class AnalogPlant:
         self.mhat = cfg.model_at(0.0) if cfg.is_pitch else analog_model(cfg)
         # the model changes at sample instants only when it follows a schedule
         self.follow = self.mhat is not None and cfg.schedule is not None
+        # an excitation on the analog side: the linear interpolation of g(jT), so its slope
+        # changes at the sample instants too
+        e = cfg.model.exc_e
+        self.exc_e = e if cfg.excited and e is not None and np.any(e) else None
+        self.j_exc = 0
+        self._set_excitation(0)
         self.j_model = 0
         self.b = plant_ab(cfg, np.array([cfg.period]))[1][0]
         self._set_model(self.mhat)
@@ -69,16 +75,39 @@ class AnalogPlant:
             a = a + np.outer(model.b, ordered_sum(mhat, model.c))
         self.mhat, self.a, self._cache = mhat, a, {}
 
+    def _set_excitation(self, j):
+        """Hold g's interpolation over [jT, (j+1)T): its value at jT and its slope."""
+        self.j_exc = j
+        if self.exc_e is None:
+            return
+        cfg = self.cfg
+        t0, t1 = cfg.sample_time(j), cfg.sample_time(j + 1)
+        g0, g1 = cfg.excitation_at(t0), cfg.excitation_at(t1)
+        self.g_t0, self.g_0, self.g_slope = t0, g0, (g1 - g0) / (t1 - t0)
+
+    def excitation_now(self, t=None):
+        """Return the excitation the analog side integrates at ``t`` (0 if none enters it)."""
+        if self.exc_e is None:
+            return 0.0
+        t = self.t if t is None else t
+        return self.g_0 + (t - self.g_t0) * self.g_slope
+
     def _maps(self, h):
         m = self._cache.get(h)
         if m is None:
             n = self.a.shape[0]
-            aug = np.zeros((n + 2, n + 2))
+            ex = self.exc_e is not None
+            aug = np.zeros((n + 4, n + 4) if ex else (n + 2, n + 2))
             aug[:n, :n] = self.a
             aug[:n, n] = self.b
             aug[n, n + 1] = 1.0
+            if ex:
+                aug[:n, n + 2] = self.exc_e
+                aug[n + 2, n + 3] = 1.0
             e = expm(aug * h)
             m = (e[:n, :n].copy(), e[:n, n].copy(), e[:n, n + 1].copy())
+            if ex:
+                m = m + (e[:n, n + 2].copy(), e[:n, n + 3].copy())
             if len(self._cache) > 256:
                 self._cache.clear()
             self._cache[h] = m
@@ -100,18 +129,32 @@ class AnalogPlant:
                 t_next = self.cfg.sample_time(self.j_model + 1)
                 if t_next > t_new:
                     break
-                self._advance(t_next)
+                self._advance_excited(t_next)
                 self.j_model += 1
                 self._set_model(self.cfg.model_at(t_next))
+        self._advance_excited(t_new)
+
+    def _advance_excited(self, t_new):
+        """Integrate to ``t_new``, breaking at the sample instants where g's slope changes."""
+        if self.exc_e is not None:
+            while True:
+                t_next = self.cfg.sample_time(self.j_exc + 1)
+                if t_next > t_new:
+                    break
+                self._advance(t_next)
+                self._set_excitation(self.j_exc + 1)
         self._advance(t_new)
 
     def _advance(self, t_new):
         h = t_new - self.t
         if h > 0:
-            e, f0, f1 = self._maps(h)
+            maps = self._maps(h)
+            e, f0, f1 = maps[:3]
             u0 = self.input_at()
             u1 = (self.y_cur - self.y_prev) / self.period if self.foh else 0.0
             self.x = e @ self.x + f0 * u0 + f1 * u1
+            if self.exc_e is not None:
+                self.x = self.x + maps[3] * self.excitation_now() + maps[4] * self.g_slope
         self.t = t_new
 
     def release(self, y):
@@ -210,6 +253,11 @@ class DigitalComputer:
         self.w = np.zeros(self.model.n_law)       # the discrete law's own state
         self.hist = np.zeros(MAX_TAPS)            # plain m_j, m_{j-1}, ...
         self.samples = 0
+        # an excitation that enters the law: F g (a discrete law: D_e g, its state B_e g)
+        model = self.model
+        self.exc_law = cfg.excited and (model.exc_law_d != 0.0 or (
+            model.exc_law_b is not None and bool(np.any(model.exc_law_b))))
+        self.g = 0.0                              # the excitation at the newest sample
 
     def _law(self, i):
         comp = self.table[i]
@@ -255,6 +303,8 @@ class DigitalComputer:
         m = ordered_sum(self.gains, y)
         if self.model.dynamic_law:
             m = float(self.model.law_c @ self.w) + m
+        if self.exc_law:
+            m = m + self.model.exc_law_d * self.g
         return m
 
     def _output(self, x, y, u_now, m_plain):
@@ -274,6 +324,8 @@ class DigitalComputer:
         if self.cfg.schedule is not None:
             self.gains = self._gains(t)
         self.estimator.sampled(t)
+        if self.exc_law:
+            self.g = self.cfg.excitation_at(t)
         x = tuple(float(v) for v in x)
         y = _outputs(self.model, x)
         m_plain = self._law_out(y)
@@ -303,6 +355,8 @@ class DigitalComputer:
         if self.model.dynamic_law:
             seen = self._extrapolated(x, u_now) if self.kind == 'input' else y
             self.w = self.model.law_a @ self.w + self.model.law_b @ np.asarray(seen)
+            if self.exc_law:
+                self.w = self.w + self.model.exc_law_b * self.g
         if self.since_switch < BUMPLESS_SAMPLES:
             out += self.offset * (1.0 - self.since_switch / BUMPLESS_SAMPLES)
             self.since_switch += 1
@@ -449,18 +503,26 @@ def iterate_loop(cfg, n_samples):
     """
     Compute the sampled (x..., m, y) by iterating the loop matrix (pitch: Q, alpha, m, y).
 
-    An independent path to :func:`simulate`'s samples: an array (n_samples, n + 2).
+    An independent path to :func:`simulate`'s samples: an array (n_samples, n + 2); an
+    excitation enters through the model's input columns.
     """
     lm = loop_model(cfg)
     mat, meas = lm.matrix[0], lm.meas_rows[0]
     s = lm.initial_state(cfg)
     n = lm.n
     out = np.empty((n_samples, n + 2))
+    g = (cfg.excitation_at(cfg.sample_time(np.arange(n_samples + 1))) if lm.excited
+         else np.zeros(n_samples + 1))
     for j in range(n_samples):
         out[j, :n] = meas @ s
         out[j, n] = lm.m_row[0] @ s
         out[j, n + 1] = lm.y_row[0] @ s
-        s = mat @ s
+        if lm.excited:
+            out[j, n] += lm.m_exc[0] * g[j]
+            out[j, n + 1] += lm.y_exc[0] * g[j]
+            s = mat @ s + lm.exc0[0] * g[j] + lm.exc1[0] * g[j + 1]
+        else:
+            s = mat @ s
     return out
 
 

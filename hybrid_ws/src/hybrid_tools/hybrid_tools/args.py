@@ -13,6 +13,7 @@ import re
 from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.adapt import ADAPT_MODES, ADAPT_WINDOW
 from compensators.compensator import COMPENSATOR_HELP
+from compensators.excite import EXCITE_HELP
 from compensators.params import CLOCKS, HOSTS, LATE_OUTPUTS, LOOP_READERS, RELEASES
 from compensators.plant import PRESETS
 from hybrid_common.files import check_output, check_result, OutputError, probe_writable
@@ -93,6 +94,8 @@ def _loop_rest(g):
                    help='gains and delay against problem time, piecewise linear: '
                         "'mq=T:V,T:V,...' (and ';ma=...', ';tau=...' in periods), e.g. "
                         "'mq=0:-0.2,40:-0.2,80:-1.0' or 'tau=0:1,10:1,60:2'")
+    g.add_argument('--excite', default='', metavar='SPEC',
+                   help=EXCITE_HELP + " (where it enters: the plant document's excitation)")
     g.add_argument('--json', action='store_true', help='machine-readable output')
 
 
@@ -195,7 +198,8 @@ def loop_config_from_args(args, need_rate=True, default_n=20.0):
             return LoopConfig.make(args.mq, args.ma, samples_per_cycle=n, period=t,
                                    tau_over_t=args.tau_over_t, compensator=args.compensator,
                                    q0=args.q0, alpha0=args.alpha0, schedule=args.schedule,
-                                   plant=spec, plant_params=params)
+                                   plant=spec, plant_params=params,
+                                   excitation=getattr(args, 'excite', '') or None)
         except ConfigError as e:
             raise UsageError(str(e)) from None
     if params:
@@ -206,7 +210,8 @@ def loop_config_from_args(args, need_rate=True, default_n=20.0):
         return LoopConfig.make(args.mq, args.ma, samples_per_cycle=n, period=t,
                                tau_over_t=args.tau_over_t, compensator=args.compensator,
                                q0=args.q0, alpha0=args.alpha0,
-                               schedule=args.schedule)
+                               schedule=args.schedule,
+                               excitation=getattr(args, 'excite', '') or None)
     except ConfigError as e:
         raise UsageError(str(e)) from None
 
