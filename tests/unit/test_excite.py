@@ -17,10 +17,11 @@ from compensators import ConfigError, LoopConfig, RunConfig
 from compensators.excite import (Excitation, ExcitationError, parse_excitation,
                                  STANDARD_GRAVITY, synthetic_motion)
 from compensators.loop import excitation_response
-from compensators.sim import iterate_loop, simulate
+from compensators.sim import forced_response, ideal_solution, iterate_loop, simulate
 import control as ct
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 CHIRP = 'chirp:f0=0.1,f1=8,duration=3,amp=2'
 SYNTH = 'synthetic:seed=3,pga=0.3,duration=4'
@@ -78,7 +79,8 @@ def test_synthetic_motion_is_seeded_scaled_and_enveloped():
     assert np.max(np.abs(a)) == pytest.approx(0.3 * STANDARD_GRAVITY, rel=1e-12)
     assert np.array_equal(a, np.array(synthetic_motion(3, 0.3, 4.0)[1]))
     assert not np.array_equal(a, np.array(synthetic_motion(4, 0.3, 4.0)[1]))
-    assert abs(a[0]) == 0.0 and np.max(np.abs(a[-20:])) < 0.2 * np.max(np.abs(a))
+    peak = np.max(np.abs(a))
+    assert a[0] == 0.0 and abs(a[-1]) < 1e-12 * peak and np.max(np.abs(a[-20:])) < 0.2 * peak
     ex = parse_excitation(SYNTH)
     assert ex.duration == 4.0 and ex.at(4.5) == 0.0
     assert Excitation.from_text(ex.to_text()) == ex
@@ -199,6 +201,29 @@ def test_frequency_response_against_python_control():
         excitation_response(cfg, [60.0])
     with pytest.raises(ValueError, match='no excitation'):
         excitation_response(_sdof(None), [1.0])
+
+
+def test_forced_response_is_the_excited_loop_less_the_free_one():
+    cfg = _sdof(SYNTH, comp='quadratic')
+    both = iterate_loop(cfg, 250)
+    free = iterate_loop(cfg.replace(excitation=None), 250)
+    forced = forced_response(cfg, 250)
+    assert np.max(np.abs(both - free - forced)) <= 1e-12 * np.max(np.abs(both), axis=0).max()
+
+
+@pytest.mark.parametrize('ex', [CHIRP, 'sine:f=4,amp=1', SYNTH])
+def test_ideal_excited_solution_against_scipy(ex):
+    # an independent integration (DOP853, tight tolerances) of the same continuous loop; the
+    # ideal interpolates g linearly on fine steps: 5e-4 of the largest value (a chirp's end,
+    # where g steps to zero, is the worst)
+    cfg = _sdof(ex)
+    a, e = cfg.model.closed_loop(), cfg.model.exc_e
+    t = np.linspace(0, 4.2, 601)
+    sol = solve_ivp(lambda tt, x: a @ x + e * cfg.excitation_at(tt), (0, 4.2), cfg.x0,
+                    t_eval=t, rtol=1e-11, atol=1e-14, method='DOP853', max_step=1e-3)
+    ours = ideal_solution(cfg, t[::-1])[::-1]             # any order of times
+    scale = np.max(np.abs(sol.y.T), axis=0)
+    assert np.max(np.abs(ours - sol.y.T) / scale) < 5e-4
 
 
 @pytest.mark.parametrize('args,needle', [

@@ -12,9 +12,9 @@ The command line's ``--excite SPEC`` gives one of
 * ``synthetic:seed=N,pga=G,duration=S[,wg=RAD_S,zg=Z,dt=S]``: a seeded ground motion, white
   noise through the Kanai-Tajimi soil filter (natural frequency ``wg``, default 15.6 rad/s;
   damping ``zg``, default 0.6: Tajimi's firm ground) under a Jennings-type envelope (a quadratic
-  rise over the first 10 % of the duration, a plateau to 50 %, then an exponential decay to 5 %
-  at the end), scaled so that its peak is ``pga`` in g (9.80665 m/s^2); computed on steps of
-  ``dt`` (default 0.005 s) and linearly interpolated.
+  rise over the first 10 % of the duration, a plateau to 50 %, then an exponential decay,
+  shifted to reach zero at the end), scaled so that its peak is ``pga`` in g (9.80665
+  m/s^2); computed on steps of ``dt`` (default 0.005 s) and linearly interpolated.
 
 Where the signal enters is the plant document's (``excitation:`` of :mod:`compensators.plant`):
 the analog side's ``dx/dt = A x + B u + E g``, and the computer's law ``m = K y + F g`` (a
@@ -194,7 +194,9 @@ def synthetic_motion(seed, pga, duration, wg=15.6, zg=0.6, dt=0.005):
     t = np.arange(n) * dt
     t1, t2 = 0.1 * duration, 0.5 * duration
     c = math.log(20.0) / max(duration - t2, dt)
-    env = np.where(t < t1, (t / t1) ** 2, np.where(t <= t2, 1.0, np.exp(-c * (t - t2))))
+    # the decay shifted so that it reaches zero at the end: the motion does not stop on a step
+    decay = (np.exp(-c * (t - t2)) - 0.05) / 0.95
+    env = np.where(t < t1, (t / t1) ** 2, np.where(t <= t2, 1.0, np.maximum(decay, 0.0)))
     out = out * env
     peak = float(np.max(np.abs(out)))
     out = out * (pga * STANDARD_GRAVITY / peak) if peak > 0 else out

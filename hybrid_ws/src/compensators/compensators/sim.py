@@ -20,7 +20,13 @@ from .linalg import expm
 from .loop import analog_model, law_gains, loop_model, ordered_sum, plant_ab
 
 __all__ = ['AnalogPlant', 'DigitalComputer', 'simulate', 'Trajectory', 'ideal_solution',
-           'iterate_loop', 'BUMPLESS_SAMPLES', 'MAX_TAPS']
+           'iterate_loop', 'forced_response', 'BUMPLESS_SAMPLES', 'MAX_TAPS',
+           'IDEAL_STEPS_PER_CYCLE']
+
+#: an excited loop's ideal: a chirp or sine is interpolated linearly on this many steps per
+#: cycle of its highest frequency (relative error about (2 pi / 1000)^2 / 8 = 5e-6, a
+#: chirp's end, where it steps to zero, the most: about 1e-4)
+IDEAL_STEPS_PER_CYCLE = 1000
 
 
 class AnalogPlant:
@@ -499,6 +505,76 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
                       advance=np.array(adv), designs=tuple(comp.designs))
 
 
+def forced_response(cfg, n_samples):
+    """
+    Return the sampled response to the excitation alone, from rest: (n_samples, n + 2).
+
+    The loop model's input columns iterated from s_0 = 0 (states as reported, m, y); an
+    excited run less this is its free response, whose modes are the loop's roots.
+    """
+    lm = loop_model(cfg)
+    mat, meas = lm.matrix[0], lm.meas_rows[0]
+    n = lm.n
+    out = np.zeros((n_samples, n + 2))
+    if not lm.excited:
+        return out
+    g = cfg.excitation_at(cfg.sample_time(np.arange(n_samples + 1)))
+    s = np.zeros(lm.size)
+    for j in range(n_samples):
+        out[j, :n] = meas @ s
+        out[j, n] = lm.m_row[0] @ s + lm.m_exc[0] * g[j]
+        out[j, n + 1] = lm.y_row[0] @ s + lm.y_exc[0] * g[j]
+        s = mat @ s + lm.exc0[0] * g[j] + lm.exc1[0] * g[j + 1]
+    return out
+
+
+def _ideal_excited(cfg, t):
+    """
+    Return the ideal continuous loop driven by its excitation at times ``t`` (any order).
+
+    dx/dt = (A + B K C) x + (E + B F) g(t), with g interpolated linearly on steps h and that
+    interpolant integrated exactly: h is at most T, and at most a cycle of a chirp's or
+    sine's highest frequency over :data:`IDEAL_STEPS_PER_CYCLE`, a record's shortest step or a
+    synthetic motion's own step (the interpolation error is O(h^2 g''), far below the
+    sampling's own effect).
+    """
+    model = cfg.model
+    a = model.closed_loop()
+    e = model.exc_e + model.b * model.exc_law_d
+    n = a.shape[0]
+    ex = cfg.excitation
+    h = cfg.period
+    if ex.highest_frequency is not None:
+        h = min(h, 1.0 / (IDEAL_STEPS_PER_CYCLE * ex.highest_frequency))
+    elif ex.kind == 'record':
+        h = min(h, float(np.min(np.diff(ex.times))))
+    else:
+        h = min(h, dict(ex.params)['dt'])
+    t_max = float(np.max(t)) if t.size else 0.0
+    k_max = int(math.ceil(t_max / h)) + 1
+    grid = np.arange(k_max + 1) * h
+    g = cfg.excitation_at(grid)
+
+    def maps(hs):
+        aug = np.zeros((hs.size, n + 2, n + 2))
+        aug[:, :n, :n] = a
+        aug[:, :n, n] = e
+        aug[:, n, n + 1] = 1.0
+        ex = expm(aug * hs[:, None, None])
+        return ex[:, :n, :n], ex[:, :n, n], ex[:, :n, n + 1]
+    phi, f0, f1 = (m[0] for m in maps(np.array([h])))
+    xs = np.empty((k_max + 1, n))
+    xs[0] = cfg.x0
+    for k in range(k_max):
+        xs[k + 1] = phi @ xs[k] + f0 * g[k] + f1 * (g[k + 1] - g[k]) / h
+    k = np.minimum(np.floor(t / h).astype(int), k_max - 1)
+    rest = t - grid[k]
+    ph, q0, q1 = maps(rest)
+    slope = (g[k + 1] - g[k]) / h
+    return (np.einsum('kij,kj->ki', ph, xs[k]) + q0 * g[k][:, None] +
+            q1 * slope[:, None])
+
+
 def iterate_loop(cfg, n_samples):
     """
     Compute the sampled (x..., m, y) by iterating the loop matrix (pitch: Q, alpha, m, y).
@@ -530,6 +606,8 @@ def ideal_solution(cfg, t, q0=None, alpha0=None):
     """
     Continuous solution of the ideal loop (no sampling, no delay): dx/dt = (A + B K C) x.
 
+    An excited loop (another plant than pitch, a static law) is driven by its excitation,
+    dx/dt = (A + B K C) x + (E + B F) g(t) (:func:`_ideal_excited`).
     For the pitch plant dQ/dt = M_Q Q + M_alpha alpha, dalpha/dt = Q; ``q0``/``alpha0``
     override its initial state.  With constant gains x(t) = exp(A t) x0.  With a gain
     schedule (pitch only) the gains change with t; the solution is then integrated with the
@@ -544,6 +622,8 @@ def ideal_solution(cfg, t, q0=None, alpha0=None):
         if cfg.model.dynamic_law:
             raise ValueError(f'plant {cfg.model.name} has a discrete law: its loop has no '
                              'continuous ideal')
+        if cfg.excited:
+            return _ideal_excited(cfg, t)
         e = expm(cfg.model.closed_loop()[None, :, :] * t[:, None, None])
         return e @ cfg.x0
     x0 = np.array([cfg.q0 if q0 is None else q0, cfg.alpha0 if alpha0 is None else alpha0])

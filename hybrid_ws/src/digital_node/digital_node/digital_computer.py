@@ -77,6 +77,9 @@ class DigitalComputerNode(LoopNode):
         if self.follow_guard:
             self.create_subscription(JointState, tp.GUARD_STATUS, self.on_guard, LOOP_QOS)
         self.pub_out = self.create_publisher(JointState, tp.OUTPUT, LOOP_QOS)
+        self.pub_exc = (self.create_publisher(JointState, tp.EXCITATION, LOOP_QOS)
+                        if self.cfg.excited else None)
+        self.exc_seq = 0
         self.pub_diag = self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS, DIAG_QOS)
         if self.run.clock == 'lockstep':
             self.sub_state = self.create_subscription(JointState, tp.STATE_BLOCK,
@@ -141,6 +144,7 @@ class DigitalComputerNode(LoopNode):
         tm = self.timing()
         out.data = status_json(state='final', node=tp.COMPUTER, run_id=self.run_id,
                                last_output_seq=self.out_seq - 1,
+                               **({'excitations': self.exc_seq} if self.cfg.excited else {}),
                                **{k: tm[k] for k in ('outputs', 'samples', 'overruns', 'missed',
                                                      'stale', 'late_releases', 'sample_gaps',
                                                      'duplicates_dropped', 'designs', 'redesigns',
@@ -289,6 +293,10 @@ class DigitalComputerNode(LoopNode):
         self.pub_out.publish(pack(self.out_layout, (j, y, m) + x + (
             d['u'], t_sample, self.out_seq, d['seq'], law, advance, late), t_rel))
         self.out_seq += 1
+        if self.pub_exc is not None:      # the excitation at the instant the law used
+            self.pub_exc.publish(pack(tp.EXCITATION_FIELDS, (
+                j, t_sample, self.cfg.excitation_at(t_sample), self.exc_seq), t_sample))
+            self.exc_seq += 1
 
     def _wall_loop(self):
         """

@@ -61,7 +61,8 @@ def loop_reader_qos(run, latest=False):
 
 #: QoS of every recorded topic (the recorder subscribes with it, replay publishes with it)
 TOPIC_QOS = {tp.STATE: LOOP_QOS, tp.APPLIED: LOOP_QOS, tp.OUTPUT: LOOP_QOS, tp.CLOCK: LOOP_QOS,
-             tp.DIAGNOSTICS: DIAG_QOS, tp.STATUS: LATCHED_QOS, tp.GUARD_STATUS: LOOP_QOS}
+             tp.DIAGNOSTICS: DIAG_QOS, tp.STATUS: LATCHED_QOS, tp.GUARD_STATUS: LOOP_QOS,
+             tp.EXCITATION: LOOP_QOS}
 
 #: node-specific parameters (not part of the run configuration)
 NODE_PARAMETERS = {

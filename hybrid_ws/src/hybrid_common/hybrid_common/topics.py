@@ -44,6 +44,8 @@ STATUS = '/run/status'
 READY = '/recorder/ready'
 #: the stability guard's verdict on every sample
 GUARD_STATUS = '/guard/status'
+#: an excited run: the excitation at each sample instant, as the computer used it
+EXCITATION = '/excitation'
 #: the recorder's running count of messages taken per topic (lockstep barrier; not recorded)
 ACK = '/recorder/ack'
 #: where the link emulator republishes the topics it delays, and the direction of each (the
@@ -62,6 +64,7 @@ TYPES = {
     CLOCK: 'rosgraph_msgs/msg/Clock',
     STATUS: 'std_msgs/msg/String',
     GUARD_STATUS: 'sensor_msgs/msg/JointState',
+    EXCITATION: 'sensor_msgs/msg/JointState',
 }
 
 #: the pitch plant's state names (the layouts of every recording made before other plants)
@@ -102,6 +105,8 @@ GUARD_FIELDS = ('j', 't', 'level', 'mq', 'ma', 'period', 'delay', 'delay_spread'
 #: fields added to a layout later, and their value in recordings made before
 FIELD_DEFAULTS = {'compensator': 0.0, 'switch_to': -1.0, 'advance': 0.0, 'delay_se': 0.0,
                   'lateness': 0.0}
+#: the excitation g at sample j (problem time t), in its unit (the plant document's)
+EXCITATION_FIELDS = ('j', 't', 'g', 'seq')
 #: the recorder's acknowledgement: messages taken per loop topic
 ACK_FIELDS = ('state', 'clock', 'output', 'applied')
 
@@ -109,7 +114,17 @@ ACK_FIELDS = ('state', 'clock', 'output', 'applied')
 def layouts(states=PITCH_STATES):
     """Return the JointState topics and their field layouts for a plant with the named states."""
     return {STATE: state_fields(states), OUTPUT: output_fields(states), APPLIED: APPLIED_FIELDS,
-            GUARD_STATUS: GUARD_FIELDS}
+            GUARD_STATUS: GUARD_FIELDS, EXCITATION: EXCITATION_FIELDS}
+
+
+def recorded_topics(run):
+    """
+    Return the topics a run's recording holds, in :data:`TYPES` order.
+
+    ``/clock`` in lockstep only, ``/excitation`` in an excited run only.
+    """
+    return tuple(t for t in TYPES if (t != CLOCK or run.clock == 'lockstep') and
+                 (t != EXCITATION or run.loop.excited))
 
 
 #: the layouts of the pitch plant
@@ -169,6 +184,8 @@ def sent_counts(plant_final, computer_final, clock, guard_final=None):
             sent[CLOCK] = plant_final.get('clocks', sent[STATE])
     if computer_final is not None:
         sent[OUTPUT] = computer_final.get('outputs', 0)
+        if 'excitations' in computer_final:
+            sent[EXCITATION] = computer_final['excitations']
     return sent
 
 

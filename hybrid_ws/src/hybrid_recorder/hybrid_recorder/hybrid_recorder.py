@@ -88,7 +88,7 @@ class HybridRecorderNode(LoopNode):
         self.writer.add_metadata('hybrid_run', {
             'config': self.run.to_json(), 'run_id': self.run_id,
             'format': 'hybrid-loop/2', 'topics': json.dumps(tp.TYPES, sort_keys=True)})
-        self.topics = [t for t in tp.TYPES if t != tp.CLOCK or self.run.clock == 'lockstep']
+        self.topics = list(tp.recorded_topics(self.run))
         self.channels, self.counts, self.subs, self.sub_specs = {}, {}, {}, {}
         self.next_seq = dict.fromkeys(self.seq_at, 0)
         self.gaps = dict.fromkeys(self.seq_at, 0)
@@ -250,6 +250,8 @@ class HybridRecorderNode(LoopNode):
             need[tp.CLOCK] = 1
         if self.run.guard:
             need.update({tp.GUARD_STATUS: 1, tp.STATUS: 3, tp.DIAGNOSTICS: 3})
+        if self.run.loop.excited:
+            need[tp.EXCITATION] = 1
         if all(self.subs[t].get_publisher_count() >= n for t, n in need.items()):
             self.ready = True
             self.pub_ready.publish(Bool(data=True))

@@ -8,6 +8,8 @@ Hankel singular values drop most above a noise floor set by the clock (rounding 
 lockstep, timing jitter for wall runs); the fit is never given the analytic roots.
 """
 
+import math
+
 from compensators import ConfigError
 from compensators.adapt import with_advance
 from compensators.guard import GuardSettings
@@ -16,7 +18,7 @@ from compensators.identify import (fit_residual, IdentificationError, identify_m
 from compensators.loop import z_to_s
 from compensators.rates import complex_pairs, delay_margin, roots as analytic_roots
 from compensators.runconfig import config_digest
-from compensators.sim import BUMPLESS_SAMPLES, DigitalComputer, ideal_solution
+from compensators.sim import BUMPLESS_SAMPLES, DigitalComputer, forced_response, ideal_solution
 from hybrid_common import topics as tp
 import numpy as np
 
@@ -273,6 +275,12 @@ def consistency(rec, mask):
         if per.size and not 0.5 * loop.period <= np.median(per) <= 2.0 * loop.period:
             bad.append(f'the realised sample period {np.median(per):.4g} s is far from the '
                        f'configured T = {loop.period:.4g} s')
+    ex = rec.excitation
+    if loop.excited and ex is not None and ex['t'].size:
+        want = loop.excitation_at(ex['t'])
+        if np.max(np.abs(ex['g'] - want)) > CONSISTENCY_TOL * max(np.max(np.abs(want)), 1e-300):
+            bad.append(f'the recorded {tp.EXCITATION} is not the configured excitation '
+                       f'({loop.excitation.spec})')
     comp = DigitalComputer(loop, run.compensators, run.adaptation)
     adaptive = run.adaptation.active
     ms, ys = [], []
@@ -371,7 +379,8 @@ def analyze(rec, rel_tol=None):
                             f'(of {n_all}); at least 8 are needed{extra}{why}')
     order = np.argsort(rec.output['j'], kind='stable')
     o = {k: v[order][mask] for k, v in rec.output.items()}
-    sig = np.c_[state_signals(o, loop), o['m'], o['y']]
+    free, excitation = _free_part(o, run)
+    sig = np.c_[state_signals(free, loop), free['m'], free['y']]
     if not loop.is_pitch:
         sig[:, -2:] /= max(np.max(np.abs(sig[:, -2:])), 1e-300)
     tm = timing(rec, stretch=mask)
@@ -399,7 +408,7 @@ def analyze(rec, rel_tol=None):
         'messages_used': rec.messages_used, 'truncated': rec.truncated,
         'index_damaged': rec.index_damaged, 'problems': rec.problems,
         'incomplete': incomplete, 'mismatch': mismatch,
-        'timing': tm,
+        'timing': tm, 'excitation': excitation,
         'identified': {'z': complex_pairs(z_id), 's': complex_pairs(s_id), 'roots': id_info,
                        'order': int(z_id.size), 'singular_values': [float(v) for v in sv[:20]],
                        'rel_tol': rel_tol, 'period_used': t_real},
@@ -474,6 +483,44 @@ def analyze(rec, rel_tol=None):
     result['guard'] = guard_events(rec)
     result['delay_margin'] = _delay_margin(rec, tm)
     return result
+
+
+def _free_part(o, run):
+    """
+    Return the samples to identify the loop's roots from, and the ``excitation`` block.
+
+    An excited loop's samples are its free response plus its response to the excitation; the
+    latter (the exact model's, from rest: :func:`~compensators.sim.forced_response`, at the
+    nominal timing and design) is taken away, so that the modes found are the loop's and not
+    the excitation's.  Where the law changes during the run (a schedule, a switch, an
+    adaptation) the forced response of one design does not apply: nothing is taken away.
+    """
+    loop = run.loop
+    if not loop.excited:
+        return o, None
+    ex = loop.excitation
+    name, unit = loop.model.excitation
+    block = {'spec': ex.spec, 'kind': ex.kind, 'name': name, 'unit': unit,
+             'duration': None if math.isinf(ex.duration) else ex.duration,
+             'identified_from': 'samples'}
+    varying = loop.schedule is not None or run.adaptation.active or len(run.compensators) > 1
+    if varying or o['j'].size == 0:
+        return o, block
+    j = o['j'].astype(int)
+    forced = forced_response(loop, int(j.max()) + 1)[j]
+    free = dict(o)
+    names = loop.model.states + ('m', 'y')
+    total = 0.0
+    part = 0.0
+    for i, k in enumerate(names):
+        free[k] = o[k] - forced[:, i]
+        scale = max(float(np.max(np.abs(o[k]))), 1e-300)
+        total += float(np.sum((o[k] / scale) ** 2))
+        part += float(np.sum((forced[:, i] / scale) ** 2))
+    block.update(identified_from="free response (the samples less the exact model's "
+                                 'response to the excitation from rest)',
+                 forced_share=math.sqrt(part / total) if total > 0 else 0.0)
+    return free, block
 
 
 def _delay_margin(rec, tm):

@@ -305,6 +305,7 @@ class Recording:
     counts: dict
     topics: tuple = ()
     guard: dict = None
+    excitation: dict = None
     truncated: bool = False
     index_damaged: bool = False
     problems: list = field(default_factory=list)
@@ -432,7 +433,7 @@ def read_recording(path, scan=None):
     diags, stats = _decode_other(other, problems)
     return Recording(path=path, config=cfg, metadata=scan.metadata['hybrid_run'],
                      state=cols[tp.STATE], output=cols[tp.OUTPUT], applied=cols[tp.APPLIED],
-                     guard=cols[tp.GUARD_STATUS],
+                     guard=cols[tp.GUARD_STATUS], excitation=cols[tp.EXCITATION],
                      diagnostics=diags, status=stats, counts=counts,
                      topics=tuple(sorted({c.topic for c in scan.channels.values()})),
                      truncated=scan.truncated or bool(bad), index_damaged=scan.index_damaged,

@@ -56,6 +56,11 @@ def cmd_analyze(args):
     where = ('' if st['whole'] else
              f', the longest clean stretch j = {st["first_j"]}..{st["last_j"]} of '
              f'{res["samples_recorded"]} recorded')
+    ex = res.get('excitation')
+    if ex:
+        share = (f', forced share {ex["forced_share"]:.3g}' if 'forced_share' in ex else '')
+        print(f'excitation: {ex["spec"]} ({ex["name"]}, {ex["unit"] or "no unit"}); roots '
+              f'identified from the {ex["identified_from"].split(" (")[0]}{share}')
     print(f'identified roots (order {res["identified"]["order"]}, from {res["samples"]} samples'
           f'{where}):')
     for r in res['identified']['roots']:
