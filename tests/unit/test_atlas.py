@@ -144,7 +144,7 @@ def test_a_plant_file_runs_the_model_commands(hybrid, tmp_path):
     assert one_line_usage(hybrid('roots', '--plant', str(bin_path), '-N', '20'))
 
 
-@pytest.mark.parametrize('plant', tuple(PRESETS))
+@pytest.mark.parametrize('plant', tuple(k for k, v in PRESETS.items() if v.resolve().x0.any()))
 @pytest.mark.parametrize('comp,tau', [('linear', 1.0), ('foh', 0.6), ('miura-iwata', 1.4),
                                       ('input', 2.0)])
 def test_export_loads_in_python_control_with_the_same_poles_and_response(plant, comp, tau):

@@ -31,6 +31,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 PLANTS = tuple(PRESETS)
+#: the presets with a static law m = K y (python-control's loop below is built from K)
+STATIC_PLANTS = tuple(k for k, v in PRESETS.items() if not v.resolve().dynamic_law)
 #: compensators python-control can express with a zero-order hold
 ZOH_COMPENSATORS = ('delay', 'linear', 'quadratic', 'munroe:taps=4,degree=2', 'input',
                     'miura-iwata', 'corrected', 'coeffs:1.3,-0.2,-0.1')
@@ -99,7 +101,7 @@ def _same_roots(a, b, tol):
         assert np.min(np.abs(b - v)) < tol, (v, b)
 
 
-@pytest.mark.parametrize('plant', PLANTS)
+@pytest.mark.parametrize('plant', STATIC_PLANTS)
 @pytest.mark.parametrize('comp', ZOH_COMPENSATORS)
 @pytest.mark.parametrize('tau_over_t', [0.0, 1.0, 2.0])
 @pytest.mark.parametrize('n', [12.0, 40.0])

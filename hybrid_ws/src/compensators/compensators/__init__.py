@@ -8,6 +8,8 @@ params       The one table of run parameters: names, defaults, ranges, descripti
 validate     ConfigError and the checks every configuration value passes.
 schedule     Gain schedules, piecewise linear in problem time.
 excite       Excitations (chirp, sine, record, synthetic): a known signal that drives the loop.
+benchmark    The virtual RTHS benchmark (Silva et al. 2020) as a plant document.
+criteria     The RTHS benchmark's evaluation criteria J1-J9.
 plant        Plant documents (PlantSpec) and their presets; a Plant at one choice.
 design       Munroe predictor design and filter frequency response.
 compensator  Compensator names, their grammar and where each kind acts.

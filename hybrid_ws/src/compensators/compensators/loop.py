@@ -215,6 +215,10 @@ def loop_model(cfg, periods=None):
 
     """
     periods = np.atleast_1d(np.asarray(cfg.period if periods is None else periods, dtype=float))
+    if cfg.model.law_continuous is not None and not (
+            periods.shape[0] == 1 and periods[0] == cfg.period):
+        # a continuous law is discretised at each period: one model per period, stacked
+        return _stacked([loop_model(cfg.replace(period=float(t))) for t in periods])
     p = periods.shape[0]
     d, f = delay_split(cfg.tau_over_t)
     a, b = plant_ab(cfg, periods)
@@ -304,6 +308,19 @@ def loop_model(cfg, periods=None):
         exc = _excitation_columns(cfg, a, periods, segs, g.get(0), s, nx, ny, nm, c[0])
     return LoopModel(periods=periods, matrix=mat, m_row=m_row, y_row=y_row, meas_rows=meas,
                      ny=ny, nm=nm, n=n, nw=nw, **exc)
+
+
+def _stacked(models):
+    """Stack single-period loop models into one batched :class:`LoopModel`."""
+    first = models[0]
+
+    def cat(name):
+        v = getattr(first, name)
+        return None if v is None else np.concatenate([getattr(m, name) for m in models])
+    return LoopModel(periods=cat('periods'), matrix=cat('matrix'), m_row=cat('m_row'),
+                     y_row=cat('y_row'), meas_rows=cat('meas_rows'), ny=first.ny, nm=first.nm,
+                     n=first.n, nw=first.nw, exc0=cat('exc0'), exc1=cat('exc1'),
+                     m_exc=cat('m_exc'), y_exc=cat('y_exc'))
 
 
 def _excitation_columns(cfg, a, periods, segs, g_now, s, nx, ny, nm, c0):

@@ -182,6 +182,8 @@ class LoopConfig:
         t, r = self._timing(comp)
         object.__setattr__(self, 'period', t)
         object.__setattr__(self, 'tau_over_t', r)
+        if model.law_continuous is not None:           # its discrete law at this period
+            object.__setattr__(self, '_model', model.at_period(t))
 
     def _timing(self, comp):
         """Return the checked (period, tau/T) for compensator ``comp``."""

@@ -14,7 +14,9 @@ family of plants (the atlas and the advisor vary a parameter over a range)::
     B: [0, 0, '1/ta']
     C: [[1, 0, 0], [0, 1, 0]]  # default: identity (outputs are the states)
     K: ['-kn', '-cn']          # the static law m = K y; or
-    law: {A: .., B: .., C: .., D: ..}   # a discrete state-space law on the samples
+    law: {A: .., B: .., C: .., D: ..}   # a discrete state-space law on the samples; with
+                               # continuous: true, a continuous one the tool discretises at T
+                               # (zero-order hold of its inputs; needs the document's period)
     natural_frequency: 'sqrt((k + kn)/mass)'   # rad/s: what "samples per cycle" counts
     initial: [0.01, 0, 0]
     excitation:                # optional: where a known signal g(t) (--excite) enters
@@ -22,6 +24,10 @@ family of plants (the atlas and the advisor vary a parameter over a range)::
       unit: m/s^2
       plant: [0, -1, 0]        # E of dx/dt = A x + B u + E g (default zeros)
       law: 0                   # F of m = K y + F g; a discrete law: {B: [...], D: ...}
+    reference:                 # optional: the all-numerical system under the excitation
+      states: [...]            # (what the RTHS criteria J4-J9 compare with), from rest
+      A: ..., E: ..., outputs: [r1, r2, r3], C: ...
+      law_storeys: [1, 2]      # the law states that are the hybrid storeys 2, 3, ...
 
 :class:`PlantSpec` is the validated document (canonical JSON text kept, so a recording and a
 node carry the very same plant); :meth:`PlantSpec.resolve` gives a :class:`Plant`: the
@@ -36,6 +42,8 @@ import math
 import operator
 
 import numpy as np
+
+from .benchmark import RTHS_BENCHMARK
 
 __all__ = ['Plant', 'PlantError', 'PlantSpec', 'PRESETS', 'PITCH', 'plant_spec', 'RESERVED_NAMES',
            'MAX_PLANT_STATES']
@@ -53,7 +61,9 @@ MAX_PLANT_STATES = 12
 #: documents' top-level keys
 _KEYS = ('name', 'description', 'source', 'parameters', 'states', 'input', 'outputs', 'A', 'B',
          'C', 'K', 'law', 'natural_frequency', 'period', 'initial', 'allow_unstable',
-         'excitation')
+         'excitation', 'reference')
+#: keys of a document's ``reference``
+_REFERENCE_KEYS = ('description', 'states', 'A', 'E', 'outputs', 'C', 'law_storeys')
 #: keys of a document's ``excitation``
 _EXCITATION_KEYS = ('name', 'unit', 'plant', 'law')
 
@@ -223,6 +233,29 @@ class Plant:
     exc_law_b: np.ndarray = None
     exc_law_d: float = 0.0
     excitation: tuple = ()
+    law_continuous: tuple = None
+    reference: dict = None
+
+    def at_period(self, period):
+        """
+        Return the plant with a continuous law discretised at ``period`` (itself otherwise).
+
+        Zero-order hold of the law's inputs over each sample period:
+        ``w_{j+1} = exp(A T) w_j + G (B y_j + B_e g_j)``, ``G = int_0^T exp(A s) ds``; its
+        output ``m_j = C w_j + D y_j + D_e g_j`` is unchanged.
+        """
+        if self.law_continuous is None:
+            return self
+        from dataclasses import replace
+        from .linalg import expm
+        ac, bc, ec = self.law_continuous
+        w = ac.shape[0]
+        aug = np.zeros((w * 2, w * 2))
+        aug[:w, :w] = ac
+        aug[:w, w:] = np.eye(w)
+        e = expm(aug[None, :, :] * float(period))[0]
+        ad, gam = e[:w, :w], e[:w, w:]
+        return replace(self, law_a=ad, law_b=gam @ bc, exc_law_b=gam @ ec)
 
     @property
     def excitable(self):
@@ -394,8 +427,12 @@ def _build(doc, env):
         k = _matrix(doc['K'], 1, p, env, f'plant {name}: K')[0]
         la, lb, lc = np.zeros((0, 0)), np.zeros((0, p)), np.zeros(0)
     else:
-        if not isinstance(law, dict) or set(law) - {'A', 'B', 'C', 'D'} or 'A' not in law:
-            raise PlantError(f'plant {name}: law must be a mapping with A, B, C, D')
+        if not isinstance(law, dict) or set(law) - {'A', 'B', 'C', 'D', 'continuous'} or \
+                'A' not in law:
+            raise PlantError(f'plant {name}: law must be a mapping with A, B, C, D (and '
+                             'continuous: true for a continuous one)')
+        if not isinstance(law.get('continuous', False), bool):
+            raise PlantError(f'plant {name}: law continuous must be true or false')
         la_raw = law['A']
         w = len(la_raw) if isinstance(la_raw, (list, tuple)) else 0
         if w < 1:
@@ -444,11 +481,55 @@ def _build(doc, env):
     if not wn > 0:
         raise PlantError(f'plant {name}: natural_frequency must be > 0, got {wn!r}')
     exc = _excitation(doc, env, n, la.shape[0])
-    return Plant(name=name, states=states, outputs=outputs, input=inp, a=a, b=b, c=c, k=k,
-                 law_a=la, law_b=lb, law_c=lc, wn=float(wn), period=period, x0=x0,
-                 identity_c=bool(c.shape == (n, n) and np.array_equal(c, np.eye(n))),
-                 params=dict(env), exc_e=exc[0], exc_law_b=exc[1], exc_law_d=exc[2],
-                 excitation=exc[3])
+    cont = None
+    if law is not None and law.get('continuous', False):
+        if period is None:
+            raise PlantError(f"plant {name}: a continuous law needs the document's period "
+                             '(the default it is discretised at)')
+        cont = (la, lb, exc[1])
+    plant = Plant(name=name, states=states, outputs=outputs, input=inp, a=a, b=b, c=c, k=k,
+                  law_a=la, law_b=lb, law_c=lc, wn=float(wn), period=period, x0=x0,
+                  identity_c=bool(c.shape == (n, n) and np.array_equal(c, np.eye(n))),
+                  params=dict(env), exc_e=exc[0], exc_law_b=exc[1], exc_law_d=exc[2],
+                  excitation=exc[3], law_continuous=cont,
+                  reference=_reference(doc, env, exc[3], la.shape[0]))
+    return plant.at_period(period) if cont is not None else plant
+
+
+def _reference(doc, env, excitation, w):
+    """Read a document's ``reference`` (None without one); it needs an excitation."""
+    name = doc['name']
+    ref = doc.get('reference')
+    if ref is None:
+        return None
+    if not isinstance(ref, dict):
+        raise PlantError(f'plant {name}: reference must be a mapping '
+                         f'({", ".join(_REFERENCE_KEYS)})')
+    unknown = [k for k in ref if k not in _REFERENCE_KEYS]
+    if unknown:
+        raise PlantError(f'plant {name}: reference: unknown key {unknown[0]!r} (allowed: '
+                         f'{", ".join(_REFERENCE_KEYS)})')
+    if not excitation:
+        raise PlantError(f'plant {name}: a reference is driven by the excitation; declare '
+                         'excitation: too')
+    states = _names(ref, 'states')
+    outputs = _names(ref, 'outputs')
+    nr, q = len(states), len(outputs)
+    for key in ('A', 'E', 'C'):
+        if key not in ref:
+            raise PlantError(f'plant {name}: reference {key} is missing')
+    a = _matrix(ref['A'], nr, nr, env, f'plant {name}: reference A')
+    e = _matrix(ref['E'], nr, 1, env, f'plant {name}: reference E')[:, 0]
+    c = _matrix(ref['C'], q, nr, env, f'plant {name}: reference C')
+    storeys = ref.get('law_storeys', [])
+    if not isinstance(storeys, list) or any(
+            not isinstance(i, int) or isinstance(i, bool) or not 0 <= i < w for i in storeys):
+        raise PlantError(f'plant {name}: reference law_storeys must be indices of law states '
+                         f'(0..{w - 1})')
+    if np.max(np.linalg.eigvals(a).real) >= 0:
+        raise PlantError(f'plant {name}: the reference system is not stable')
+    return {'states': states, 'outputs': outputs, 'a': a, 'e': e, 'c': c,
+            'law_storeys': tuple(storeys), 'description': str(ref.get('description', ''))}
 
 
 def _excitation(doc, env, n, w):
@@ -575,7 +656,8 @@ PITCH = PlantSpec.from_doc(_PITCH_DOC)
 #: built-in plants by name (pitch first: the default)
 PRESETS = {spec.name: spec for spec in (PITCH, PlantSpec.from_doc(_SDOF_DOC),
                                         PlantSpec.from_doc(_TWO_STOREY_DOC),
-                                        PlantSpec.from_doc(_MOTOR_DOC))}
+                                        PlantSpec.from_doc(_MOTOR_DOC),
+                                        PlantSpec.from_doc(RTHS_BENCHMARK))}
 
 
 def plant_spec(value):

@@ -482,7 +482,18 @@ class Roots:
 
 
 def roots(cfg):
-    """Nonzero roots of the loop at ``cfg.period``, principal ones marked by continuation."""
+    """
+    Nonzero roots of the loop at ``cfg.period``, principal ones marked by continuation.
+
+    A plant with a discrete law has no continuous loop to continue from: its roots are the
+    loop matrix's, none marked principal.
+    """
+    if cfg.model.dynamic_law:
+        z = eigenvalues(cfg, np.array([cfg.period]))[0]
+        z = z[~np.isnan(z)]
+        z = z[np.argsort(-np.abs(z), kind='stable')]
+        return Roots(z=z, s=z_to_s(z, cfg.period), principal=np.zeros(z.size, dtype=bool),
+                     period=cfg.period)
     loc = locus(cfg, [cfg.samples_per_cycle])
     z = loc.z[0]
     keep = ~np.isnan(z)

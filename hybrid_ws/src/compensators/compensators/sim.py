@@ -20,7 +20,8 @@ from .linalg import expm
 from .loop import analog_model, law_gains, loop_model, ordered_sum, plant_ab
 
 __all__ = ['AnalogPlant', 'DigitalComputer', 'simulate', 'Trajectory', 'ideal_solution',
-           'iterate_loop', 'forced_response', 'BUMPLESS_SAMPLES', 'MAX_TAPS',
+           'iterate_loop', 'forced_response', 'reference_response', 'BUMPLESS_SAMPLES',
+           'MAX_TAPS',
            'IDEAL_STEPS_PER_CYCLE']
 
 #: an excited loop's ideal: a chirp or sine is interpolated linearly on this many steps per
@@ -404,8 +405,9 @@ class Trajectory:
     the plant, ``names``), ``m`` the computed values, ``y`` the released outputs (released at
     ``t + tau``); ``switches`` the compensator switches made, (sample j, from index, to
     index); ``advance`` the design advance in use at each sample and ``designs`` the changes
-    of design (:class:`~compensators.adapt.Design`) of an adaptive run.  ``q`` and ``alpha``
-    are the pitch plant's two columns.
+    of design (:class:`~compensators.adapt.Design`) of an adaptive run; ``law_states`` a
+    discrete law's own state w_j at each sample (the one m_j is computed from; None for a
+    static law).  ``q`` and ``alpha`` are the pitch plant's two columns.
     """
 
     t: np.ndarray
@@ -417,6 +419,7 @@ class Trajectory:
     names: tuple = ('Q', 'alpha')
     advance: np.ndarray = None
     designs: tuple = ()
+    law_states: np.ndarray = None
 
     @property
     def q(self):
@@ -471,7 +474,8 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
     comp = DigitalComputer(cfg, compensators, adapt)
     at = dict(switches)
     r = cfg.tau_over_t
-    ts, xs, ms, ys, adv = [], [], [], [], []
+    ts, xs, ms, ys, adv, ws = [], [], [], [], [], []
+    keep_w = cfg.model.dynamic_law
     pending = []                                  # (time, y)
     over_at = None
     for j in range(n_samples):
@@ -487,6 +491,8 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
             break
         if j in at:
             comp.switch(at[j])
+        if keep_w:
+            ws.append(comp.w.copy())
         m, y = comp.compute(x, plant.input_at(), t_s)
         ts.append(t_s), xs.append(x), ms.append(m), ys.append(y), adv.append(comp.advance)
         if on_sample is not None:
@@ -502,7 +508,9 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
     return Trajectory(t=np.array(ts), x=np.array(xs, dtype=float).reshape(len(xs), n),
                       m=np.array(ms), y=np.array(ys), overload_at=over_at,
                       switches=tuple(comp.switches), names=cfg.model.states,
-                      advance=np.array(adv), designs=tuple(comp.designs))
+                      advance=np.array(adv), designs=tuple(comp.designs),
+                      law_states=np.array(ws).reshape(len(ws), cfg.model.n_law)
+                      if keep_w else None)
 
 
 def forced_response(cfg, n_samples):
@@ -532,15 +540,36 @@ def _ideal_excited(cfg, t):
     """
     Return the ideal continuous loop driven by its excitation at times ``t`` (any order).
 
-    dx/dt = (A + B K C) x + (E + B F) g(t), with g interpolated linearly on steps h and that
-    interpolant integrated exactly: h is at most T, and at most a cycle of a chirp's or
-    sine's highest frequency over :data:`IDEAL_STEPS_PER_CYCLE`, a record's shortest step or a
-    synthetic motion's own step (the interpolation error is O(h^2 g''), far below the
-    sampling's own effect).
+    dx/dt = (A + B K C) x + (E + B F) g(t) (:func:`_driven`).
     """
     model = cfg.model
-    a = model.closed_loop()
-    e = model.exc_e + model.b * model.exc_law_d
+    return _driven(cfg, model.closed_loop(), model.exc_e + model.b * model.exc_law_d, cfg.x0, t)
+
+
+def reference_response(cfg, t):
+    """
+    Return the plant document's reference system under the excitation, from rest (K, q).
+
+    The all-numerical structure the RTHS criteria J4-J9 compare with (``reference`` of the
+    document: dr/dt = A r + E g, outputs C r), at problem times ``t`` (any order).
+    """
+    ref = cfg.model.reference
+    if ref is None or not cfg.excited:
+        raise ValueError(f'plant {cfg.model.name} has no reference, or the loop no excitation')
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    r = _driven(cfg, ref['a'], ref['e'], np.zeros(ref['a'].shape[0]), t)
+    return r @ ref['c'].T
+
+
+def _driven(cfg, a, e, x0, t):
+    """
+    Return dx/dt = A x + E g(t) from ``x0`` at times ``t``, g the loop's excitation.
+
+    g is interpolated linearly on steps h and that interpolant integrated exactly: h is at
+    most T, and at most a cycle of a chirp's or sine's highest frequency over
+    :data:`IDEAL_STEPS_PER_CYCLE`, a record's shortest step or a synthetic motion's own step
+    (the interpolation error is O(h^2 g''), far below the sampling's own effect).
+    """
     n = a.shape[0]
     ex = cfg.excitation
     h = cfg.period
@@ -564,7 +593,7 @@ def _ideal_excited(cfg, t):
         return ex[:, :n, :n], ex[:, :n, n], ex[:, :n, n + 1]
     phi, f0, f1 = (m[0] for m in maps(np.array([h])))
     xs = np.empty((k_max + 1, n))
-    xs[0] = cfg.x0
+    xs[0] = x0
     for k in range(k_max):
         xs[k + 1] = phi @ xs[k] + f0 * g[k] + f1 * (g[k + 1] - g[k]) / h
     k = np.minimum(np.floor(t / h).astype(int), k_max - 1)

@@ -23,6 +23,7 @@ from hybrid_common import topics as tp
 import numpy as np
 
 from .adaptreport import adapt_block, delay_track
+from .benchreport import criteria_block
 from .errors import ToolError
 from .integrity import sequence_check
 
@@ -39,6 +40,9 @@ def is_verdict(verdict):
     return verdict in VERDICTS[:2]
 
 
+#: an excited run whose free response is below this share of its samples started at rest:
+#: there is nothing free to identify roots from
+FREE_SHARE_MIN = 1e-9
 #: relative tolerance of the lockstep self-consistency checks (rounding is ~1e-15)
 CONSISTENCY_TOL = 1e-9
 
@@ -389,8 +393,12 @@ def analyze(rec, rel_tol=None):
     t_real = tm['period']['mean'] if tm['period'] else loop.period
     if rel_tol is None:
         rel_tol = 1e-8 if run.clock == 'lockstep' else 3e-3
+    at_rest = excitation is not None and excitation.get('free_share', 1.0) < FREE_SHARE_MIN
     try:
-        z_id, sv = identify_modes(sig, rel_tol=rel_tol)
+        if at_rest:        # nothing free to identify: the verdict is the exact model's
+            z_id, sv = np.zeros(0, dtype=complex), np.zeros(0)
+        else:
+            z_id, sv = identify_modes(sig, rel_tol=rel_tol)
     except IdentificationError as e:
         raise AnalysisError(f'{rec.path}: {e}') from None
     # drop modes that carry no measurable energy (|z| tiny: decayed within a sample or two)
@@ -460,6 +468,8 @@ def analyze(rec, rel_tol=None):
                 if r is not None and e is not None and e <= 1e-3][-4:]
         rho_end = max(last) if last else rho
         result['stable'] = bool(rho_end < 1.0 + 1e-6 and not overloaded)
+    elif at_rest:
+        result['stable'] = bool(an.stable and not overloaded)
     else:
         result['stable'] = bool(rho < 1.0 and not overloaded)
     result['complete'] = not incomplete
@@ -482,6 +492,7 @@ def analyze(rec, rel_tol=None):
         result['error'] = dict(err, states=int(st['t'].size), t_end=float(st['t'].max()))
     result['guard'] = guard_events(rec)
     result['delay_margin'] = _delay_margin(rec, tm)
+    result['criteria'] = criteria_block(rec, o)
     return result
 
 
@@ -517,9 +528,16 @@ def _free_part(o, run):
         scale = max(float(np.max(np.abs(o[k]))), 1e-300)
         total += float(np.sum((o[k] / scale) ** 2))
         part += float(np.sum((forced[:, i] / scale) ** 2))
+    free_sq = sum(float(np.sum((free[k] / max(float(np.max(np.abs(o[k]))), 1e-300)) ** 2))
+                  for k in names)
     block.update(identified_from="free response (the samples less the exact model's "
                                  'response to the excitation from rest)',
-                 forced_share=math.sqrt(part / total) if total > 0 else 0.0)
+                 forced_share=math.sqrt(part / total) if total > 0 else 0.0,
+                 free_share=math.sqrt(free_sq / total) if total > 0 else 0.0)
+    if block['free_share'] < FREE_SHARE_MIN:
+        block['identified_from'] = ('nothing: the run starts at rest, so all of it is the '
+                                    'response to the excitation; the verdict is the exact '
+                                    "model's")
     return free, block
 
 

@@ -59,8 +59,10 @@ def cmd_analyze(args):
     ex = res.get('excitation')
     if ex:
         share = (f', forced share {ex["forced_share"]:.3g}' if 'forced_share' in ex else '')
-        print(f'excitation: {ex["spec"]} ({ex["name"]}, {ex["unit"] or "no unit"}); roots '
-              f'identified from the {ex["identified_from"].split(" (")[0]}{share}')
+        src = ex['identified_from']
+        how = (f'no roots identified ({src[len("nothing: "):]})' if src.startswith('nothing')
+               else f'roots identified from the {src.split(" (")[0]}{share}')
+        print(f'excitation: {ex["spec"]} ({ex["name"]}, {ex["unit"] or "no unit"}); {how}')
     print(f'identified roots (order {res["identified"]["order"]}, from {res["samples"]} samples'
           f'{where}):')
     for r in res['identified']['roots']:
@@ -79,6 +81,13 @@ def cmd_analyze(args):
         names = lp.model.states[::-1] if lp.is_pitch else lp.model.states
         print('error vs ideal continuous solution: ' + '; '.join(
             f'{k} RMS {e["rms_" + k]:.4g} max {e["max_" + k]:.4g}' for k in names))
+    cr = res.get('criteria')
+    if cr and 'error' in cr:
+        print(f'RTHS criteria: not computed ({cr["error"]})')
+    elif cr:
+        print('RTHS criteria (J1 ms, J2-J9 %): ' + '  '.join(
+            f'{k} {cr[k]:.3g}' for k in ('J1', 'J2', 'J3', 'J4', 'J5', 'J6', 'J7', 'J8', 'J9')
+            if cr[k] is not None))
     if res.get('realised_model_error'):
         print(res['realised_model_error'])
     dm = res.get('delay_margin')
