@@ -153,3 +153,74 @@ def test_compensation_of_the_actuator_delay_is_what_tracks():
 def _scored(cfg):
     tr = simulate(cfg, int(3.5 / cfg.period))
     return tr.t, tr.x, tr.m, tr.law_states
+
+
+# ---- the adaptive time series compensator ------------------------------------------------
+
+def _fed(est, delay, seconds=3.0, period=1.0 / 1024):
+    t = np.arange(int(seconds / period)) * period
+    # slow content (omega D < 0.3): ATS's second-order Taylor model of the delay holds; at
+    # 4 Hz and 35 ms it would be biased (a1 31.7 ms, the model's own limit, not the fit's)
+    u = 0.01 * np.sin(2 * math.pi * 0.7 * t) + 0.004 * np.sin(2 * math.pi * 1.3 * t + 0.3)
+    xm = 0.01 * np.sin(2 * math.pi * 0.7 * (t - delay)) + 0.004 * np.sin(
+        2 * math.pi * 1.3 * (t - delay) + 0.3)
+    trail = []
+    for k in range(t.size):
+        est.note(u[k], xm[k], u[k])
+        trail.append(est.a)
+    return np.array(trail)
+
+
+def test_ats_fit_converges_on_a_pure_delay_within_its_rate_limits():
+    from compensators.ats import AtsEstimator, AtsSettings
+    st = AtsSettings()
+    est = AtsEstimator(st, 1.0 / 1024)
+    trail = _fed(est, 0.035)
+    a0, a1, a2 = est.a
+    # a command that leads a pure delay D: u(t) = x_m(t + D) ~ x_m + D v_m + D^2/2 a_m
+    assert a0 == pytest.approx(1.0, abs=1e-3) and a1 / a0 == pytest.approx(0.035, abs=5e-4)
+    assert a2 == pytest.approx(0.035 ** 2 / 2, rel=0.05)
+    assert est.delay == pytest.approx(0.035, abs=5e-4) and est.fits > 100
+    step = np.abs(np.diff(trail, axis=0)).max(axis=0)
+    per_fit = np.array(st.rates) * st.every / 1024
+    assert np.all(step <= per_fit * (1 + 1e-12))            # never faster than its rate
+    lo, hi = st.bounds
+    assert np.all(trail >= np.array(lo) - 1e-15) and np.all(trail <= np.array(hi) + 1e-15)
+
+
+def test_ats_fit_stays_in_bounds_for_a_delay_beyond_them():
+    from compensators.ats import AtsEstimator, AtsSettings
+    est = AtsEstimator(AtsSettings(), 1.0 / 1024)
+    _fed(est, 0.09)
+    assert est.a[1] == pytest.approx(0.06, abs=1e-12)      # a1max: clipped, not extrapolated
+    quiet = AtsEstimator(AtsSettings(threshold=1.0), 1.0 / 1024)
+    _fed(quiet, 0.035)
+    assert quiet.fits == 0 and quiet.a == AtsSettings().initial
+
+
+@pytest.mark.parametrize('spec,needle', [
+    ('ats:every=1.5', 'whole number'), ('ats:a1=0.1', 'above a1max'),
+    ('ats:window=0', 'ats window'), ('ats:lead=1', 'unknown key')])
+def test_bad_ats_settings_are_one_line(spec, needle):
+    from compensators import ConfigError, parse_compensator
+    with pytest.raises(ConfigError, match=needle):
+        parse_compensator(spec)
+
+
+def test_ats_in_the_benchmark_loop_and_the_guard_that_follows_it():
+    from compensators import RunConfig
+    from compensators.guard import simulate_guarded
+    cfg = _loop('ats', ex='synthetic:seed=1,pga=0.3,duration=6')
+    assert cfg.compensator.spec == 'ats' and len(cfg.coeffs) == 3
+    run = RunConfig(loop=cfg, cycles=8, guard='warn', fine_steps=2)     # 2.2 s
+    tr, reports = simulate_guarded(run)
+    plain = simulate(cfg, tr.t.size)
+    assert np.array_equal(plain.y, tr.y)                    # the guard only watches
+    # the published start (a1 = 20 ms) is short of this actuator's lag: the model says
+    # unstable at first; the fit moves the taps until the loop they make is stable
+    assert reports[0].level == 'ALARM' and reports[0].predicted_radius > 1.0
+    assert reports[-1].predicted_radius < 1.0 and reports[-1].level != 'ALARM'
+    assert 20.0 < reports[-1].advance < 40.0                # a1/a0 in periods of 1/1024 s
+    c_ats = loop_criteria(cfg, *_scored(cfg))
+    c_none = loop_criteria(_loop('delay'), *_scored(_loop('delay')))
+    assert c_ats['J1'] < 0.25 * c_none['J1'] and c_ats['J2'] < 0.5 * c_none['J2']

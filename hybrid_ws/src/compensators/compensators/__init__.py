@@ -10,6 +10,7 @@ schedule     Gain schedules, piecewise linear in problem time.
 excite       Excitations (chirp, sine, record, synthetic): a known signal that drives the loop.
 benchmark    The virtual RTHS benchmark (Silva et al. 2020) as a plant document.
 criteria     The RTHS benchmark's evaluation criteria J1-J9.
+ats          The adaptive time series (ATS) compensator's fit.
 plant        Plant documents (PlantSpec) and their presets; a Plant at one choice.
 design       Munroe predictor design and filter frequency response.
 compensator  Compensator names, their grammar and where each kind acts.

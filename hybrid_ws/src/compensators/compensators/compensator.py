@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .ats import ats_taps, AtsSettings
 from .design import munroe, PRESETS
 from .params import param
 from .validate import ConfigError, finite
@@ -22,7 +23,7 @@ __all__ = ['AUTO_FALLBACKS', 'Compensator', 'COMPENSATOR_HELP', 'KINDS', 'parse_
 
 COMPENSATOR_HELP = ('ideal, delay, linear, quadratic, munroe:taps=N,degree=Q[,advance=A], '
                     'coeffs:C0,C1,..., miura-iwata[:lead=L], foh, input[:lead=L], '
-                    'corrected:mq=X,ma=Y')
+                    'corrected:mq=X,ma=Y, ats[:window=S,every=N,a1=S,a1max=S,threshold=X]')
 
 
 #: compensator kinds: where the compensation acts
@@ -93,6 +94,9 @@ class Compensator:
     lead : float or None
         The lead k / T of ``miura-iwata`` and ``input`` in sample periods; None means
         tau/T + 1/2 (the design for the configured delay).
+    ats : AtsSettings or None
+        The settings of the adaptive time series compensator (``preset`` 'ats', a filter
+        whose three taps follow its fit: :mod:`compensators.ats`).
 
     """
 
@@ -106,11 +110,16 @@ class Compensator:
     mq_hat: float = None
     ma_hat: float = None
     lead: float = None
+    ats: AtsSettings = None
 
-    def filter_coeffs(self, tau_over_t):
-        """Filter taps for a given tau/T (the output filter of the digital side)."""
+    def filter_coeffs(self, tau_over_t, period=None):
+        """Filter taps for a given tau/T (ATS: its starting taps at ``period``)."""
         if self.kind != 'filter':
             return np.array([1.0])
+        if self.preset == 'ats':
+            if period is None:
+                raise ValueError('ats taps depend on the sample period')
+            return np.array(ats_taps(self.ats.initial, period))
         if self.coeffs is not None:
             return np.array(self.coeffs, dtype=float)
         adv = self.advance if self.advance is not None else tau_over_t + 0.5
@@ -196,6 +205,8 @@ def parse_compensator(spec):
             raise ConfigError(f'compensator {s!r}: {name} takes lead=L')
         lead = finite(f'{name} lead', kv['lead'], *LEAD_RANGE)
         return Compensator(spec=f'{name}:lead={lead!r}', kind=name, lead=lead)
+    if name == 'ats':
+        return _parse_ats(body, s)
     if name == 'corrected':
         kv = _kv(body, ('mq', 'ma'), s) if body else {}
         mq_p, ma_p = param('mq'), param('ma')
@@ -207,3 +218,30 @@ def parse_compensator(spec):
                                     if v is not None)
         return Compensator(spec=canon, kind='corrected', mq_hat=mqh, ma_hat=mah)
     raise ConfigError(f'unknown compensator {spec!r}; allowed: {COMPENSATOR_HELP}')
+
+
+#: ranges of the ATS settings
+_ATS_RANGES = {'window': (0.01, 100.0), 'every': (1, 10000), 'a1': (0.0, 10.0),
+               'a1max': (1e-6, 10.0), 'threshold': (0.0, 1e6)}
+
+
+def _parse_ats(body, spec):
+    """Parse ``ats[:window=S,every=N,a1=S,a1max=S,threshold=X]``."""
+    kv = _kv(body, tuple(_ATS_RANGES), spec) if body.strip() else {}
+    vals = {}
+    for key, (lo, hi) in _ATS_RANGES.items():
+        if key not in kv:
+            continue
+        v = finite(f'ats {key}', kv[key], lo, hi)
+        if key == 'every':
+            if not float(v).is_integer():
+                raise ConfigError(f'compensator {spec!r}: every must be a whole number of '
+                                  'samples')
+            v = int(v)
+        vals[key] = v
+    st = AtsSettings(**vals)
+    if st.a1 > st.a1max:
+        raise ConfigError(f'compensator {spec!r}: a1 = {st.a1!r} is above a1max = {st.a1max!r}')
+    canon = 'ats' + (':' + ','.join(f'{k}={vals[k]!r}' for k in _ATS_RANGES if k in vals)
+                     if vals else '')
+    return Compensator(spec=canon, preset='ats', taps=3, degree=2, ats=st)

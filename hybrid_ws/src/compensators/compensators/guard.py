@@ -41,8 +41,9 @@ import math
 import numpy as np
 
 from .adapt import adaptable, with_advance
+from .ats import AtsEstimator
 from .identify import fit_residual, IdentificationError, identify_modes, scaled_channels
-from .loop import eigenvalues
+from .loop import eigenvalues, ordered_sum
 from .sim import BUMPLESS_SAMPLES, simulate
 
 __all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'rank_fallbacks', 'simulate_guarded',
@@ -184,6 +185,27 @@ class StabilityGuard:
         self._limits = {}        # (law, gains) -> (tau/T, rate, stability limit there)
         self._floor = {}         # per store: the lowest index not yet dropped
         self.adaptive = adaptable(loop.compensator)
+        # ATS: the guard follows the computer's fit with a replica fed the same samples (the
+        # fit is deterministic), so it judges the loop of the taps in use at each sample
+        self.ats = (AtsEstimator(loop.compensator.ats, loop.period)
+                    if loop.compensator.preset == 'ats' else None)
+        self._ats_hist = np.zeros(3)
+        self._ats_j = None
+
+    def _follow_ats(self, j, x, m, law):
+        """Return the ATS taps in use at sample ``j`` and feed the replica (None: not ATS)."""
+        if self.ats is None or law != 0:
+            return None
+        if self._ats_j is not None and j <= self._ats_j:
+            return None                       # sent again: the replica has it
+        self._ats_j = j
+        taps = self.ats.taps
+        self._ats_hist = np.roll(self._ats_hist, 1)
+        self._ats_hist[0] = m
+        y = float(np.asarray(taps) @ self._ats_hist)
+        measured = float(ordered_sum(self.base.model.c[0], tuple(float(v) for v in x)))
+        self.ats.note(m, measured, y)
+        return tuple(float(v) for v in taps)
 
     def warm_up(self):
         """
@@ -246,7 +268,10 @@ class StabilityGuard:
         configured law at ``advance`` if given (an adaptive computer's design in use).
         """
         i = self.active if law is None else law
-        if advance is not None and i == 0 and self.adaptive:
+        if isinstance(advance, tuple) and i == 0:          # ATS: its taps in use
+            now = self.base.held_gains(t).replace(
+                compensator='coeffs:' + ','.join(repr(c) for c in advance))
+        elif advance is not None and i == 0 and self.adaptive:
             now = with_advance(self.base.held_gains(t), advance)
         else:
             now = self._loop(i).at(t)
@@ -257,6 +282,7 @@ class StabilityGuard:
     def note_sample(self, j, t_sample, x, m):
         """Keep sample ``j`` for the timing and identification windows, without a verdict."""
         j = int(j)
+        self._follow_ats(j, x, float(m), self.active)
         self.samples[j] = (float(t_sample),) + tuple(float(v) for v in x) + (float(m),)
         self._trim(self.samples, j)
 
@@ -289,6 +315,9 @@ class StabilityGuard:
         self._trim(self.samples, j)
         if advance is not None and not (self.adaptive and law == 0):
             advance = None
+        taps = self._follow_ats(j, x, float(m), law)
+        if taps is not None:
+            advance = taps                    # the model of the taps in use
         if self.nominal:          # exact by construction (and the same every time)
             per = self.loop.period
             dl = self.base.tau_over_t_at(float(t_sample)) * per
@@ -326,7 +355,7 @@ class StabilityGuard:
                            delay_min=dl_lo, delay_max=dl_hi, samples_per_cycle=n_now,
                            predicted_radius=radius, margin=margin, identified_radius=id_radius,
                            residual=resid, reasons=tuple(reasons), compensator=self.active,
-                           switch_to=self.pending, advance=advance,
+                           switch_to=self.pending, advance=_ats_advance(advance),
                            delay_se=dl_sd / math.sqrt(st.window))
 
     def _choose(self, t, period, delay, reasons):
@@ -499,3 +528,11 @@ def _limit(grid, radius):
     r0, r1 = radius[i], radius[i + 1]
     frac = (r0 - 1.0) / (r0 - r1) if r0 != r1 else 0.0
     return float(grid[i] * (grid[i + 1] / grid[i]) ** frac)
+
+
+def _ats_advance(advance):
+    """Return the advance a report carries: ATS taps as their lead a1 / (a0 T) in periods."""
+    if not isinstance(advance, tuple):
+        return advance
+    c0, c1, c2 = advance
+    return -(c1 + 2.0 * c2) / (c0 + c1 + c2)

@@ -424,7 +424,7 @@ class LoopConfig:
     @property
     def coeffs(self):
         """Output filter taps c_0..c_{n-1} of the digital side."""
-        return self.compensator.filter_coeffs(self.tau_over_t)
+        return self.compensator.filter_coeffs(self.tau_over_t, self.period)
 
     def continuous_roots(self):
         """

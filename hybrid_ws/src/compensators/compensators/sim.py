@@ -14,6 +14,7 @@ import numpy as np
 
 from .adapt import (adaptable, Adaptation, DelayEstimator, Design, design_advance, redesign,
                     with_advance)
+from .ats import AtsEstimator
 from .compensator import SWITCHABLE_KINDS
 from .design import munroe
 from .linalg import expm
@@ -255,6 +256,9 @@ class DigitalComputer:
         self.offset = 0.0
         self.since_switch = BUMPLESS_SAMPLES
         self.switches = []                        # (sample j, from index, to index)
+        # ATS: its fit of the actuator's inverse, and the taps that follow it
+        self.ats = (AtsEstimator(cfg.compensator.ats, cfg.period)
+                    if cfg.compensator.preset == 'ats' else None)
         self._law(0)
         self.gains = self._gains(0.0)
         self.w = np.zeros(self.model.n_law)       # the discrete law's own state
@@ -279,7 +283,10 @@ class DigitalComputer:
             else:
                 self.c = np.asarray(munroe(comp.taps, comp.degree, self.advance), dtype=float)
         else:
-            self.c = np.asarray(comp.filter_coeffs(self.cfg.tau_over_t), dtype=float)
+            self.c = np.asarray(comp.filter_coeffs(self.cfg.tau_over_t, self.cfg.period),
+                                dtype=float)
+            if comp.preset == 'ats' and self.ats is not None:
+                self.c = np.asarray(self.ats.taps)
         if self.c.size > MAX_TAPS:
             raise ValueError(f'{comp.spec}: more than {MAX_TAPS} filter taps')
 
@@ -369,6 +376,10 @@ class DigitalComputer:
             self.since_switch += 1
         self.samples += 1
         self._adapt(t)
+        if self.ats is not None and self.active == 0:
+            # the target is the law's output, the measured displacement the first output
+            if self.ats.note(m_plain, y[0], out):
+                self.c = np.asarray(self.ats.taps)      # from the next sample on
         return float(m), float(out)
 
     def use_design(self, advance):

@@ -415,6 +415,10 @@ class DigitalComputerNode(LoopNode):
                 out.update(redesigns=len(cost), redesign_p50=cost[len(cost) // 2],
                            redesign_p99=cost[min(len(cost) - 1, int(0.99 * len(cost)))],
                            redesign_max=cost[-1])
+        ats = self.computer.ats
+        if ats is not None:                 # ATS's live fit: its lead a1/a0 and amplitude a0
+            out.update(ats_a0=ats.a[0], ats_a1=ats.a[1], ats_a2=ats.a[2],
+                       ats_delay=ats.delay, ats_fits=ats.fits)
         if self.run.clock != 'wall':
             return out
         cut = slice(None) if recent is None else slice(-recent, None)
