@@ -81,3 +81,25 @@ def test_wall_run_with_a_record_samples_the_signal_where_it_sampled(tmp_path, cl
     assert np.max(np.abs(ex['g'] - g)) <= 1e-12 * np.max(np.abs(g))
     p = cli('analyze', str(out))
     assert p.returncode == 0 and 'excitation: record:motion.csv' in p.stdout, p.stdout
+
+
+def test_rths_benchmark_scenario_end_to_end(cli, tmp_path):
+    import json
+    import os
+    out = tmp_path / 'sc'
+    p = cli('scenario', 'rths-benchmark', '--out', str(out), '--json', timeout=900)
+    assert p.returncode == 0, p.stderr[-2000:]
+    summary = json.loads(p.stdout)
+    runs = {r['label']: r for r in summary['runs']}
+    assert len(runs) == 6
+    for r in runs.values():
+        assert r['outcome'] == 'done' and r['reference_max_relative'] <= 1e-9, r
+        assert all(r['criteria'][k] is not None for k in r['criteria']), r
+    for exc in ('chirp', 'ground motion'):
+        none, lin, ats = (runs[f'{exc}, {c}'] for c in ('delay', 'linear', 'ats'))
+        # the actuator's ~24 ms lag destabilises the first mode unless it is compensated
+        assert none['verdict'] == lin['verdict'] == 'UNSTABLE' and ats['verdict'] == 'stable'
+        assert none['criteria']['J1'] > 20.0 and ats['criteria']['J1'] < 2.0
+        assert ats['criteria']['J2'] < 0.2 * lin['criteria']['J2']
+        assert ats['criteria']['J4'] < 20.0
+    assert os.path.getsize(summary['figure']) > 20_000

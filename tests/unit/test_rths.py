@@ -224,3 +224,40 @@ def test_ats_in_the_benchmark_loop_and_the_guard_that_follows_it():
     c_ats = loop_criteria(cfg, *_scored(cfg))
     c_none = loop_criteria(_loop('delay'), *_scored(_loop('delay')))
     assert c_ats['J1'] < 0.25 * c_none['J1'] and c_ats['J2'] < 0.5 * c_none['J2']
+
+
+# ---- ensembles: the hypercube and bad input ------------------------------------------------
+
+def test_ensemble_points_are_a_seeded_stratified_hypercube():
+    from hybrid_tools.ensemble import ensemble_points, parse_perturbations
+    perts = parse_perturbations(['ke=1e6:1.2e6', 'a3=1:5'], _loop())
+    a = ensemble_points(perts, 10, 3)
+    assert a == ensemble_points(perts, 10, 3) and a != ensemble_points(perts, 10, 4)
+    for p in perts:
+        v = np.array([pt[p.name] for pt in a])
+        cells = np.floor((v - p.lo) / (p.hi - p.lo) * 10).astype(int)
+        assert sorted(cells) == list(range(10))            # one point in every stratum
+
+
+@pytest.mark.parametrize('extra,needle', [
+    (['--perturb', 'mass=1:2'], "no parameter 'mass'"),
+    (['--perturb', 'ke=2:1'], 'finite LO < HI'),
+    (['--perturb', 'ke=1:2', '--perturb', 'ke=1:3'], 'given twice'),
+    (['--perturb', 'ke'], 'NAME=LO:HI'),
+    (['--points', '0'], '--points must be'),
+    (['--compensators', 'delay;delay'], 'twice'),
+    (['--compensators', 'delay;warp'], 'unknown compensator'),
+])
+def test_bad_ensembles_exit_2(hybrid_main, tmp_path, extra, needle):
+    p = hybrid_main('ensemble', '--plant', 'rths-benchmark', '--period', str(T), '--excite',
+                    'sine:f=1,amp=1', '--out', str(tmp_path / 'e'), *extra)
+    assert p.returncode == 2 and needle in p.stderr and 'Traceback' not in p.stderr, p
+    assert not (tmp_path / 'e' / 'ensemble.json').exists()
+
+
+def test_an_ensemble_needs_an_excited_plant_with_a_reference(hybrid_main, tmp_path):
+    for args in (['--plant', 'sdof-actuator', '-N', '40', '--excite', 'sine:f=1,amp=1',
+                  '--perturb', 'mass=900:1100'],
+                 ['--plant', 'rths-benchmark', '--period', str(T)]):
+        p = hybrid_main('ensemble', '--out', str(tmp_path / 'e'), *args)
+        assert p.returncode == 2 and 'plant with a reference' in p.stderr, p

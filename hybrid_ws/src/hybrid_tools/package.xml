@@ -10,6 +10,7 @@
   <maintainer email="maintainers@users.noreply.hybriddelay.example">Hybrid loop maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>compensators</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

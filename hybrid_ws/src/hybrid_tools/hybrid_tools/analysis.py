@@ -405,7 +405,8 @@ def analyze(rec, rel_tol=None):
     z_id = z_id[np.abs(z_id) > 1e-3]
     s_id, id_info = _root_info(z_id, t_real)
 
-    an = analytic_roots(loop)
+    design = _final_design(rec, o)
+    an = analytic_roots(design if design is not None else loop)
     an_info = _root_info(an.z, loop.period)[1]
     for d, p in zip(an_info, an.principal):
         d['principal'] = bool(p)
@@ -490,10 +491,32 @@ def analyze(rec, rel_tol=None):
             err[f'rms_{name}'] = float(np.sqrt(np.mean(e ** 2)))
             err[f'max_{name}'] = float(np.max(np.abs(e)))
         result['error'] = dict(err, states=int(st['t'].size), t_end=float(st['t'].max()))
+    if design is not None:
+        result['analytic']['design'] = design.compensator.spec
     result['guard'] = guard_events(rec)
     result['delay_margin'] = _delay_margin(rec, tm)
     result['criteria'] = criteria_block(rec, o)
     return result
+
+
+def _final_design(rec, o):
+    """
+    Return an ATS loop as its taps left it at the end of the samples (None: not ATS).
+
+    ATS re-fits its taps as it runs (deterministically from the samples): the exact model of
+    the run's end is that of the last taps, recomputed here with the computer's code.
+    """
+    run = rec.config
+    loop = run.loop
+    if loop.compensator.preset != 'ats' or o['j'].size == 0:
+        return None
+    comp = DigitalComputer(loop, run.compensators, run.adaptation)
+    xs = np.c_[tuple(o[k] for k in loop.model.states)]
+    for x, u, t, law in zip(xs, o['u_now'], o['t_sample'], o['compensator'].astype(int)):
+        comp.switch(law)
+        comp.compute(x, u, t)
+    taps = comp.ats.taps
+    return loop.replace(compensator='coeffs:' + ','.join(repr(float(c)) for c in taps))
 
 
 def _free_part(o, run):
@@ -514,7 +537,14 @@ def _free_part(o, run):
     block = {'spec': ex.spec, 'kind': ex.kind, 'name': name, 'unit': unit,
              'duration': None if math.isinf(ex.duration) else ex.duration,
              'identified_from': 'samples'}
-    varying = loop.schedule is not None or run.adaptation.active or len(run.compensators) > 1
+    if not np.any(loop.x0):
+        # from rest, a linear loop's free response is zero whatever its law does
+        block.update(free_share=0.0, identified_from=(
+            'nothing: the run starts at rest, so all of it is the response to the excitation; '
+            "the verdict is the exact model's"))
+        return o, block
+    varying = (loop.schedule is not None or run.adaptation.active or len(run.compensators) > 1
+               or loop.compensator.preset == 'ats')
     if varying or o['j'].size == 0:
         return o, block
     j = o['j'].astype(int)
@@ -534,10 +564,6 @@ def _free_part(o, run):
                                  'response to the excitation from rest)',
                  forced_share=math.sqrt(part / total) if total > 0 else 0.0,
                  free_share=math.sqrt(free_sq / total) if total > 0 else 0.0)
-    if block['free_share'] < FREE_SHARE_MIN:
-        block['identified_from'] = ('nothing: the run starts at rest, so all of it is the '
-                                    'response to the excitation; the verdict is the exact '
-                                    "model's")
     return free, block
 
 

@@ -71,7 +71,7 @@ def _one(run, path, force, stall_timeout, slot):
             'analytic_radius': a['analytic']['spectral_radius'],
             'analytic_stable': a['analytic']['stable'],
             'dominant': a.get('dominant'), 'identified_s': a['identified']['s'],
-            'analytic_s': a['analytic']['s']}
+            'analytic_s': a['analytic']['s'], 'criteria': a.get('criteria')}
 
 
 class _Slots:

@@ -558,3 +558,52 @@ def atlas_figures(loop, table, out_dir):
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def rths_figure(scenario, results, path):
+    """
+    Draw the ``rths-benchmark`` scenario: one column per excitation.
+
+    Rows: the first storey's displacement, all-numerical reference against each run's
+    measured displacement (mm), and each run's tracking error, measured less target (mm).
+    ``results`` holds (label, RunConfig, summary, Recording, analysis) per run.
+    """
+    from compensators.sim import reference_response
+    plt = _plt()
+    excs = []
+    for label, run, *_ in results:
+        e = label.split(', ')[0]
+        if e not in excs:
+            excs.append(e)
+    fig, axes = plt.subplots(2, len(excs), figsize=(6.5 * len(excs), 6.5), squeeze=False)
+    for col, exc in enumerate(excs):
+        ax0, ax1 = axes[0, col], axes[1, col]
+        drawn = False
+        for label, run, s, rec, res in results:
+            if not label.startswith(exc + ','):
+                continue
+            loop = run.loop
+            order = np.argsort(rec.output['j'], kind='stable')
+            o = {k: v[order] for k, v in rec.output.items()}
+            t = o['t_sample']
+            xm = np.c_[tuple(o[k] for k in loop.model.states)] @ loop.model.c[0]
+            if not drawn:
+                ref = reference_response(loop, t)[:, 0]
+                ax0.plot(t, 1e3 * ref, color='black', lw=1.6, label='all-numerical reference')
+                drawn = True
+            comp = label.split(', ')[1]
+            cr = res.get('criteria') or {}
+            tag = f'{comp} (J2 {cr.get("J2", float("nan")):.3g} %)'
+            ax0.plot(t, np.clip(1e3 * xm, -50, 50), lw=0.9, label=tag)
+            ax1.plot(t, np.clip(1e3 * (xm - o['m']), -20, 20), lw=0.8, label=comp)
+        ax0.set_title(f'{exc}: storey 1 displacement (mm, clipped at 50)')
+        ax0.set_ylim(-1.3 * max(abs(x) for x in ax0.get_ylim()) / 1.3,
+                     1.3 * max(abs(x) for x in ax0.get_ylim()) / 1.3)
+        ax1.set_title('tracking error, measured - target (mm, clipped at 20)')
+        ax1.set_xlabel('problem time (s)')
+        for ax in (ax0, ax1):
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=7, loc='upper right')
+    fig.suptitle(scenario.text, fontsize=9)
+    fig.tight_layout()
+    _save(fig, path, 100)

@@ -14,6 +14,10 @@ with the computer's three adaptations (``none``, ``match``, ``model``) and the g
 advance to the delay destabilises the linear predictor, keeping it fixed destabilises the
 quadratic one, and the model's own choice keeps both stable.
 
+``rths-benchmark`` is the virtual RTHS benchmark (:mod:`compensators.benchmark`) driven by a
+chirp and by a synthetic ground motion, without compensation, with linear prediction of the
+computation delay and with the adaptive time series compensator: the criteria J1-J9 of each.
+
 Each run is also checked against the reference simulation with the guard in the loop
 (:func:`compensators.guard.simulate_guarded`) when it is a lockstep run.
 """
@@ -31,11 +35,12 @@ from hybrid_common.files import write_text
 import numpy as np
 
 from .analysis import analyze
-from .figures import drift_figure, scenario_figure
+from .figures import drift_figure, rths_figure, scenario_figure
 from .launch import run_loop
 from .recording import read_recording
 
-__all__ = ['Scenario', 'SCENARIOS', 'run_scenario', 'scenario_paths', 'Variant']
+__all__ = ['Scenario', 'SCENARIOS', 'run_scenario', 'rths_table', 'scenario_paths', 'Variant',
+           'RTHS_COMPENSATORS', 'RTHS_EXCITATIONS']
 
 
 @dataclass(frozen=True)
@@ -76,9 +81,9 @@ class Scenario:
     variants : tuple of Variant
     cycles : float
     fine_steps : int
-    kind : {'guard', 'drift'}
-        What its summary and figure tell: the guard's lead and fallback, or a moving delay
-        and the adaptations.
+    kind : {'guard', 'drift', 'rths'}
+        What its summary and figure tell: the guard's lead and fallback, a moving delay and
+        the adaptations, or the RTHS criteria.
 
     """
 
@@ -108,6 +113,19 @@ def _drift_variants():
     return tuple(out)
 
 
+#: the benchmark scenario's two excitations (ground acceleration, m/s^2)
+RTHS_EXCITATIONS = (('chirp', 'chirp:f0=0.2,f1=8,duration=6,amp=1.5'),
+                    ('ground motion', 'synthetic:seed=5,pga=0.3,duration=6'))
+#: and its three compensators
+RTHS_COMPENSATORS = ('delay', 'linear', 'ats')
+
+
+def _rths_variants():
+    return tuple(Variant(label=f'{exc}, {comp}', slug=f'{exc.split()[0]}_{comp}',
+                         loop={'compensator': comp, 'excitation': spec}, run={})
+                 for exc, spec in RTHS_EXCITATIONS for comp in RTHS_COMPENSATORS)
+
+
 SCENARIOS = {
     'helicopter': Scenario(
         name='helicopter',
@@ -126,6 +144,12 @@ SCENARIOS = {
              'exact model',
         loop={'samples_per_cycle': 20.0, 'ma': -1.0, 'schedule': DRIFT},
         variants=_drift_variants(), cycles=13.0, kind='drift'),
+    'rths-benchmark': Scenario(
+        name='rths-benchmark',
+        text='the virtual RTHS benchmark at 1024 Hz under a chirp and a synthetic ground '
+             'motion: no compensation, linear prediction of the computation delay, ATS',
+        loop={'plant': 'rths-benchmark', 'period': 1.0 / 1024, 'tau_over_t': 1.0},
+        variants=_rths_variants(), cycles=25.0, fine_steps=2, kind='rths'),
 }
 
 
@@ -162,6 +186,9 @@ def run_scenario(name, out_dir, clock='lockstep', time_scale=1.0, force=False,
     if sc.kind == 'drift':
         summary = _summarise_drift(sc, results)
         drift_figure(sc, results, png)
+    elif sc.kind == 'rths':
+        summary = _summarise_rths(sc, results)
+        rths_figure(sc, results, png)
     else:
         summary = _summarise(sc, results)
         scenario_figure(sc, results, png)
@@ -246,3 +273,37 @@ def _summarise_drift(sc, results):
         runs.append(item)
     return {'scenario': sc.name, 'kind': sc.kind, 'text': sc.text,
             'schedule': results[0][1].loop.schedule.text(), 'runs': runs}
+
+
+_CRITERIA_KEYS = ('J1', 'J2', 'J3', 'J4', 'J5', 'J6', 'J7', 'J8', 'J9')
+
+
+def _summarise_rths(sc, results):
+    runs = []
+    for label, run, s, rec, res in results:
+        cr = res.get('criteria') or {}
+        item = {'label': label, 'compensator': run.loop.compensator.spec,
+                'excitation': run.loop.excitation.spec, 'outcome': s['outcome'],
+                'file': s['file'], 'verdict': res['verdict'],
+                'wall_seconds': s['wall_seconds'],
+                'criteria': {k: cr.get(k) for k in _CRITERIA_KEYS},
+                'analytic_radius': res['analytic']['spectral_radius']}
+        if run.clock == 'lockstep':
+            tr = simulate(run.loop, rec.output['j'].size)
+            order = np.argsort(rec.output['j'], kind='stable')
+            got = rec.output['xe'][order]
+            scale = max(float(np.max(np.abs(tr.x[:, 0]))), 1e-300)
+            item['reference_max_relative'] = float(np.max(np.abs(got - tr.x[:, 0])) / scale)
+        runs.append(item)
+    return {'scenario': sc.name, 'kind': sc.kind, 'text': sc.text, 'runs': runs}
+
+
+def rths_table(summary):
+    """Return the benchmark scenario's criteria side by side (Markdown)."""
+    keys = _CRITERIA_KEYS
+    lines = ['| run | ' + ' | '.join(keys) + ' | verdict |',
+             '|---|' + '---:|' * len(keys) + '---|']
+    for r in summary['runs']:
+        vals = ['-' if r['criteria'][k] is None else f'{r["criteria"][k]:.3g}' for k in keys]
+        lines.append(f'| {r["label"]} | ' + ' | '.join(vals) + f' | {r["verdict"]} |')
+    return '\n'.join(lines)

@@ -69,7 +69,8 @@ def cmd_analyze(args):
         zeta = '-' if r['zeta'] is None else f'{r["zeta"]:.4f}'
         print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
               f'wn {r["wn"]:.5f} rad/s   zeta {zeta}')
-    print('analytic roots:')
+    design = res['analytic'].get('design')
+    print('analytic roots' + (f' (of the taps ATS ended with, {design})' if design else '') + ':')
     for r in res['analytic']['roots']:
         print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
               f'{"principal" if r["principal"] else "extra"}')

@@ -1,8 +1,9 @@
-"""Distributed-run commands: ``run`` (one run), ``sweep`` (a grid of runs), ``params``."""
+"""Distributed-run commands: ``run``, ``sweep`` (a grid of runs), ``ensemble``, ``params``."""
 
 import json
 import os
 
+from compensators import ConfigError
 from hybrid_common.files import check_output, OutputError, write_text
 
 from ..analysis import timing_counts
@@ -10,15 +11,19 @@ from ..args import (add_grid_options, add_loop_options, add_run_options, check_o
                     check_recording_out, check_results, parse_grid, run_config_from_args,
                     stall_timeout)
 from ..campaign import (CampaignInterrupted, failure_summary, interpolated_limit, point_path,
-                        run_sweep, sweep_table)
+                        run_points, run_sweep, sweep_table)
+from ..ensemble import (BENCHMARK_PERTURBATIONS, ensemble_points, ensemble_runs, ensemble_stats,
+                        ensemble_table, EnsembleError, parse_perturbations)
 from ..errors import ToolError, UsageError
 from ..figures import sweep_figure
 from ..launch import run_loop, write_params
 
-__all__ = ['print_summary', 'register', 'SWEEP_FILES']
+__all__ = ['print_summary', 'register', 'SWEEP_FILES', 'ENSEMBLE_FILES']
 
 #: the result files of a sweep beside its runs/ folder
 SWEEP_FILES = ('sweep.md', 'sweep.json', 'sweep.png')
+#: the result files of an ensemble beside its runs/ folder
+ENSEMBLE_FILES = ('ensemble.md', 'ensemble.json')
 
 
 def print_summary(s):
@@ -117,6 +122,84 @@ def cmd_sweep(args):
     return 0
 
 
+def cmd_ensemble(args):
+    """Run every compensator on a Latin hypercube of perturbed plants; J1-J9 statistics."""
+    base = run_config_from_args(args)
+    loop = base.loop
+    if not loop.excited or loop.model.reference is None:
+        raise UsageError('an ensemble scores the RTHS criteria J1-J9: it needs --excite and a '
+                         'plant with a reference (rths-benchmark)')
+    texts = args.perturb or (BENCHMARK_PERTURBATIONS if loop.plant.name == 'rths-benchmark'
+                             else [])
+    try:
+        perts = parse_perturbations(texts, loop)
+        points = ensemble_points(perts, args.points, args.seed)
+    except EnsembleError as e:
+        raise UsageError(str(e)) from None
+    comps = [c.strip() for c in (args.compensators or loop.compensator.spec).split(';')
+             if c.strip()]
+    if len(set(comps)) != len(comps):
+        raise UsageError('--compensators names a compensator twice')
+    try:
+        comps = [loop.for_compensator(c).compensator.spec for c in comps]
+    except ConfigError as e:
+        raise UsageError(f'--compensators: {e}') from None
+    if args.jobs is not None and not 1 <= args.jobs <= 16:
+        raise UsageError(f'--jobs must be 1..16, got {args.jobs}')
+    out = args.out
+    runs_dir = os.path.join(out, 'runs')
+    check_results([os.path.join(out, name) for name in ENSEMBLE_FILES], args.force)
+    check_out_dir(runs_dir, '--out')
+    runs, paths, keys = ensemble_runs(base, points, comps, runs_dir)
+    try:
+        for path in paths:
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            check_output(path, args.force)
+    except OSError as e:
+        raise UsageError(f'--out: cannot make {runs_dir}: {e.strerror or e}') from None
+    except OutputError as e:
+        raise UsageError(f'--out: {e}') from None
+    scheduler = _scheduler(args.scheduler)
+    stopped = None
+    try:
+        results, secs = run_points(runs, paths, jobs=args.jobs, progress=not args.json,
+                                   force=args.force, stall_timeout=stall_timeout(args),
+                                   scheduler=scheduler, fetch=not args.no_fetch,
+                                   reuse=not args.fresh_processes, label='ensemble')
+    except CampaignInterrupted as e:
+        results, secs, stopped = list(e.results), e.seconds, e.why
+    stats = ensemble_stats(results, keys, comps)
+    md = ensemble_table(stats)
+    if stopped:
+        md += f'\n\nPARTIAL: stopped by {stopped}; the points that did not finish are left out'
+    doc = {'stats': stats, 'points': points, 'seed': args.seed,
+           'perturbations': [{'name': p.name, 'lo': p.lo, 'hi': p.hi} for p in perts],
+           'compensators': comps, 'config': base.to_dict(), 'seconds': secs,
+           'partial': bool(stopped),
+           'runs': [{'compensator': c, 'point': k, 'file': p,
+                     'criteria': None if r is None else r.get('criteria'),
+                     'verdict': None if r is None else r.get('verdict'),
+                     'error': None if r is None else r.get('error')}
+                    for (c, k), p, r in zip(keys, paths, results)]}
+    try:
+        write_text(os.path.join(out, 'ensemble.md'), md + '\n', args.force)
+        write_text(os.path.join(out, 'ensemble.json'), json.dumps(doc), args.force)
+    except OutputError as e:
+        raise ToolError(str(e)) from None
+    if args.json:
+        print(json.dumps({'stats': stats, 'seconds': secs, 'out': out}))
+    else:
+        print(md)
+        print(f'\n{len(runs)} runs ({len(points)} plants x {len(comps)} compensators) in '
+              f'{secs:.1f} s; table, JSON and recordings in {out}')
+    if stopped:
+        raise KeyboardInterrupt
+    failed = failure_summary([r for r in results if r is not None], 'the ensemble')
+    if failed:
+        raise ToolError(failed)
+    return 0
+
+
 def cmd_params(args):
     """Write a run's parameters file for nodes started on hosts of their own."""
     run = run_config_from_args(args)
@@ -161,6 +244,28 @@ def register(sub):
                    help='start new loop processes for every point (default: each of the runs '
                         'at once keeps its processes from point to point)')
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser('ensemble', help='every compensator on a Latin hypercube of perturbed '
+                       'plants: the RTHS criteria J1-J9, their mean, spread and worst')
+    add_loop_options(p)
+    add_run_options(p)
+    p.add_argument('--perturb', action='append', default=[], metavar='NAME=LO:HI',
+                   help='a plant parameter and its range (repeatable; rths-benchmark: ke, '
+                        "beta1, beta2, a3 at +-2 of the benchmark's standard deviations by "
+                        'default)')
+    p.add_argument('--points', type=int, default=8, help='plants in the hypercube (default 8)')
+    p.add_argument('--seed', type=int, default=1, help="the hypercube's seed (default 1)")
+    p.add_argument('--compensators', default=None, metavar='C1;C2;...',
+                   help='the compensators to compare, separated by ; (default: --compensator)')
+    p.add_argument('--out', default='out/ensemble', help='output directory (default '
+                   'out/ensemble)')
+    p.add_argument('--jobs', type=int, default=None, help='runs at once (default: cores)')
+    p.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT',
+                   help='run the points on a Dask cluster (scripts/hybrid-worker)')
+    p.add_argument('--no-fetch', action='store_true',
+                   help='with --scheduler: leave the recordings on the workers')
+    p.add_argument('--fresh-processes', action='store_true',
+                   help='start new loop processes for every run')
+    p.set_defaults(func=cmd_ensemble)
     p = sub.add_parser('params', help="write a run's parameters file for nodes started on hosts "
                        'of their own (scripts/start-node)')
     add_loop_options(p)

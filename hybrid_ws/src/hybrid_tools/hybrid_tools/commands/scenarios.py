@@ -10,7 +10,7 @@ from hybrid_common.files import check_output, OutputError
 
 from ..args import check_out_dir, number, stall_timeout
 from ..errors import UsageError
-from ..scenario import run_scenario, scenario_paths, SCENARIOS
+from ..scenario import rths_table, run_scenario, scenario_paths, SCENARIOS
 
 __all__ = ['register']
 
@@ -42,6 +42,14 @@ def print_scenario(summary):
     """Print a scenario's numbers, one run per paragraph."""
     if summary.get('kind') == 'drift':
         print_drift(summary)
+        return
+    if summary.get('kind') == 'rths':
+        print(f'{summary["scenario"]}: {summary["text"]}\n')
+        print(rths_table(summary))
+        worst = max((r.get('reference_max_relative') or 0.0) for r in summary['runs'])
+        print(f'\nevery lockstep run against its reference simulation: largest relative '
+              f'difference {worst:.2e}')
+        print(f'\nfigure: {summary["figure"]}\nnumbers: {summary["json"]}')
         return
     print(f'{summary["scenario"]}: {summary["text"]}')
     for r in summary['runs']:
