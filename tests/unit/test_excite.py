@@ -239,3 +239,20 @@ def test_cli_bad_excitations_exit_2(hybrid_main, tmp_path, args, needle):
     assert p.returncode == 2, p
     assert needle in p.stderr and 'Traceback' not in p.stderr
     assert not (tmp_path / 'x.mcap').exists()
+
+
+def test_exported_excited_loop_in_python_control_is_the_reference():
+    from compensators.export import export_loop, python_control_source
+    cfg = _sdof(SYNTH, comp='linear', r=0.6)
+    ns = {}
+    exec(compile(python_control_source(export_loop(cfg)), 'exported', 'exec'), ns)
+    sys_cl = ns['closed_loop']
+    n = 300
+    t = np.arange(n) * cfg.period
+    g = cfg.excitation_at(t)
+    u = np.vstack([np.zeros(n), g])
+    resp = ct.forced_response(sys_cl, T=t, U=u, X0=ns['x0'] - ns['N1'] * g[0])
+    tr = simulate(cfg, n)
+    want = np.c_[tr.x, tr.m, tr.y].T
+    scale = np.max(np.abs(want), axis=1, keepdims=True)
+    assert np.max(np.abs(resp.outputs - want) / scale) < 1e-9

@@ -7,6 +7,12 @@ reported, m and y; ``w`` a disturbance added to the held input over each period,
 same exact integration) and its open-loop pieces (the plant under a zero-order hold, the
 law's gains, the output filter's taps, the delay).  :func:`python_control_source` writes
 that as a Python module that builds ``control.ss`` objects.
+
+An excited loop has a second input, the excitation g_j = g(jT): the exact model
+``s_{j+1} = A s_j + N0 g_j + N1 g_{j+1}`` in standard form, on the state ``s_j - N1 g_j``
+(input matrix ``A N1 + N0``, feed-through ``C N1`` plus m's and y's direct terms), so that
+``control.forced_response(closed_loop, T, U=[w, g], X0=x0 - N1 g_0)`` gives the excited
+reference simulation's samples (``x0_excited`` is that initial state for g_0 = 0).
 """
 
 import json
@@ -36,6 +42,17 @@ def export_loop(loop):
     b_cl = np.zeros((size, 1))
     b_cl[:n, 0] = f0[0]
     c_cl = np.vstack([lm.meas_rows[0], lm.m_row[0][None, :], lm.y_row[0][None, :]])
+    d_cl = np.zeros((c_cl.shape[0], 1))
+    inputs = ['disturbance on the held input']
+    excited = {}
+    if lm.excited:
+        n0, n1 = lm.exc0[0], lm.exc1[0]
+        direct = np.r_[np.zeros(n), lm.m_exc[0], lm.y_exc[0]]
+        b_cl = np.c_[b_cl, lm.matrix[0] @ n1 + n0]
+        d_cl = np.c_[d_cl, c_cl @ n1 + direct]
+        name, unit = loop.model.excitation
+        inputs.append(f'excitation {name} ({unit or "no unit"}) at the sample instants')
+        excited = {'N0': n0.tolist(), 'N1': n1.tolist(), 'state_shift': 'state = s_j - N1 g_j'}
     cm, dm = measurement(loop, t)
     model = loop.model
     out = {
@@ -44,9 +61,9 @@ def export_loop(loop):
         'config': loop.to_dict(),
         'closed_loop': {
             'A': lm.matrix[0].tolist(), 'B': b_cl.tolist(), 'C': c_cl.tolist(),
-            'D': np.zeros((c_cl.shape[0], 1)).tolist(), 'x0': lm.initial_state(loop).tolist(),
-            'states': _names(loop, lm), 'inputs': ['disturbance on the held input'],
-            'outputs': list(model.states) + ['m', 'y'],
+            'D': d_cl.tolist(), 'x0': lm.initial_state(loop).tolist(),
+            'states': _names(loop, lm), 'inputs': inputs,
+            'outputs': list(model.states) + ['m', 'y'], **excited,
         },
         'plant_zoh': {
             'A': e[0].tolist(), 'B': f0[0].reshape(-1, 1).tolist(), 'C': cm[0].tolist(),
@@ -90,6 +107,8 @@ B = {_arr(cl['B'])}
 C = {_arr(cl['C'])}
 D = {_arr(cl['D'])}
 x0 = {_arr(cl['x0'])}
+# inputs: {cl['inputs']}
+N1 = {_arr(cl.get('N1', [0.0] * len(cl['x0'])))}
 closed_loop = control.ss(A, B, C, D, dt, states={json.dumps(cl['states'])},
                          outputs={json.dumps(cl['outputs'])})
 plant_zoh = control.ss({_arr(pz['A'])}, {_arr(pz['B'])}, {_arr(pz['C'])}, {_arr(pz['D'])}, dt)
