@@ -23,9 +23,10 @@ from .netns import netns_unavailable
 from .plantfile import load_plant, parse_sets
 from .supervise import STALL_RANGE, STALL_TIMEOUT
 
-__all__ = ['add_grid_options', 'add_loop_options', 'add_run_options', 'check_out_dir',
-           'check_png', 'check_recording_out', 'check_results', 'loop_config_from_args',
-           'mq_list', 'number', 'parse_grid', 'Parser', 'run_config_from_args', 'stall_timeout']
+__all__ = ['add_campaign_options', 'add_grid_options', 'add_loop_options', 'add_run_options',
+           'campaign_out', 'check_out_dir', 'check_png', 'check_recording_out', 'check_results',
+           'loop_config_from_args', 'mq_list', 'number', 'parse_grid', 'Parser',
+           'run_config_from_args', 'stall_timeout']
 
 #: most points a sweep grid may have
 MAX_GRID_POINTS = 500
@@ -107,6 +108,35 @@ def add_loop_options(p, mq_default=None):
                       help='samples per cycle N = 2 pi / (wn T)')
     rate.add_argument('--period', '-T', type=number('--period'), help='sample period T (s)')
     _loop_rest(g)
+
+
+def add_campaign_options(p, what):
+    """Add the options of a campaign of runs (``sweep``, ``ensemble``): where they run."""
+    p.add_argument('--jobs', type=int, default=None, help='runs at once (default: cores)')
+    p.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT',
+                   help=f'run the {what} on a Dask cluster (workers started with '
+                        'scripts/hybrid-worker); without it they run here')
+    p.add_argument('--no-fetch', action='store_true',
+                   help='with --scheduler: leave the recordings on the workers (only the '
+                        'results come back)')
+    p.add_argument('--fresh-processes', action='store_true',
+                   help='start new loop processes for every run (default: each of the runs '
+                        'at once keeps its processes from run to run)')
+
+
+def campaign_out(args, files):
+    """
+    Check a campaign's ``--jobs`` and ``--out``; return (out, its runs/ folder).
+
+    ``files`` are the result files beside runs/: existing ones are refused without --force.
+    """
+    if args.jobs is not None and not 1 <= args.jobs <= 16:
+        raise UsageError(f'--jobs must be 1..16, got {args.jobs}')
+    out = args.out
+    runs_dir = os.path.join(out, 'runs')
+    check_results([os.path.join(out, name) for name in files], args.force)
+    check_out_dir(runs_dir, '--out')
+    return out, runs_dir
 
 
 def add_grid_options(p):

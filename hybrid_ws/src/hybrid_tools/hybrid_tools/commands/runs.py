@@ -7,9 +7,9 @@ from compensators import ConfigError
 from hybrid_common.files import check_output, OutputError, write_text
 
 from ..analysis import timing_counts
-from ..args import (add_grid_options, add_loop_options, add_run_options, check_out_dir,
-                    check_recording_out, check_results, parse_grid, run_config_from_args,
-                    stall_timeout)
+from ..args import (add_campaign_options, add_grid_options, add_loop_options, add_run_options,
+                    campaign_out, check_recording_out, check_results, parse_grid,
+                    run_config_from_args, stall_timeout)
 from ..campaign import (CampaignInterrupted, failure_summary, interpolated_limit, point_path,
                         run_points, run_sweep, sweep_table)
 from ..ensemble import (BENCHMARK_PERTURBATIONS, ensemble_points, ensemble_runs, ensemble_stats,
@@ -72,12 +72,7 @@ def cmd_sweep(args):
         raise UsageError(f'--samples-per-cycle: {e}') from None
     args.samples_per_cycle, args.period = grid[0], None
     base = run_config_from_args(args)
-    if args.jobs is not None and not 1 <= args.jobs <= 16:
-        raise UsageError(f'--jobs must be 1..16, got {args.jobs}')
-    out = args.out
-    runs_dir = os.path.join(out, 'runs')
-    check_results([os.path.join(out, name) for name in SWEEP_FILES], args.force)
-    check_out_dir(runs_dir, '--out')
+    out, runs_dir = campaign_out(args, SWEEP_FILES)
     try:
         for n in grid:
             check_output(point_path(runs_dir, n), args.force)
@@ -144,12 +139,7 @@ def cmd_ensemble(args):
         comps = [loop.for_compensator(c).compensator.spec for c in comps]
     except ConfigError as e:
         raise UsageError(f'--compensators: {e}') from None
-    if args.jobs is not None and not 1 <= args.jobs <= 16:
-        raise UsageError(f'--jobs must be 1..16, got {args.jobs}')
-    out = args.out
-    runs_dir = os.path.join(out, 'runs')
-    check_results([os.path.join(out, name) for name in ENSEMBLE_FILES], args.force)
-    check_out_dir(runs_dir, '--out')
+    out, runs_dir = campaign_out(args, ENSEMBLE_FILES)
     runs, paths, keys = ensemble_runs(base, points, comps, runs_dir)
     try:
         for path in paths:
@@ -233,16 +223,7 @@ def register(sub):
     add_grid_options(p)
     add_run_options(p)
     p.add_argument('--out', default='out/sweep', help='output directory (default out/sweep)')
-    p.add_argument('--jobs', type=int, default=None, help='runs at once (default: cores)')
-    p.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT',
-                   help='run the points on a Dask cluster (workers started with '
-                        'scripts/hybrid-worker); without it they run here')
-    p.add_argument('--no-fetch', action='store_true',
-                   help='with --scheduler: leave the recordings on the workers (only the '
-                        'results come back)')
-    p.add_argument('--fresh-processes', action='store_true',
-                   help='start new loop processes for every point (default: each of the runs '
-                        'at once keeps its processes from point to point)')
+    add_campaign_options(p, 'points')
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser('ensemble', help='every compensator on a Latin hypercube of perturbed '
                        'plants: the RTHS criteria J1-J9, their mean, spread and worst')
@@ -258,13 +239,7 @@ def register(sub):
                    help='the compensators to compare, separated by ; (default: --compensator)')
     p.add_argument('--out', default='out/ensemble', help='output directory (default '
                    'out/ensemble)')
-    p.add_argument('--jobs', type=int, default=None, help='runs at once (default: cores)')
-    p.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT',
-                   help='run the points on a Dask cluster (scripts/hybrid-worker)')
-    p.add_argument('--no-fetch', action='store_true',
-                   help='with --scheduler: leave the recordings on the workers')
-    p.add_argument('--fresh-processes', action='store_true',
-                   help='start new loop processes for every run')
+    add_campaign_options(p, 'runs')
     p.set_defaults(func=cmd_ensemble)
     p = sub.add_parser('params', help="write a run's parameters file for nodes started on hosts "
                        'of their own (scripts/start-node)')
