@@ -23,7 +23,6 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
 __all__ = ['AtsSettings', 'AtsEstimator', 'ats_taps', 'ATS_DEFAULTS']
 
@@ -137,6 +136,9 @@ class AtsEstimator:
         return self._fit()
 
     def _fit(self):
+        # imported here: scipy.optimize is large, and a loop without ATS (every wall run's
+        # frame thread) should not carry its objects through each garbage collection
+        from scipy.optimize import lsq_linear
         t = self.period
         x = np.asarray(self.xm)
         v = (x[1:] - x[:-1]) / t
