@@ -33,6 +33,7 @@ import os
 
 import numpy as np
 
+from .params import finite_number
 from .validate import ConfigError
 
 __all__ = ['Excitation', 'ExcitationError', 'EXCITE_KINDS', 'EXCITE_HELP', 'parse_excitation',
@@ -63,13 +64,7 @@ class ExcitationError(ConfigError):
 
 
 def _number(kind, key, text):
-    try:
-        v = float(text)
-    except (TypeError, ValueError):
-        raise ExcitationError(f'excitation {kind}: {key} must be a number, got {text!r}') from None
-    if not math.isfinite(v):
-        raise ExcitationError(f'excitation {kind}: {key} must be finite, got {text!r}')
-    return v
+    return finite_number(f'excitation {kind}: {key}', text, error=ExcitationError)
 
 
 def _fields(kind, body):
