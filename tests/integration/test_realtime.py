@@ -18,16 +18,27 @@ import numpy as np
 import pytest
 
 
+#: samples per cycle of the test loops: at 20 a stall of two samples made the loop grow and a
+#: busy CI host ended a run in overload after 0.1 s; at 200 it stays stable with up to 20
+#: samples of extra delay (largest |z| 0.9976, ``roots``), so what is tested is the transport
+#: and the latching at these rates, not how long the machine can keep up
+SAMPLES_PER_CYCLE = 200
+
+
 def _fast_loop(t_wall):
-    ma = -(2 * math.pi / (20 * t_wall)) ** 2          # 20 samples per cycle, time scale 1
+    ma = -(2 * math.pi / (SAMPLES_PER_CYCLE * t_wall)) ** 2         # time scale 1
     return LoopConfig(mq=-math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=1.0,
                       compensator='delay')
+
+
+def _cycles(seconds, t_wall):
+    return seconds / (SAMPLES_PER_CYCLE * t_wall)
 
 
 @pytest.mark.usefixtures('nodes')
 def test_a_2ms_wall_run_keeps_every_message_and_latches_on_time(tmp_path):
     loop = _fast_loop(0.002)
-    run = RunConfig(loop=loop, clock='wall', cycles=5.0 / (20 * 0.002), fine_steps=2,
+    run = RunConfig(loop=loop, clock='wall', cycles=_cycles(5.0, 0.002), fine_steps=2,
                     release='latched')
     s = run_loop(run, str(tmp_path / 'w.mcap'), verify=False)   # missed frames are counted
     rec = read_recording(s['file'])
@@ -41,14 +52,15 @@ def test_a_2ms_wall_run_keeps_every_message_and_latches_on_time(tmp_path):
     assert out['j'].size == comp['outputs'] > 2000
     assert np.all(np.isfinite(out['lateness'])) and tm['lateness']['n'] == out['j'].size
     # every output that arrived before the plant passed its instant took effect exactly then,
-    # every other one later (how many arrive in time moves with the machine's load)
+    # every other one later and was counted late (how many arrive in time is the machine's
+    # load: scripts/bench_realtime prints it; a plant that applied on arrival would apply
+    # early, one that missed its instants would not count them late)
     ts = dict(zip(out['j'].astype(int), out['t_sample']))
     behind = np.array([ta - (ts[int(j)] + loop.tau) for j, ta in
                        zip(rec.applied['j'], rec.applied['t_applied'])])
     exact = np.abs(behind) <= 1e-9 * loop.period
     assert np.all(behind[~exact] > 0)
     assert int(np.sum(~exact)) == tm['arrived_late']
-    assert exact.mean() > 0.5
     assert tm['late_outputs'] == int(np.sum(behind > 0.5 * loop.period))
 
 
@@ -56,7 +68,7 @@ def test_a_2ms_wall_run_keeps_every_message_and_latches_on_time(tmp_path):
 def test_a_1ms_latched_run_reaches_its_end_with_its_lateness_counted(tmp_path):
     # steps of 0.5 ms: the plant's ticker takes the outputs itself (POLL_BELOW)
     loop = _fast_loop(0.001)
-    run = RunConfig(loop=loop, clock='wall', cycles=3.0 / (20 * 0.001), fine_steps=2,
+    run = RunConfig(loop=loop, clock='wall', cycles=_cycles(3.0, 0.001), fine_steps=2,
                     release='latched')
     s = run_loop(run, str(tmp_path / 'w1.mcap'), verify=False)
     rec = read_recording(s['file'])
@@ -74,10 +86,12 @@ def test_a_1ms_latched_run_reaches_its_end_with_its_lateness_counted(tmp_path):
 @pytest.mark.usefixtures('nodes')
 def test_a_2ms_guard_judging_every_fifth_sample_keeps_up(tmp_path):
     loop = _fast_loop(0.002)
-    run = RunConfig(loop=loop, clock='wall', cycles=3.0 / (20 * 0.002), fine_steps=2,
+    run = RunConfig(loop=loop, clock='wall', cycles=_cycles(3.0, 0.002), fine_steps=2,
                     release='latched', guard='warn', guard_every=5)
     s = run_loop(run, str(tmp_path / 'g.mcap'), verify=False)
     rec = read_recording(s['file'])
+    plant, _ = final_reports(rec)
+    assert plant is not None and plant['state'] == 'done', plant
     tm = timing(rec)
     assert tm['lost'] == 0 and tm['messages']['/guard/status']['lost'] == 0
     g = rec.guard

@@ -115,3 +115,23 @@ def test_corrected_with_exact_model_is_continuous():
     tr = simulate(cfg, 30)
     ideal = ideal_solution(cfg, tr.t)
     np.testing.assert_allclose(np.c_[tr.q, tr.alpha], ideal, atol=1e-12)
+
+
+@pytest.mark.parametrize('tau_over_t', [12.0, 40.0])
+def test_roots_of_a_long_delay_are_found_in_bounded_memory(tau_over_t, monkeypatch):
+    # A delay of tau/T samples adds as many roots; the pair tracker once tabulated s**4
+    # choices per step and needed 5 GB at tau/T = 32.  The step-by-step walk must pick the
+    # same pair as the table (same sums, same first minimum), and the roots must be the loop
+    # matrix's eigenvalues (numpy's eig on loop_matrix, independent of the batched solver).
+    from compensators import rates
+    cfg = LoopConfig.make(-1.0, -25.0, samples_per_cycle=20, compensator='delay',
+                          tau_over_t=tau_over_t)
+    r = roots(cfg)
+    ev = np.linalg.eigvals(loop_matrix(cfg))
+    assert r.z.size == ev.size > tau_over_t
+    assert r.spectral_radius == pytest.approx(np.abs(ev).max(), rel=1e-9)
+    assert r.principal.sum() == 2
+    if tau_over_t < 20:            # small enough to tabulate: both ways, the same pair
+        monkeypatch.setattr(rates, '_TRACK_TABLE_ROOTS', r.z.size)
+        tab = roots(cfg)
+        np.testing.assert_array_equal(tab.principal, r.principal)

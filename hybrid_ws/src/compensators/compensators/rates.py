@@ -102,8 +102,10 @@ def _track(z, z_start):
     return idx
 
 
-#: rows of the pair tracker's look-up table built at once (bounds its memory)
-_TRACK_BLOCK = 512
+#: float64 values the pair tracker's look-up table may hold at once (bounds its memory, 64 MB)
+_TRACK_VALUES = 8 * 2 ** 20
+#: the most roots for which the pair tracker tabulates its choices (more: step by step)
+_TRACK_TABLE_ROOTS = 6
 
 
 def _track_pair(z, zz, z_start, off):
@@ -114,7 +116,11 @@ def _track_pair(z, zz, z_start, off):
     |z_i[l] - z_{i-1}[b]| for the previous pair (a, b).  That choice depends only on i and
     (a, b), so it is tabulated for every (a, b) in a few array operations and the sequential
     walk is a chain of look-ups; the same sums and the same first minimum as evaluating it
-    step by step.
+    step by step.  The table of a step has s**4 entries for s roots, so it pays only while s
+    is small (measured: faster up to 5 roots, slower from 7, 7x slower at 14): with more
+    roots (longer delays) each step is evaluated for its one previous pair instead (s**2
+    entries).  Blocks of steps are sized to :data:`_TRACK_VALUES` (one table of 512 steps
+    took 5 GB at tau/T = 32).
     """
     p, s = z.shape
     idx = np.zeros((p, 2), dtype=int)
@@ -124,8 +130,16 @@ def _track_pair(z, zz, z_start, off):
     a, b = (int(v) for v in np.unravel_index(np.argmin(cost), cost.shape))
     idx[0] = (a, b)
     inf_diag = np.where(off, 0.0, np.inf)
-    for lo in range(1, p, _TRACK_BLOCK):
-        hi = min(p, lo + _TRACK_BLOCK)
+    block = _TRACK_VALUES // s ** 4
+    if s > _TRACK_TABLE_ROOTS or block < 1:
+        for i in range(1, p):
+            dist = np.abs(zz[i][:, None] - z[i - 1][None, :])
+            kl = int(np.argmin((dist[:, a][:, None] + dist[:, b][None, :]) + inf_diag))
+            a, b = kl // s, kl % s
+            idx[i] = (a, b)
+        return idx
+    for lo in range(1, p, block):
+        hi = min(p, lo + block)
         # dist[i, k, m] = |zz[i, k] - z[i - 1, m]|, the same values as ref[0], ref[1] pick
         dist = np.abs(zz[lo:hi, :, None] - z[lo - 1:hi - 1, None, :])
         # total[i, a, b, k, l] = dist[i, k, a] + dist[i, l, b] (+ inf on k == l)
