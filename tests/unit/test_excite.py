@@ -256,3 +256,46 @@ def test_exported_excited_loop_in_python_control_is_the_reference():
     want = np.c_[tr.x, tr.m, tr.y].T
     scale = np.max(np.abs(want), axis=1, keepdims=True)
     assert np.max(np.abs(resp.outputs - want) / scale) < 1e-9
+
+
+def test_the_response_command_gives_the_steady_state_of_the_event_simulation(hybrid_main):
+    # hybrid response solves (zI - M) S = N0 + N1 z; independently, the event simulation driven
+    # by a sine settles to |H| sin(w t + arg H) at the samples (|z| 0.9935: after 2000 samples
+    # the transient is below 2e-6 of its start; tolerance 1e-5 relative)
+    import json
+    from compensators import LoopConfig
+    from compensators.sim import simulate
+    f = 2.683
+    p = hybrid_main('response', '--plant', 'sdof-actuator', '-N', '40', '-c', 'linear',
+                    '--excite', f'sine:f={f},amp=1', '--freqs', f'0.5,{f}', '--json')
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert d['freqs_hz'] == [0.5, f] and set(d['response']) == {'x', 'v', 'f', 'm', 'y'}
+    cfg = LoopConfig.make(plant='sdof-actuator', samples_per_cycle=40, compensator='linear',
+                          excitation=f'sine:f={f},amp=1')
+    tr = simulate(cfg, 3000)
+    w = 2 * np.pi * f
+    t = tr.t[2000:]
+    basis = np.c_[np.sin(w * t), np.cos(w * t)]
+    for k, col in (('x', tr.x[2000:, 0]), ('v', tr.x[2000:, 1]), ('y', tr.y[2000:])):
+        (a, b), *_ = np.linalg.lstsq(basis, col, rcond=None)
+        gain, phase = d['response'][k]['gain'][1], d['response'][k]['phase_deg'][1]
+        assert np.hypot(a, b) == pytest.approx(gain, rel=1e-5)
+        assert np.degrees(np.arctan2(b, a)) == pytest.approx(phase, abs=1e-3)
+
+
+@pytest.mark.parametrize('args,needle', [
+    ((), 'give --excite'),
+    (('--excite', 'sine:f=1,amp=1', '--freqs', '0.1,x'), 'comma-separated'),
+    (('--excite', 'sine:f=1,amp=1', '--freqs', '1e6'), 'below the Nyquist'),
+    (('--excite', 'sine:f=1,amp=1', '--points', '1'), '--points must be'),
+])
+def test_bad_response_requests_are_one_line(hybrid_main, args, needle):
+    p = hybrid_main('response', '--plant', 'sdof-actuator', '-N', '40', '-c', 'linear', *args)
+    assert p.returncode == 2 and needle in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_an_unstable_loop_has_no_response(hybrid_main):
+    p = hybrid_main('response', '--plant', 'rths-benchmark', '-T', '0.0009765625', '-c', 'delay',
+                    '--excite', 'sine:f=1,amp=1')
+    assert p.returncode == 1 and 'unstable' in p.stderr

@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 
-from compensators.sim import AnalogPlant
+from compensators.sim import AnalogPlant, outputs_of
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import exits
 from hybrid_common import topics as tp
@@ -123,6 +123,8 @@ class AnalogPlantNode(LoopNode):
         self.outputs_received = 0
         self.held_j = -1
         self.overloaded = False
+        self.rig = self.cfg.rig
+        self.interlock = None             # the measured force that tripped the rig's limit
         self.finished = False
         self.state_rate_cap = None
         self.lock = threading.Lock()
@@ -193,6 +195,10 @@ class AnalogPlantNode(LoopNode):
         if all(map(math.isfinite, x + (u, mom))):
             self._last_finite = x
             over = not all(abs(v) <= self.run.overload for v in x)
+            if self.rig is not None and not over:
+                force = self.rig.force_exceeded(outputs_of(self.cfg.model, x))
+                if force is not None:          # the rig's interlock
+                    over, self.interlock = True, force
         else:
             # never publish a non-finite value: it is an overload at the last finite state
             self.nonfinite, over = True, True
@@ -480,10 +486,17 @@ class AnalogPlantNode(LoopNode):
         self.finished = True
         x = dict(zip(self.state_names, self.plant.measured()))
         where = ', '.join(f'{k} = {v:.4g}' for k, v in x.items())
-        self.get_logger().error(f'OVERLOAD at t = {self.plant.t:.6g}: {where} '
-                                f'(limit {self.run.overload:g}); stopping')
+        if self.interlock is not None:
+            self.get_logger().error(f'FORCE LIMIT at t = {self.plant.t:.6g}: measured force '
+                                    f"{self.interlock:.4g} beyond the rig's limit "
+                                    f'{self.rig.force_limit:g}; stopping')
+        else:
+            self.get_logger().error(f'OVERLOAD at t = {self.plant.t:.6g}: {where} '
+                                    f'(limit {self.run.overload:g}); stopping')
         self.publish_diag()
-        self.publish_status('overload', x=x)
+        extra = {} if self.interlock is None else {'reason': 'force_limit',
+                                                   'force': self.interlock}
+        self.publish_status('overload', x=x, **extra)
         return EXIT_OVERLOAD
 
     # ---- wall clock --------------------------------------------------------------------

@@ -22,8 +22,8 @@ acceleration and the measured restoring force.  This module writes the plant doc
 * the all-numerical building under the same ground acceleration as the ``reference`` the
   criteria J4-J9 compare with.
 
-Not modelled here: the benchmark's sensor noise, 18-bit quantisation, +-3.8 V saturation and
-force limit (the loop is linear).
+The benchmark's sensor noise, 18-bit converters and +-3.8 V saturation are the rig's
+(:mod:`compensators.rig`, ``--rig benchmark``), outside the plant: the plant stays linear.
 """
 
 __all__ = ['RTHS_BENCHMARK', 'BUILDING_K', 'BUILDING_C', 'FLOOR_MASS', 'SOURCE']

@@ -43,8 +43,8 @@ import numpy as np
 from .adapt import adaptable, with_advance
 from .ats import AtsEstimator
 from .identify import fit_residual, IdentificationError, identify_modes, scaled_channels
-from .loop import eigenvalues, ordered_sum
-from .sim import BUMPLESS_SAMPLES, simulate
+from .loop import eigenvalues
+from .sim import BUMPLESS_SAMPLES, outputs_of, simulate
 
 __all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'rank_fallbacks', 'simulate_guarded',
            'StabilityGuard', 'TIMING_BIN', 'LIMIT_BIN']
@@ -203,7 +203,10 @@ class StabilityGuard:
         self._ats_hist = np.roll(self._ats_hist, 1)
         self._ats_hist[0] = m
         y = float(np.asarray(taps) @ self._ats_hist)
-        measured = float(ordered_sum(self.base.model.c[0], tuple(float(v) for v in x)))
+        seen = outputs_of(self.base.model, tuple(float(v) for v in x))
+        if self.base.rig is not None:       # what the computer read: through the rig's sensors
+            seen = self.base.rig.measure(j, seen)
+        measured = float(seen[0])
         self.ats.note(m, measured, y)
         return tuple(float(v) for v in taps)
 

@@ -16,6 +16,7 @@ from .compensator import Compensator, parse_compensator
 from .excite import Excitation, ExcitationError, parse_excitation
 from .params import param
 from .plant import PITCH, plant_spec, PlantError
+from .rig import parse_rig, RigError
 from .schedule import Schedule
 from .validate import checked, ConfigError, finite
 
@@ -73,6 +74,9 @@ class LoopConfig:
         A known signal that drives the loop (:mod:`compensators.excite`), where the plant
         document's ``excitation`` says; refused for a plant that declares none, and for a
         signal at or above the Nyquist frequency of T.
+    rig : Rig or str, optional
+        The test rig's parts between computer and plant (:mod:`compensators.rig`: sensor
+        noise, converters, saturation, a force limit); None: an ideal interface.
 
     """
 
@@ -87,11 +91,20 @@ class LoopConfig:
     plant: object = None
     plant_params: tuple = ()
     excitation: Excitation = None
+    rig: object = None
 
     def __post_init__(self):
         comp = parse_compensator(self.compensator)
         object.__setattr__(self, 'excitation', parse_excitation(self.excitation))
         self._post_init(comp)
+        if self.rig is not None and self.rig != '':
+            try:
+                rig = parse_rig(self.rig, self.plant.name, self.model.outputs)
+            except RigError as e:
+                raise ConfigError(str(e)) from None
+            object.__setattr__(self, 'rig', rig)
+        else:
+            object.__setattr__(self, 'rig', None)
         ex = self.excitation
         if ex is not None:
             if not self.model.excitable:
@@ -259,7 +272,8 @@ class LoopConfig:
         kw = {'mq': self.mq, 'ma': self.ma, 'period': self.period,
               'tau_over_t': self.tau_over_t, 'compensator': self.compensator, 'q0': self.q0,
               'alpha0': self.alpha0, 'schedule': self.schedule, 'plant': self.plant,
-              'plant_params': self.plant_params, 'excitation': self.excitation}
+              'plant_params': self.plant_params, 'excitation': self.excitation,
+              'rig': self.rig}
         kw.update(changes)
         new = LoopConfig(**kw)
         m = getattr(self, '_model', None)
@@ -455,7 +469,7 @@ class LoopConfig:
     @classmethod
     def make(cls, mq=None, ma=None, samples_per_cycle=None, period=None, tau_over_t=None,
              compensator='delay', q0=None, alpha0=None, schedule=None, plant=None,
-             plant_params=None, excitation=None):
+             plant_params=None, excitation=None, rig=None):
         """
         Build from either a period or samples per cycle; tau/T defaults to 1 (0 for ideal).
 
@@ -486,7 +500,7 @@ class LoopConfig:
                 if period is None:
                     raise ConfigError('give exactly one of period T or samples per cycle')
             return cfg_t.replace(period=period, tau_over_t=tau_over_t, schedule=schedule,
-                                 excitation=excitation)
+                                 excitation=excitation, rig=rig)
         if plant_params:
             raise ConfigError("the pitch plant's parameters are mq (M_Q) and ma (M_alpha)")
         if excitation:
@@ -512,7 +526,7 @@ class LoopConfig:
                                   f'got {ma_f!r}')
             period = _period_for(math.sqrt(-ma_f), n)
         return cls(mq=mq, ma=ma_f, period=period, tau_over_t=tau_over_t, compensator=comp,
-                   q0=q0, alpha0=alpha0, schedule=schedule)
+                   q0=q0, alpha0=alpha0, schedule=schedule, rig=rig)
 
     def to_dict(self):
         """
@@ -529,12 +543,15 @@ class LoopConfig:
                  'schedule': '' if self.schedule is None else self.schedule.text()}
             if self.excitation is not None:      # only then: older runs keep their digest
                 d['excitation'] = self.excitation.to_text()
-            return d
-        return {'mq': self.mq, 'ma': self.ma, 'period': self.period,
-                'tau_over_t': self.tau_over_t, 'compensator': self.compensator.spec,
-                'q0': self.q0, 'alpha0': self.alpha0,
-                'schedule': '' if self.schedule is None else self.schedule.text(),
-                'plant': '', 'plant_params': ''}
+        else:
+            d = {'mq': self.mq, 'ma': self.ma, 'period': self.period,
+                 'tau_over_t': self.tau_over_t, 'compensator': self.compensator.spec,
+                 'q0': self.q0, 'alpha0': self.alpha0,
+                 'schedule': '' if self.schedule is None else self.schedule.text(),
+                 'plant': '', 'plant_params': ''}
+        if self.rig is not None:                 # likewise
+            d['rig'] = self.rig.to_text()
+        return d
 
     @classmethod
     def from_dict(cls, d):
@@ -552,11 +569,13 @@ class LoopConfig:
                 return cls(plant=plant, plant_params=params, period=d['period'],
                            tau_over_t=d['tau_over_t'], compensator=d['compensator'],
                            schedule=d.get('schedule', ''),
-                           excitation=d.get('excitation', '') or None)
+                           excitation=d.get('excitation', '') or None,
+                           rig=d.get('rig', '') or None)
             return cls(mq=d['mq'], ma=d['ma'], period=d['period'], tau_over_t=d['tau_over_t'],
                        compensator=d['compensator'], q0=d.get('q0', 0.0),
                        alpha0=d.get('alpha0', 1.0), schedule=d.get('schedule', ''),
-                       excitation=d.get('excitation', '') or None)
+                       excitation=d.get('excitation', '') or None,
+                       rig=d.get('rig', '') or None)
         except KeyError as e:
             raise ConfigError(f'loop configuration lacks field {e.args[0]!r}') from None
         except TypeError as e:

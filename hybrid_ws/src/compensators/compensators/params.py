@@ -107,6 +107,9 @@ RUN_PARAMETERS = (
     Param('excitation', 'str', '',
           text="a known signal driving the loop, as compensators.excite's canonical JSON ('' "
                'for none; a record carries its samples and their SHA-256)'),
+    Param('rig', 'str', '',
+          text="the test rig's parts between computer and plant (sensor noise, converters, "
+               "saturation, force limit) as compensators.rig's canonical JSON ('' for none)"),
     Param('clock', 'str', 'lockstep', choices=CLOCKS,
           text='lockstep (simulated /clock, deterministic) or wall (real timers)'),
     Param('time_scale', 'float', 1.0, 1.0e-3, 1.0e3,
@@ -147,7 +150,7 @@ RUN_PARAMETERS = (
 _BY_NAME = {p.name: p for p in RUN_PARAMETERS}
 #: fields of LoopConfig.to_dict / RunConfig.to_dict, in table order
 LOOP_FIELDS = ('mq', 'ma', 'period', 'tau_over_t', 'compensator', 'q0', 'alpha0', 'schedule',
-               'plant', 'plant_params', 'excitation')
+               'plant', 'plant_params', 'excitation', 'rig')
 RUN_FIELDS = LOOP_FIELDS + ('clock', 'time_scale', 'cycles', 'fine_steps', 'overload', 'guard',
                             'hosts', 'link', 'loop_reader', 'adapt', 'adapt_window', 'release',
                             'late_output', 'guard_every')

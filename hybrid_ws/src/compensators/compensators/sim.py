@@ -22,8 +22,7 @@ from .loop import analog_model, law_gains, loop_model, ordered_sum, plant_ab
 
 __all__ = ['AnalogPlant', 'DigitalComputer', 'simulate', 'Trajectory', 'ideal_solution',
            'iterate_loop', 'forced_response', 'reference_response', 'BUMPLESS_SAMPLES',
-           'MAX_TAPS',
-           'IDEAL_STEPS_PER_CYCLE']
+           'MAX_TAPS', 'IDEAL_STEPS_PER_CYCLE', 'outputs_of']
 
 #: an excited loop's ideal: a chirp or sine is interpolated linearly on this many steps per
 #: cycle of its highest frequency (relative error about (2 pi / 1000)^2 / 8 = 5e-6, a
@@ -187,7 +186,7 @@ class AnalogPlant:
         """Input acting on the plant now (model plus correction for corrected inputs)."""
         u = self.input_at()
         if self.mhat is not None:
-            return float(ordered_sum(self.mhat, _outputs(self.model, self.x)) + u)
+            return float(ordered_sum(self.mhat, outputs_of(self.model, self.x)) + u)
         return float(u)
 
 
@@ -198,7 +197,7 @@ BUMPLESS_SAMPLES = 4
 MAX_TAPS = 12
 
 
-def _outputs(model, x):
+def outputs_of(model, x):
     """C x as a tuple of floats (the state itself when C is the identity)."""
     if model.identity_c:
         return tuple(float(v) for v in x)
@@ -269,6 +268,10 @@ class DigitalComputer:
         self.exc_law = cfg.excited and (model.exc_law_d != 0.0 or (
             model.exc_law_b is not None and bool(np.any(model.exc_law_b))))
         self.g = 0.0                              # the excitation at the newest sample
+        self.rig = cfg.rig                        # the rig's sensors and converters, or None
+        if self.rig is not None and any(c.kind == 'input' for c in self.table):
+            raise ValueError("input compensation reads the plant's state, not the measured "
+                             'outputs a rig (--rig) gives the computer')
 
     def _law(self, i):
         comp = self.table[i]
@@ -310,7 +313,7 @@ class DigitalComputer:
         """Input compensation's outputs C (x + k (A x + B u))."""
         a, b, k = self.model.a, self.model.b, self.k
         xe = tuple(x[i] + k * (ordered_sum(a[i], x) + b[i] * u_now) for i in range(len(x)))
-        return _outputs(self.model, xe)
+        return outputs_of(self.model, xe)
 
     def _law_out(self, y):
         """Return m of the plant's law for outputs ``y`` at the law's present state."""
@@ -328,12 +331,14 @@ class DigitalComputer:
             return m, m
         return m_plain, float(self.c @ self.hist[:self.c.size])
 
-    def compute(self, x, u_now=0.0, t=0.0):
+    def compute(self, x, u_now=0.0, t=0.0, j=None):
         """
         Return (m_j, y_j) for a sample of the reported state ``x`` taken at problem time ``t``.
 
         ``u_now`` is the output held at the sample instant; ``t`` matters only when the
-        gains follow a schedule.
+        gains follow a schedule.  ``j`` is the sample's number (default: how many samples
+        came before), which a rig's noise is drawn for; y_j is what the rig's converter
+        sends, where there is one.
         """
         if self.cfg.schedule is not None:
             self.gains = self._gains(t)
@@ -341,7 +346,9 @@ class DigitalComputer:
         if self.exc_law:
             self.g = self.cfg.excitation_at(t)
         x = tuple(float(v) for v in x)
-        y = _outputs(self.model, x)
+        y = outputs_of(self.model, x)
+        if self.rig is not None:
+            y = self.rig.measure(self.samples if j is None else j, y)
         m_plain = self._law_out(y)
         self.hist = np.roll(self.hist, 1)
         self.hist[0] = m_plain
@@ -380,6 +387,8 @@ class DigitalComputer:
             # the target is the law's output, the measured displacement the first output
             if self.ats.note(m_plain, y[0], out):
                 self.c = np.asarray(self.ats.taps)      # from the next sample on
+        if self.rig is not None:
+            out = self.rig.command(out)
         return float(m), float(out)
 
     def use_design(self, advance):
@@ -462,7 +471,8 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
     n_samples : int
         Samples to take (fewer when an overload stops the run).
     overload : float, optional
-        Stop when a reported state's magnitude exceeds this (``overload_at`` gives the time).
+        Stop when a reported state's magnitude exceeds this (``overload_at`` gives the time);
+        a rig's force limit stops it likewise (at the first sample beyond it).
     switches : sequence of (int, int)
         (sample j, compensator index): from sample j on the computer uses that law of
         ``compensators`` (:meth:`DigitalComputer.switch`), as a guard's fallback does.
@@ -498,6 +508,9 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
         plant.advance_to(t_s)
         x = plant.measured()
         if overload is not None and max(abs(v) for v in x) > overload:
+            over_at = t_s
+            break
+        if cfg.rig is not None and cfg.rig.force_exceeded(outputs_of(cfg.model, x)) is not None:
             over_at = t_s
             break
         if j in at:

@@ -228,7 +228,7 @@ class DigitalComputerNode(LoopNode):
                 self.get_logger().error(f'sample states {nxt}..{j - 1} never arrived')
             if self.out_seq == 0:
                 self._wait_outputs_matched()
-            m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'])
+            m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'], j)
             t_rel = self.cfg.release_time(j)
             self.computer.released(d['t'], t_rel)
             self._publish(j, y, m, d, d['t'], t_rel, self.computer.active,
@@ -368,7 +368,7 @@ class DigitalComputerNode(LoopNode):
         if seq == self.used_seq:
             self.stale += 1
         self.used_seq = seq
-        m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'])
+        m, y = self.computer.compute([d[k] for k in self.state_names], d['u'], d['t'], j)
         self._announce_switch(j, d['t'])
         self._announce_design()
         self.lateness = (now - deadline) * scale

@@ -8,6 +8,7 @@ Hankel singular values drop most above a noise floor set by the clock (rounding 
 lockstep, timing jitter for wall runs); the fit is never given the analytic roots.
 """
 
+import json
 import math
 
 from compensators import ConfigError
@@ -293,11 +294,12 @@ def consistency(rec, mask):
         bad.append(f'outputs name compensator {int(laws.max())}, which the run does not have')
         return bad
     xs = np.c_[tuple(o[k] for k in loop.model.states)]
-    for x, u, t, law, adv in zip(xs, o['u_now'], o['t_sample'], laws, o['advance']):
+    for x, u, t, law, adv, jj in zip(xs, o['u_now'], o['t_sample'], laws, o['advance'],
+                                     o['j'].astype(int)):
         comp.switch(law)          # the law the output says computed it (a fallback's switch)
         if adaptive and law == 0 and adv != comp.advance:
             comp.use_design(adv)  # and the design it says it used (an adaptive computer's)
-        m, y = comp.compute(x, u, t)
+        m, y = comp.compute(x, u, t, int(jj))
         ms.append(m)
         ys.append(y)
     ms, ys = np.array(ms), np.array(ys)
@@ -391,8 +393,8 @@ def analyze(rec, rel_tol=None):
     incomplete = completeness(rec, tm) + stretch_reasons
     mismatch = consistency(rec, mask)
     t_real = tm['period']['mean'] if tm['period'] else loop.period
-    if rel_tol is None:
-        rel_tol = 1e-8 if run.clock == 'lockstep' else 3e-3
+    if rel_tol is None:         # a rig's noise and converters are not exact either
+        rel_tol = 1e-8 if run.clock == 'lockstep' and loop.rig is None else 3e-3
     at_rest = excitation is not None and excitation.get('free_share', 1.0) < FREE_SHARE_MIN
     try:
         if at_rest:        # nothing free to identify: the verdict is the exact model's
@@ -418,6 +420,10 @@ def analyze(rec, rel_tol=None):
         'index_damaged': rec.index_damaged, 'problems': rec.problems,
         'incomplete': incomplete, 'mismatch': mismatch,
         'timing': tm, 'excitation': excitation,
+        'rig': None if loop.rig is None else {
+            'spec': loop.rig.spec, 'parts': json.loads(loop.rig.to_text()),
+            'note': "the analytic roots are the loop's without the rig's noise, converters "
+                    'and limits; the outputs were recomputed with them'},
         'identified': {'z': complex_pairs(z_id), 's': complex_pairs(s_id), 'roots': id_info,
                        'order': int(z_id.size), 'singular_values': [float(v) for v in sv[:20]],
                        'rel_tol': rel_tol, 'period_used': t_real},
@@ -512,9 +518,10 @@ def _final_design(rec, o):
         return None
     comp = DigitalComputer(loop, run.compensators, run.adaptation)
     xs = np.c_[tuple(o[k] for k in loop.model.states)]
-    for x, u, t, law in zip(xs, o['u_now'], o['t_sample'], o['compensator'].astype(int)):
+    for x, u, t, law, jj in zip(xs, o['u_now'], o['t_sample'], o['compensator'].astype(int),
+                                o['j'].astype(int)):
         comp.switch(law)
-        comp.compute(x, u, t)
+        comp.compute(x, u, t, int(jj))
     taps = comp.ats.taps
     return loop.replace(compensator='coeffs:' + ','.join(repr(float(c)) for c in taps))
 

@@ -16,6 +16,7 @@ from compensators.compensator import COMPENSATOR_HELP
 from compensators.excite import EXCITE_HELP
 from compensators.params import CLOCKS, HOSTS, LATE_OUTPUTS, LOOP_READERS, RELEASES
 from compensators.plant import PRESETS
+from compensators.rig import RIG_HELP
 from hybrid_common.files import check_output, check_result, OutputError, probe_writable
 
 from .errors import UsageError
@@ -97,6 +98,7 @@ def _loop_rest(g):
                         "'mq=0:-0.2,40:-0.2,80:-1.0' or 'tau=0:1,10:1,60:2'")
     g.add_argument('--excite', default='', metavar='SPEC',
                    help=EXCITE_HELP + " (where it enters: the plant document's excitation)")
+    g.add_argument('--rig', default='', metavar='SPEC', help=RIG_HELP)
     g.add_argument('--json', action='store_true', help='machine-readable output')
 
 
@@ -229,7 +231,8 @@ def loop_config_from_args(args, need_rate=True, default_n=20.0):
                                    tau_over_t=args.tau_over_t, compensator=args.compensator,
                                    q0=args.q0, alpha0=args.alpha0, schedule=args.schedule,
                                    plant=spec, plant_params=params,
-                                   excitation=getattr(args, 'excite', '') or None)
+                                   excitation=getattr(args, 'excite', '') or None,
+                                   rig=getattr(args, 'rig', '') or None)
         except ConfigError as e:
             raise UsageError(str(e)) from None
     if params:
@@ -241,7 +244,8 @@ def loop_config_from_args(args, need_rate=True, default_n=20.0):
                                tau_over_t=args.tau_over_t, compensator=args.compensator,
                                q0=args.q0, alpha0=args.alpha0,
                                schedule=args.schedule,
-                               excitation=getattr(args, 'excite', '') or None)
+                               excitation=getattr(args, 'excite', '') or None,
+                               rig=getattr(args, 'rig', '') or None)
     except ConfigError as e:
         raise UsageError(str(e)) from None
 

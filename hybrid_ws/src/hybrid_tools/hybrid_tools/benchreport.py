@@ -29,13 +29,14 @@ def criteria_block(rec, o):
     comp = DigitalComputer(loop, run.compensators, run.adaptation)
     states = np.c_[tuple(o[k] for k in loop.model.states)]
     ws = []
-    for x, u, t, law, adv in zip(states, o['u_now'], o['t_sample'],
-                                 o['compensator'].astype(int), o['advance']):
+    for x, u, t, law, adv, jj in zip(states, o['u_now'], o['t_sample'],
+                                     o['compensator'].astype(int), o['advance'],
+                                     o['j'].astype(int)):
         comp.switch(law)
         if run.adaptation.active and law == 0 and adv != comp.advance:
             comp.use_design(adv)
         ws.append(comp.w.copy())
-        comp.compute(x, u, t)
+        comp.compute(x, u, t, int(jj))
     try:
         out = loop_criteria(loop, o['t_sample'], states, o['m'], np.array(ws))
     except CriteriaError as e:

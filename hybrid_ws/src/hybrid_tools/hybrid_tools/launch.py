@@ -310,6 +310,9 @@ def _run(run, files, opts):
         for st in rec.status:
             if st.get('state') == 'overload':
                 summary['overload_at'] = st.get('t')
+                if st.get('reason') == 'force_limit':        # the rig's interlock
+                    summary['force_limit'] = {'force': st.get('force'),
+                                              'limit': run.loop.rig.force_limit}
         if problems:
             summary['outcome'] = 'incomplete'
             raise RunIncomplete('run incomplete: ' + '; '.join(problems) + logs_at.note())

@@ -29,7 +29,7 @@ __all__ = ['expand_config', 'FILE_OPTIONS', 'load_run_file']
 FILE_OPTIONS = ('plant', 'set', 'mq', 'ma', 'samples-per-cycle', 'period', 'tau-over-t',
                 'compensator', 'alpha0', 'q0', 'schedule', 'cycles', 'problem-time', 'clock',
                 'time-scale', 'fine-steps', 'overload', 'stall-timeout', 'guard', 'hosts', 'link',
-                'loop-reader', 'excite')
+                'loop-reader', 'excite', 'rig')
 #: commands that take ``--config`` (every command with the run options)
 COMMANDS = ('run', 'sweep', 'ensemble', 'params')
 #: options of which one is given at most, and the short forms typed for them: an option typed

@@ -1,4 +1,4 @@
-"""Exact-analysis commands (no ROS): roots, limit, bound, margin, locus, filter, compare, paper."""
+"""Exact-analysis commands (no ROS): roots, limit, bound, margin, locus, filter, response, etc."""
 
 import json
 import math
@@ -7,6 +7,7 @@ import os
 from compensators import (accuracy_bound, ConfigError, frequency_response, LoopConfig, noise_gain,
                           nyquist_gain, roots, stability_limit, unstable_bands)
 from compensators.compensator import STANDARD_COMPENSATORS, standard_compensators
+from compensators.loop import excitation_response
 from compensators.rates import delay_margin, MAX_EXTRA_DELAY
 import numpy as np
 
@@ -191,6 +192,56 @@ def cmd_filter(args):
     return 0
 
 
+def _response_freqs(args, cfg):
+    nyq = 0.5 / cfg.period
+    if args.freqs:
+        try:
+            f = [float(v) for v in args.freqs.split(',')]
+        except ValueError:
+            raise UsageError(f'--freqs takes comma-separated frequencies in Hz, got '
+                             f'{args.freqs!r}') from None
+        if not f or any(not (math.isfinite(v) and 0 <= v < nyq) for v in f):
+            raise UsageError(f'--freqs must be finite, in 0 .. {nyq:g} Hz (below the Nyquist '
+                             f'frequency of T), got {args.freqs!r}')
+        return np.array(f)
+    if not 2 <= args.points <= 10000:
+        raise UsageError(f'--points must be 2..10000, got {args.points}')
+    fn = cfg.wn / (2.0 * math.pi)
+    return np.geomspace(min(0.1 * fn, 0.45 * nyq), 0.45 * nyq, args.points)
+
+
+def cmd_response(args):
+    """Print the sampled loop's frequency response from its excitation to every quantity."""
+    cfg = loop_config_from_args(args)
+    if not cfg.excited:
+        raise UsageError("response is the loop's response to its excitation: give --excite "
+                         '(and a plant whose document declares where it enters)')
+    f = _response_freqs(args, cfg)
+    r = roots(cfg)
+    if not r.stable:
+        raise ToolError(f'the loop is unstable (largest |z| = {r.spectral_radius:.6f}): it has '
+                        'no steady-state response to a sinusoid')
+    resp = excitation_response(cfg, f)
+    names = list(resp)
+    if args.json:
+        print(json.dumps({'config': cfg.to_dict(), 'freqs_hz': f.tolist(),
+                          'response': {k: {'gain': np.abs(v).tolist(),
+                                           'phase_deg': np.degrees(np.angle(v)).tolist()}
+                                       for k, v in resp.items()},
+                          'spectral_radius': r.spectral_radius}))
+        return 0
+    name, unit = cfg.model.excitation
+    print(f'{cfg.compensator.spec}: {cfg.plant_text} T={cfg.period:.6g} s tau/T='
+          f'{cfg.tau_over_t:g}; response per unit of {name} ({unit or "no unit"}): gain, '
+          f'phase in degrees; largest |z| = {r.spectral_radius:.6f}')
+    print(f'{"f (Hz)":>10} ' + ' '.join(f'{k:>21}' for k in names))
+    for i, fi in enumerate(f):
+        cells = [f'{abs(resp[k][i]):11.5g} {math.degrees(np.angle(resp[k][i])):+9.2f}'
+                 for k in names]
+        print(f'{fi:10.4g} ' + ' '.join(cells))
+    return 0
+
+
 COMPARE = STANDARD_COMPENSATORS
 
 
@@ -289,6 +340,14 @@ def register(sub):
     s.add_argument('--points', type=int, default=9,
                    help='frequencies from 0 to Nyquist (default 9)')
     s.set_defaults(func=cmd_filter)
+    s = sub.add_parser('response',
+                       help="the sampled loop's frequency response from its excitation to every "
+                            'state, m and y (gain and phase; --excite)')
+    add_loop_options(s)
+    s.add_argument('--freqs', default='', help='comma-separated frequencies in Hz (default: '
+                   '--points log-spaced from a tenth of the natural frequency to 0.45 Nyquist)')
+    s.add_argument('--points', type=int, default=12, help='frequencies (default 12)')
+    s.set_defaults(func=cmd_response)
     s = sub.add_parser('compare',
                        help='every compensator side by side: stability limit and accuracy bound')
     s.add_argument('--mqs', default='-0.2,-1.0,-2.0',

@@ -63,6 +63,8 @@ def cmd_analyze(args):
         how = (f'no roots identified ({src[len("nothing: "):]})' if src.startswith('nothing')
                else f'roots identified from the {src.split(" (")[0]}{share}')
         print(f'excitation: {ex["spec"]} ({ex["name"]}, {ex["unit"] or "no unit"}); {how}')
+    if res.get('rig'):
+        print(f'rig: {res["rig"]["spec"]} ({res["rig"]["note"]})')
     print(f'identified roots (order {res["identified"]["order"]}, from {res["samples"]} samples'
           f'{where}):')
     for r in res['identified']['roots']:

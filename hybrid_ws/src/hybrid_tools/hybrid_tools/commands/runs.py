@@ -44,7 +44,12 @@ def print_summary(s):
         print(timing_counts(t))
     for e in s.get('fault_effects') or []:
         print(f'link faults: {e}')
-    if s.get('overload_at') is not None:
+    lim = s.get('force_limit')
+    if s.get('overload_at') is not None and lim:
+        print(f'FORCE LIMIT at problem time {s["overload_at"]:.6g} s: measured force '
+              f'{lim["force"]:.4g} beyond the rig\'s limit {lim["limit"]:g} (the interlock '
+              'stopped the run)')
+    elif s.get('overload_at') is not None:
         print(f'OVERLOAD at problem time {s["overload_at"]:.6g} s')
 
 
