@@ -9,6 +9,7 @@ and no mismatch.  The wall run checks the path a user takes with a record file a
 signal's values at the instants the computer sampled.
 """
 
+from lockstep import assert_equals_reference
 import numpy as np
 import pytest
 
@@ -47,10 +48,7 @@ def test_lockstep_excited_run_equals_the_reference(tmp_path, excite):
     assert rec.config == run and rec.config.loop.excitation == loop.excitation
     out = rec.output
     nj = out['j'].size
-    ref = simulate(loop, nj)
-    cols = [out[k] for k in loop.model.states] + [out['m'], out['y']]
-    for ours, theirs in zip(cols, list(ref.x.T) + [ref.m, ref.y]):
-        assert np.max(np.abs(ours - theirs)) <= 1e-9 * np.max(np.abs(theirs))
+    ref = assert_equals_reference(out, loop)
     free = simulate(loop.replace(excitation=None), nj)
     assert np.max(np.abs(ref.x[:, 0] - free.x[:, 0])) > 1e-2 * np.max(np.abs(free.x[:, 0]))
     ex = rec.excitation

@@ -11,6 +11,7 @@ as an overload at the sample the reference simulation stops at.
 
 import json
 
+from lockstep import assert_equals_reference
 import numpy as np
 import pytest
 
@@ -31,12 +32,8 @@ def test_a_lockstep_run_through_the_benchmark_rig_equals_the_reference(tmp_path,
     loop = rec.config.loop
     assert loop.rig is not None and loop.rig.seed == 4 and loop.rig.bits == 18
     o = rec.output
-    n = o['j'].size
-    ref = simulate(loop, n)
-    cols = [o[k] for k in loop.model.states] + [o['m'], o['y']]
-    for ours, theirs in zip(cols, list(ref.x.T) + [ref.m, ref.y]):
-        assert np.max(np.abs(ours - theirs)) <= 1e-9 * np.max(np.abs(theirs))
-    bare = simulate(loop.replace(rig=None), n)
+    ref = assert_equals_reference(o, loop)
+    bare = simulate(loop.replace(rig=None), o['j'].size)
     assert np.max(np.abs(bare.y - ref.y)) > 0.1 * np.max(np.abs(ref.y))   # it saturated
     volts = o['y'] * 1000.0                                   # 1 V per mm
     q = 2.0 ** -18
