@@ -34,15 +34,19 @@ def floor(period, seconds=3.0):
             'over_T': int(np.sum(late > period)), 'n': int(late.size), 'rt': rt}
 
 
-def loop_run(tmp, t_wall, seconds, release, guard='', every=1):
-    """One wall run at ``t_wall`` seconds per sample; its timing and integrity."""
-    ma = -(2 * math.pi / (20 * t_wall)) ** 2          # 20 samples per cycle, time scale 1
+def loop_run(tmp, t_wall, seconds, release, guard='', every=1, spc=20, **launch):
+    """
+    One wall run at ``t_wall`` s per sample, ``spc`` samples per cycle; timing, integrity.
+
+    ``launch`` are :class:`~hybrid_tools.launch.LaunchOptions` fields.
+    """
+    ma = -(2 * math.pi / (spc * t_wall)) ** 2          # time scale 1
     loop = LoopConfig(mq=-math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=1.0,
                       compensator='delay')
-    run = RunConfig(loop=loop, clock='wall', cycles=seconds / (20 * t_wall), fine_steps=2,
+    run = RunConfig(loop=loop, clock='wall', cycles=seconds / (spc * t_wall), fine_steps=2,
                     release=release, guard=guard, guard_every=every)
     path = os.path.join(tmp, f'w{t_wall * 1e3:g}{release}{guard}.mcap')
-    s = run_loop(run, path, verify=False, force=True)
+    s = run_loop(run, path, verify=False, force=True, **launch)
     rec = read_recording(path)
     tm = timing(rec)
     plant, _ = final_reports(rec)
@@ -53,7 +57,7 @@ def loop_run(tmp, t_wall, seconds, release, guard='', every=1):
            'missed': tm.get('missed', 0), 'stale': tm.get('stale', 0),
            'late': (plant or {}).get('late_outputs'),
            'states': rec.counts.get(tp.STATE, 0), 'expected': run.n_states,
-           'lost': tm['lost']}
+           'lost': tm['lost'], 'recorded': sum(rec.counts.values())}
     if guard:
         g = guard_final(rec)
         out['guard'] = (g['compute_p50'] / t_wall, g['compute_p99'] / t_wall, g['reports'],

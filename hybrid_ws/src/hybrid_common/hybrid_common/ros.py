@@ -81,6 +81,12 @@ NODE_PARAMETERS = {
     'force': Param('force', 'bool', False, text='recorder: replace an existing output file'),
     'flush_period': Param('flush_period', 'float', 0.5, 0.01, 60.0,
                           text='recorder: seconds between chunk flushes'),
+    'live': Param('live', 'str', '',
+                  text='recorder: HOST:PORT where it serves what it records to Foxglove or '
+                       "Lichtblick ('' for none)"),
+    'live_wait': Param('live_wait', 'float', 0.0, 0.0, 30.0,
+                       text='recorder: seconds the run waits for a live viewer to subscribe '
+                            'before it starts (0: it does not wait)'),
 }
 
 

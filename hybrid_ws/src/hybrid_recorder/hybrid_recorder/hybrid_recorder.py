@@ -28,8 +28,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from hybrid_common import topics as tp
 from hybrid_common.cdr import (CdrError, decode_clock, decode_joint_state, decode_string,
                                JointStateEncoder, PositionReader)
-from hybrid_common.exits import EXIT_DONE, EXIT_FAILED
+from hybrid_common.exits import EXIT_BAD_PARAM, EXIT_DONE, EXIT_FAILED
 from hybrid_common.files import finalize, open_partial, OutputError, partial_path
+from hybrid_common.live import LiveError, LiveServer, parse_address
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (declare_node_parameters, declare_run_config, LATCHED_QOS, LoopNode,
                                pack, run_node, TOPIC_QOS)
@@ -70,8 +71,13 @@ class HybridRecorderNode(LoopNode):
         self.seq_at = {topic: fields.index('seq') for topic, fields in layouts.items()}
         self.state_layout = layouts[tp.STATE]
         self.bad_blocks = 0
-        self.path, self.force, self.flush_period = declare_node_parameters(
-            self, 'output', 'force', 'flush_period')
+        self.path, self.force, self.flush_period, live, live_wait = declare_node_parameters(
+            self, 'output', 'force', 'flush_period', 'live', 'live_wait')
+        self.live = None
+        if live:                # listening first: a port taken since the check is one line
+            host, port = parse_address(live)
+            self.live = LiveServer(host, port, name=f'hybrid run {os.path.basename(self.path)}',
+                                   wait=live_wait)
         if not self.path:
             raise ConfigError('parameter output (the MCAP file) must be given')
         if not self.path.endswith('.mcap'):
@@ -110,6 +116,9 @@ class HybridRecorderNode(LoopNode):
                 self.sub_specs[topic] = (_MSG[typ], topic, self._make_cb(topic),
                                          TOPIC_QOS[topic])
             self.subs[topic] = self.create_subscription(*self.sub_specs[topic], raw=True)
+        if self.live is not None:   # the same channels, schemas and bytes, to Foxglove viewers
+            for topic in self.topics:
+                self.live.add_channel(topic, tp.TYPES[topic], full_definition(tp.TYPES[topic]))
         self.pub_ready = self.create_publisher(Bool, tp.READY, LATCHED_QOS)
         self.pub_ack = self.create_publisher(JointState, tp.ACK, LATCHED_QOS)
         self.acked = None
@@ -192,6 +201,8 @@ class HybridRecorderNode(LoopNode):
             self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
             raise WriteFailed() from None
         self.counts[topic] += 1
+        if self.live is not None:
+            self.live.log(topic, data, now)         # never blocks: a slow viewer drops
 
     def _new_seq(self, topic, seq):
         """Tell whether ``seq`` is new on ``topic`` (counting a gap before it); else a repeat."""
@@ -252,6 +263,8 @@ class HybridRecorderNode(LoopNode):
             need.update({tp.GUARD_STATUS: 1, tp.STATUS: 3, tp.DIAGNOSTICS: 3})
         if self.run.loop.excited:
             need[tp.EXCITATION] = 1
+        if self.live is not None and not self.live.viewer_or_timeout():
+            return                  # the run starts once a viewer watches (or live_wait passed)
         if all(self.subs[t].get_publisher_count() >= n for t, n in need.items()):
             self.ready = True
             self.pub_ready.publish(Bool(data=True))
@@ -336,6 +349,8 @@ class HybridRecorderNode(LoopNode):
             print(f'{tp.RECORDER}: error: {self.failed} (what was written is in {where})',
                   file=sys.stderr)
             code = EXIT_FAILED
+        if self.live is not None:
+            self.live.close()
         report = {'output': where, 'messages': self.counts, 'duplicates': self.duplicates,
                   'gaps': self.gaps}
         if self.bad_blocks:
@@ -353,7 +368,7 @@ def main(args=None):
     # the recorder ends itself once the run's final reports are in (exited_alone: status 0);
     # a return of spin() before that is a signal, and the file is complete either way
     return run_node(tp.RECORDER, HybridRecorderNode, args, finish=_finish,
-                    errors={WriteFailed: EXIT_FAILED})
+                    errors={WriteFailed: EXIT_FAILED, LiveError: EXIT_BAD_PARAM})
 
 
 if __name__ == '__main__':

@@ -63,7 +63,8 @@ def remaps(run, name):
     return out
 
 
-def write_params(path, run, run_id, output, progress_dir=None, force=False):
+def write_params(path, run, run_id, output, progress_dir=None, force=False, live='',
+                 live_wait=0.0):
     """Write the one parameters file every node of the run reads (YAML, wildcard node)."""
     d = run.to_dict()
     lines = ['/**:', '  ros__parameters:']
@@ -72,6 +73,8 @@ def write_params(path, run, run_id, output, progress_dir=None, force=False):
     lines.append(f'    run_id: {json.dumps(run_id, ensure_ascii=False)}')
     lines.append(f'    output: {json.dumps(output, ensure_ascii=False)}')
     lines.append(f'    force: {"true" if force else "false"}')
+    lines.append(f'    live: {json.dumps(live, ensure_ascii=False)}')
+    lines.append(f'    live_wait: {float(live_wait)!r}')
     for node, _ in nodes_for(run):
         sect = []
         if progress_dir:
@@ -110,6 +113,11 @@ class LaunchOptions:
     pool : LoopPool, optional
         Run on the pool's reused processes and its domain (``domain`` is then ignored) instead
         of starting new ones; runs across network namespaces always start their own.
+    live : str
+        ``HOST:PORT`` where the recorder serves the run's messages to Foxglove or Lichtblick
+        as it records them (:mod:`hybrid_common.live`); '' for none.  Fresh processes only.
+    live_wait : float
+        Seconds the run waits for a live viewer to subscribe before it starts.
 
     """
 
@@ -121,6 +129,8 @@ class LaunchOptions:
     verify: bool = True
     fast_repair: bool = True
     pool: object = None
+    live: str = ''
+    live_wait: float = 0.0
 
 
 @dataclass
@@ -162,6 +172,8 @@ def run_loop(run: RunConfig, out, options=None, **kw):
     opts = options if options is not None else LaunchOptions(**kw)
     if run.hosts == 'netns' and opts.pool is not None:
         opts = dataclasses.replace(opts, pool=None)   # namespaces always start their own
+    if opts.live and opts.pool is not None:
+        opts = dataclasses.replace(opts, pool=None)   # the live server is a fresh recorder's
     out = os.path.abspath(out)
     check_output(out, opts.force)
     tmp = private_folder('run')
@@ -169,7 +181,7 @@ def run_loop(run: RunConfig, out, options=None, **kw):
                       logs=_Logs(opts.log_dir or tmp, out, kept=opts.log_dir is not None),
                       t_start=time.monotonic())
     write_params(files.params, run, os.path.basename(out), out, progress_dir=tmp,
-                 force=opts.force)
+                 force=opts.force, live=opts.live, live_wait=opts.live_wait)
     old_term = None
     if threading.current_thread() is threading.main_thread():
         old_term = signal.signal(signal.SIGTERM, _term_as_interrupt)

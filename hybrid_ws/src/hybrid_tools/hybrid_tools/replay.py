@@ -1,5 +1,5 @@
 """
-Republish a recording onto ROS so that live tools can watch a past run.
+Republish a recording onto ROS, or serve it to Foxglove, so that live tools can watch a past run.
 
 Only messages whose chunk passed its CRC are published (the same reading as ``analyze``);
 every publisher waits until each matched subscriber has acknowledged everything before the
@@ -15,7 +15,7 @@ from hybrid_common.cdr import CdrError, decode_joint_state
 from .errors import ToolError
 from .recording import read_recording, scan_messages
 
-__all__ = ['replay', 'ReplayIncomplete']
+__all__ = ['replay', 'ReplayIncomplete', 'serve_recording']
 
 
 class ReplayIncomplete(ToolError):
@@ -106,5 +106,55 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0, ack_timeout=30.0):
     if rec.truncated or rec.damage or rec.index_damaged:
         # a file cut inside its summary has every message, but it is a cut file all the same
         raise ReplayIncomplete(f'replayed the {n} sound messages of {path}; the file is damaged: '
+                               + '; '.join(rec.damage or rec.problems))
+    return n
+
+
+def serve_recording(path, host, port, rate=1.0, wait_viewer=0.0, linger=1.0, on_ready=None):
+    """
+    Serve every sound recorded message to Foxglove viewers, paced by receipt times / ``rate``.
+
+    No ROS is involved: the channels are the recording's (topic, ``ros2msg`` schema, CDR
+    bytes, each message's log time).  The first message waits up to ``wait_viewer`` s for a
+    viewer to subscribe; after the last the server stays up ``linger`` s.  ``on_ready(port)``
+    is called once the server listens.  Returns the number of messages served.
+
+    Raises
+    ------
+    RecordingError
+        The file is not a recording of this project.
+    hybrid_common.live.LiveError
+        The address cannot be listened on.
+    ReplayIncomplete
+        The file is damaged or cut: what was sound has been served.
+
+    """
+    from hybrid_common.live import LiveServer
+    scan = scan_messages(path)
+    rec = read_recording(path, scan=scan)
+    msgs = sorted((m for m in scan.messages if m.schema is not None), key=lambda m: m.log_time)
+    server = LiveServer(host, port, name=f'hybrid replay {path}')
+    n = 0
+    try:
+        for m in msgs:
+            server.add_channel(m.topic, m.schema.name, m.schema.data)
+        if on_ready is not None:
+            on_ready(server.port)
+        if wait_viewer:
+            server.wait_for_viewer(wait_viewer)
+            time.sleep(0.2)                  # its other subscriptions follow the first
+        w_first = time.monotonic()
+        t_first = msgs[0].log_time if msgs else 0
+        for m in msgs:
+            delay = w_first + (m.log_time - t_first) * 1e-9 / rate - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            server.log(m.topic, m.data, m.log_time)
+            n += 1
+        time.sleep(linger)
+    finally:
+        server.close()
+    if rec.truncated or rec.damage or rec.index_damaged:
+        raise ReplayIncomplete(f'served the {n} sound messages of {path}; the file is damaged: '
                                + '; '.join(rec.damage or rec.problems))
     return n

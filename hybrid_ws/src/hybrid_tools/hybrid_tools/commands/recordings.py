@@ -5,6 +5,7 @@ import math
 
 from hybrid_common.exits import EXIT_FAILED
 from hybrid_common.files import OutputError
+from hybrid_common.live import check_free, DEFAULT_HOST, DEFAULT_PORT, LiveError, parse_address
 from hybrid_common.topics import DOMAIN_RANGE
 import numpy as np
 
@@ -13,7 +14,7 @@ from ..args import check_png
 from ..errors import ToolError, UsageError
 from ..figures import run_figure
 from ..recording import read_recording
-from ..replay import replay
+from ..replay import replay, serve_recording
 
 __all__ = ['register']
 
@@ -164,6 +165,22 @@ def cmd_replay(args):
     lo, hi = DOMAIN_RANGE
     if args.domain is not None and not lo <= args.domain <= hi:
         raise UsageError(f'--domain must be a ROS domain id {lo}..{hi}, got {args.domain}')
+    if args.live is not None:
+        try:
+            host, port = parse_address(args.live)
+            check_free(host, port)
+        except LiveError as e:
+            raise UsageError(str(e)) from None
+        if args.domain is not None:
+            raise UsageError('--domain is for the ROS replay; --live serves without ROS')
+
+        def ready(p):
+            print(f'serving {args.file} to Foxglove or Lichtblick at ws://{host}:{p} '
+                  f'(waiting up to {args.wait:g} s for a viewer)', flush=True)
+        n = serve_recording(args.file, host, port, rate=args.rate, wait_viewer=args.wait,
+                            on_ready=ready)
+        print(f'served {n} messages from {args.file}')
+        return 0
     n = replay(args.file, rate=args.rate, domain=args.domain, wait_subscribers=args.wait)
     print(f'replayed {n} messages from {args.file}')
     return 0
@@ -183,7 +200,12 @@ def register(sub):
                    help='speed factor against the recording (default 1)')
     p.add_argument('--domain', type=int, default=None, help='ROS domain (default: ROS_DOMAIN_ID)')
     p.add_argument('--wait', type=float, default=2.0,
-                   help='seconds to wait for a subscriber before the first message (default 2)')
+                   help='seconds to wait for a subscriber (with --live: a viewer) before the '
+                        'first message (default 2)')
+    p.add_argument('--live', metavar='[HOST:]PORT', nargs='?', default=None,
+                   const=f'{DEFAULT_HOST}:{DEFAULT_PORT}',
+                   help='serve the recording to Foxglove or Lichtblick over WebSocket instead '
+                        f'of publishing it on ROS (default {DEFAULT_HOST}:{DEFAULT_PORT})')
     p.set_defaults(func=cmd_replay)
 
 

@@ -1,10 +1,12 @@
 """Distributed-run commands: ``run``, ``sweep`` (a grid of runs), ``ensemble``, ``params``."""
 
 import json
+import math
 import os
 
 from compensators import ConfigError
 from hybrid_common.files import check_output, OutputError, write_text
+from hybrid_common.live import check_free, DEFAULT_HOST, DEFAULT_PORT, LiveError, parse_address
 
 from ..analysis import timing_counts
 from ..args import (add_campaign_options, add_grid_options, add_loop_options, add_run_options,
@@ -57,8 +59,22 @@ def cmd_run(args):
     """Run the distributed loop once and print its summary."""
     run = run_config_from_args(args)
     check_recording_out(args.out, force=args.force)
+    live = ''
+    if args.live is not None:
+        try:
+            host, port = parse_address(args.live)
+            check_free(host, port)            # before anything starts
+        except LiveError as e:
+            raise UsageError(str(e)) from None
+        if not (math.isfinite(args.live_wait) and 0 <= args.live_wait <= 30):
+            raise UsageError(f'--live-wait must be 0..30 s (the nodes wait 60 s for each '
+                             f'other at start), got {args.live_wait!r}')
+        live = f'{host}:{port}'
+        print(f'live view: ws://{live} (open it in Foxglove or Lichtblick; the layout is '
+              'docs/foxglove-layout.json)', flush=True)
     try:
-        s = run_loop(run, args.out, force=args.force, stall_timeout=stall_timeout(args))
+        s = run_loop(run, args.out, force=args.force, stall_timeout=stall_timeout(args),
+                     live=live, live_wait=args.live_wait)
     except OutputError as e:
         raise UsageError(f'--out: {e}') from None
     s.pop('recording', None)
@@ -223,6 +239,14 @@ def register(sub):
     add_loop_options(p)
     add_run_options(p)
     p.add_argument('--out', required=True, help='MCAP file to write, e.g. runs/case3.mcap')
+    p.add_argument('--live', metavar='[HOST:]PORT', nargs='?', default=None,
+                   const=f'{DEFAULT_HOST}:{DEFAULT_PORT}',
+                   help='serve the run to Foxglove or Lichtblick as it is recorded (default '
+                        f'{DEFAULT_HOST}:{DEFAULT_PORT}; another host exposes the run to that '
+                        'network: anyone who reaches it can watch)')
+    p.add_argument('--live-wait', type=float, default=0.0, metavar='S',
+                   help='with --live: start the run once a viewer subscribes, or after S '
+                        'seconds (default 0: at once)')
     p.set_defaults(func=cmd_run)
     p = sub.add_parser('sweep', help='distributed runs over a grid of samples per cycle')
     add_grid_options(p)
