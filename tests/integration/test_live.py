@@ -79,6 +79,10 @@ def test_a_viewer_of_a_live_run_gets_every_recorded_message(tmp_path, cli):
     _check_channels(channels, str(live))
     rec = _recorded(str(live))
     assert len(rec) > 400 and sorted(got) == rec
+    # every series of the layout whose topic this run has draws (it has no guard)
+    from hybrid_tools.layout import layout_preview
+    png = tmp_path / 'layout.png'
+    assert layout_preview(read_recording(str(live)), str(png)) == 6 and png.stat().st_size
     # the loop it ran is the one without a viewer, to the bit (all but the receipt times)
     plain = tmp_path / 'plain.mcap'
     q = cli(*RUN, '--out', str(plain), timeout=120)
