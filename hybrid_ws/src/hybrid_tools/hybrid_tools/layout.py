@@ -119,7 +119,11 @@ def layout_preview(rec, path, layout=None):
             name = fields[topic][int(index.rstrip(']'))]
             ax.plot(d[_TIME[topic]], d[name], color=p['color'], lw=0.9, label=p['label'])
             drawn += 1
-        ax.legend(fontsize=7, loc='upper left')
+        if ax.lines:
+            ax.legend(fontsize=7, loc='upper left')
+        else:
+            ax.text(0.5, 0.5, '(not in this recording)', ha='center', va='center',
+                    transform=ax.transAxes, fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel('problem time (s)')
     fig.suptitle('docs/foxglove-layout.json, its panels drawn from a recording '
