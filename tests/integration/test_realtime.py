@@ -23,6 +23,12 @@ import pytest
 #: samples of extra delay (largest |z| 0.9976, ``roots``), so what is tested is the transport
 #: and the latching at these rates, not how long the machine can keep up
 SAMPLES_PER_CYCLE = 200
+#: plant steps per 2 ms sample: one.  At two (1 kHz) the plant process alone took 80-86 % of a
+#: core at real-time priority, the four processes of a guarded run about 190 % of the two
+#: cores, and any other load (the unit tier in another run) ended runs in overload; what these
+#: tests check, the transport, the latch and the guard's verdicts, does not need the finer
+#: steps (scripts/bench_realtime measures the finer ones)
+FINE_2MS = 1
 
 
 def _fast_loop(t_wall):
@@ -38,7 +44,7 @@ def _cycles(seconds, t_wall):
 @pytest.mark.usefixtures('nodes')
 def test_a_2ms_wall_run_keeps_every_message_and_latches_on_time(tmp_path):
     loop = _fast_loop(0.002)
-    run = RunConfig(loop=loop, clock='wall', cycles=_cycles(5.0, 0.002), fine_steps=2,
+    run = RunConfig(loop=loop, clock='wall', cycles=_cycles(5.0, 0.002), fine_steps=FINE_2MS,
                     release='latched')
     s = run_loop(run, str(tmp_path / 'w.mcap'), verify=False)   # missed frames are counted
     rec = read_recording(s['file'])
@@ -86,7 +92,7 @@ def test_a_1ms_latched_run_reaches_its_end_with_its_lateness_counted(tmp_path):
 @pytest.mark.usefixtures('nodes')
 def test_a_2ms_guard_judging_every_fifth_sample_keeps_up(tmp_path):
     loop = _fast_loop(0.002)
-    run = RunConfig(loop=loop, clock='wall', cycles=_cycles(3.0, 0.002), fine_steps=2,
+    run = RunConfig(loop=loop, clock='wall', cycles=_cycles(3.0, 0.002), fine_steps=FINE_2MS,
                     release='latched', guard='warn', guard_every=5)
     s = run_loop(run, str(tmp_path / 'g.mcap'), verify=False)
     rec = read_recording(s['file'])
