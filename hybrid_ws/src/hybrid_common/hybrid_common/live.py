@@ -19,12 +19,14 @@ import threading
 import time
 
 __all__ = ['BACKLOG', 'CLOSE_TIMEOUT', 'DEFAULT_HOST', 'DEFAULT_PORT', 'check_free',
-           'LiveError', 'LiveServer', 'parse_address']
+           'LiveError', 'LiveServer', 'MAX_WAIT', 'parse_address', 'servable']
 
 DEFAULT_HOST = '127.0.0.1'
 DEFAULT_PORT = 8765
 #: messages queued per viewer before the oldest is dropped (about 2 s of a 1 kHz run's topics)
 BACKLOG = 8192
+#: the longest a run waits for a viewer before it starts (the nodes wait 60 s for each other)
+MAX_WAIT = 30.0
 #: seconds :meth:`LiveServer.close` waits for the viewers to take what is queued for them
 CLOSE_TIMEOUT = 1.0
 
@@ -67,6 +69,13 @@ def check_free(host, port):
         raise LiveError(f'--live {host}:{port}: cannot listen there ({why})') from None
     finally:
         s.close()
+
+
+def servable(text):
+    """Return (host, port) of ``[HOST:]PORT`` once it is known free to listen on."""
+    host, port = parse_address(text)
+    check_free(host, port)
+    return host, port
 
 
 def _listener():

@@ -20,6 +20,7 @@ from sensor_msgs.msg import JointState
 
 from . import exits
 from . import topics as tp
+from .live import MAX_WAIT
 
 #: loop topics: reliable, deep queue; transient local, so that a peer that lost its match
 #: (a process stopped past the DDS lease) gets the recent history again when it rematches
@@ -84,7 +85,7 @@ NODE_PARAMETERS = {
     'live': Param('live', 'str', '',
                   text='recorder: HOST:PORT where it serves what it records to Foxglove or '
                        "Lichtblick ('' for none)"),
-    'live_wait': Param('live_wait', 'float', 0.0, 0.0, 30.0,
+    'live_wait': Param('live_wait', 'float', 0.0, 0.0, MAX_WAIT,
                        text='recorder: seconds the run waits for a live viewer to subscribe '
                             'before it starts (0: it does not wait)'),
 }

@@ -103,8 +103,11 @@ class HybridRecorderNode(LoopNode):
         self.status_seen = set()
         for topic in self.topics:
             typ = tp.TYPES[topic]
+            definition = full_definition(typ)
             sid = self.writer.register_schema(name=typ, encoding='ros2msg',
-                                              data=full_definition(typ).encode())
+                                              data=definition.encode())
+            if self.live is not None:   # the same channels, schemas and bytes, to viewers
+                self.live.add_channel(topic, typ, definition)
             self.channels[topic] = self.writer.register_channel(
                 topic=topic, message_encoding='cdr', schema_id=sid,
                 metadata={'offered_qos_profiles': qos_yaml(TOPIC_QOS[topic])})
@@ -116,9 +119,6 @@ class HybridRecorderNode(LoopNode):
                 self.sub_specs[topic] = (_MSG[typ], topic, self._make_cb(topic),
                                          TOPIC_QOS[topic])
             self.subs[topic] = self.create_subscription(*self.sub_specs[topic], raw=True)
-        if self.live is not None:   # the same channels, schemas and bytes, to Foxglove viewers
-            for topic in self.topics:
-                self.live.add_channel(topic, tp.TYPES[topic], full_definition(tp.TYPES[topic]))
         self.pub_ready = self.create_publisher(Bool, tp.READY, LATCHED_QOS)
         self.pub_ack = self.create_publisher(JointState, tp.ACK, LATCHED_QOS)
         self.acked = None

@@ -5,7 +5,7 @@ import math
 
 from hybrid_common.exits import EXIT_FAILED
 from hybrid_common.files import OutputError
-from hybrid_common.live import check_free, DEFAULT_HOST, DEFAULT_PORT, LiveError, parse_address
+from hybrid_common.live import DEFAULT_HOST, DEFAULT_PORT, LiveError, servable
 from hybrid_common.topics import DOMAIN_RANGE
 import numpy as np
 
@@ -167,8 +167,7 @@ def cmd_replay(args):
         raise UsageError(f'--domain must be a ROS domain id {lo}..{hi}, got {args.domain}')
     if args.live is not None:
         try:
-            host, port = parse_address(args.live)
-            check_free(host, port)
+            host, port = servable(args.live)
         except LiveError as e:
             raise UsageError(str(e)) from None
         if args.domain is not None:

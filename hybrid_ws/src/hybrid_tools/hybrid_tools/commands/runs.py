@@ -6,7 +6,7 @@ import os
 
 from compensators import ConfigError
 from hybrid_common.files import check_output, OutputError, write_text
-from hybrid_common.live import check_free, DEFAULT_HOST, DEFAULT_PORT, LiveError, parse_address
+from hybrid_common.live import DEFAULT_HOST, DEFAULT_PORT, LiveError, MAX_WAIT, servable
 
 from ..analysis import timing_counts
 from ..args import (add_campaign_options, add_grid_options, add_loop_options, add_run_options,
@@ -62,13 +62,12 @@ def cmd_run(args):
     live = ''
     if args.live is not None:
         try:
-            host, port = parse_address(args.live)
-            check_free(host, port)            # before anything starts
+            host, port = servable(args.live)  # before anything starts
         except LiveError as e:
             raise UsageError(str(e)) from None
-        if not (math.isfinite(args.live_wait) and 0 <= args.live_wait <= 30):
-            raise UsageError(f'--live-wait must be 0..30 s (the nodes wait 60 s for each '
-                             f'other at start), got {args.live_wait!r}')
+        if not (math.isfinite(args.live_wait) and 0 <= args.live_wait <= MAX_WAIT):
+            raise UsageError(f'--live-wait must be 0..{MAX_WAIT:g} s (the nodes wait 60 s for '
+                             f'each other at start), got {args.live_wait!r}')
         live = f'{host}:{port}'
         print(f'live view: ws://{live} (open it in Foxglove or Lichtblick; the layout is '
               'docs/foxglove-layout.json)', flush=True)
