@@ -9,6 +9,12 @@ starts a process without saying so fails in every tier instead of slipping into 
 ``./scripts/test --fast`` runs ``-m "not process"``.  The markers cannot be written by hand
 (collection stops with the fixture to request instead); ``tests/unit/`` holds exactly the tests
 that start no process (the fast tier), ``tests/integration/`` the others.
+
+A test that runs a loop on the wall clock requests ``wall_clock`` (marker ``wall``): ``scripts/test``
+runs every other test first, two at a time (a lockstep run is exact under any load, so they share the
+cores), then the ``wall`` tests one at a time on a machine the suite leaves quiet.  A wall-clock
+run in a test without it (started in the test's process, or ``--clock wall`` given to the ``cli``
+fixture) fails, so a timing test cannot slip into the parallel phase.
 """
 
 import _posixsubprocess
@@ -29,12 +35,23 @@ GRANTS = {
     'nodes': ('process', 'integration'),
     'netns_root': ('process', 'integration', 'netns'),
     'dask_cluster': ('process', 'cluster'),
+    'wall_clock': ('process', 'integration', 'wall'),
 }
 TIER_MARKERS = frozenset(m for marks in GRANTS.values() for m in marks)
 
 
 class ProcessNotGranted(RuntimeError):
     """A test started a child process without a fixture of :data:`GRANTS`."""
+
+
+class WallClockNotGranted(RuntimeError):
+    """A test built a wall-clock run without requesting ``wall_clock``."""
+
+
+def _wall_refused(what):
+    return WallClockNotGranted(
+        f'this test runs a loop on the wall clock ({what}) but does not request the wall_clock '
+        'fixture (tests/conftest.py): request it so the test runs alone, not beside another')
 
 
 class _Tiers:
@@ -49,7 +66,22 @@ class _Tiers:
 
     def __init__(self):
         self.allowed = 'all'        # collection and session set-up may start what they like
+        self.wall = True            # whether a wall-clock run may be built now
         self.real = {}
+
+    def install_wall_check(self):
+        """Make a wall-clock run fail in a test that did not request ``wall_clock``."""
+        try:
+            from hybrid_tools import launch
+        except ImportError:         # the workspace is not built: the tests say so themselves
+            return
+        real = launch.write_params      # every run's parameters file, in a pool too
+
+        def write_params(path, run, *args, **kw):
+            if run.clock == 'wall' and not self.wall:
+                raise _wall_refused("a run with clock='wall'")
+            return real(path, run, *args, **kw)
+        launch.write_params = write_params
 
     def install(self):
         for owner, attr, name in ((_posixsubprocess, 'fork_exec', 'fork_exec'),
@@ -76,6 +108,7 @@ class _Tiers:
 
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(self, item, nextitem):
+        self.wall = item.get_closest_marker('wall') is not None
         if item.get_closest_marker('process') is not None:
             self.allowed = 'all'
         elif item.get_closest_marker('linter') is not None:
@@ -86,6 +119,7 @@ class _Tiers:
             yield
         finally:
             self.allowed = 'all'
+            self.wall = True
 
 
 def pytest_configure(config):
@@ -96,6 +130,7 @@ def pytest_configure(config):
         pass
     tiers = _Tiers()
     tiers.install()
+    tiers.install_wall_check()
     config.pluginmanager.register(tiers, 'hybrid-test-tiers')
 
 
@@ -154,6 +189,12 @@ def spawn():
     return subprocess
 
 
+def _says_wall(args):
+    """Tell whether command-line ``args`` ask for a wall-clock run (``--clock wall``)."""
+    return any(a == '--clock=wall' or (a == '--clock' and b == 'wall')
+               for a, b in zip(args, list(args[1:]) + ['']))
+
+
 #: commands that start node processes (or publish over DDS) when their input is good
 NODE_COMMANDS = frozenset({'run', 'sweep', 'scenario', 'replay'})
 
@@ -172,6 +213,8 @@ def cli(spawn, request):
         if starts_nodes and request.node.get_closest_marker('integration') is None:
             raise ProcessNotGranted(f'hybrid {args[0]} starts node processes: request the '
                                     '"nodes" fixture as well')
+        if _says_wall(args) and request.node.get_closest_marker('wall') is None:
+            raise _wall_refused(' '.join(args)[:80])
         return run_hybrid(*args, **kw)
     return run
 
@@ -190,6 +233,12 @@ def netns_root(nodes):
         pytest.skip('network namespaces need root')
     if shutil.which('ip') is None:
         pytest.skip('iproute2 (ip) is not installed')
+    return subprocess
+
+
+@pytest.fixture(scope='session')
+def wall_clock(nodes):
+    """Grant loops on the wall clock (run alone by ``scripts/test``); marks ``wall``."""
     return subprocess
 
 

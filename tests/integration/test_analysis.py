@@ -88,6 +88,7 @@ def test_every_compensator_identified_roots_match(tmp_path, comp, tau, n):
         assert np.min(np.abs(ident - p)) <= 1e-6 * max(1.0, abs(p))
 
 
+@pytest.mark.usefixtures('wall_clock')
 def test_wall_run_roots_agree_within_jitter_tolerance(tmp_path):
     # time-scaled wall run of case III, stable side (N = 20). Tolerance from the measured
     # jitter: |ds/dtau| * 3 sigma_tau + |ds/dT| * 3 sigma_T (finite differences of the
@@ -200,7 +201,7 @@ def test_analyze_bad_files(good_recording, tmp_path, kind):
 
 
 @pytest.fixture(scope='module')
-def wall_recording(tmp_path_factory):
+def wall_recording(tmp_path_factory, wall_clock):
     d = tmp_path_factory.mktemp('wrec')
     loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='delay')
     path = str(d / 'wall.mcap')
@@ -209,6 +210,7 @@ def wall_recording(tmp_path_factory):
 
 
 @pytest.mark.parametrize('which', ['lockstep', 'wall'])
+@pytest.mark.usefixtures('wall_clock')
 def test_replay_republishes(good_recording, wall_recording, which, monkeypatch):
     rec_path = good_recording if which == 'lockstep' else wall_recording
     import rclpy
@@ -275,6 +277,7 @@ def _same_reading(a, b):
 
 
 @pytest.mark.parametrize('which', ['lockstep', 'wall'])
+@pytest.mark.usefixtures('wall_clock')
 def test_batched_reading_is_the_one_by_one_reading(good_recording, wall_recording, which,
                                                    monkeypatch):
     # lockstep: the recorder's own encoding of the block rows; wall: the middleware's bytes

@@ -90,6 +90,7 @@ def test_overload_stops_cleanly(tmp_path):
     check_matches_reference(rec, run.loop)
 
 
+@pytest.mark.usefixtures('wall_clock')
 def test_wall_run_measures_timing(tmp_path):
     # time scale 1 (T = 0.31 s of wall time): this 2-core machine stalls whole for up to
     # 0.2 s now and then, which at a shorter period is a missed frame (an incomplete run)
@@ -144,6 +145,7 @@ def test_recording_is_a_ros2_mcap(tmp_path):
 @pytest.mark.parametrize('name,sig', [
     (tp.RECORDER, signal.SIGINT), (tp.RECORDER, signal.SIGTERM), (tp.RECORDER, signal.SIGKILL),
     (tp.COMPUTER, signal.SIGKILL), (tp.PLANT, signal.SIGKILL), (tp.COMPUTER, signal.SIGTERM)])
+@pytest.mark.usefixtures('wall_clock')
 def test_kill_a_node(tmp_path, name, sig):
     # a wall-clock run of ~12 s, one process signalled once 40 states are on disk (not at a
     # fixed time: under load the recorder may not have recorded one state 4 s in)
@@ -166,6 +168,7 @@ def test_kill_a_node(tmp_path, name, sig):
         assert not rec.truncated                    # the recorder was stopped cleanly
 
 
+@pytest.mark.usefixtures('wall_clock')
 def test_sigint_to_hybrid_run_leaves_complete_file_and_no_orphans(tmp_path):
     path = tmp_path / 'i.mcap'
     p = subprocess.Popen([sys.executable, '-m', 'hybrid_tools', 'run', '--mq', '-1', '-N', '20',

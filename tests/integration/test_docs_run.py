@@ -25,9 +25,22 @@ def _sh(command, cwd):
                           text=True, timeout=COMMAND_TIMEOUT, stdin=subprocess.DEVNULL)
 
 
+WALL_PAGES = docblocks.wall_clock_pages()
+
+
 @pytest.mark.usefixtures('nodes')
-@pytest.mark.parametrize('page', docblocks.PAGES)
+@pytest.mark.parametrize('page', [p for p in docblocks.PAGES if p not in WALL_PAGES])
 def test_the_commands_of_a_page_run_as_printed(tmp_path, page):
+    _run_page(tmp_path, page)
+
+
+@pytest.mark.usefixtures('wall_clock')
+@pytest.mark.parametrize('page', WALL_PAGES)
+def test_the_commands_of_a_page_with_wall_clock_runs_run_as_printed(tmp_path, page):
+    _run_page(tmp_path, page)
+
+
+def _run_page(tmp_path, page):
     steps, _ = docblocks.plan(page)
     if not any(s.kind == 'run' for s in steps):
         pytest.skip(f'{page} has no command to run')

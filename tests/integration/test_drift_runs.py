@@ -94,6 +94,7 @@ def test_drift_scenario_end_to_end(cli, tmp_path):
 
 
 @pytest.mark.usefixtures('nodes')
+@pytest.mark.usefixtures('wall_clock')
 def test_wall_run_delay_follows_the_schedule(tmp_path):
     loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear',
                            schedule='tau=0:1,8:1,16:2')

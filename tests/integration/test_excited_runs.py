@@ -63,6 +63,7 @@ def test_lockstep_excited_run_equals_the_reference(tmp_path, excite):
     assert res['error']['rms_x'] > 0
 
 
+@pytest.mark.usefixtures('wall_clock')
 def test_wall_run_with_a_record_samples_the_signal_where_it_sampled(tmp_path, cli):
     from hybrid_tools.recording import read_recording
     f = _record(tmp_path)

@@ -53,6 +53,7 @@ def test_helicopter_scenario_end_to_end(cli, tmp_path):
 
 
 @pytest.mark.usefixtures('nodes')
+@pytest.mark.usefixtures('wall_clock')
 def test_fallback_in_a_wall_run(tmp_path):
     # quadratic on M_Q = -1 at 16 samples/cycle is unstable from the start: the model's ALARM
     # comes with the first verdict, and the computer switches while the run goes on

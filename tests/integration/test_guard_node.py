@@ -49,6 +49,7 @@ def test_guarded_lockstep_helicopter_is_deterministic_and_matches_the_offline_gu
 
 
 @pytest.mark.usefixtures('nodes')
+@pytest.mark.usefixtures('wall_clock')
 def test_guarded_wall_run_at_a_safe_rate_raises_nothing(tmp_path):
     base = LoopConfig.make(-1.0, -1.0, samples_per_cycle=20, compensator='linear')
     loop = base.with_samples_per_cycle(1.5 * stability_limit(base).samples_per_cycle)
@@ -79,6 +80,7 @@ def test_stop_policy_ends_the_run_cleanly_at_the_first_alarm(tmp_path):
 
 
 @pytest.mark.usefixtures('nodes')
+@pytest.mark.usefixtures('wall_clock')
 def test_stop_policy_in_a_wall_run(tmp_path):
     # unstable from the start (quadratic at 16 samples/cycle on M_Q = -1): the model's ALARM
     # comes with the first sample, and the wall-clock run ends soon after, cleanly

@@ -105,6 +105,7 @@ def test_a_stopped_or_killed_run_leaves_no_namespace(tmp_path, sig):
 
 
 @pytest.mark.skipif(not HAVE_NFT, reason='nftables (nft) is not installed')
+@pytest.mark.usefixtures('wall_clock')
 def test_wall_run_across_hosts_with_loss_both_ways_completes(tmp_path):
     # the fast-repair profile (hybrid_common.dds) resends a lost sample within milliseconds
     run = _run(clock='wall', cycles=2.0, link='loss=5')
@@ -142,6 +143,7 @@ def test_wall_run_across_hosts_with_loss_both_ways_completes(tmp_path):
     assert abs(ident - s0) <= sens + 0.02 * abs(s0), (ident, s0, sens)
 
 
+@pytest.mark.usefixtures('wall_clock')
 def test_an_outage_mid_run_is_survived_and_counted(tmp_path):
     # down for about three periods (T = 0.52 s): at least two sample instants fall inside it,
     # and the later one's newest state is older than T/2 whatever the outage's phase against
@@ -191,6 +193,7 @@ def test_a_session_of_nodes_started_on_their_own_hosts(tmp_path):
     _matches_reference(rec, rec.config.loop)
 
 
+@pytest.mark.usefixtures('wall_clock')
 def test_added_delay_beyond_the_margin_destabilises_as_predicted(tmp_path):
     # linear prediction on M_Q = -1 at 20 samples/cycle: stable, with a delay margin of 1.58 T
     # (hybrid margin); the link emulator adds 2.5 T (wall time scale 2: T = 0.157 s of wall
@@ -217,6 +220,7 @@ def test_added_delay_beyond_the_margin_destabilises_as_predicted(tmp_path):
     assert small['identified']['spectral_radius'] < 1.0 < large['identified']['spectral_radius']
 
 
+@pytest.mark.usefixtures('wall_clock')
 def test_a_drifting_link_delay_moves_the_realised_delay(tmp_path):
     # the link's latency rises from none to one period (wall) over 6 s after its first
     # message: the realised delay of the outputs follows it, from tau to tau + T
@@ -237,6 +241,7 @@ def test_a_drifting_link_delay_moves_the_realised_delay(tmp_path):
 
 
 @pytest.mark.skipif(not HAVE_NFT, reason='nftables (nft) is not installed')
+@pytest.mark.usefixtures('wall_clock')
 def test_best_effort_loop_readers_under_loss(tmp_path):
     # the plant takes what arrives and never waits for a resend; the recorder still reads
     # every message reliably, so the recording is whole and says what the plant missed

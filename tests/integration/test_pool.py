@@ -129,6 +129,7 @@ def test_serve_ends_at_the_end_of_input_and_ignores_a_bad_line(tmp_path):
     assert p.returncode == 0 and 'not a request' in p.stderr
 
 
+@pytest.mark.usefixtures('wall_clock')
 def test_a_wall_run_leaves_no_real_time_thread_for_the_lockstep_run_after(fresh, tmp_path):
     # a wall-clock run makes the plant's and computer's threads real-time; the lockstep run
     # that follows on the same processes must find them ordinary again (its loop never sleeps)

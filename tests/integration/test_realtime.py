@@ -42,6 +42,7 @@ def _cycles(seconds, t_wall):
 
 
 @pytest.mark.usefixtures('nodes')
+@pytest.mark.usefixtures('wall_clock')
 def test_a_2ms_wall_run_keeps_every_message_and_latches_on_time(tmp_path):
     loop = _fast_loop(0.002)
     run = RunConfig(loop=loop, clock='wall', cycles=_cycles(5.0, 0.002), fine_steps=FINE_2MS,
@@ -71,6 +72,7 @@ def test_a_2ms_wall_run_keeps_every_message_and_latches_on_time(tmp_path):
 
 
 @pytest.mark.usefixtures('nodes')
+@pytest.mark.usefixtures('wall_clock')
 def test_a_1ms_latched_run_reaches_its_end_with_its_lateness_counted(tmp_path):
     # steps of 0.5 ms: the plant's ticker takes the outputs itself (POLL_BELOW)
     loop = _fast_loop(0.001)
@@ -90,6 +92,7 @@ def test_a_1ms_latched_run_reaches_its_end_with_its_lateness_counted(tmp_path):
 
 
 @pytest.mark.usefixtures('nodes')
+@pytest.mark.usefixtures('wall_clock')
 def test_a_2ms_guard_judging_every_fifth_sample_keeps_up(tmp_path):
     loop = _fast_loop(0.002)
     run = RunConfig(loop=loop, clock='wall', cycles=_cycles(3.0, 0.002), fine_steps=FINE_2MS,
@@ -109,6 +112,7 @@ def test_a_2ms_guard_judging_every_fifth_sample_keeps_up(tmp_path):
 
 @pytest.mark.usefixtures('netns_root')
 @pytest.mark.parametrize('policy', ['apply', 'newest'])
+@pytest.mark.usefixtures('wall_clock')
 def test_newest_output_policy_after_an_outage(tmp_path, policy):
     loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=12, compensator='linear')
     run = RunConfig(loop=loop, clock='wall', cycles=2.5, fine_steps=10, hosts='netns',

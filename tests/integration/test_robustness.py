@@ -107,6 +107,7 @@ def test_watchdog_names_the_stopped_process(tmp_path):
 @pytest.mark.parametrize('name,needle', [('digital_computer', 'missed'),
                                          ('analog_plant', 'stale'),
                                          ])
+@pytest.mark.usefixtures('wall_clock')
 def test_wall_run_with_a_stopped_node_is_not_done(tmp_path, name, needle):
     run = make_run(n=20.0, cycles=2.0, clock='wall', fine=20, time_scale=2.0)
     path = str(tmp_path / 'w.mcap')
@@ -121,6 +122,7 @@ def test_wall_run_with_a_stopped_node_is_not_done(tmp_path, name, needle):
     assert not a['stretch']['whole']
 
 
+@pytest.mark.usefixtures('wall_clock')
 def test_wall_run_with_the_computer_stopped_for_good_fails(tmp_path):
     run = make_run(n=20.0, cycles=2.0, clock='wall', fine=20, time_scale=2.0)
     path, holder = str(tmp_path / 'w.mcap'), {}

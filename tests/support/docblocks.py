@@ -160,6 +160,16 @@ def plan(page):
     return steps, skips
 
 
+def wall_clock_pages():
+    """Return the pages of :data:`PAGES` that run a command on the wall clock (run alone)."""
+    out = []
+    for page in PAGES:
+        steps, _ = plan(page)
+        if any('--clock wall' in c for s in steps if s.kind == 'run' for c in s.block.commands()):
+            out.append(page)
+    return tuple(out)
+
+
 def _line_pattern(expected):
     parts = [re.escape(p) for p in ' '.join(expected.split()).split('...')]
     return re.compile(r'\s*' + r'.*?'.join(parts).replace(r'\ ', r'\s+') + r'\s*$')
