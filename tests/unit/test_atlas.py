@@ -188,10 +188,11 @@ def test_export_command_writes_json_and_python_without_overwriting(hybrid, tmp_p
 
 
 def test_a_run_file_names_the_plant_and_its_parameters(hybrid, tmp_path):
+    from hybrid_tools.cli import build_parser
     from hybrid_tools.runfile import load_run_file
     path = tmp_path / 'run.yaml'
     path.write_text('plant: two-storey\nset: {k2: 2.0e7, c2: 1.0e4}\nsamples_per_cycle: 40\n')
-    words = load_run_file(str(path))
+    words = load_run_file(str(path), build_parser())
     assert words == ['--plant=two-storey', '--set=k2=2.0e7', '--set=c2=1.0e4',
                      '--samples-per-cycle=40']
     path.write_text('plant: two-storey\nset: 3\n')

@@ -2,7 +2,7 @@
 
 from hybrid_tools.args import run_config_from_args
 from hybrid_tools.cli import build_parser, main
-from hybrid_tools.runfile import expand_config, FILE_OPTIONS
+from hybrid_tools.runfile import expand_config, file_options
 import pytest
 
 HELI = """\
@@ -17,7 +17,8 @@ fine-steps: 5
 
 
 def _run(argv):
-    return run_config_from_args(build_parser().parse_args(expand_config(argv)))
+    p = build_parser()
+    return run_config_from_args(p.parse_args(expand_config(argv, p)))
 
 
 def test_a_run_file_is_the_same_run_as_the_typed_options(tmp_path):
@@ -38,10 +39,8 @@ def test_a_run_file_is_the_same_run_as_the_typed_options(tmp_path):
 def test_every_file_key_is_an_option_of_run_and_sweep():
     p = build_parser()
     for cmd in ('run', 'sweep'):
-        for key in FILE_OPTIONS:
-            if cmd == 'sweep' and key in ('samples-per-cycle', 'period'):
-                continue
-            opts = p._subparsers._group_actions[0].choices[cmd]._option_string_actions
+        opts = p._subparsers._group_actions[0].choices[cmd]._option_string_actions
+        for key in file_options(p, cmd):
             assert f'--{key}' in opts, (cmd, key)
 
 
@@ -49,8 +48,8 @@ def test_every_file_key_is_an_option_of_run_and_sweep():
     ('bogus: 1\n', "unknown key 'bogus'"),
     ('- 1\n- 2\n', 'expected a mapping'),
     ('[1, 2\n', 'not valid YAML'),
-    ('mq: [1, 2]\n', 'must be a number or text'),
-    ('mq: true\n', 'must be a number or text'),
+    ('mq: [1, 2]\n', 'must be a number'),
+    ('mq: true\n', 'must be a number'),
     ('mq: .nan\n', 'must be finite'),
     ('schedule: {mq: [[0, -0.2, 3]]}\n', 'pairs'),
     ('schedule: [1]\n', 'schedule must be text or a mapping'),
@@ -115,11 +114,11 @@ def test_a_plant_file_bomb_is_one_line(tmp_path, capsys):
 
 
 def test_every_command_that_offers_config_honours_it(tmp_path):
-    from hybrid_tools.runfile import COMMANDS
+    from hybrid_tools.runfile import config_commands
     p = build_parser()
     offering = {name for name, sub in p._subparsers._group_actions[0].choices.items()
                 if '--config' in sub._option_string_actions}
-    assert offering == set(COMMANDS)
+    assert offering == set(config_commands(p)) == {'run', 'sweep', 'ensemble', 'params'}
     f = tmp_path / 'heli.yaml'
     f.write_text(HELI)
     out = tmp_path / 'p.yaml'

@@ -14,6 +14,7 @@ import numpy as np
 
 from .ats import ats_taps, AtsSettings
 from .design import munroe, PRESETS
+from .grammar import key_values
 from .params import param
 from .validate import ConfigError, finite
 
@@ -130,15 +131,11 @@ class Compensator:
 
 def _kv(body, allowed, spec):
     out = {}
-    for part in body.split(','):
-        if '=' not in part:
-            raise ConfigError(f'compensator {spec!r}: expected key=value, got {part!r}')
-        k, v = part.split('=', 1)
-        k = k.strip()
+    for k, v in key_values(body, f'compensator {spec!r}', ConfigError):
         if k not in allowed:
             raise ConfigError(f'compensator {spec!r}: unknown key {k!r} '
                               f'(allowed: {", ".join(allowed)})')
-        out[k] = v.strip()
+        out[k] = v
     return out
 
 

@@ -31,6 +31,7 @@ import math
 
 import numpy as np
 
+from .grammar import json_object, key_values, whole_number
 from .params import finite_number
 
 __all__ = ['BENCHMARK', 'Rig', 'RigError', 'RIG_HELP', 'parse_rig', 'SCALES']
@@ -155,7 +156,7 @@ def _from_pairs(pairs, plant, outputs):
                                f'({", ".join(outputs)}), got {len(vals)}')
             kw['noise'] = vals
         elif key == 'seed':
-            kw['seed'] = _number('seed', text, 0, 2 ** 63 - 1, integer=True)
+            kw['seed'] = whole_number('--rig seed', text, 0, 2 ** 63 - 1, error=RigError)
         elif key == 'bits':
             kw['bits'] = _number('bits', text, 1, 52, integer=True)
         elif key == 'saturation':
@@ -184,12 +185,7 @@ def parse_rig(value, plant, outputs):
         return value
     text = str(value).strip()
     if text.startswith('{'):
-        try:
-            d = json.loads(text)
-        except ValueError:
-            raise RigError(f'the rig is not JSON: {text[:60]!r}') from None
-        if not isinstance(d, dict):
-            raise RigError('the rig must be a JSON object')
+        d = json_object(text, 'the rig', RigError)
         pairs = [(k, ':'.join(repr(float(v)) for v in d[k]) if k == 'noise' and
                   isinstance(d[k], list) else d[k]) for k in d]
         return _from_pairs(pairs, plant, outputs)
@@ -201,17 +197,9 @@ def parse_rig(value, plant, outputs):
                            'rths-benchmark (give its parts: noise=,bits=,saturation=)')
         base = dict(BENCHMARK)
         base['noise'] = ':'.join(repr(v) for v in base['noise'])
-        items = items[1:]
-        over = dict(_split(p) for p in items)
-        base.update(over)
+        if len(items) > 1:
+            base.update(key_values(text.split(',', 1)[1], '--rig', RigError))
         pairs = list(base.items())
     else:
-        pairs = [_split(p) for p in items]
+        pairs = key_values(text, '--rig', RigError)
     return _from_pairs(pairs, plant, outputs)
-
-
-def _split(part):
-    key, sep, val = part.partition('=')
-    if not sep or not key.strip() or not val.strip():
-        raise RigError(f'--rig parts are key=value, got {part!r} ({RIG_HELP})')
-    return key.strip(), val.strip()

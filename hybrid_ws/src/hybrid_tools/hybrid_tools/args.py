@@ -66,6 +66,7 @@ def number(name):
         if not math.isfinite(v):
             raise argparse.ArgumentTypeError(f'{name} must be finite, got {text!r}')
         return v
+    conv.numeric = True     # a run file gives it as a YAML number (hybrid_tools.runfile)
     return conv
 
 

@@ -33,7 +33,8 @@ def main(argv=None):
     """Run one ``hybrid`` command; return its exit status."""
     try:
         argv = sys.argv[1:] if argv is None else argv
-        args = build_parser().parse_args(expand_config(argv))
+        parser = build_parser()
+        args = parser.parse_args(expand_config(argv, parser))
         return int(args.func(args) or 0)
     except UsageError as e:
         print(f'hybrid: error: {e}', file=sys.stderr)

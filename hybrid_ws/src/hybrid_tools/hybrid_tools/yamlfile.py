@@ -7,7 +7,8 @@ aliases (the "billion laughs") stand for billions of values, and whatever walks 
 document first and refuses it before anything is built when the document, with every alias
 expanded, has more than :data:`MAX_NODES` values or is nested deeper than :data:`MAX_DEPTH`.
 A mapping that gives one key twice is refused too (YAML leaves it to the reader, and PyYAML
-keeps the last: a silent choice).
+keeps the last: a silent choice), and so is a merge key ``<<`` (its keys are overridden by the
+mapping's own without a word).
 """
 
 import yaml
@@ -33,6 +34,10 @@ class _StrictLoader(yaml.SafeLoader):
         if isinstance(node, MappingNode):
             seen = set()
             for key_node, _ in node.value:
+                if key_node.tag == 'tag:yaml.org,2002:merge':
+                    raise YamlRefused(f'a merge key (<<) at line {key_node.start_mark.line + 1}: '
+                                      'not read in the files of this tool (its keys would '
+                                      'override silently); give each key itself')
                 key = self.construct_object(key_node, deep=True)
                 try:
                     dup = key in seen

@@ -192,22 +192,38 @@ def cmd_filter(args):
     return 0
 
 
+#: frequencies ``response`` takes at most (--freqs or --points)
+MAX_FREQS = 10000
+
+
 def _response_freqs(args, cfg):
     nyq = 0.5 / cfg.period
     if args.freqs:
+        if args.points is not None:
+            raise UsageError('give --freqs or --points, not both (--points spaces frequencies '
+                             'when --freqs names none)')
+        texts = args.freqs.split(',')
+        if len(texts) > MAX_FREQS:
+            raise UsageError(f'--freqs names {len(texts)} frequencies, more than {MAX_FREQS}')
         try:
-            f = [float(v) for v in args.freqs.split(',')]
+            f = [float(v) for v in texts]
         except ValueError:
             raise UsageError(f'--freqs takes comma-separated frequencies in Hz, got '
-                             f'{args.freqs!r}') from None
+                             f'{args.freqs!r:.80}') from None
         if not f or any(not (math.isfinite(v) and 0 <= v < nyq) for v in f):
             raise UsageError(f'--freqs must be finite, in 0 .. {nyq:g} Hz (below the Nyquist '
-                             f'frequency of T), got {args.freqs!r}')
+                             f'frequency of T), got {args.freqs!r:.80}')
+        seen = set()
+        for v in f:
+            if v in seen:
+                raise UsageError(f'--freqs gives {v:g} Hz twice')
+            seen.add(v)
         return np.array(f)
-    if not 2 <= args.points <= 10000:
-        raise UsageError(f'--points must be 2..10000, got {args.points}')
+    points = 12 if args.points is None else args.points
+    if not 2 <= points <= MAX_FREQS:
+        raise UsageError(f'--points must be 2..{MAX_FREQS}, got {points}')
     fn = cfg.wn / (2.0 * math.pi)
-    return np.geomspace(min(0.1 * fn, 0.45 * nyq), 0.45 * nyq, args.points)
+    return np.geomspace(min(0.1 * fn, 0.45 * nyq), 0.45 * nyq, points)
 
 
 def cmd_response(args):
@@ -346,7 +362,7 @@ def register(sub):
     add_loop_options(s)
     s.add_argument('--freqs', default='', help='comma-separated frequencies in Hz (default: '
                    '--points log-spaced from a tenth of the natural frequency to 0.45 Nyquist)')
-    s.add_argument('--points', type=int, default=12, help='frequencies (default 12)')
+    s.add_argument('--points', type=int, default=None, help='frequencies (default 12)')
     s.set_defaults(func=cmd_response)
     s = sub.add_parser('compare',
                        help='every compensator side by side: stability limit and accuracy bound')
