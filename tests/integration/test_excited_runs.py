@@ -92,10 +92,12 @@ def test_rths_benchmark_scenario_end_to_end(cli, tmp_path):
     runs = {r['label']: r for r in summary['runs']}
     assert len(runs) == 6
     for r in runs.values():
-        assert r['outcome'] == 'done' and r['reference_max_relative'] <= 1e-9, r
+        assert r['reference_max_relative'] <= 1e-9, r
         assert all(r['criteria'][k] is not None for k in r['criteria']), r
     for exc in ('chirp', 'ground motion'):
         none, lin, ats = (runs[f'{exc}, {c}'] for c in ('delay', 'linear', 'ats'))
+        # the uncompensated runs grow past the specimen's 50 mm limit (issue 32, item 5)
+        assert none['outcome'] == 'overload' and ats['outcome'] == 'done'
         # the actuator's ~24 ms lag destabilises the first mode unless it is compensated
         assert none['verdict'] == lin['verdict'] == 'UNSTABLE' and ats['verdict'] == 'stable'
         assert none['criteria']['J1'] > 20.0 and ats['criteria']['J1'] < 2.0

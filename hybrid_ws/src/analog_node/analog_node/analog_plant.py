@@ -123,6 +123,8 @@ class AnalogPlantNode(LoopNode):
         self.outputs_received = 0
         self.held_j = -1
         self.overloaded = False
+        # each state's overload limit: the plant document's, capped by the run's
+        self.limits = cfg.model.state_limits(self.run.overload)
         self.rig = self.cfg.rig
         self.interlock = None             # the measured force that tripped the rig's limit
         self.finished = False
@@ -194,7 +196,7 @@ class AnalogPlantNode(LoopNode):
         u, mom = self.plant.input_at(), self.plant.applied_moment()
         if all(map(math.isfinite, x + (u, mom))):
             self._last_finite = x
-            over = not all(abs(v) <= self.run.overload for v in x)
+            over = self.cfg.model.beyond(x, self.limits) is not None
             if self.rig is not None and not over:
                 force = self.rig.force_exceeded(outputs_of(self.cfg.model, x))
                 if force is not None:          # the rig's interlock
@@ -484,15 +486,19 @@ class AnalogPlantNode(LoopNode):
 
     def stop_overload(self):
         self.finished = True
-        x = dict(zip(self.state_names, self.plant.measured()))
+        xs = self.plant.measured()
+        x = dict(zip(self.state_names, xs))
         where = ', '.join(f'{k} = {v:.4g}' for k, v in x.items())
+        i = self.cfg.model.beyond(xs, self.limits)
+        limit = ('a non-finite state' if i is None else
+                 f'limit of {self.state_names[i]}: {self.limits[i]:g}')
         if self.interlock is not None:
             self.get_logger().error(f'FORCE LIMIT at t = {self.plant.t:.6g}: measured force '
                                     f"{self.interlock:.4g} beyond the rig's limit "
                                     f'{self.rig.force_limit:g}; stopping')
         else:
             self.get_logger().error(f'OVERLOAD at t = {self.plant.t:.6g}: {where} '
-                                    f'(limit {self.run.overload:g}); stopping')
+                                    f'({limit}); stopping')
         self.publish_diag()
         extra = {} if self.interlock is None else {'reason': 'force_limit',
                                                    'force': self.interlock}

@@ -98,6 +98,11 @@ def _doc():
         'natural_frequency': 22.69713,
         'period': '1/1024',
         'initial': [0, 0, 0, 0, 0],
+        # the specimen's displacement: 50 mm, 13 times the rig's +-3.8 mm command range and
+        # 4.5 times what ATS reaches under the scenario's 1.5 m/s^2 chirp; the actuator's
+        # force: 100 kN, twice the specimen's restoring force at that displacement.  The
+        # servo-valve's states are internal and keep the run's overload limit
+        'limits': {'xe': 0.05, 'fa': 100.0},
         'excitation': {'name': 'ground_acceleration', 'unit': 'm/s^2',
                        'law': {'B': exc_b, 'D': 0}},
         'reference': {

@@ -435,6 +435,37 @@ class LoopConfig:
         """
         return (j + self.tau_over_t_at(j * self.period)) * self.period
 
+    def outputs_due(self, t_end, t_first=0.0):
+        """
+        Return how many outputs take effect by ``t_end``: what a complete run releases.
+
+        The samples are taken at ``t_first + k T`` (k = 0, 1, ...); the one taken at s takes
+        effect at s + tau/T(s) T, with the delay in force at s (the schedule's, if any).  The
+        count is of the samples whose release falls within the run (by ``t_end``, to 1e-9
+        T).  The releases increase with k (a schedule falls by less than a period per
+        period), so the last one within is found by bisection.
+        """
+        t_first, t_end, period = float(t_first), float(t_end), self.period
+
+        def release(k):
+            s = t_first + k * period
+            return s + self.tau_over_t_at(s) * period
+
+        eps = 1e-9 * period
+        if t_end < t_first or release(0) > t_end + eps:
+            return 0
+        lo = int(math.floor((t_end - t_first) / period + 1e-9))  # release >= sample: the most
+        if release(lo) <= t_end + eps:
+            return lo + 1
+        hi, lo = lo, 0                    # release(lo) within, release(hi) beyond
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if release(mid) <= t_end + eps:
+                lo = mid
+            else:
+                hi = mid
+        return lo + 1
+
     @property
     def coeffs(self):
         """Output filter taps c_0..c_{n-1} of the digital side."""

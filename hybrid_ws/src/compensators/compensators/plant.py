@@ -19,6 +19,10 @@ family of plants (the atlas and the advisor vary a parameter over a range)::
                                # (zero-order hold of its inputs; needs the document's period)
     natural_frequency: 'sqrt((k + kn)/mass)'   # rad/s: what "samples per cycle" counts
     initial: [0.01, 0, 0]
+    limits: {x: 0.25, f: 2.5e5}   # optional: the largest |state| the plant may reach, per
+                               # named state in its units (a number or an expression); past
+                               # one the run stops as an overload.  A state without one has
+                               # the run's overload limit (--overload), which also caps these
     excitation:                # optional: where a known signal g(t) (--excite) enters
       name: ground_acceleration
       unit: m/s^2
@@ -61,7 +65,7 @@ MAX_PLANT_STATES = 12
 #: documents' top-level keys
 _KEYS = ('name', 'description', 'source', 'parameters', 'states', 'input', 'outputs', 'A', 'B',
          'C', 'K', 'law', 'natural_frequency', 'period', 'initial', 'allow_unstable',
-         'excitation', 'reference')
+         'excitation', 'reference', 'limits')
 #: keys of a document's ``reference``
 _REFERENCE_KEYS = ('description', 'states', 'A', 'E', 'outputs', 'C', 'law_storeys')
 #: keys of a document's ``excitation``
@@ -210,6 +214,9 @@ class Plant:
         How it enters the law's output (``F`` of a static law, ``D_e`` of a discrete one).
     excitation : tuple of str
         (name, unit) of the excitation the document declares; () if it declares none.
+    limits : tuple of float
+        The document's overload limit per state (its ``limits``; ``inf`` where it gives
+        none): see :meth:`state_limits`.
 
     """
 
@@ -235,6 +242,29 @@ class Plant:
     excitation: tuple = ()
     law_continuous: tuple = None
     reference: dict = None
+    limits: tuple = None
+
+    def state_limits(self, overload):
+        """
+        Return the overload limit of each state: its document's limit, capped by ``overload``.
+
+        ``overload`` is the run's limit (``RunConfig.overload``, in whatever units the
+        plant has); a document's ``limits`` tighten it per state, in that state's units.
+        """
+        own = self.limits or (math.inf,) * self.n
+        return tuple(min(float(overload), lim) for lim in own)
+
+    @staticmethod
+    def beyond(x, limits):
+        """
+        Return the index of the first state of ``x`` beyond its limit (None: all within).
+
+        ``limits`` is :meth:`state_limits`'s; a non-finite value is beyond any limit.
+        """
+        for i, (v, lim) in enumerate(zip(x, limits)):
+            if not abs(v) <= lim:
+                return i
+        return None
 
     def at_period(self, period):
         """
@@ -378,9 +408,18 @@ class PlantSpec:
     @classmethod
     def from_text(cls, text):
         """Inverse of :attr:`text` (JSON)."""
+        def unique(pairs):
+            out = {}
+            for k, v in pairs:
+                if k in out:
+                    raise PlantError(f'plant document gives key {str(k)[:60]!r} twice')
+                out[k] = v
+            return out
         try:
-            doc = json.loads(text)
+            doc = json.loads(text, object_pairs_hook=unique)
         except (TypeError, ValueError) as e:
+            if isinstance(e, PlantError):
+                raise
             raise PlantError(f'plant document is not valid JSON ({e})') from None
         return cls.from_doc(doc)
 
@@ -492,8 +531,30 @@ def _build(doc, env):
                   identity_c=bool(c.shape == (n, n) and np.array_equal(c, np.eye(n))),
                   params=dict(env), exc_e=exc[0], exc_law_b=exc[1], exc_law_d=exc[2],
                   excitation=exc[3], law_continuous=cont,
-                  reference=_reference(doc, env, exc[3], la.shape[0]))
+                  reference=_reference(doc, env, exc[3], la.shape[0]),
+                  limits=_limits(doc, env, states))
     return plant.at_period(period) if cont is not None else plant
+
+
+def _limits(doc, env, states):
+    """Read a document's ``limits`` ({state: limit > 0}): one per state, ``inf`` if none."""
+    name = doc['name']
+    lim = doc.get('limits')
+    if lim is None:
+        return (math.inf,) * len(states)
+    if not isinstance(lim, dict) or not lim:
+        raise PlantError(f'plant {name}: limits must be a mapping of state names to their '
+                         f'largest magnitude, e.g. {{{states[0]}: 0.5}}, got {str(lim)[:60]!r}')
+    out = dict.fromkeys(states, math.inf)
+    for key, v in lim.items():
+        if key not in out:
+            raise PlantError(f'plant {name}: limits: {str(key)[:60]!r} is not a state '
+                             f'(states: {", ".join(states)})')
+        v = _expr(v, env, f'plant {name}: limits {key}')
+        if not v > 0:
+            raise PlantError(f'plant {name}: limits {key} must be > 0, got {v!r}')
+        out[key] = v
+    return tuple(out[k] for k in states)
 
 
 def _reference(doc, env, excitation, w):
@@ -604,6 +665,10 @@ _SDOF_DOC = {
     'C': [[1, 0, 0], [0, 1, 0]],
     'K': ['-kn', '-2*zeta_n*sqrt((ks + kn)*mass)'],
     'natural_frequency': 'sqrt((ks + kn)/mass)', 'initial': [0.01, 0, 0],
+    # the actuator's stroke (+-250 mm, a large servo-hydraulic actuator's) and force rating
+    # (250 kN, six times the specimen's restoring force at full stroke); the velocity follows
+    # the stroke at the frame's frequencies and keeps the run's overload limit
+    'limits': {'x': 0.25, 'f': 2.5e5},
     # the ground acceleration acts on the specimen's mass: -mass a_g on its storey
     'excitation': {'name': 'ground_acceleration', 'unit': 'm/s^2', 'plant': [0, -1, 0]},
 }
@@ -629,6 +694,9 @@ _TWO_STOREY_DOC = {
     'natural_frequency': 'sqrt(((k1 + k2)/m1 + k2/m2)/2 '
                          '- sqrt((((k1 + k2)/m1 - k2/m2)/2)**2 + k2*k2/(m1*m2)))',
     'initial': [0.01, 0, 0.016, 0],
+    # 5 % drift of 3 m storeys per storey (the collapse-prevention drift of steel moment
+    # frames): 0.15 m at the first floor, 0.3 m at the second
+    'limits': {'x1': 0.15, 'x2': 0.3},
 }
 
 _MOTOR_DOC = {

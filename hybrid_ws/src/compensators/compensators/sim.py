@@ -471,8 +471,10 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
     n_samples : int
         Samples to take (fewer when an overload stops the run).
     overload : float, optional
-        Stop when a reported state's magnitude exceeds this (``overload_at`` gives the time);
-        a rig's force limit stops it likewise (at the first sample beyond it).
+        Stop when a reported state's magnitude exceeds this or the plant document's limit of
+        that state (:meth:`~compensators.plant.Plant.state_limits`; ``overload_at`` gives the
+        time), or is not finite; a rig's force limit stops it likewise (at the first sample
+        beyond it).  None: no overload check.
     switches : sequence of (int, int)
         (sample j, compensator index): from sample j on the computer uses that law of
         ``compensators`` (:meth:`DigitalComputer.switch`), as a guard's fallback does.
@@ -499,6 +501,7 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
     keep_w = cfg.model.dynamic_law
     pending = []                                  # (time, y)
     over_at = None
+    limits = None if overload is None else cfg.model.state_limits(overload)
     for j in range(n_samples):
         t_s = cfg.sample_time(j)
         while pending and pending[0][0] < t_s:
@@ -507,7 +510,7 @@ def simulate(cfg, n_samples, overload=None, switches=(), compensators=None, on_s
             plant.release(y)
         plant.advance_to(t_s)
         x = plant.measured()
-        if overload is not None and max(abs(v) for v in x) > overload:
+        if limits is not None and cfg.model.beyond(x, limits) is not None:
             over_at = t_s
             break
         if cfg.rig is not None and cfg.rig.force_exceeded(outputs_of(cfg.model, x)) is not None:

@@ -6,8 +6,6 @@ the computer and the guard report having sent, the computer answered every sampl
 clock) no frame was missed or sampled stale, unless link faults make those the expected effect.
 """
 
-import math
-
 from hybrid_common import topics as tp
 
 from .analysis import final_reports, guard_final, timing
@@ -74,7 +72,8 @@ def check_outcome(run, rec, tm=None, effects=None):
     loop = run.loop
     t_end = min(plant.get('t', run.t_end), run.t_end)
     t_first = float(rec.output['t_sample'].min()) if rec.output['t_sample'].size else 0.0
-    expected = int(math.floor((t_end - t_first - loop.tau) / loop.period + 1e-9)) + 1
+    # the samples whose release, with the delay in force at each, falls within the run
+    expected = loop.outputs_due(t_end, t_first)
     timing_problems = []
     if outs < expected - 1:
         timing_problems.append(f'the computer released {outs} of about {expected} outputs')
