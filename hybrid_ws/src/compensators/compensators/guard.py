@@ -19,6 +19,13 @@ signals (:mod:`compensators.identify`).  Its level:
 A lightly damped principal pair at a high sample rate has |z| close to 1 legitimately; the
 criteria never use |z| alone below 1.
 
+A window that cannot be identified is judged by the model alone, and the report says why
+(``identification``): the loop changed within it (the gains, the scheduled delay, the law or
+the design in use differ between its samples, or a design changed within the bumpless
+transition before it: a time-varying window is no sum of fixed modes, and its fit may find
+any |z|), or it is too small against its own rounding (its largest value below
+:data:`ROUNDING_FLOOR` of the largest the run has had: what is left is rounding and noise).
+
 With a fallback policy (a table of compensators,
 :attr:`~compensators.runconfig.RunConfig.compensators`) the first ALARM also names a law to
 switch to (``switch_to``): the fallback given, or for ``auto`` the untried law with the
@@ -46,8 +53,8 @@ from .identify import fit_residual, IdentificationError, identify_modes, scaled_
 from .loop import eigenvalues
 from .sim import BUMPLESS_SAMPLES, outputs_of, simulate
 
-__all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'rank_fallbacks', 'simulate_guarded',
-           'StabilityGuard', 'TIMING_BIN', 'LIMIT_BIN']
+__all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'rank_fallbacks', 'ROUNDING_FLOOR',
+           'simulate_guarded', 'StabilityGuard', 'TIMING_BIN', 'LIMIT_BIN']
 
 #: guard levels, in increasing severity
 LEVELS = ('OK', 'WARN', 'ALARM')
@@ -60,6 +67,9 @@ TIMING_BIN = 2e-3
 #: tau/T within this (relative) of the last evaluation reuses the stability limit (the margin
 #: moves by about as much, comparable to the margin grid's own 0.4 %)
 LIMIT_BIN = 5e-3
+#: a window whose largest value is below this share of the largest the run has had is not
+#: identified: what is left of the loop's response there is at its rounding's level
+ROUNDING_FLOOR = 1e-12
 
 
 @dataclass(frozen=True)
@@ -114,7 +124,12 @@ class GuardSettings:
 
 @dataclass(frozen=True)
 class GuardReport:
-    """The guard's verdict on one sample (``to_dict()`` for messages and recordings)."""
+    """
+    The guard's verdict on one sample (``to_dict()`` for messages and recordings).
+
+    ``identification`` says why the window was not identified where it could not be (the
+    verdict is then the model's alone); None where it was, or before a full window.
+    """
 
     j: int
     t: float
@@ -137,6 +152,7 @@ class GuardReport:
     switch_to: int = None
     advance: float = None
     delay_se: float = 0.0
+    identification: str = None
 
     def to_dict(self):
         """Plain dict (JSON-ready; ``reasons`` as a list)."""
@@ -191,6 +207,8 @@ class StabilityGuard:
                     if loop.compensator.preset == 'ats' else None)
         self._ats_hist = np.zeros(3)
         self._ats_j = None
+        self._loop_at = {}       # j -> what the loop was at sample j (law, gains, delay, design)
+        self._peak = 0.0         # the largest sampled value so far
 
     def _follow_ats(self, j, x, m, law):
         """Return the ATS taps in use at sample ``j`` and feed the replica (None: not ATS)."""
@@ -282,12 +300,26 @@ class StabilityGuard:
             return now
         return now.with_design_pinned(delay / period, period)
 
-    def note_sample(self, j, t_sample, x, m):
-        """Keep sample ``j`` for the timing and identification windows, without a verdict."""
+    def note_sample(self, j, t_sample, x, m, law=None, advance=None):
+        """
+        Keep sample ``j`` for the timing and identification windows, without a verdict.
+
+        ``law`` and ``advance`` as for :meth:`add_state` (None: the law in use, and a design
+        not known, which no window is then refused for).
+        """
         j = int(j)
-        self._follow_ats(j, x, float(m), self.active)
+        law = self.active if law is None else int(law)
+        taps = self._follow_ats(j, x, float(m), law)
+        self._keep(j, t_sample, x, m, law, taps if taps is not None else advance)
+
+    def _keep(self, j, t_sample, x, m, law, design):
+        """Store sample ``j`` and what the loop was then (for the identification's checks)."""
         self.samples[j] = (float(t_sample),) + tuple(float(v) for v in x) + (float(m),)
         self._trim(self.samples, j)
+        t = float(t_sample)
+        self._loop_at[j] = (law, self.base.gains_at(t), self.base.tau_over_t_at(t), design)
+        self._trim(self._loop_at, j)
+        self._peak = max(self._peak, max((abs(float(v)) for v in x), default=0.0))
 
     def add_sample(self, j, t_sample, q, alpha, m, law=0):
         """Take sample ``j`` of the pitch plant, (Q, alpha): :meth:`add_state`."""
@@ -314,13 +346,12 @@ class StabilityGuard:
                 self.pending = None
             self.id_floor = j + BUMPLESS_SAMPLES
             self.growing = 0
-        self.samples[j] = (float(t_sample),) + tuple(float(v) for v in x) + (float(m),)
-        self._trim(self.samples, j)
         if advance is not None and not (self.adaptive and law == 0):
             advance = None
         taps = self._follow_ats(j, x, float(m), law)
         if taps is not None:
             advance = taps                    # the model of the taps in use
+        self._keep(j, t_sample, x, m, law, advance)
         if self.nominal:          # exact by construction (and the same every time)
             per = self.loop.period
             dl = self.base.tau_over_t_at(float(t_sample)) * per
@@ -341,7 +372,8 @@ class StabilityGuard:
         if margin < st.warn_margin:
             level = max(level, 1)
             reasons.append(f'margin {margin:.3f} < {st.warn_margin:g}')
-        id_radius, resid = self._identify(j, per, z_now, reasons)
+        unfit = self._unidentifiable(j)
+        id_radius, resid = (None, None) if unfit else self._identify(j, per, z_now, reasons)
         trusted = id_radius is not None and resid <= st.max_residual
         grows = trusted and id_radius >= 1.0 + st.growth_tolerance
         self.growing = self.growing + 1 if grows else 0
@@ -359,7 +391,9 @@ class StabilityGuard:
                            predicted_radius=radius, margin=margin, identified_radius=id_radius,
                            residual=resid, reasons=tuple(reasons), compensator=self.active,
                            switch_to=self.pending, advance=_ats_advance(advance),
-                           delay_se=dl_sd / math.sqrt(st.window))
+                           delay_se=dl_sd / math.sqrt(st.window),
+                           identification=None if unfit is None else
+                           f'not identified ({unfit}): judged by the model')
 
     def _choose(self, t, period, delay, reasons):
         """Return the law to fall back to now (None: none left, or for auto none stable)."""
@@ -427,6 +461,41 @@ class StabilityGuard:
         if math.isinf(n_lim):
             return 1.0 / _MARGIN_SPAN          # unstable even at the top of the grid
         return float(n_now / n_lim)
+
+    def _unidentifiable(self, j):
+        """
+        Return why the window ending at ``j`` cannot be identified (None: it can be).
+
+        The loop changed within it (gains, scheduled delay, law or design; a law's or
+        design's change also within the bumpless transition before the window), or its values
+        are too small against their own rounding (:data:`ROUNDING_FLOOR`).
+        """
+        w = self.settings.window
+        ks = range(j - w + 1, j + 1)
+        if ks[0] < self.id_floor or any(k not in self.samples for k in ks):
+            return None                       # no window yet: nothing to say
+        here = [self._loop_at.get(k) for k in ks]
+        if any(h is None for h in here):
+            return None
+        changed = []
+        if len({h[1] for h in here}) > 1:
+            changed.append('gains')
+        if len({h[2] for h in here}) > 1:
+            changed.append('delay')
+        back = [self._loop_at.get(k) for k in range(ks[0] - BUMPLESS_SAMPLES, ks[0])]
+        laws = {h[0] for h in here + back if h is not None}
+        designs = {h[3] for h in here + back if h is not None and h[3] is not None}
+        if len(laws) > 1:
+            changed.append('law')
+        if len(designs) > 1:
+            changed.append('design')
+        if changed:
+            return f'the {", ".join(changed)} changed within the window'
+        big = max(abs(v) for k in ks for v in self.samples[k][1:-1])
+        if big <= ROUNDING_FLOOR * self._peak:
+            return (f'too small against its rounding: {big:.3g}, {big / self._peak:.2g} of '
+                    'the largest value of the run')
+        return None
 
     def _identify(self, j, period, z_model, reasons):
         st = self.settings

@@ -18,15 +18,17 @@ __all__ = ['adapt_block', 'delay_track']
 _MAX_EVALUATIONS = 2000
 
 
-def _design_loop(loop, adaptive, t, advance, ratio):
+def _design_loop(loop, adaptive, t, advance, ratio, taps=None):
     """Return the loop at ``t``'s gains, the design in use, the delay ``ratio`` (tau/T)."""
     here = loop.held_gains(t)
     if adaptive:
         here = with_advance(here, advance)
+    elif taps is not None:                  # ATS: the taps in use
+        here = here.replace(compensator='coeffs:' + ','.join(repr(float(c)) for c in taps))
     return here.with_design_pinned(ratio)
 
 
-def delay_track(rec, o=None):
+def delay_track(rec, o=None, taps=None):
     """
     Return the per-sample delay track of a recording (a dict of numpy arrays, sorted by j).
 
@@ -35,7 +37,8 @@ def delay_track(rec, o=None):
     estimate at that sample; NaN before it has one), ``advance`` (the design in use) and
     ``radius`` (the exact model's largest |z| for that design at the realised delay, the
     scheduled one where the output was not applied; NaN between evaluated samples of a long
-    run).
+    run).  ``taps`` (ATS: the taps in use at each sample, an (n, 3) array) makes the design
+    in use those taps; without it an ATS loop is judged at its starting taps.
     """
     run, loop = rec.config, rec.config.loop
     if o is None:
@@ -68,10 +71,11 @@ def delay_track(rec, o=None):
         if laws[k] != 0:
             continue                      # a fallback's law: the guard's report says
         d = delay[k] if np.isfinite(delay[k]) else loop.tau_over_t_at(t[k]) * loop.period
+        tap = tuple(taps[k]) if taps is not None else None
         key = (float(adv[k]) if adaptive else None, loop.gains_at(t[k]),
-               round(d / loop.period, 12))
+               round(d / loop.period, 12), tap)
         if key not in seen:
-            z = eigenvalues(_design_loop(loop, adaptive, t[k], adv[k], key[2]),
+            z = eigenvalues(_design_loop(loop, adaptive, t[k], adv[k], key[2], tap),
                             np.array([loop.period]))[0]
             z = z[~np.isnan(z)]
             seen[key] = float(np.max(np.abs(z))) if z.size else 0.0

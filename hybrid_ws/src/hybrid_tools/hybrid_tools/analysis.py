@@ -12,7 +12,7 @@ import json
 import math
 
 from compensators import ConfigError
-from compensators.adapt import with_advance
+from compensators.adapt import adaptable, with_advance
 from compensators.guard import GuardSettings
 from compensators.identify import (fit_residual, IdentificationError, identify_modes,
                                    scaled_channels)
@@ -407,11 +407,10 @@ def analyze(rec, rel_tol=None):
     z_id = z_id[np.abs(z_id) > 1e-3]
     s_id, id_info = _root_info(z_id, t_real)
 
-    design = _final_design(rec, o)
-    an = analytic_roots(design if design is not None else loop)
-    an_info = _root_info(an.z, loop.period)[1]
-    for d, p in zip(an_info, an.principal):
-        d['principal'] = bool(p)
+    designs = design_history(rec, o)
+    final, label = designs['final']
+    an = analytic_roots(final)
+    an_info = _roots_block(an, loop.period)
     j0, j1 = int(o['j'][0]), int(o['j'][-1])
     result = {
         'file': rec.path, 'config': run.to_dict(), 'samples': n, 'samples_recorded': n_all,
@@ -427,8 +426,8 @@ def analyze(rec, rel_tol=None):
         'identified': {'z': complex_pairs(z_id), 's': complex_pairs(s_id), 'roots': id_info,
                        'order': int(z_id.size), 'singular_values': [float(v) for v in sv[:20]],
                        'rel_tol': rel_tol, 'period_used': t_real},
-        'analytic': {'z': complex_pairs(an.z), 's': complex_pairs(an.s), 'roots': an_info,
-                     'stable': bool(an.stable), 'spectral_radius': an.spectral_radius},
+        'analytic': dict(an_info, design=label),
+        'design': label,
     }
     # the analytic model at the realised timing
     real = None
@@ -436,8 +435,9 @@ def analyze(rec, rel_tol=None):
         try:
             # the realised timing, the compensator as designed for the nominal one (the
             # computer's taps and lead do not follow the realised delay)
-            real = loop.at(0.0).with_design_pinned(max(tm['delay']['mean'], 0.0) / t_real,
-                                                   period=t_real)
+            base = loop.at(0.0) if label['which'] == 'configured' else final
+            real = base.with_design_pinned(max(tm['delay']['mean'], 0.0) / t_real,
+                                           period=t_real)
         except ConfigError as e:
             result['realised_model_error'] = f'no analytic model at the realised timing: {e}'
     if real is not None:
@@ -445,7 +445,8 @@ def analyze(rec, rel_tol=None):
         result['analytic_realised'] = {'z': complex_pairs(ar.z), 's': complex_pairs(ar.s),
                                        'period': t_real,
                                        'tau': real.tau, 'stable': bool(ar.stable),
-                                       'spectral_radius': ar.spectral_radius}
+                                       'spectral_radius': ar.spectral_radius,
+                                       'design': label}
         ref_s = ar.s
     else:
         ref_s = an.s
@@ -464,10 +465,13 @@ def analyze(rec, rel_tol=None):
     result['switches'] = switches(rec)
     result['adapt'] = None
     if run.adaptation.active or loop.tau_scheduled:
-        result['adapt'] = adapt_block(rec, delay_track(rec))
+        whole = n == n_all                    # ATS's taps are the stretch's
+        result['adapt'] = adapt_block(rec, delay_track(
+            rec, taps=designs['taps'] if whole else None))
     varying = (loop.schedule is not None or bool(result['switches']) or
                run.adaptation.active)
-    result['windows'] = windowed_roots(rec, o, t_real, rel_tol) if varying else None
+    result['windows'] = (windowed_roots(rec, o, t_real, rel_tol, taps=designs['taps'])
+                         if varying else None)
     if varying:
         # the gains or the law changed: the loop's state at the end is in the last windows
         last = [r for r, e in zip(result['windows']['identified_radius'],
@@ -497,33 +501,97 @@ def analyze(rec, rel_tol=None):
             err[f'rms_{name}'] = float(np.sqrt(np.mean(e ** 2)))
             err[f'max_{name}'] = float(np.max(np.abs(e)))
         result['error'] = dict(err, states=int(st['t'].size), t_end=float(st['t'].max()))
-    if design is not None:
-        result['analytic']['design'] = design.compensator.spec
     result['guard'] = guard_events(rec)
-    result['delay_margin'] = _delay_margin(rec, tm)
+    result['delay_margin'] = _delay_margin(rec, o, tm, final, label)
+    result['initial'] = None
+    if designs['initial'] is not None:       # an adaptive run: its first design, labelled
+        first, first_label = designs['initial']
+        result['initial'] = {
+            'design': first_label,
+            'analytic': dict(_roots_block(analytic_roots(first), loop.period),
+                             design=first_label),
+            'delay_margin': _delay_margin(rec, o, tm, first, first_label)}
     result['criteria'] = criteria_block(rec, o)
     return result
 
 
-def _final_design(rec, o):
-    """
-    Return an ATS loop as its taps left it at the end of the samples (None: not ATS).
+def _roots_block(r, period):
+    """Return the JSON block of the exact roots ``r`` (a :class:`~compensators.rates.Roots`)."""
+    info = _root_info(r.z, period)[1]
+    for d, p in zip(info, r.principal):
+        d['principal'] = bool(p)
+    return {'z': complex_pairs(r.z), 's': complex_pairs(r.s), 'roots': info,
+            'stable': bool(r.stable), 'spectral_radius': r.spectral_radius}
 
-    ATS re-fits its taps as it runs (deterministically from the samples): the exact model of
-    the run's end is that of the last taps, recomputed here with the computer's code.
+
+def _coeffs(taps):
+    return 'coeffs:' + ','.join(repr(float(c)) for c in taps)
+
+
+def _label(which, loop, j, t, source, advance=None, tau_over_t=None):
+    """Return the label of a design: which one, its compensator, where it was in use."""
+    return {'which': which, 'compensator': loop.compensator.spec, 'source': source,
+            'j': None if j is None else int(j), 't': None if t is None else float(t),
+            'tau_over_t': float(loop.tau_over_t if tau_over_t is None else tau_over_t),
+            'advance': None if advance is None else float(advance)}
+
+
+def design_history(rec, o):
+    """
+    Return the designs a run used: its final one, its initial one and ATS's taps in use.
+
+    A dict: ``final`` and ``initial``, each ``(LoopConfig, label)`` (``initial`` None for a
+    run whose design does not adapt; ``final`` then the configured loop, labelled
+    ``configured``), and ``taps`` (ATS: the taps in use at each sample of ``o``, an (n, 3)
+    array; None otherwise).  ATS re-fits its taps as it runs (deterministically from the
+    samples): its taps are recomputed here with the computer's code, and its final design is
+    that of the taps it ended with.  An adaptive computer's outputs carry the advance of the
+    design that computed them: its final design is the last sample's, at that sample's gains
+    and scheduled delay.  A run that ended on a fallback's law ends on that law.
     """
     run = rec.config
     loop = run.loop
-    if loop.compensator.preset != 'ats' or o['j'].size == 0:
-        return None
-    comp = DigitalComputer(loop, run.compensators, run.adaptation)
-    xs = np.c_[tuple(o[k] for k in loop.model.states)]
-    for x, u, t, law, jj in zip(xs, o['u_now'], o['t_sample'], o['compensator'].astype(int),
-                                o['j'].astype(int)):
-        comp.switch(law)
-        comp.compute(x, u, t, int(jj))
-    taps = comp.ats.taps
-    return loop.replace(compensator='coeffs:' + ','.join(repr(float(c)) for c in taps))
+    n = o['j'].size
+    res = {'final': (loop, _label('configured', loop, None, None, 'as configured')),
+           'initial': None, 'taps': None}
+    ats = loop.compensator.preset == 'ats'
+    adaptive = run.adaptation.active and adaptable(loop.compensator)
+    if n == 0 or not (ats or adaptive):
+        return res
+    t0, t1 = float(o['t_sample'][0]), float(o['t_sample'][-1])
+    j0, j1 = int(o['j'][0]), int(o['j'][-1])
+    laws = o['compensator'].astype(int)
+    if ats:
+        comp = DigitalComputer(loop, run.compensators, run.adaptation)
+        xs = np.c_[tuple(o[k] for k in loop.model.states)]
+        taps = np.zeros((n, 3))
+        for k, (x, u, t, law, jj) in enumerate(zip(xs, o['u_now'], o['t_sample'], laws,
+                                                   o['j'].astype(int))):
+            comp.switch(law)
+            taps[k] = comp.ats.taps           # the taps that compute this sample
+            comp.compute(x, u, t, int(jj))
+        res['taps'] = taps
+        start = loop.held_gains(t0).replace(compensator=_coeffs(taps[0]))
+        end = loop.held_gains(t1).replace(compensator=_coeffs(comp.ats.taps))
+        res['initial'] = (start.with_design_pinned(loop.tau_over_t_at(t0)),
+                          _label('initial', start, j0, t0, f"ATS's starting taps "
+                                 f'({loop.compensator.spec})',
+                                 tau_over_t=loop.tau_over_t_at(t0)))
+        res['final'] = (end.with_design_pinned(loop.tau_over_t_at(t1)),
+                        _label('final', end, j1, t1, 'the taps ATS ended with',
+                               tau_over_t=loop.tau_over_t_at(t1)))
+    else:
+        adv = o['advance'].astype(float)
+        for key, k, j, t in (('initial', 0, j0, t0), ('final', -1, j1, t1)):
+            here = with_advance(loop.held_gains(t), adv[k])
+            res[key] = (here.with_design_pinned(loop.tau_over_t_at(t)),
+                        _label(key, here, j, t, f'the design in use at sample {j} '
+                               f'(adapt {run.adapt})', adv[k], loop.tau_over_t_at(t)))
+    if laws[-1] != 0 and 0 <= laws[-1] < len(run.compensators):
+        end = loop.with_compensator(run.compensators[laws[-1]]).at(t1)
+        res['final'] = (end, _label('final', end, j1, t1, "the fallback's law in use at the "
+                                    'end', tau_over_t=loop.tau_over_t_at(t1)))
+    return res
 
 
 def _free_part(o, run):
@@ -574,12 +642,24 @@ def _free_part(o, run):
     return free, block
 
 
-def _delay_margin(rec, tm):
-    """Return the delay margin (gains of t = 0) and whether the realised delay used it up."""
-    loop = rec.config.loop.at(0.0)
-    m = delay_margin(loop).to_dict()
-    extra = (tm['delay']['mean'] - loop.tau) if tm.get('delay') else 0.0
+def _delay_margin(rec, o, tm, design, label):
+    """
+    Return the delay margin of ``design`` and whether the realised delay used it up.
+
+    ``design`` is a loop of :func:`design_history` (the configured one: the gains of t = 0),
+    ``label`` its label, given with the margin.  The realised extra delay is the mean
+    realised delay less the mean scheduled one over the same samples.
+    """
+    loop = rec.config.loop
+    if label['which'] == 'configured':
+        design = loop.at(0.0)
+    m = delay_margin(design).to_dict()
+    extra = 0.0
+    if tm.get('delay'):
+        nominal = np.mean([loop.tau_over_t_at(float(t)) for t in o['t_sample']]) * loop.period
+        extra = tm['delay']['mean'] - float(nominal)
     m['realised_extra_s'] = float(extra)
+    m['design'] = label
     m['exceeded'] = bool(m['nominal_stable'] and m['extra_delay_s'] is not None and
                          extra >= m['extra_delay_s'])
     return m
@@ -610,7 +690,7 @@ def switches(rec):
     return res
 
 
-def windowed_roots(rec, o, period, rel_tol, window=None):
+def windowed_roots(rec, o, period, rel_tol, window=None, taps=None):
     """
     Largest identified and predicted |z| over sliding windows of the clean stretch.
 
@@ -621,7 +701,9 @@ def windowed_roots(rec, o, period, rel_tol, window=None):
     over a switch's transient are left out.  Returns a dict
     of lists: ``j``, ``t`` (the window's last sample), ``mq``, ``compensator``,
     ``identified_radius`` and ``residual`` (None where the window could not be identified),
-    ``predicted_radius``.
+    ``predicted_radius`` (of the design in use at the window's last sample: ``design``
+    says so; ATS's taps then are ``taps``, one row per sample of ``o``, from
+    :func:`design_history`).
     """
     w = window or GuardSettings().window
     run, loop = rec.config, rec.config.loop
@@ -629,6 +711,7 @@ def windowed_roots(rec, o, period, rel_tol, window=None):
     out = {k: [] for k in ('j', 't', 'mq', 'compensator', 'identified_radius', 'residual',
                            'predicted_radius')}
     out['window'] = w
+    out['design'] = "the design in use at each window's last sample"
     if n < w:
         return out
     sig = state_signals(o, loop)
@@ -646,11 +729,15 @@ def windowed_roots(rec, o, period, rel_tol, window=None):
         t = float(o['t_sample'][k])
         mq, ma = loop.gains_at(t)
         adv = float(advs[k]) if adaptive and laws[k] == 0 else None
-        key = (int(laws[k]), mq, ma, adv, loop.tau_over_t_at(t))
+        tap = tuple(taps[k]) if taps is not None and laws[k] == 0 else None
+        key = (int(laws[k]), mq, ma, adv, loop.tau_over_t_at(t), tap)
         if key not in models:
             here = loop.with_compensator(run.compensators[key[0]]).at(t)
             if adv is not None:            # the design the output says it used
                 here = with_advance(loop.held_gains(t), adv).with_design_pinned(
+                    loop.tau_over_t_at(t))
+            elif tap is not None:          # ATS: the taps that computed the sample
+                here = loop.held_gains(t).replace(compensator=_coeffs(tap)).with_design_pinned(
                     loop.tau_over_t_at(t))
             if period != loop.period:      # the realised period, the design kept
                 here = here.with_design_pinned(here.tau_over_t, period=period)

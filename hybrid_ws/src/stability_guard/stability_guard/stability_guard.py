@@ -90,7 +90,9 @@ class StabilityGuardNode(LoopNode):
             return                        # sent again after a rematch
         self.next_j = j + 1
         if j % self.every:                # judged every k-th sample only (guard_every)
-            self.guard.note_sample(j, d['t_sample'], [d[k] for k in self.state_names], d['m'])
+            self.guard.note_sample(j, d['t_sample'], [d[k] for k in self.state_names], d['m'],
+                                   int(d['compensator']),
+                                   d['advance'] if self.adaptive else None)
             self.noted += 1
             return
         t0, c0 = time.perf_counter(), time.thread_time()

@@ -72,8 +72,8 @@ def cmd_analyze(args):
         zeta = '-' if r['zeta'] is None else f'{r["zeta"]:.4f}'
         print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
               f'wn {r["wn"]:.5f} rad/s   zeta {zeta}')
-    design = res['analytic'].get('design')
-    print('analytic roots' + (f' (of the taps ATS ended with, {design})' if design else '') + ':')
+    design = res['analytic']['design']
+    print('analytic roots' + _design_text(design) + ':')
     for r in res['analytic']['roots']:
         print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
               f'{"principal" if r["principal"] else "extra"}')
@@ -95,11 +95,15 @@ def cmd_analyze(args):
     if res.get('realised_model_error'):
         print(res['realised_model_error'])
     dm = res.get('delay_margin')
-    if dm and dm['nominal_stable']:
-        room = ('no extra delay up to 20 T destabilises it' if dm['extra_delay_s'] is None else
-                f'{dm["extra_delay_s"]:.4g} s ({dm["extra_delay_over_t"]:.3f} T)')
-        print(f'delay margin: {room}; realised extra delay {dm["realised_extra_s"]:.4g} s'
+    if dm and (dm['nominal_stable'] or dm['design']['which'] != 'configured'):
+        print(f'delay margin{_design_text(dm["design"])}: {_margin_text(dm)}; realised extra '
+              f'delay {dm["realised_extra_s"]:.4g} s'
               + ('  DELAY MARGIN EXCEEDED' if dm['exceeded'] else ''))
+    first = res.get('initial')
+    if first:
+        print(f'initial design{_design_text(first["design"], False)}: largest |z| '
+              f'{first["analytic"]["spectral_radius"]:.6f}, delay margin '
+              f'{_margin_text(first["delay_margin"])}')
     for m in res['mismatch']:
         print(f'MISMATCH: {m}')
     for r in res['incomplete']:
@@ -154,6 +158,24 @@ def cmd_analyze(args):
 
 def _num(v):
     return '-' if v is None else f'{v:.4f}'
+
+
+def _design_text(d, which=True):
+    """Return ' (of the final design: ...)', the design a figure is of ('': as configured)."""
+    if d['which'] == 'configured':
+        return ''
+    adv = '' if d['advance'] is None else f', advance {d["advance"]:.4f} T'
+    what = f'{d["source"]}, {d["compensator"]}{adv}, tau/T = {d["tau_over_t"]:.6g}'
+    return f' (of the {d["which"]} design: {what})' if which else f' ({what})'
+
+
+def _margin_text(dm):
+    """Return a delay margin as analyze prints it."""
+    if not dm['nominal_stable']:
+        return 'none (unstable at its own delay)'
+    if dm['extra_delay_s'] is None:
+        return f'no extra delay up to {dm["max_extra"]:g} T destabilises it'
+    return f'{dm["extra_delay_s"]:.6g} s ({dm["extra_delay_over_t"]:.4f} T)'
 
 
 def cmd_replay(args):
