@@ -51,7 +51,7 @@ MANIFEST_KEY = {'numpy': 'python3-numpy', 'matplotlib': 'python3-matplotlib',
                 'mcap': 'python3-mcap', 'mcap_ros2': 'python3-mcap-ros2-support',
                 'zstandard': 'python3-zstandard', 'yaml': 'python3-yaml',
                 'pytest': 'python3-pytest', 'distributed': 'python3-distributed',
-                'scipy': 'python3-scipy', 'foxglove': 'foxglove-sdk-pip'}
+                'scipy': 'python3-scipy', 'websockets': 'python3-websockets'}
 
 
 def _modules(pkg):

@@ -20,7 +20,7 @@ from sensor_msgs.msg import JointState
 
 from . import exits
 from . import topics as tp
-from .live import MAX_WAIT
+from .live import MAX_VIEWERS, MAX_WAIT, VIEWERS_RANGE
 
 #: loop topics: reliable, deep queue; transient local, so that a peer that lost its match
 #: (a process stopped past the DDS lease) gets the recent history again when it rematches
@@ -88,6 +88,8 @@ NODE_PARAMETERS = {
     'live_wait': Param('live_wait', 'float', 0.0, 0.0, MAX_WAIT,
                        text='recorder: seconds the run waits for a live viewer to subscribe '
                             'before it starts (0: it does not wait)'),
+    'live_viewers': Param('live_viewers', 'int', MAX_VIEWERS, *VIEWERS_RANGE,
+                          text='recorder: live viewers served at once (one more is refused)'),
 }
 
 

@@ -30,7 +30,7 @@ from hybrid_common.cdr import (CdrError, decode_clock, decode_joint_state, decod
                                JointStateEncoder, PositionReader)
 from hybrid_common.exits import EXIT_BAD_PARAM, EXIT_DONE, EXIT_FAILED
 from hybrid_common.files import finalize, open_partial, OutputError, partial_path
-from hybrid_common.live import LiveError, LiveServer, parse_address
+from hybrid_common.live import LiveError, LiveServer, parse_address, WAITING
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (declare_node_parameters, declare_run_config, LATCHED_QOS, LoopNode,
                                pack, run_node, TOPIC_QOS)
@@ -71,13 +71,17 @@ class HybridRecorderNode(LoopNode):
         self.seq_at = {topic: fields.index('seq') for topic, fields in layouts.items()}
         self.state_layout = layouts[tp.STATE]
         self.bad_blocks = 0
-        self.path, self.force, self.flush_period, live, live_wait = declare_node_parameters(
-            self, 'output', 'force', 'flush_period', 'live', 'live_wait')
+        (self.path, self.force, self.flush_period, live, live_wait,
+         live_viewers) = declare_node_parameters(self, 'output', 'force', 'flush_period', 'live',
+                                                 'live_wait', 'live_viewers')
         self.live = None
         if live:                # listening first: a port taken since the check is one line
             host, port = parse_address(live)
+            # what it says of its viewers is escaped, bounded lines (hybrid_common.live)
             self.live = LiveServer(host, port, name=f'hybrid run {os.path.basename(self.path)}',
-                                   wait=live_wait)
+                                   wait=live_wait, max_viewers=live_viewers,
+                                   note=lambda line: self.get_logger().warning(
+                                       f'live view: {line}'))
         if not self.path:
             raise ConfigError('parameter output (the MCAP file) must be given')
         if not self.path.endswith('.mcap'):
@@ -132,7 +136,9 @@ class HybridRecorderNode(LoopNode):
         self.create_timer(0.02, self._ack)
         self.create_timer(self.flush_period, self._flush)
         self.create_timer(0.05, self._check_done)
-        self.progress = ProgressReporter(progress, lambda: (sum(self.counts.values()), None))
+        self.progress = ProgressReporter(progress, lambda: (
+            sum(self.counts.values()),
+            WAITING if self.live is not None and not self.live.viewer_or_timeout() else None))
 
     def _make_cb(self, topic):
         cid = self.channels[topic]
@@ -349,10 +355,11 @@ class HybridRecorderNode(LoopNode):
             print(f'{tp.RECORDER}: error: {self.failed} (what was written is in {where})',
                   file=sys.stderr)
             code = EXIT_FAILED
-        if self.live is not None:
-            self.live.close()
         report = {'output': where, 'messages': self.counts, 'duplicates': self.duplicates,
                   'gaps': self.gaps}
+        if self.live is not None:
+            self.live.close()
+            report['live'] = dict(self.live.report(), line=self.live.summary_line())
         if self.bad_blocks:
             report['bad_blocks'] = self.bad_blocks
         print(json.dumps(report), flush=True)

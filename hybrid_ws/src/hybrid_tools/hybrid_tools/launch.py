@@ -25,6 +25,7 @@ from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
 from hybrid_common.files import (check_output, finalize, OutputError, partial_in_use,
                                  partial_path, write_text)
+from hybrid_common.live import MAX_VIEWERS
 
 from .analysis import timing
 from .errors import RunFailed, RunIncomplete
@@ -64,7 +65,7 @@ def remaps(run, name):
 
 
 def write_params(path, run, run_id, output, progress_dir=None, force=False, live='',
-                 live_wait=0.0):
+                 live_wait=0.0, live_viewers=MAX_VIEWERS):
     """Write the one parameters file every node of the run reads (YAML, wildcard node)."""
     d = run.to_dict()
     lines = ['/**:', '  ros__parameters:']
@@ -75,6 +76,7 @@ def write_params(path, run, run_id, output, progress_dir=None, force=False, live
     lines.append(f'    force: {"true" if force else "false"}')
     lines.append(f'    live: {json.dumps(live, ensure_ascii=False)}')
     lines.append(f'    live_wait: {float(live_wait)!r}')
+    lines.append(f'    live_viewers: {int(live_viewers)}')
     for node, _ in nodes_for(run):
         sect = []
         if progress_dir:
@@ -117,7 +119,10 @@ class LaunchOptions:
         ``HOST:PORT`` where the recorder serves the run's messages to Foxglove or Lichtblick
         as it records them (:mod:`hybrid_common.live`); '' for none.  Fresh processes only.
     live_wait : float
-        Seconds the run waits for a live viewer to subscribe before it starts.
+        Seconds the run waits for a live viewer to subscribe before it starts (the watchdog
+        does not count it against ``stall_timeout`` while the recorder says it waits).
+    live_viewers : int
+        Live viewers served at once.
 
     """
 
@@ -131,6 +136,7 @@ class LaunchOptions:
     pool: object = None
     live: str = ''
     live_wait: float = 0.0
+    live_viewers: int = MAX_VIEWERS
 
 
 @dataclass
@@ -181,7 +187,8 @@ def run_loop(run: RunConfig, out, options=None, **kw):
                       logs=_Logs(opts.log_dir or tmp, out, kept=opts.log_dir is not None),
                       t_start=time.monotonic())
     write_params(files.params, run, os.path.basename(out), out, progress_dir=tmp,
-                 force=opts.force, live=opts.live, live_wait=opts.live_wait)
+                 force=opts.force, live=opts.live, live_wait=opts.live_wait,
+                 live_viewers=opts.live_viewers)
     old_term = None
     if threading.current_thread() is threading.main_thread():
         old_term = signal.signal(signal.SIGTERM, _term_as_interrupt)
@@ -278,7 +285,8 @@ def _run(run, files, opts):
                 opts.on_start(procs)
             if net is not None:
                 faults.start(tmp)
-            outcome = supervise(procs, logs, tmp, opts.stall_timeout)
+            outcome = supervise(procs, logs, tmp, opts.stall_timeout,
+                                start_grace=opts.live_wait if opts.live else 0.0)
         finally:
             for name in (tp.PLANT, tp.COMPUTER, tp.LINK, tp.GUARD, tp.RECORDER):
                 if name in procs:
@@ -305,6 +313,8 @@ def _run(run, files, opts):
     if rec:
         summary['messages'] = rec.get('messages')
         summary['duplicates'] = rec.get('duplicates')
+        if rec.get('live'):                     # what the live viewers got and lost
+            summary['live'] = rec['live']
     for fh in logs.values():
         fh.close()
     if outcome['outcome'] == 'failed':

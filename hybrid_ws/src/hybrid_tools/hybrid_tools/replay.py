@@ -15,7 +15,10 @@ from hybrid_common.cdr import CdrError, decode_joint_state
 from .errors import ToolError
 from .recording import read_recording, scan_messages
 
-__all__ = ['replay', 'ReplayIncomplete', 'serve_recording']
+__all__ = ['RATE_RANGE', 'replay', 'ReplayIncomplete', 'serve_recording', 'STUCK']
+
+#: the speed factors a replay takes (``--rate``): a thousandth to a million times the recording
+RATE_RANGE = (1e-3, 1e6)
 
 
 class ReplayIncomplete(ToolError):
@@ -110,14 +113,20 @@ def replay(path, rate=1.0, domain=None, wait_subscribers=0.0, ack_timeout=30.0):
     return n
 
 
-def serve_recording(path, host, port, rate=1.0, wait_viewer=0.0, linger=1.0, on_ready=None):
+def serve_recording(path, host, port, rate=1.0, wait_viewer=0.0, linger=1.0, on_ready=None,
+                    max_viewers=None, note=None):
     """
     Serve every sound recorded message to Foxglove viewers, paced by receipt times / ``rate``.
 
     No ROS is involved: the channels are the recording's (topic, ``ros2msg`` schema, CDR
     bytes, each message's log time).  The first message waits up to ``wait_viewer`` s for a
     viewer to subscribe; after the last the server stays up ``linger`` s.  ``on_ready(port)``
-    is called once the server listens.  Returns the number of messages served.
+    is called once the server listens.  Nothing runs against the clock here, so a viewer
+    that falls behind is waited for (:data:`STUCK` s at most, then not again until it has
+    caught up; the pacing resumes where it was) before its backlog would drop a message; what
+    is dropped all the same is counted.  Returns the server's
+    :meth:`~hybrid_common.live.LiveServer.report` with ``served``, the number of messages
+    served, and ``line``, its one-line summary.
 
     Raises
     ------
@@ -129,12 +138,14 @@ def serve_recording(path, host, port, rate=1.0, wait_viewer=0.0, linger=1.0, on_
         The file is damaged or cut: what was sound has been served.
 
     """
-    from hybrid_common.live import LiveServer
+    from hybrid_common.live import BACKLOG, LiveServer, MAX_VIEWERS
     scan = scan_messages(path)
     rec = read_recording(path, scan=scan)
     msgs = sorted((m for m in scan.messages if m.schema is not None), key=lambda m: m.log_time)
-    server = LiveServer(host, port, name=f'hybrid replay {path}')
+    server = LiveServer(host, port, name=f'hybrid replay {path}', note=note,
+                        max_viewers=MAX_VIEWERS if max_viewers is None else max_viewers)
     n = 0
+    high = BACKLOG // 2
     try:
         for m in msgs:
             server.add_channel(m.topic, m.schema.name, m.schema.data)
@@ -145,7 +156,15 @@ def serve_recording(path, host, port, rate=1.0, wait_viewer=0.0, linger=1.0, on_
             time.sleep(0.2)                  # its other subscriptions follow the first
         w_first = time.monotonic()
         t_first = msgs[0].log_time if msgs else 0
+        stuck = False                        # a viewer did not catch up: it drops instead
         for m in msgs:
+            backlog = server.backlog()
+            if backlog > high and not stuck:  # a viewer behind: give it time to catch up
+                waited = _catch_up(server, high // 2)
+                w_first += waited
+                stuck = waited >= STUCK
+            elif backlog <= high // 2:
+                stuck = False
             delay = w_first + (m.log_time - t_first) * 1e-9 / rate - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
@@ -154,7 +173,20 @@ def serve_recording(path, host, port, rate=1.0, wait_viewer=0.0, linger=1.0, on_
         time.sleep(linger)
     finally:
         server.close()
+    report = dict(server.report(), served=n, line=server.summary_line())
     if rec.truncated or rec.damage or rec.index_damaged:
-        raise ReplayIncomplete(f'served the {n} sound messages of {path}; the file is damaged: '
-                               + '; '.join(rec.damage or rec.problems))
-    return n
+        raise ReplayIncomplete(f'served the {n} sound messages of {path} ({report["line"]}); '
+                               'the file is damaged: ' + '; '.join(rec.damage or rec.problems))
+    return report
+
+
+#: seconds a replay waits, each time, for a viewer that falls behind to catch up
+STUCK = 2.0
+
+
+def _catch_up(server, low):
+    """Wait until no viewer has more than ``low`` messages queued, or :data:`STUCK` s."""
+    start = time.monotonic()
+    while server.backlog() > low and time.monotonic() - start < STUCK:
+        time.sleep(0.005)
+    return time.monotonic() - start

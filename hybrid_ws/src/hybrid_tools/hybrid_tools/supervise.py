@@ -12,6 +12,7 @@ import time
 
 from hybrid_common import exits
 from hybrid_common import topics as tp
+from hybrid_common.live import WAITING
 from hybrid_common.progress import read_progress
 
 from .processes import describe_exit, process_state, stop_process
@@ -70,15 +71,19 @@ class _Watch:
         return now - self.changed
 
 
-def supervise(procs, logs, tmp, stall_timeout=STALL_TIMEOUT):
+def supervise(procs, logs, tmp, stall_timeout=STALL_TIMEOUT, start_grace=0.0):
     """
     Watch a run's processes until the plant ends it; ``{'outcome': ..., 'reason': ...}``.
 
     ``procs``: node name -> Popen (or a pool's look-alike), ``logs``: node name -> its log
     file, ``tmp``: the folder of the progress files.  ``outcome`` is the plant's end-of-run
-    state, or ``failed`` with the reason in one line.
+    state, or ``failed`` with the reason in one line.  ``start_grace``: seconds a run may
+    wait for a live viewer before it starts: while the recorder says it waits for one
+    (:data:`hybrid_common.live.WAITING`), for at most that long, no process counts as
+    stalled, and a stall is timed from the end of the wait.
     """
     watches = {name: _Watch(os.path.join(tmp, name + '.json')) for name in procs}
+    waited_from = None              # when the recorder first said it waits for a viewer
     plant = procs[tp.PLANT]
     while True:
         now = time.monotonic()
@@ -97,6 +102,12 @@ def supervise(procs, logs, tmp, stall_timeout=STALL_TIMEOUT):
         if plant.poll() in tp.PLANT_FINAL.values():
             break
         stalled = {n: w.poll(now) for n, w in watches.items() if procs[n].poll() is None}
+        if start_grace and _waits_for_viewer(watches):
+            waited_from = waited_from or now
+            if now - waited_from <= start_grace:
+                for w in watches.values():
+                    w.changed = now
+                stalled = dict.fromkeys(stalled, 0.0)
         if any(v > stall_timeout for v in stalled.values()):
             return {'outcome': 'failed',
                     'reason': _stall_reason(procs, watches, stalled, stall_timeout)}
@@ -113,6 +124,11 @@ def supervise(procs, logs, tmp, stall_timeout=STALL_TIMEOUT):
         return {'outcome': 'failed', 'reason': f'{tp.RECORDER} {describe_exit(rec.returncode)}: '
                                                f'{_last_error(logs[tp.RECORDER])}'}
     return {'outcome': outcome}
+
+
+def _waits_for_viewer(watches):
+    w = watches.get(tp.RECORDER)
+    return w is not None and (w.report or {}).get('waiting') == WAITING
 
 
 def _stall_reason(procs, watches, stalled, limit):

@@ -5,7 +5,9 @@ import math
 
 from hybrid_common.exits import EXIT_FAILED
 from hybrid_common.files import OutputError
-from hybrid_common.live import DEFAULT_HOST, DEFAULT_PORT, LiveError, servable
+from hybrid_common.live import (check_viewers, DEFAULT_HOST, DEFAULT_PORT, format_address,
+                                LiveError, MAX_VIEWERS, REPLAY_MAX_WAIT, servable,
+                                VIEWERS_RANGE)
 from hybrid_common.topics import DOMAIN_RANGE
 import numpy as np
 
@@ -14,7 +16,7 @@ from ..args import check_png
 from ..errors import ToolError, UsageError
 from ..figures import run_figure
 from ..recording import read_recording
-from ..replay import replay, serve_recording
+from ..replay import RATE_RANGE, replay, serve_recording
 
 __all__ = ['register']
 
@@ -180,27 +182,33 @@ def _margin_text(dm):
 
 def cmd_replay(args):
     """Republish a recording onto ROS, paced by its receipt times."""
-    if not (math.isfinite(args.rate) and args.rate > 0):
-        raise UsageError(f'--rate must be > 0, got {args.rate!r}')
-    if not (math.isfinite(args.wait) and args.wait >= 0):
-        raise UsageError(f'--wait must be >= 0, got {args.wait!r}')
+    lo, hi = RATE_RANGE
+    if not (math.isfinite(args.rate) and lo <= args.rate <= hi):
+        raise UsageError(f'--rate must be {lo:g} .. {hi:g} (a speed factor), got {args.rate!r}')
+    if not (math.isfinite(args.wait) and 0 <= args.wait <= REPLAY_MAX_WAIT):
+        raise UsageError(f'--wait must be 0 .. {REPLAY_MAX_WAIT:g} s, got {args.wait!r}')
     lo, hi = DOMAIN_RANGE
     if args.domain is not None and not lo <= args.domain <= hi:
         raise UsageError(f'--domain must be a ROS domain id {lo}..{hi}, got {args.domain}')
+    if args.live_viewers is not None and args.live is None:
+        raise UsageError('--live-viewers is for --live')
     if args.live is not None:
         try:
             host, port = servable(args.live)
+            viewers = check_viewers(MAX_VIEWERS if args.live_viewers is None
+                                    else args.live_viewers)
         except LiveError as e:
             raise UsageError(str(e)) from None
         if args.domain is not None:
             raise UsageError('--domain is for the ROS replay; --live serves without ROS')
 
         def ready(p):
-            print(f'serving {args.file} to Foxglove or Lichtblick at ws://{host}:{p} '
-                  f'(waiting up to {args.wait:g} s for a viewer)', flush=True)
-        n = serve_recording(args.file, host, port, rate=args.rate, wait_viewer=args.wait,
-                            on_ready=ready)
-        print(f'served {n} messages from {args.file}')
+            print(f'serving {args.file} to Foxglove or Lichtblick at ws://'
+                  f'{format_address(host, p)} (waiting up to {args.wait:g} s for a viewer; '
+                  f'at most {viewers} at once)', flush=True)
+        r = serve_recording(args.file, host, port, rate=args.rate, wait_viewer=args.wait,
+                            on_ready=ready, max_viewers=viewers)
+        print(f'served {r["served"]} messages from {args.file}: {r["line"]}')
         return 0
     n = replay(args.file, rate=args.rate, domain=args.domain, wait_subscribers=args.wait)
     print(f'replayed {n} messages from {args.file}')
@@ -218,15 +226,19 @@ def register(sub):
     p = sub.add_parser('replay', help='republish a recording onto ROS (with /clock)')
     p.add_argument('file')
     p.add_argument('--rate', type=float, default=1.0,
-                   help='speed factor against the recording (default 1)')
+                   help='speed factor against the recording (default 1; '
+                        f'{RATE_RANGE[0]:g} .. {RATE_RANGE[1]:g})')
     p.add_argument('--domain', type=int, default=None, help='ROS domain (default: ROS_DOMAIN_ID)')
     p.add_argument('--wait', type=float, default=2.0,
                    help='seconds to wait for a subscriber (with --live: a viewer) before the '
-                        'first message (default 2)')
+                        f'first message (default 2, at most {REPLAY_MAX_WAIT:g})')
     p.add_argument('--live', metavar='[HOST:]PORT', nargs='?', default=None,
                    const=f'{DEFAULT_HOST}:{DEFAULT_PORT}',
                    help='serve the recording to Foxglove or Lichtblick over WebSocket instead '
                         f'of publishing it on ROS (default {DEFAULT_HOST}:{DEFAULT_PORT})')
+    p.add_argument('--live-viewers', type=int, default=None, metavar='N',
+                   help=f'with --live: viewers served at once (default {MAX_VIEWERS}, '
+                        f'{VIEWERS_RANGE[0]}..{VIEWERS_RANGE[1]}); one more is refused')
     p.set_defaults(func=cmd_replay)
 
 

@@ -6,7 +6,8 @@ import os
 
 from compensators import ConfigError
 from hybrid_common.files import check_output, OutputError, write_text
-from hybrid_common.live import DEFAULT_HOST, DEFAULT_PORT, LiveError, MAX_WAIT, servable
+from hybrid_common.live import (check_viewers, DEFAULT_HOST, DEFAULT_PORT, format_address,
+                                LiveError, MAX_VIEWERS, MAX_WAIT, servable, VIEWERS_RANGE)
 
 from ..analysis import timing_counts
 from ..args import (add_campaign_options, add_grid_options, add_loop_options, add_run_options,
@@ -46,6 +47,8 @@ def print_summary(s):
         print(timing_counts(t))
     for e in s.get('fault_effects') or []:
         print(f'link faults: {e}')
+    if s.get('live'):
+        print(f'live view: {s["live"]["line"]}')
     lim = s.get('force_limit')
     if s.get('overload_at') is not None and lim:
         print(f'FORCE LIMIT at problem time {s["overload_at"]:.6g} s: measured force '
@@ -59,21 +62,25 @@ def cmd_run(args):
     """Run the distributed loop once and print its summary."""
     run = run_config_from_args(args)
     check_recording_out(args.out, force=args.force)
-    live = ''
+    live, viewers = '', MAX_VIEWERS
+    if args.live_viewers is not None and args.live is None:
+        raise UsageError('--live-viewers is for --live')
     if args.live is not None:
         try:
             host, port = servable(args.live)  # before anything starts
+            if args.live_viewers is not None:
+                viewers = check_viewers(args.live_viewers)
         except LiveError as e:
             raise UsageError(str(e)) from None
         if not (math.isfinite(args.live_wait) and 0 <= args.live_wait <= MAX_WAIT):
             raise UsageError(f'--live-wait must be 0..{MAX_WAIT:g} s (the nodes wait 60 s for '
                              f'each other at start), got {args.live_wait!r}')
-        live = f'{host}:{port}'
+        live = format_address(host, port)
         print(f'live view: ws://{live} (open it in Foxglove or Lichtblick; the layout is '
               'docs/foxglove-layout.json)', flush=True)
     try:
         s = run_loop(run, args.out, force=args.force, stall_timeout=stall_timeout(args),
-                     live=live, live_wait=args.live_wait)
+                     live=live, live_wait=args.live_wait, live_viewers=viewers)
     except OutputError as e:
         raise UsageError(f'--out: {e}') from None
     s.pop('recording', None)
@@ -246,6 +253,9 @@ def register(sub):
     p.add_argument('--live-wait', type=float, default=0.0, metavar='S',
                    help='with --live: start the run once a viewer subscribes, or after S '
                         'seconds (default 0: at once)')
+    p.add_argument('--live-viewers', type=int, default=None, metavar='N',
+                   help=f'with --live: viewers served at once (default {MAX_VIEWERS}, '
+                        f'{VIEWERS_RANGE[0]}..{VIEWERS_RANGE[1]}); one more is refused')
     p.set_defaults(func=cmd_run)
     p = sub.add_parser('sweep', help='distributed runs over a grid of samples per cycle')
     add_grid_options(p)
