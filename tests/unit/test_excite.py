@@ -110,7 +110,7 @@ def test_bad_specs_are_one_line(spec, needle):
     ('0,0\n0,1\n', 'does not increase'),
     ('0,0\n1,nan\n', 'not finite'),
     ('0,0\n1,2,3\n', 'two columns'),
-    ('0,0\nx,y\n', 'not numbers'),
+    ('0,0\nx,y\n', 'line 2, column 1: not a number'),
     ('-1,0\n1,2\n', 'start at >= 0'),
     ('0,0\n', 'at least two'),
     ('', 'at least two'),
