@@ -224,3 +224,31 @@ def test_the_model_is_unchanged_by_the_new_grammar():
                            samples_per_cycle=20).compensator.spec == 'munroe:taps=3,degree=1'
     r = parse_rig('benchmark,seed=7', *BENCH)
     assert r.seed == 7 and r == parse_rig(r.to_text(), *BENCH)
+
+
+# ---- found by the contract test: the campaign options, the error line ----------------------
+
+@pytest.mark.parametrize('cmd,opt', [
+    (['sweep', '--mq', '-1', '-N', '10,12', '-c', 'linear'], '--stall-timeout=0'),
+    (['sweep', '--mq', '-1', '-N', '10,12', '-c', 'linear'], '--scheduler=tcp://a:' + '9' * 5000),
+    (['ensemble', '--plant', 'rths-benchmark', '-c', 'linear', '--excite', 'sine:f=1,amp=1'],
+     '--stall-timeout=1e308'),
+    (['ensemble', '--plant', 'rths-benchmark', '-c', 'linear', '--excite', 'sine:f=1,amp=1'],
+     '--scheduler='),
+])
+def test_a_refused_campaign_option_makes_no_folder(tmp_path, hybrid_main, cmd, opt):
+    # campaign_out made OUT/runs before --stall-timeout and --scheduler were checked
+    out = tmp_path / 'c'
+    line = _err(hybrid_main(*cmd, '--out', out, opt))
+    assert 'internal error' not in line
+    assert not out.exists()
+
+
+def test_an_error_line_prints_no_control_character_and_is_bounded(hybrid_main):
+    # argparse echoed an unknown word raw: a newline made a second 'hybrid: error:' line and
+    # escapes coloured the terminal; a 200 000-character value was printed whole
+    p = hybrid_main('roots', 'x\nhybrid: error: fake \x1b[31mred')
+    line = _err(p)
+    assert '\x1b' not in p.stderr and '\\x1b' in line and '\\n' in line
+    p = hybrid_main('roots', '--mq', 'y' * 200_000)
+    assert len(_err(p)) <= 1000 + len('hybrid: error: ')

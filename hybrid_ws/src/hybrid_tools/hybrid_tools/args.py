@@ -26,8 +26,8 @@ from .supervise import STALL_RANGE, STALL_TIMEOUT
 
 __all__ = ['add_campaign_options', 'add_grid_options', 'add_loop_options', 'add_run_options',
            'campaign_out', 'check_out_dir', 'check_png', 'check_recording_out', 'check_results',
-           'loop_config_from_args', 'mq_list', 'number', 'parse_grid', 'Parser',
-           'run_config_from_args', 'stall_timeout']
+           'loop_config_from_args', 'mq_list', 'number', 'one_line', 'parse_grid', 'Parser',
+           'run_config_from_args', 'scheduler_address', 'stall_timeout']
 
 #: most points a sweep grid may have
 MAX_GRID_POINTS = 500
@@ -53,7 +53,25 @@ class Parser(argparse.ArgumentParser):
         self._negative_number_matcher = _NEGATIVE_VALUES
 
     def error(self, message):
-        raise UsageError(message)
+        raise UsageError(one_line(message))
+
+
+#: characters a message never prints raw: control characters (newlines and ANSI escapes too)
+_CONTROL = re.compile(r'[\x00-\x1f\x7f-\x9f]')
+#: the longest error line (a value of 200 000 characters is named, not printed whole)
+MAX_MESSAGE = 1000
+
+
+def one_line(text):
+    """
+    Return ``text`` as one printable line of :data:`MAX_MESSAGE` characters at most.
+
+    Every control character is written as its Python escape (a newline as backslash-n, the
+    escape character as backslash-x1b), so no value a user or a file gives can start a line
+    of its own or move the cursor or colour the terminal, whatever message names it.
+    """
+    text = _CONTROL.sub(lambda m: repr(m.group())[1:-1], str(text))
+    return text if len(text) <= MAX_MESSAGE else text[:MAX_MESSAGE - 3] + '...'
 
 
 def number(name):
@@ -135,11 +153,26 @@ def campaign_out(args, files):
     """
     if args.jobs is not None and not 1 <= args.jobs <= 16:
         raise UsageError(f'--jobs must be 1..16, got {args.jobs}')
+    stall_timeout(args)                 # every campaign option is checked before a folder
+    scheduler_address(args.scheduler)   # is made
     out = args.out
     runs_dir = os.path.join(out, 'runs')
     check_results([os.path.join(out, name) for name in files], args.force)
     check_out_dir(runs_dir, '--out')
     return out, runs_dir
+
+
+def scheduler_address(text):
+    """Check a ``--scheduler`` address (tcp://HOST:PORT); None without one."""
+    if text is None:
+        return None
+    scheme, sep, rest = text.partition('://')
+    host, _, port = rest.rpartition(':')
+    if not sep or scheme not in ('tcp', 'tls') or not host or not port.isdigit() \
+            or len(port) > 5 or not 0 < int(port) < 65536:
+        raise UsageError(f'--scheduler takes tcp://HOST:PORT (a Dask scheduler), got '
+                         f'{text!r:.80}')
+    return text
 
 
 def add_grid_options(p):

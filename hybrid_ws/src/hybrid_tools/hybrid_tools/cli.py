@@ -10,7 +10,7 @@ import sys
 
 from hybrid_common.exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE
 
-from .args import Parser
+from .args import one_line, Parser
 from .commands import GROUPS
 from .errors import ToolError, UsageError
 from .runfile import expand_config
@@ -37,10 +37,10 @@ def main(argv=None):
         args = parser.parse_args(expand_config(argv, parser))
         return int(args.func(args) or 0)
     except UsageError as e:
-        print(f'hybrid: error: {e}', file=sys.stderr)
+        print(f'hybrid: error: {one_line(e)}', file=sys.stderr)
         return EXIT_USAGE
     except ToolError as e:
-        print(f'hybrid: error: {e}', file=sys.stderr)
+        print(f'hybrid: error: {one_line(e)}', file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
         print('hybrid: interrupted', file=sys.stderr)

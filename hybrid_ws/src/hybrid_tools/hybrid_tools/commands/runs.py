@@ -12,7 +12,7 @@ from hybrid_common.live import (check_viewers, DEFAULT_HOST, DEFAULT_PORT, forma
 from ..analysis import timing_counts
 from ..args import (add_campaign_options, add_grid_options, add_loop_options, add_run_options,
                     campaign_out, check_recording_out, check_results, parse_grid,
-                    run_config_from_args, stall_timeout)
+                    run_config_from_args, scheduler_address, stall_timeout)
 from ..campaign import (CampaignInterrupted, failure_summary, interpolated_limit, point_path,
                         run_points, run_sweep, sweep_table)
 from ..ensemble import (BENCHMARK_PERTURBATIONS, ensemble_points, ensemble_runs, ensemble_stats,
@@ -291,11 +291,4 @@ def register(sub):
 
 def _scheduler(text):
     """Check a ``--scheduler`` address (tcp://HOST:PORT); None without one."""
-    if text is None:
-        return None
-    scheme, sep, rest = text.partition('://')
-    host, _, port = rest.rpartition(':')
-    if not sep or scheme not in ('tcp', 'tls') or not host or not port.isdigit() \
-            or not 0 < int(port) < 65536:
-        raise UsageError(f'--scheduler takes tcp://HOST:PORT (a Dask scheduler), got {text!r}')
-    return text
+    return scheduler_address(text)
