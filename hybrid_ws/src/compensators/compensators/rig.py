@@ -171,6 +171,20 @@ def _from_pairs(pairs, plant, outputs):
     return rig
 
 
+def _noise_list(values):
+    """Return a JSON list of RMS values as ``noise``'s text; each must be a JSON number."""
+    out = []
+    for v in values:
+        try:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise TypeError
+            out.append(repr(float(v)))
+        except (TypeError, OverflowError):
+            raise RigError(f'--rig noise takes numbers (one RMS per measured output), got '
+                           f'{json.dumps(v)[:40]}') from None
+    return ':'.join(out)
+
+
 def parse_rig(value, plant, outputs):
     """
     Return the :class:`Rig` that ``value`` describes for a plant, or None for none.
@@ -186,8 +200,8 @@ def parse_rig(value, plant, outputs):
     text = str(value).strip()
     if text.startswith('{'):
         d = json_object(text, 'the rig', RigError)
-        pairs = [(k, ':'.join(repr(float(v)) for v in d[k]) if k == 'noise' and
-                  isinstance(d[k], list) else d[k]) for k in d]
+        pairs = [(k, _noise_list(d[k]) if k == 'noise' and isinstance(d[k], list) else d[k])
+                 for k in d]
         return _from_pairs(pairs, plant, outputs)
     items = [p.strip() for p in text.split(',')]
     pairs = []

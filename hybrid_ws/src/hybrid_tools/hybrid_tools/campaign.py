@@ -22,7 +22,7 @@ import sys
 import threading
 import time
 
-from compensators import RunConfig, stability_limit
+from compensators import ConfigError, RunConfig, stability_limit
 from hybrid_common.files import OutputError, partial_in_use, partial_path, write_result
 
 from .analysis import analyze, is_verdict
@@ -35,7 +35,7 @@ from .supervise import STALL_TIMEOUT
 
 __all__ = ['bracket_path', 'bracketed', 'CampaignInterrupted', 'cluster_point', 'failure_summary',
            'interpolated_limit', 'measure_atlas', 'measured_limit', 'point_path', 'run_points',
-           'run_sweep', 'sweep_table']
+           'run_sweep', 'sweep_runs', 'sweep_table']
 
 
 def point_path(out_dir, n):
@@ -51,17 +51,19 @@ def point_path(out_dir, n):
     return os.path.join(out_dir, f'n{int(whole):04d}.{frac.ljust(3, "0")}.mcap')
 
 
-def _one(run, path, force, stall_timeout, slot):
+def _one(run, path, force, stall_timeout, slot, on_start=None):
     """
     Run one point and analyse it: its result dict (:class:`ToolError` if it failed).
 
     ``slot`` is a context manager that gives the loop processes to run on (a
     :class:`LoopPool`, or None for fresh ones) and holds one of the campaign's run slots;
     the run holds it, the analysis after it does not, so the next point's run starts while
-    this one is analysed.
+    this one is analysed.  ``on_start`` is called with the run's processes once they are
+    started.
     """
     with slot as pool:
-        s = run_loop(run, path, force=force, stall_timeout=stall_timeout, pool=pool)
+        s = run_loop(run, path, force=force, stall_timeout=stall_timeout, pool=pool,
+                     on_start=on_start)
     a = analyze(s['recording'])
     if not is_verdict(a['verdict']):
         raise ToolError(f'analysis: {a["verdict"]}: ' + '; '.join(a['mismatch'] + a['incomplete']))
@@ -74,6 +76,10 @@ def _one(run, path, force, stall_timeout, slot):
             'analytic_s': a['analytic']['s'], 'criteria': a.get('criteria')}
 
 
+class _NotStarted(Exception):
+    """A point whose slot came after the campaign was stopped: it never ran."""
+
+
 class _Slots:
     """
     At most ``jobs`` runs at once, each on a pool of loop processes kept for the next run.
@@ -82,18 +88,25 @@ class _Slots:
     gives the slot's :class:`LoopPool` (made on first use; None for fresh processes, and for
     runs across network namespaces, which always start their own).  A pool frees its slot as
     soon as its processes are done with the run (:attr:`LoopPool.on_free`), so the next run
-    starts while this one's recording is still being read and checked.
+    starts while this one's recording is still being read and checked.  Once ``stop`` (an
+    object with ``is_set()``; default: never) is set no slot is given: a point waiting for
+    one, or given one after the stop, raises :class:`_NotStarted` and never starts.
     """
 
-    def __init__(self, jobs, reuse):
+    def __init__(self, jobs, reuse, stop=None):
         self.free = threading.BoundedSemaphore(jobs)
-        self.reuse = reuse
+        self.reuse, self.stop = reuse, stop if stop is not None else threading.Event()
         self.lock = threading.Lock()
         self.idle, self.made = [], []
 
     @contextlib.contextmanager
     def take(self, run):
-        self.free.acquire()
+        while not self.free.acquire(timeout=0.05):
+            if self.stop.is_set():
+                raise _NotStarted
+        if self.stop.is_set():            # the slot came after the stop: do not start
+            self.free.release()
+            raise _NotStarted
         pool, freed = None, False
 
         def give_back():                  # once: on_free, else at the end of the block
@@ -242,6 +255,23 @@ def _write_recording(path, data, force):
         raise ToolError(str(e)) from None
 
 
+def sweep_runs(base: RunConfig, grid):
+    """
+    Return the run of every point of ``grid`` (samples per cycle), each built and checked.
+
+    A point the loop cannot run at (an excitation above its Nyquist frequency, a delay
+    schedule too steep for its period, ...) raises :class:`~compensators.ConfigError` naming
+    the point, before any point starts.
+    """
+    runs = []
+    for n in grid:
+        try:
+            runs.append(dataclasses.replace(base, loop=base.loop.with_samples_per_cycle(n)))
+        except ConfigError as e:
+            raise ConfigError(f'sweep point at {n:g} samples per cycle: {e}') from None
+    return runs
+
+
 def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=False,
               stall_timeout=STALL_TIMEOUT, scheduler=None, fetch=True, reuse=True):
     """
@@ -254,7 +284,7 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
     ``reuse``: run on reused loop processes (False: new processes for every point).
     Returns ``(results, seconds)`` (see :func:`run_points`).
     """
-    runs = [dataclasses.replace(base, loop=base.loop.with_samples_per_cycle(n)) for n in grid]
+    runs = sweep_runs(base, grid)
     paths = [point_path(out_dir, r.loop.samples_per_cycle) for r in runs]
     return run_points(runs, paths, jobs, progress, force, stall_timeout, scheduler, fetch,
                       reuse)
@@ -269,10 +299,13 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
     ``stable: None``), in the order of ``runs``.  The other arguments as :func:`run_sweep`.
 
     The first SIGINT or SIGTERM (from the main thread's point of view) stops the campaign:
-    no new point starts, the running ones end (a terminal's Ctrl-C reaches their node
-    processes too, which end their runs), a recording that is not complete is removed, and
-    :class:`CampaignInterrupted` carries the results of the points that finished.  A second
-    SIGINT ends at once (KeyboardInterrupt), after the same clean-up.
+    no new point starts (not even one whose slot frees after it), the running ones end (a
+    terminal's Ctrl-C reaches their node processes too, which end their runs), a recording
+    that is not complete is removed, and :class:`CampaignInterrupted` carries the results of
+    the points that finished.  A second SIGINT ends the running points at once (their
+    processes terminated, then killed), joins the campaign's threads and raises the same
+    :class:`CampaignInterrupted` after the same clean-up, so the caller still lists every
+    point that finished; further signals are ignored while that bounded clean-up runs.
     """
     for d in {os.path.dirname(p) for p in paths}:
         os.makedirs(d, exist_ok=True)
@@ -293,19 +326,23 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
                           'error': f'internal error: {type(e).__name__}: {e}'}
 
     clean = False
-    try:
-        with stop:
+    with stop:                     # held through the clean-up: a third Ctrl-C cannot cut it
+        try:
             if scheduler is not None:
                 _on_cluster(runs, paths, results, settle, meter, stop, scheduler, stall_timeout,
                             fetch, reuse, force, t0)
             else:
                 _on_this_host(runs, paths, settle, meter, stop, jobs, reuse, force,
                               stall_timeout)
-        clean = True
-    finally:
-        meter.close()
-        if stop.is_set() or not clean:
-            _remove_unfinished(paths, results, existed)
+            clean = True
+        except KeyboardInterrupt:
+            if not stop.is_set():
+                raise
+            # the second Ctrl-C: the running points were ended; what finished is kept below
+        finally:
+            meter.close()
+            if stop.is_set() or not clean:
+                _remove_unfinished(paths, results, existed)
     secs = time.monotonic() - t0
     if stop.is_set():
         raise CampaignInterrupted(results, secs, stop.why)
@@ -331,13 +368,15 @@ class _StopOnSignal:
     def __init__(self, label):
         self.label, self.why, self._event = label, '', threading.Event()
         self._old = {}
+        self.at_once = False
 
     def is_set(self):
         return self._event.is_set()
 
     def _handler(self, signum, frame):
         if self._event.is_set():
-            if signum == signal.SIGINT:
+            if signum == signal.SIGINT and not self.at_once:
+                self.at_once = True
                 raise KeyboardInterrupt
             return
         self.why = signal.Signals(signum).name
@@ -382,28 +421,91 @@ def _remove_unfinished(paths, results, existed):
                     pass
 
 
+class _Running:
+    """
+    The node processes of the points running now, by point.
+
+    A point whose processes start after the stop (it took its slot just before) is ended the
+    way a terminal's Ctrl-C ends the others (SIGINT to each process); :meth:`abort` ends every
+    running point at once (the second Ctrl-C).
+    """
+
+    def __init__(self, stop):
+        self.stop, self.lock, self.procs = stop, threading.Lock(), {}
+
+    def add(self, i, procs):
+        with self.lock:
+            self.procs[i] = procs
+        if self.stop.is_set():
+            _signal(list(procs.values()), signal.SIGINT)
+
+    def remove(self, i):
+        with self.lock:
+            self.procs.pop(i, None)
+
+    def abort(self, grace=2.0):
+        """Terminate every running point's processes, then kill those still there."""
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            with self.lock:
+                live = [p for procs in self.procs.values() for p in procs.values()]
+            _signal(live, sig)
+            end = time.monotonic() + grace
+            while any(p.poll() is None for p in live) and time.monotonic() < end:
+                time.sleep(0.05)
+
+
+def _signal(procs, sig):
+    for p in procs:
+        try:
+            if p.poll() is None:
+                p.send_signal(sig)
+        except OSError:                  # gone in between
+            pass
+
+
 def _on_this_host(runs, paths, settle, meter, stop, jobs, reuse, force, stall_timeout):
-    """Run the points here: at most ``jobs`` runs at once, none started after ``stop``."""
-    slots = _Slots(jobs, reuse)
+    """
+    Run the points here: at most ``jobs`` runs at once, none started after ``stop``.
+
+    Every thread is joined before this returns, whatever the way out; on the second Ctrl-C
+    (KeyboardInterrupt) the running points are ended first and the points that finished
+    meanwhile are settled too.
+    """
+    slots = _Slots(jobs, reuse, stop)
+    running = _Running(stop)
 
     def job(i):
-        if stop.is_set():
+        try:
+            return _one(runs[i], paths[i], force, stall_timeout, slots.take(runs[i]),
+                        on_start=lambda procs: running.add(i, procs))
+        except _NotStarted:
             return None
-        return _one(runs[i], paths[i], force, stall_timeout, slots.take(runs[i]))
+        finally:
+            running.remove(i)
+
+    def collect(f):
+        seen.add(f)
+        if f.exception() is None and f.result() is None:
+            return                                        # never started: not in the table
+        settle(futs[f], f.result)
+        meter.step()
     # twice the runs at once in threads: a point's analysis overlaps the next runs
     ex = ThreadPoolExecutor(max_workers=2 * jobs)
+    futs, seen = {}, set()
     try:
-        futs = {ex.submit(job, i): i for i in range(len(runs))}
+        for i in range(len(runs)):
+            futs[ex.submit(job, i)] = i
         for f in as_completed(futs):
-            if f.exception() is None and f.result() is None:
-                continue                                  # never started: not in the table
-            settle(futs[f], f.result)
-            meter.step()
-        ex.shutdown(wait=True)
-    except KeyboardInterrupt:                             # the second Ctrl-C: do not wait
-        ex.shutdown(wait=False, cancel_futures=True)
+            collect(f)
+    except KeyboardInterrupt:                             # the second Ctrl-C: end them now
+        running.abort()
+        ex.shutdown(wait=True, cancel_futures=True)
+        for f in futs:
+            if f.done() and not f.cancelled() and f not in seen:
+                collect(f)
         raise
     finally:
+        ex.shutdown(wait=True, cancel_futures=True)       # no thread outlives the campaign
         slots.close()
 
 

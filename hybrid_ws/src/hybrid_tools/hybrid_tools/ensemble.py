@@ -11,16 +11,18 @@ ensemble; every criterion's statistics are kept too.
 """
 
 from dataclasses import dataclass, replace
+import hashlib
 import math
 import os
 import re
 
+from compensators import ConfigError
 import numpy as np
 from scipy.stats import qmc
 
 __all__ = ['EnsembleError', 'Perturbation', 'parse_perturbations', 'BENCHMARK_PERTURBATIONS',
            'ensemble_points', 'ensemble_runs', 'ensemble_stats', 'ensemble_table',
-           'ensemble_path']
+           'ensemble_path', 'compensator_folder', 'MAX_SEED']
 
 #: the benchmark's perturbed parameters, +-2 of its standard deviations (F1_input_file.m:
 #: ke 50e3 N/m, beta1 3.3, beta2 3.3e3, a3 1.3)
@@ -28,6 +30,8 @@ BENCHMARK_PERTURBATIONS = ('ke=1090e3:1290e3', 'beta1=418.4:431.6', 'beta2=93376
                            'a3=0.7:5.9')
 #: the most points an ensemble may have
 MAX_POINTS = 500
+#: the largest seed of the hypercube (a 64-bit signed integer's range, as the rig's seed)
+MAX_SEED = 2 ** 63 - 1
 
 
 class EnsembleError(ValueError):
@@ -60,8 +64,10 @@ def parse_perturbations(texts, loop):
         except ValueError:
             raise EnsembleError(f'--perturb {name}: LO and HI must be numbers, got {text!r}') \
                 from None
-        if not (math.isfinite(lo) and math.isfinite(hi)) or not lo < hi:
-            raise EnsembleError(f'--perturb {name}: needs finite LO < HI, got {lo!r}:{hi!r}')
+        if not (math.isfinite(lo) and math.isfinite(hi) and math.isfinite(hi - lo)) \
+                or not lo < hi:
+            raise EnsembleError(f'--perturb {name}: needs finite LO < HI (and HI - LO finite), '
+                                f'got {lo!r}:{hi!r}')
         if any(p.name == name for p in out):
             raise EnsembleError(f'--perturb {name} is given twice')
         out.append(Perturbation(name, lo, hi))
@@ -74,6 +80,8 @@ def ensemble_points(perturbations, n, seed):
     """Return the Latin hypercube's ``n`` points as dicts name -> value (seeded)."""
     if not 1 <= n <= MAX_POINTS:
         raise EnsembleError(f'--points must be 1..{MAX_POINTS}, got {n}')
+    if not 0 <= seed <= MAX_SEED:
+        raise EnsembleError(f'--seed must be a whole number 0..2^63-1, got {seed}')
     unit = qmc.LatinHypercube(d=len(perturbations), seed=int(seed)).random(n)
     lo = np.array([p.lo for p in perturbations])
     hi = np.array([p.hi for p in perturbations])
@@ -81,26 +89,52 @@ def ensemble_points(perturbations, n, seed):
     return [{p.name: float(v[i]) for i, p in enumerate(perturbations)} for v in vals]
 
 
-def _slug(spec):
-    return re.sub(r'[^A-Za-z0-9.]+', '_', spec).strip('_')
+#: the longest readable part of a compensator's folder name (the digest follows a longer one)
+_SLUG_MAX = 60
+
+
+def compensator_folder(spec):
+    """
+    Return the folder name of compensator ``spec`` (canonical): a function of it, one-to-one.
+
+    A spec of letters, digits and dots alone is its own name (``ats``, ``delay``); any other
+    is shown with those characters (the rest as ``_``, at most 60) and followed by ``-`` and
+    the first 12 hex digits of the spec's SHA-256, so ``coeffs:2.0,-1.0`` and
+    ``coeffs:2.0,1.0`` never share a folder.
+    """
+    if re.fullmatch(r'[A-Za-z0-9.]{1,%d}' % _SLUG_MAX, spec) and not spec.startswith('.'):
+        return spec
+    shown = re.sub(r'[^A-Za-z0-9.]+', '_', spec).strip('_.')[:_SLUG_MAX]
+    digest = hashlib.sha256(spec.encode()).hexdigest()[:12]
+    return f'{shown}-{digest}' if shown else digest
 
 
 def ensemble_path(out_dir, comp, k):
     """Return the recording path of point ``k`` under compensator ``comp``."""
-    return os.path.join(out_dir, _slug(comp), f'p{k:04d}.mcap')
+    return os.path.join(out_dir, compensator_folder(comp), f'p{k:04d}.mcap')
 
 
-def ensemble_runs(base, points, compensators, out_dir):
-    """Return (runs, paths, keys): one run per (compensator, point), each with its own file."""
-    runs, paths, keys = [], [], []
+def ensemble_runs(base, points, compensators):
+    """
+    Return (runs, keys): one run per (compensator, point) and its key ``(compensator, k)``.
+
+    Every run is built (its loop and run configuration checked) here, before any starts; a
+    point the loop cannot run raises :class:`~compensators.ConfigError` naming the point, its
+    parameters and the compensator.  Run i records to ``ensemble_path(out, *keys[i])``.
+    """
+    runs, keys = [], []
     for comp in compensators:
         for k, pt in enumerate(points):
-            loop = base.loop.replace(compensator=comp,
-                                     plant_params=dict(base.loop.plant_params, **pt))
-            runs.append(replace(base, loop=loop))
-            paths.append(ensemble_path(out_dir, comp, k))
+            try:
+                loop = base.loop.replace(compensator=comp,
+                                         plant_params=dict(base.loop.plant_params, **pt))
+                runs.append(replace(base, loop=loop))
+            except ConfigError as e:
+                where = ', '.join(f'{n}={v:.6g}' for n, v in pt.items())
+                raise ConfigError(f'ensemble point {k} ({where}), compensator {comp}: {e}') \
+                    from None
             keys.append((comp, k))
-    return runs, paths, keys
+    return runs, keys
 
 
 def ensemble_stats(results, keys, compensators):

@@ -14,9 +14,9 @@ from ..args import (add_campaign_options, add_grid_options, add_loop_options, ad
                     campaign_out, check_recording_out, check_results, parse_grid,
                     run_config_from_args, scheduler_address, stall_timeout)
 from ..campaign import (CampaignInterrupted, failure_summary, interpolated_limit, point_path,
-                        run_points, run_sweep, sweep_table)
-from ..ensemble import (BENCHMARK_PERTURBATIONS, ensemble_points, ensemble_runs, ensemble_stats,
-                        ensemble_table, EnsembleError, parse_perturbations)
+                        run_points, run_sweep, sweep_runs, sweep_table)
+from ..ensemble import (BENCHMARK_PERTURBATIONS, ensemble_path, ensemble_points, ensemble_runs,
+                        ensemble_stats, ensemble_table, EnsembleError, parse_perturbations)
 from ..errors import ToolError, UsageError
 from ..figures import sweep_figure
 from ..launch import run_loop, write_params
@@ -61,7 +61,6 @@ def print_summary(s):
 def cmd_run(args):
     """Run the distributed loop once and print its summary."""
     run = run_config_from_args(args)
-    check_recording_out(args.out, force=args.force)
     live, viewers = '', MAX_VIEWERS
     if args.live_viewers is not None and args.live is None:
         raise UsageError('--live-viewers is for --live')
@@ -76,6 +75,8 @@ def cmd_run(args):
             raise UsageError(f'--live-wait must be 0..{MAX_WAIT:g} s (the nodes wait 60 s for '
                              f'each other at start), got {args.live_wait!r}')
         live = format_address(host, port)
+    check_recording_out(args.out, force=args.force)   # makes its folder: after every refusal
+    if live:
         print(f'live view: ws://{live} (open it in Foxglove or Lichtblick; the layout is '
               'docs/foxglove-layout.json)', flush=True)
     try:
@@ -99,6 +100,10 @@ def cmd_sweep(args):
         raise UsageError(f'--samples-per-cycle: {e}') from None
     args.samples_per_cycle, args.period = grid[0], None
     base = run_config_from_args(args)
+    try:
+        sweep_runs(base, grid)                     # every point checked before any starts
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
     out, runs_dir = campaign_out(args, SWEEP_FILES)
     try:
         for n in grid:
@@ -158,16 +163,23 @@ def cmd_ensemble(args):
         points = ensemble_points(perts, args.points, args.seed)
     except EnsembleError as e:
         raise UsageError(str(e)) from None
-    comps = [c.strip() for c in (args.compensators or loop.compensator.spec).split(';')
-             if c.strip()]
-    if len(set(comps)) != len(comps):
-        raise UsageError('--compensators names a compensator twice')
+    given = args.compensators if args.compensators is not None else loop.compensator.spec
+    comps = [c.strip() for c in given.split(';') if c.strip()]
+    if not comps:
+        raise UsageError(f'--compensators names no compensator, got {given!r} (give C1;C2;...)')
     try:
         comps = [loop.for_compensator(c).compensator.spec for c in comps]
     except ConfigError as e:
         raise UsageError(f'--compensators: {e}') from None
+    twice = sorted({c for c in comps if comps.count(c) > 1})
+    if twice:
+        raise UsageError(f'--compensators names {twice[0]} twice (in canonical form)')
+    try:                                           # every run built before any starts
+        runs, keys = ensemble_runs(base, points, comps)
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
     out, runs_dir = campaign_out(args, ENSEMBLE_FILES)
-    runs, paths, keys = ensemble_runs(base, points, comps, runs_dir)
+    paths = [ensemble_path(runs_dir, c, k) for c, k in keys]
     try:
         for path in paths:
             os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -193,7 +205,8 @@ def cmd_ensemble(args):
            'perturbations': [{'name': p.name, 'lo': p.lo, 'hi': p.hi} for p in perts],
            'compensators': comps, 'config': base.to_dict(), 'seconds': secs,
            'partial': bool(stopped),
-           'runs': [{'compensator': c, 'point': k, 'file': p,
+           'runs': [{'compensator': c, 'point': k,
+                     'file': p if r is not None and os.path.lexists(p) else None,
                      'criteria': None if r is None else r.get('criteria'),
                      'verdict': None if r is None else r.get('verdict'),
                      'error': None if r is None else r.get('error')}
