@@ -43,6 +43,9 @@ class AtlasPoint:
     limit : float or None
         Samples per cycle (of ``wn``) below which the loop is unstable; None if stable at every
         rate of the scan (``stable_everywhere``) or unstable at all (``unstable_everywhere``).
+    unstable_above : float or None
+        Samples per cycle above which the loop is unstable again up to the scan's top (its
+        continuous loop unstable, say): then it is stable from no rate on.
     bound : float or None
         Samples per cycle from which on it is accurate; None if accurate everywhere or
         nowhere (``accurate_everywhere``, ``inaccurate_everywhere``).
@@ -59,6 +62,7 @@ class AtlasPoint:
     limit: float = None
     stable_everywhere: bool = False
     unstable_everywhere: bool = False
+    unstable_above: float = None
     bound: float = None
     accurate_everywhere: bool = False
     inaccurate_everywhere: bool = False
@@ -70,7 +74,7 @@ class AtlasPoint:
 
     def stable_from(self):
         """Lowest samples per cycle (of ``wn``) from which on it is stable; inf if never."""
-        if self.error or self.unstable_everywhere:
+        if self.error or self.unstable_everywhere or self.unstable_above is not None:
             return math.inf
         return N_MIN if self.stable_everywhere else self.limit
 
@@ -99,6 +103,7 @@ def evaluate_point(loop, param, value, tau_over_t, compensator, tolerance=0.10):
     return AtlasPoint(wn=cfg.wn, limit=lim.samples_per_cycle,
                       stable_everywhere=lim.stable_everywhere,
                       unstable_everywhere=lim.unstable_everywhere,
+                      unstable_above=lim.unstable_above,
                       bound=bnd.samples_per_cycle, accurate_everywhere=bnd.accurate_everywhere,
                       inaccurate_everywhere=bnd.inaccurate_everywhere, **base)
 

@@ -475,13 +475,48 @@ class LoopConfig:
         """
         Roots of the ideal continuous loop (complex array).
 
-        Pitch: M_Q/2 +- sqrt(M_alpha + M_Q^2/4); another plant: the eigenvalues of A + B K C.
+        Pitch: M_Q/2 +- sqrt(M_alpha + M_Q^2/4); another plant: the eigenvalues of A + B K C,
+        and with a continuous law those of the plant closed with it (:meth:`continuous_loop`).
+        A discrete law has no continuous counterpart: its plant's roots with the law's direct
+        gains D alone.
         """
         if not self.is_pitch:
-            return self.model.continuous_roots()
+            if self.model.law_continuous is None:
+                return self.model.continuous_roots()
+            s = np.linalg.eigvals(self.continuous_loop()).astype(complex)
+            return s[np.lexsort((s.imag, np.abs(s)))]
         disc = complex(self.ma + self.mq * self.mq / 4.0)
         r = np.sqrt(disc)
         return np.array([self.mq / 2.0 + r, self.mq / 2.0 - r])
+
+    def continuous_loop(self):
+        """
+        Return the ideal continuous loop's matrix: no sampling, no delay (a square array).
+
+        A static law: ``A + B K C``; a continuous law ``dw/dt = A_l w + B_l y``, ``m = C_l w
+        + D y`` closes the plant on the state ``[x, w]``: ``[[A + B D C, B C_l], [B_l C,
+        A_l]]``.  Pitch: the same, ``A + B K C`` of its document at ``mq``, ``ma``.
+        """
+        m = self.model
+        closed = m.closed_loop()
+        if m.law_continuous is None:
+            return closed
+        la, lb, _ = m.law_continuous
+        return np.block([[closed, np.outer(m.b, m.law_c)], [lb @ m.c, la]])
+
+    @property
+    def continuous_stable(self):
+        """
+        Tell whether the ideal continuous loop has no growing root (None: a discrete law).
+
+        A root on the imaginary axis (an undamped loop, to rounding: 1e-9 of the largest
+        root) does not grow; one to the right of it does.
+        """
+        if self.model.dynamic_law and self.model.law_continuous is None:
+            return None
+        s = self.continuous_roots()
+        scale = max(1.0, float(np.max(np.abs(s)))) if s.size else 1.0
+        return bool(not s.size or float(np.max(s.real)) <= 1e-9 * scale)
 
     def with_samples_per_cycle(self, n):
         """Copy at another sample rate (same tau/T)."""

@@ -14,8 +14,9 @@ from .loop import eigenvalues, z_to_s
 from .search import bisect
 
 __all__ = ['AccuracyBound', 'accuracy_bound', 'complex_pairs', 'delay_margin', 'DelayMargin',
-           'Locus', 'locus', 'MAX_EXTRA_DELAY', 'N_MAX', 'N_MIN', 'principal_measures', 'Roots',
-           'roots', 'stability_limit', 'StabilityLimit', 'unstable_bands']
+           'limit_and_bands', 'Locus', 'locus', 'MAX_EXTRA_DELAY', 'N_MAX', 'N_MIN',
+           'principal_measures', 'Roots', 'roots', 'stability_limit', 'StabilityLimit',
+           'stable_bands', 'unstable_bands']
 
 N_MIN, N_MAX = 2.0, 1000.0
 #: rates a stability scan evaluates at once (it stops at the first unstable block)
@@ -225,12 +226,19 @@ class StabilityLimit:
     Attributes
     ----------
     samples_per_cycle : float or None
-        Samples per cycle below which the loop is unstable; None if it is stable at
-        every rate of the range, or unstable at every rate of it.
+        Samples per cycle below which the loop is unstable, as the rate falls from the
+        highest rate at which it is stable (the bottom of its highest stable band); None if it
+        is stable from there down to ``n_min``, or unstable at every rate of the range.
     frequency : float or None
         Oscillation (rad/s) of the root that crosses |z| = 1 there.
+    unstable_above : float or None
+        Samples per cycle above which the loop is unstable again, up to ``n_max`` (the top
+        of its highest stable band): a loop unstable at the top of the range, whose
+        continuous loop is unstable, say; None if it is stable at ``n_max``.
+    frequency_above : float or None
+        Oscillation (rad/s) of the root that crosses |z| = 1 at ``unstable_above``.
     stable_everywhere, unstable_everywhere : bool
-        Stable at every rate from ``n_min`` to ``n_max``; unstable already at ``n_max``.
+        Stable at every rate from ``n_min`` to ``n_max``; unstable at every one of them.
     n_min, n_max : float
         The range searched.
 
@@ -238,10 +246,17 @@ class StabilityLimit:
 
     samples_per_cycle: float = None
     frequency: float = None
+    unstable_above: float = None
+    frequency_above: float = None
     stable_everywhere: bool = False
     unstable_everywhere: bool = False
     n_min: float = N_MIN
     n_max: float = N_MAX
+
+    @property
+    def stable_at_top(self):
+        """Tell whether the loop is stable at ``n_max`` (so stable from the limit up)."""
+        return self.unstable_above is None and not self.unstable_everywhere
 
     def to_dict(self):
         """Plain dict of the fields (JSON-ready)."""
@@ -281,13 +296,45 @@ class AccuracyBound:
         return asdict(self)
 
 
+def _scan_grid(n_min, n_max):
+    """Return the rates a stability scan evaluates: steps of 0.2 %, from ``n_max`` down."""
+    return np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.002)) + 2)
+
+
+def _frequency(cfg, n, solve):
+    """Oscillation (rad/s) of the largest root at ``n`` samples/cycle."""
+    t = _periods(cfg, [n])
+    z = solve(cfg, t)[0]
+    return float(abs(np.angle(z[np.nanargmax(np.abs(z))])) / t[0])
+
+
+def _edge(cfg, stable_n, unstable_n, tol, solve):
+    """Bisect the crossing of |z| = 1 between two rates; return the rate (the midpoint)."""
+    a, b = bisect(lambda n: _radius(cfg, n, solve)[0] >= 1.0, stable_n, unstable_n, tol=tol)
+    return float(0.5 * (a + b))
+
+
+def _limit_of(cfg, n_above, n_below, rng, solve):
+    """Return the :class:`StabilityLimit` of the highest stable band's top and bottom edges."""
+    out = dict(rng)
+    if n_above is not None:
+        out.update(unstable_above=n_above, frequency_above=_frequency(cfg, n_above, solve))
+    if n_below is not None:
+        out.update(samples_per_cycle=n_below, frequency=_frequency(cfg, n_below, solve))
+    elif n_above is None:
+        out['stable_everywhere'] = True
+    return StabilityLimit(**out)
+
+
 def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues):
     """
     Find the samples per cycle below which the loop is unstable, and the crossing frequency.
 
-    Scans from ``n_max`` down to ``n_min`` for the highest rate at which the largest
-    nonzero root has |z| >= 1, then bisects the crossing to ``tol`` samples/cycle.
-    ``solve`` as for :func:`locus`.
+    Scans from ``n_max`` down to ``n_min`` (steps of 0.2 %) for the highest rate at which the
+    loop is stable, then on for the first rate below it at which the largest nonzero root has
+    |z| >= 1, and bisects each crossing to ``tol`` samples/cycle.  A loop unstable already at
+    ``n_max`` is not "unstable everywhere" unless it is unstable at every rate scanned: its
+    stable band's top is ``unstable_above``.  ``solve`` as for :func:`locus`.
 
     Returns
     -------
@@ -295,35 +342,58 @@ def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues)
 
     """
     rng = {'n_min': float(n_min), 'n_max': float(n_max)}
-    grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.002)) + 2)
-    i = None
-    for lo in range(0, grid.size, _SCAN_BLOCK):          # from the top; stop at the first
+    grid = _scan_grid(n_min, n_max)
+    first_stable = first_unstable = None
+    for lo in range(0, grid.size, _SCAN_BLOCK):       # from the top; stop once both are found
         unstable = _radius(cfg, grid[lo:lo + _SCAN_BLOCK], solve) >= 1.0
-        if unstable.any():
-            i = lo + int(np.argmax(unstable))
+        k0 = 0
+        if first_stable is None:
+            if unstable.all():
+                continue
+            k0 = int(np.argmin(unstable))
+            first_stable = lo + k0
+        after = unstable[k0:]
+        if after.any():
+            first_unstable = lo + k0 + int(np.argmax(after))
             break
-    if i is None:
-        return StabilityLimit(stable_everywhere=True, **rng)
-    if i == 0:
+    if first_stable is None:
         return StabilityLimit(unstable_everywhere=True, **rng)
-    # stable at grid[i - 1], unstable at grid[i] (the rate falls along the grid)
-    hi, lo = bisect(lambda n: _radius(cfg, n, solve)[0] >= 1.0, grid[i - 1], grid[i], tol=tol)
-    n_cross = 0.5 * (lo + hi)
-    t = _periods(cfg, [n_cross])
-    z = solve(cfg, t)[0]
-    zc = z[np.nanargmax(np.abs(z))]
-    freq = abs(np.angle(zc)) / t[0]
-    return StabilityLimit(samples_per_cycle=float(n_cross), frequency=float(freq), **rng)
+    # unstable at grid[first_stable - 1] (if any), stable from grid[first_stable] down to
+    # grid[first_unstable - 1], unstable at grid[first_unstable] (if any)
+    above = below = None
+    if first_stable > 0:
+        above = _edge(cfg, grid[first_stable], grid[first_stable - 1], tol, solve)
+    if first_unstable is not None:
+        below = _edge(cfg, grid[first_unstable - 1], grid[first_unstable], tol, solve)
+    return _limit_of(cfg, above, below, rng, solve)
+
+
+def limit_and_bands(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues):
+    """
+    Return :func:`stability_limit` and :func:`unstable_bands` of one scan of the range.
+
+    The same rates and the same bisections as each of them (so the same numbers), the range
+    evaluated once: ``(StabilityLimit, bands)``.
+    """
+    rng = {'n_min': float(n_min), 'n_max': float(n_max)}
+    bands = unstable_bands(cfg, n_min, n_max, tol, solve)
+    if bands == [(float(n_min), float(n_max))]:
+        return StabilityLimit(unstable_everywhere=True, **rng), bands
+    rest = list(bands)
+    above = rest.pop(0)[0] if rest and rest[0][1] == float(n_max) else None
+    below = rest[0][1] if rest else None
+    return _limit_of(cfg, above, below, rng, solve), bands
 
 
 def unstable_bands(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues):
     """
     Return every band of samples per cycle in which the loop is unstable, highest first.
 
-    :func:`stability_limit` gives the top of the first band only; below it a loop can be
-    stable again (a delayed loop sampled so slowly that the sample-and-hold itself damps it)
-    and unstable once more.  The whole range is scanned on the same grid (steps of 0.2 %), and
-    each edge bisected to ``tol`` samples/cycle.
+    :func:`stability_limit` gives the top of the first band below the highest stable rate
+    only; below it a loop can be stable again (a delayed loop sampled so slowly that the
+    sample-and-hold itself damps it) and unstable once more, and above it unstable again.
+    The whole range is scanned on the same grid (steps of 0.2 %), and each edge bisected to
+    ``tol`` samples/cycle.
 
     Returns
     -------
@@ -332,24 +402,39 @@ def unstable_bands(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues):
         unstable already there, ``low`` is ``n_min`` for a band that reaches the bottom.
 
     """
-    grid = np.geomspace(n_max, n_min, int(math.log(n_max / n_min) / math.log(1.002)) + 2)
+    grid = _scan_grid(n_min, n_max)
     unstable = np.concatenate([_radius(cfg, grid[k:k + _SCAN_BLOCK], solve) >= 1.0
                                for k in range(0, grid.size, _SCAN_BLOCK)])
-
-    def edge(stable_n, unstable_n):
-        a, b = bisect(lambda n: _radius(cfg, n, solve)[0] >= 1.0, stable_n, unstable_n, tol=tol)
-        return float(0.5 * (a + b))
-
     bands, high = [], (float(n_max) if unstable[0] else None)
     for k in range(1, grid.size):
         if unstable[k] and not unstable[k - 1]:
-            high = edge(grid[k - 1], grid[k])
+            high = _edge(cfg, grid[k - 1], grid[k], tol, solve)
         elif unstable[k - 1] and not unstable[k]:
-            bands.append((edge(grid[k], grid[k - 1]), high))
+            bands.append((_edge(cfg, grid[k], grid[k - 1], tol, solve), high))
             high = None
     if high is not None:
         bands.append((float(n_min), high))
     return bands
+
+
+def stable_bands(bands, n_min=N_MIN, n_max=N_MAX):
+    """
+    Return the bands between :func:`unstable_bands` ``bands``: where the loop is stable.
+
+    Returns
+    -------
+    list of (float, float)
+        ``(low, high)``, highest first; together with ``bands`` they tile ``n_min .. n_max``.
+
+    """
+    out, top = [], float(n_max)
+    for lo, hi in bands:
+        if hi < top:
+            out.append((hi, top))
+        top = lo
+    if top > n_min:
+        out.append((float(n_min), top))
+    return out
 
 
 def accuracy_bound(cfg, tolerance=0.10, n_min=N_MIN, n_max=N_MAX, solve=eigenvalues):

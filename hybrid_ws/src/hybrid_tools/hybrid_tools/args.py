@@ -26,8 +26,9 @@ from .supervise import STALL_RANGE, STALL_TIMEOUT
 
 __all__ = ['add_campaign_options', 'add_grid_options', 'add_loop_options', 'add_run_options',
            'campaign_out', 'check_out_dir', 'check_png', 'check_recording_out', 'check_results',
-           'loop_config_from_args', 'mq_list', 'number', 'one_line', 'parse_grid', 'Parser',
-           'run_config_from_args', 'scheduler_address', 'stall_timeout']
+           'loop_config_from_args', 'model_config_from_args', 'mq_list', 'number', 'one_line',
+           'parse_grid', 'Parser', 'run_config_from_args', 'scheduler_address',
+           'stall_timeout']
 
 #: most points a sweep grid may have
 MAX_GRID_POINTS = 500
@@ -282,6 +283,25 @@ def loop_config_from_args(args, need_rate=True, default_n=20.0):
                                rig=getattr(args, 'rig', '') or None)
     except ConfigError as e:
         raise UsageError(str(e)) from None
+
+
+def model_config_from_args(args, command, **kwargs):
+    """
+    Build the loop of a command of the exact model, refusing what that model cannot hold.
+
+    The model is one linear, time-invariant loop: a rig (noise, converters, saturation) and
+    a schedule (gains or delay moving in time) are for runs, so either is a usage error here
+    rather than silently left out.  ``kwargs`` as for :func:`loop_config_from_args`.
+    """
+    cfg = loop_config_from_args(args, **kwargs)
+    if cfg.rig is not None:
+        raise UsageError(f'--rig is for runs (hybrid run): {command} is the exact linear model, '
+                         "which cannot include the rig's noise, converters or saturation")
+    if cfg.schedule is not None:
+        values = '--tau-over-t, --mq and --ma' if cfg.is_pitch else '--tau-over-t'
+        raise UsageError(f'--schedule is for runs (hybrid run): {command} is the exact model of '
+                         f"one time-invariant loop; give that loop's values ({values})")
+    return cfg
 
 
 def run_config_from_args(args):

@@ -486,8 +486,8 @@ def _limit_value(p, what):
     if p.get('error'):
         return math.nan
     if what == 'limit':
-        if p['unstable_everywhere']:
-            return 1000.0
+        if p['unstable_everywhere'] or p.get('unstable_above') is not None:
+            return 1000.0                      # stable from no rate on, up to the scan's top
         return 2.0 if p['stable_everywhere'] else p['limit']
     if p['inaccurate_everywhere']:
         return 1000.0

@@ -12,7 +12,7 @@ from compensators.compensator import standard_compensators
 from compensators.export import export_loop, python_control_source
 from hybrid_common.files import check_output, OutputError, write_text
 
-from ..args import add_loop_options, check_out_dir, check_results, loop_config_from_args
+from ..args import add_loop_options, check_out_dir, check_results, model_config_from_args
 from ..errors import ToolError, UsageError
 from ..meter import Meter
 
@@ -119,7 +119,7 @@ def _grid_or_fail(loop, param, values, taus, comps):
 
 def cmd_atlas(args):
     """Stability limit and accuracy bound over a parameter x tau/T x compensator grid."""
-    loop = loop_config_from_args(args, need_rate=False)
+    loop = model_config_from_args(args, 'atlas', need_rate=False)
     _check_param(loop, args.param, '--param')
     values = _number_list(args.values, '--values')
     taus = _number_list(args.taus, '--taus', 0.0, 50.0)
@@ -243,7 +243,7 @@ def cmd_advise(args):
         raise UsageError(f'--range takes NAME=LO:HI, got {args.range!r}')
     if args.plant in (None, 'pitch') and args.mq is None:
         args.mq = -1.0                        # the reference loop; the range sets M_Q
-    loop = loop_config_from_args(args, need_rate=False)
+    loop = model_config_from_args(args, 'advise', need_rate=False)
     _check_param(loop, name.strip(), '--range')
     lo_hi = rng.split(':')
     try:
@@ -305,7 +305,7 @@ def _n(v):
 
 def cmd_export(args):
     """Write the sampled closed loop as discrete state space (python-control or JSON)."""
-    loop = loop_config_from_args(args)
+    loop = model_config_from_args(args, 'export')
     data = export_loop(loop)
     text = (python_control_source(data) if args.format == 'python-control'
             else json.dumps(data, indent=1) + '\n')

@@ -5,14 +5,15 @@ import math
 import os
 
 from compensators import (accuracy_bound, ConfigError, frequency_response, LoopConfig, noise_gain,
-                          nyquist_gain, roots, stability_limit, unstable_bands)
+                          nyquist_gain, roots, stability_limit)
 from compensators.compensator import STANDARD_COMPENSATORS, standard_compensators
 from compensators.loop import excitation_response
-from compensators.rates import delay_margin, MAX_EXTRA_DELAY
+from compensators.rates import (complex_pairs, delay_margin, limit_and_bands, MAX_EXTRA_DELAY,
+                                stable_bands)
 import numpy as np
 
 from ..args import (add_loop_options, check_out_dir, check_png, check_results,
-                    loop_config_from_args, mq_list, number)
+                    model_config_from_args, mq_list, number)
 from ..errors import ToolError, UsageError
 from ..figures import locus_figure
 from ..paper import PAPER_FILES, write_paper
@@ -20,17 +21,52 @@ from ..paper import PAPER_FILES, write_paper
 __all__ = ['COMPARE', 'register']
 
 
+def _complex_text(values):
+    return ', '.join(f'{v.real:.6f}{v.imag:+.6f}j' for v in values)
+
+
+def _continuous_label(cfg):
+    """Name the continuous loop of ``cfg``: the plant closed with its law, unsampled."""
+    if cfg.is_pitch:
+        return 'the pitch plant with M = M_Q Q + M_alpha alpha'
+    law = 'its continuous law' if cfg.model.law_continuous is not None else 'its law'
+    return f'plant {cfg.plant.name} with {law}'
+
+
+def continuous_warning(cfg):
+    """
+    Return the line that says the continuous loop itself is unstable (None if it is not).
+
+    The continuous loop is the plant closed with its law, with no sampling and no delay: if
+    it grows, no sample rate makes the sampled loop its faithful copy, and every figure of
+    the sampled loop is about a loop whose ideal is unstable.
+    """
+    if cfg.continuous_stable is not False:
+        return None
+    s = cfg.continuous_roots()
+    worst = s[int(np.argmax(s.real))]
+    return (f'UNSTABLE continuous loop: {_continuous_label(cfg)}, without sampling or delay, '
+            f'has a growing root {worst.real:.6g}{worst.imag:+.6g}j (1/s)')
+
+
 def cmd_roots(args):
     """Print every nonzero closed-loop root at one rate."""
-    cfg = loop_config_from_args(args)
+    cfg = model_config_from_args(args, 'roots')
     r = roots(cfg)
     wn = abs(r.s)
     with_damp = [(-v.real / abs(v)) if abs(v) > 0 else float('nan') for v in r.s]
+    sc = cfg.continuous_roots()
+    c_stable = cfg.continuous_stable
     if args.json:
         print(json.dumps(dict(r.to_dict(), config=cfg.to_dict(),
                               samples_per_cycle=cfg.samples_per_cycle,
-                              coeffs=[float(c) for c in cfg.coeffs])))
+                              coeffs=[float(c) for c in cfg.coeffs],
+                              continuous_roots=complex_pairs(sc),
+                              continuous_stable=c_stable)))
         return 0
+    warn = continuous_warning(cfg)
+    if warn:
+        print(warn)
     print(f'{cfg.compensator.spec}: {cfg.plant_text} '
           f'N={cfg.samples_per_cycle:.4g} samples/cycle (T={cfg.period:.6g} s) '
           f'tau/T={cfg.tau_over_t:g} c=[{", ".join(f"{c:.6g}" for c in cfg.coeffs)}]')
@@ -38,36 +74,63 @@ def cmd_roots(args):
     for z, s, p, w, zt in zip(r.z, r.s, r.principal, wn, with_damp):
         print(f'{"principal" if p else "extra":9} {z.real:12.6f}{z.imag:+12.6f}j {abs(z):9.6f} '
               f'{s.real:13.6f}{s.imag:+13.6f}j {w:9.5f} {zt:8.4f}')
-    sc = cfg.continuous_roots()
-    print('continuous roots: ' + ', '.join(f'{v.real:.6f}{v.imag:+.6f}j' for v in sc) +
-          f'; {"stable" if r.stable else "UNSTABLE"} (largest |z| = {r.spectral_radius:.6f})')
+    sampled = (f'sampled loop {"stable" if r.stable else "UNSTABLE"} '
+               f'(largest |z| = {r.spectral_radius:.6f})')
+    if c_stable is None:
+        print(f"plant roots with the law's direct gains (its law is discrete: no continuous "
+              f'loop): {_complex_text(sc)}; {sampled}')
+    else:
+        print(f'continuous loop roots: {_complex_text(sc)} '
+              f'({"stable" if c_stable else "UNSTABLE"}); {sampled}')
     return 0
 
 
+def _bands_text(bands):
+    return ', '.join(f'{lo:.2f}-{hi:.2f}' for lo, hi in bands)
+
+
 def cmd_limit(args):
-    """Print the stability limit in samples per cycle."""
-    cfg = loop_config_from_args(args, need_rate=False)
-    r = stability_limit(cfg)
-    bands = unstable_bands(cfg, r.n_min, r.n_max) if r.samples_per_cycle is not None else []
+    """Print the stability limit in samples per cycle, and every stable and unstable band."""
+    cfg = model_config_from_args(args, 'limit', need_rate=False)
+    r, bands = limit_and_bands(cfg)
+    stable = stable_bands(bands, r.n_min, r.n_max)
     if args.json:
         print(json.dumps(dict(r.to_dict(), unstable_bands=[list(b) for b in bands],
-                              config=cfg.to_dict())))
+                              stable_bands=[list(b) for b in stable],
+                              continuous_stable=cfg.continuous_stable, config=cfg.to_dict())))
         return 0
-    if r.samples_per_cycle is None:
-        if r.unstable_everywhere:
-            print(f'{cfg.compensator.spec}: unstable even at {r.n_max:g} samples/cycle')
-        else:
-            print(f'{cfg.compensator.spec}: stable at every rate from {r.n_min:g} to '
-                  f'{r.n_max:g} samples/cycle')
+    warn = continuous_warning(cfg)
+    head = f'{cfg.compensator.spec} ({cfg.short_label}, tau/T={cfg.tau_over_t:g})'
+    rng = f'from {r.n_min:g} to {r.n_max:g} samples/cycle'
+    if warn:
+        print(warn)
+    if r.unstable_everywhere:
+        print(f'{head}: unstable at every rate {rng}')
         return 0
-    n = r.samples_per_cycle
-    print(f'{cfg.compensator.spec} ({cfg.short_label}, tau/T={cfg.tau_over_t:g}): unstable below '
-          f'{n:.2f} samples/cycle (T = {2 * math.pi / (cfg.wn * n):.5g} s); the crossing roots '
-          f'oscillate at {r.frequency:.3f} rad/s ({r.frequency / cfg.wn:.2f} x wn)')
-    if len(bands) > 1 or bands[-1][0] > r.n_min:
-        told = ', '.join(f'{lo:.2f}-{hi:.2f}' for lo, hi in bands)
-        print(f'  not unstable at every lower rate: unstable in {told} samples/cycle only, '
-              f'stable at every other rate from {r.n_min:g} to {r.n_max:g}')
+    if r.stable_everywhere:
+        print(f'{cfg.compensator.spec}: stable at every rate {rng}')
+        return 0
+
+    def crossing(n, freq, where=''):
+        return (f'{n:.2f} samples/cycle (T = {2 * math.pi / (cfg.wn * n):.5g} s){where}; the '
+                f'crossing roots oscillate at {freq:.3f} rad/s ({freq / cfg.wn:.2f} x wn)')
+
+    above = None
+    if r.unstable_above is not None:
+        above = 'unstable above ' + crossing(r.unstable_above, r.frequency_above,
+                                             f', up to the {r.n_max:g} searched')
+    if r.samples_per_cycle is not None:
+        print(f'{head}: unstable below {crossing(r.samples_per_cycle, r.frequency)}')
+        if above:
+            print(f'  and {above}')
+    else:
+        print(f'{head}: {above}')
+    if above:
+        print(f'  stable in {_bands_text(stable)} samples/cycle only; unstable in '
+              f'{_bands_text(bands)} ({rng} searched)')
+    elif len(bands) > 1 or bands[-1][0] > r.n_min:
+        print(f'  not unstable at every lower rate: unstable in {_bands_text(bands)} '
+              f'samples/cycle only, stable at every other rate from {r.n_min:g} to {r.n_max:g}')
     return 0
 
 
@@ -88,7 +151,7 @@ def _margin_text(r):
 
 def cmd_margin(args):
     """Print the delay margin: the extra link delay the loop takes before it turns unstable."""
-    cfg = loop_config_from_args(args)
+    cfg = model_config_from_args(args, 'margin')
     if args.all:
         rows = []
         for comp in standard_compensators(cfg):
@@ -118,9 +181,13 @@ def cmd_margin(args):
 
 def cmd_bound(args):
     """Print the accuracy bound in samples per cycle."""
-    cfg = loop_config_from_args(args, need_rate=False)
+    cfg = model_config_from_args(args, 'bound', need_rate=False)
     if not 0 < args.tolerance < 1:
         raise UsageError(f'--tolerance must be between 0 and 1, got {args.tolerance!r}')
+    if cfg.model.dynamic_law:
+        raise UsageError(f'bound follows the principal roots from the continuous ones; plant '
+                         f'{cfg.plant.name} has a law with states of its own, whose sampled '
+                         'roots are not tracked (hybrid roots and limit take it)')
     r = accuracy_bound(cfg, tolerance=args.tolerance)
     if args.json:
         print(json.dumps(dict(r.to_dict(), config=cfg.to_dict())))
@@ -147,7 +214,7 @@ def cmd_locus(args):
                          'draws its own loop (vary a parameter with --set, or use hybrid atlas)')
     else:
         mqs, args.mq = None, None
-    cfg = loop_config_from_args(args, need_rate=False)
+    cfg = model_config_from_args(args, 'locus', need_rate=False)
     check_png(args.out, '--out', args.force)
     try:
         locus_figure(cfg, mqs, args.out, plane=args.plane)
@@ -165,7 +232,7 @@ def cmd_filter(args):
         args.mq = -1.0 if args.mq is None else args.mq
     else:
         args.mq = None                   # the parser's default; a filter is the plant's own
-    cfg = loop_config_from_args(args, need_rate=False)
+    cfg = model_config_from_args(args, 'filter', need_rate=False)
     if cfg.compensator.kind != 'filter':
         raise UsageError(f'compensator {cfg.compensator.spec!r} is not an output filter; '
                          'use delay, linear, quadratic, munroe:... or coeffs:...')
@@ -228,7 +295,7 @@ def _response_freqs(args, cfg):
 
 def cmd_response(args):
     """Print the sampled loop's frequency response from its excitation to every quantity."""
-    cfg = loop_config_from_args(args)
+    cfg = model_config_from_args(args, 'response')
     if not cfg.excited:
         raise UsageError("response is the loop's response to its excitation: give --excite "
                          '(and a plant whose document declares where it enters)')
@@ -282,6 +349,7 @@ def cmd_compare(args):
             rows.append({'name': comp, 'compensator': cfg.compensator.spec, 'mq': mq,
                          'limit': lim.samples_per_cycle, 'frequency': lim.frequency,
                          'unstable_everywhere': lim.unstable_everywhere,
+                         'unstable_above': lim.unstable_above,
                          'bound': bnd.samples_per_cycle,
                          'accurate_everywhere': bnd.accurate_everywhere})
     if args.json:
@@ -296,10 +364,14 @@ def cmd_compare(args):
         cells = []
         for m in mqs:
             r = next(x for x in rows if x['name'] == comp and x['mq'] == m)
-            if r['limit'] is None:
-                lim = 'unstable > 1000' if r['unstable_everywhere'] else 'stable 2..1000'
+            if r['unstable_everywhere']:
+                lim = 'unstable 2..1000'
+            elif r['limit'] is None:
+                lim = 'stable 2..1000' if r['unstable_above'] is None else 'stable below'
             else:
                 lim = f'{r["limit"]:.1f} ({r["frequency"]:.2f} rad/s)'
+            if r['unstable_above'] is not None:
+                lim += f', unstable > {r["unstable_above"]:.1f}'
             if r['bound'] is None:
                 bnd = 'all 2..1000' if r['accurate_everywhere'] else '> 1000'
             else:
