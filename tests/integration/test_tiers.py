@@ -1,9 +1,8 @@
 """The suite's own tiers: a wall-clock run outside the ``wall`` tier fails before it starts."""
 
-import pytest
-
 from compensators import LoopConfig
 from compensators.runconfig import RunConfig
+import pytest
 
 
 def _wall_run():
