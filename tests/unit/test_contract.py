@@ -220,58 +220,8 @@ def _known_params():
 
 # ---- known failures of other items (ONE list: remove an entry when its fix lands) ----------
 
-#: atlas refuses these after it has made its --out folder
-R_ATLAS_OUT = ('issue 32 item 17: atlas makes --out before it checks --jobs and the '
-               '--measured options (commands/design.py: check_out_dir first)')
-#: analyze and replay of a dangling symlink
-R_DANGLING = ('issue 32 item 18: a dangling symlink as the recording is an internal '
-              'error (FileNotFoundError; hybrid_tools/recording.py) instead of one line')
-
 #: case id -> 'issue 32 item N: what'; strict, so a case that starts to pass says so
-KNOWN = {
-    'analyze file dangling': R_DANGLING,
-    'atlas --jobs -1': R_ATLAS_OUT,
-    'atlas --jobs 2**53+1': R_ATLAS_OUT,
-    'atlas* --cycles -1': R_ATLAS_OUT,
-    'atlas* --cycles -1e308': R_ATLAS_OUT,
-    'atlas* --cycles -inf': R_ATLAS_OUT,
-    'atlas* --cycles 0': R_ATLAS_OUT,
-    'atlas* --cycles 1e308': R_ATLAS_OUT,
-    'atlas* --cycles 2**53+1': R_ATLAS_OUT,
-    'atlas* --cycles 5e-324': R_ATLAS_OUT,
-    'atlas* --cycles digits': R_ATLAS_OUT,
-    'atlas* --cycles inf': R_ATLAS_OUT,
-    'atlas* --cycles nan': R_ATLAS_OUT,
-    'atlas* --fine-steps -1': R_ATLAS_OUT,
-    'atlas* --fine-steps 0': R_ATLAS_OUT,
-    'atlas* --fine-steps 2**53+1': R_ATLAS_OUT,
-    'atlas* --jobs -1': R_ATLAS_OUT,
-    'atlas* --jobs 2**53+1': R_ATLAS_OUT,
-    'atlas* --margin -1': R_ATLAS_OUT,
-    'atlas* --margin -1e308': R_ATLAS_OUT,
-    'atlas* --margin -inf': R_ATLAS_OUT,
-    'atlas* --margin 0': R_ATLAS_OUT,
-    'atlas* --margin 1e308': R_ATLAS_OUT,
-    'atlas* --margin 2**53+1': R_ATLAS_OUT,
-    'atlas* --margin 5e-324': R_ATLAS_OUT,
-    'atlas* --margin digits': R_ATLAS_OUT,
-    'atlas* --margin inf': R_ATLAS_OUT,
-    'atlas* --margin nan': R_ATLAS_OUT,
-    'atlas* --scheduler -1': R_ATLAS_OUT,
-    'atlas* --scheduler 1e308': R_ATLAS_OUT,
-    'atlas* --scheduler 2**53+1': R_ATLAS_OUT,
-    'atlas* --scheduler ansi': R_ATLAS_OUT,
-    'atlas* --scheduler control': R_ATLAS_OUT,
-    'atlas* --scheduler empty': R_ATLAS_OUT,
-    'atlas* --scheduler fake-line': R_ATLAS_OUT,
-    'atlas* --scheduler g0': R_ATLAS_OUT,
-    'atlas* --scheduler g1': R_ATLAS_OUT,
-    'atlas* --scheduler g2': R_ATLAS_OUT,
-    'atlas* --scheduler huge': R_ATLAS_OUT,
-    'atlas* --scheduler nan': R_ATLAS_OUT,
-    'atlas* --scheduler newline': R_ATLAS_OUT,
-    'replay file dangling': R_DANGLING,
-}
+KNOWN = {}
 
 
 # ---- running one case ---------------------------------------------------------------------

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import io
 import json
 import os
+import stat
 import struct
 
 from compensators import ConfigError, RunConfig
@@ -125,11 +126,21 @@ class McapScan:
         path = self.path
         if not os.path.lexists(path):
             raise RecordingError(f'{path}: no such file')
+        if not os.path.exists(path):
+            raise RecordingError(f'{path}: a symbolic link to nothing (no such file)')
         if os.path.isdir(path):
             raise RecordingError(f'{path}: is a directory, not an MCAP file')
-        if os.path.getsize(path) == 0:
-            raise RecordingError(f'{path}: empty file')
-        with open(path, 'rb') as fh:
+        try:                    # never wait for a FIFO's writer nor read a device without end
+            fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        except OSError as e:
+            raise RecordingError(f'{path}: cannot open: {e.strerror or e}') from None
+        with open(fd, 'rb') as fh:
+            st = os.fstat(fh.fileno())
+            if not stat.S_ISREG(st.st_mode):
+                raise RecordingError(f'{path}: not a regular file (a FIFO, device or socket), '
+                                     'not an MCAP file')
+            if st.st_size == 0:
+                raise RecordingError(f'{path}: empty file')
             if fh.read(8) != MAGIC:
                 raise RecordingError(f'{path}: not an MCAP file')
 

@@ -125,11 +125,12 @@ def cmd_atlas(args):
     taus = _number_list(args.taus, '--taus', 0.0, 50.0)
     comps = _compensators(args, loop)
     grid = _grid_or_fail(loop, args.param, values, taus, comps)
-    check_out_dir(args.out, '--out')
-    check_results([os.path.join(args.out, name) for name in ATLAS_FILES], args.force)
     measured = _measured_options(args, loop) if args.measured else None
+    jobs = _jobs(args)
+    check_out_dir(args.out, '--out')         # every option is checked before --out is made
+    check_results([os.path.join(args.out, name) for name in ATLAS_FILES], args.force)
     t0 = time.perf_counter()
-    pts = evaluate_points(loop, grid, _jobs(args), progress=not args.json)
+    pts = evaluate_points(loop, grid, jobs, progress=not args.json)
     secs = time.perf_counter() - t0
     table = {'config': loop.to_dict(), 'param': args.param, 'values': values, 'taus': taus,
              'compensators': list(comps), 'seconds': secs,
