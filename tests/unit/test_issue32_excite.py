@@ -278,3 +278,15 @@ def test_a_record_path_may_hold_a_comma(tmp_path):
     assert math.isclose(scaled.at(2.0), 0.5, rel_tol=1e-15)
     with pytest.raises(ExcitationError, match='cannot read'):
         parse_excitation(f'record:{tmp_path}/no such, file.csv')
+
+
+def test_a_synthetic_seed_is_read_exactly_above_two_to_the_53():
+    # 2**53 + 1 is not a float: read as one it was the seed 2**53, two seeds made one motion
+    from compensators.excite import Excitation
+    a = parse_excitation(f'synthetic:seed={2 ** 53 + 1},pga=0.3,duration=2')
+    b = parse_excitation(f'synthetic:seed={2 ** 53},pga=0.3,duration=2')
+    assert dict(a.params)['seed'] == 2 ** 53 + 1 and a != b
+    assert Excitation.from_text(a.to_text()) == a
+    for bad in ('-1', '1.5', '1e300', 'nan', str(2 ** 63)):
+        with pytest.raises(ExcitationError, match='seed'):
+            parse_excitation(f'synthetic:seed={bad},pga=0.3,duration=2')

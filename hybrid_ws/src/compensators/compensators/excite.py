@@ -34,6 +34,7 @@ import stat
 
 import numpy as np
 
+from .grammar import whole_number
 from .params import finite_number
 from .validate import ConfigError
 
@@ -51,6 +52,8 @@ MAX_RECORD_BYTES = 4 << 20
 STANDARD_GRAVITY = 9.80665
 #: the longest synthetic motion (s)
 MAX_SYNTHETIC_SECONDS = 600.0
+#: the largest seed of a synthetic motion (numpy's generators take any whole number >= 0)
+MAX_SEED = 2 ** 63 - 1
 #: the most samples of a synthetic motion.  It is made again from its seed in every process
 #: that uses it (the check here, each node at start, the analysis), at about 1.5 us and 170
 #: bytes a step (measured on an idle core: 120 001 steps in 0.15 s, 1.2 million in 1.8 s and
@@ -119,6 +122,10 @@ def _fields(kind, pairs, numbers_only=False):
         if numbers_only and not _is_number(val):
             raise ExcitationError(f'excitation {kind}: {key} must be a number, got '
                                   f'{str(val)[:40]!r}')
+        if key == 'seed':           # an exact whole number: 2**53 + 1 is not 2**53
+            out[key] = whole_number(f'excitation {kind}: seed', val, 0, MAX_SEED,
+                                    error=ExcitationError)
+            continue
         out[key] = _number(kind, key, _as_float(val) if _is_number(val) else val)
     missing = [k for k in need if k not in out]
     if missing:
@@ -414,8 +421,7 @@ class Excitation:
 
     def _check_synthetic(self, p):
         """Refuse a synthetic motion whose samples would be too many or not finite."""
-        if p['seed'] < 0 or not float(p['seed']).is_integer() or p['seed'] >= 2 ** 63:
-            raise ExcitationError('excitation synthetic: seed must be a whole number >= 0')
+        whole_number('excitation synthetic: seed', p['seed'], 0, MAX_SEED, error=ExcitationError)
         if p['pga'] <= 0:
             raise ExcitationError('excitation synthetic: pga must be > 0 (g)')
         if not math.isfinite(p['pga'] * STANDARD_GRAVITY):
