@@ -254,11 +254,13 @@ def add_run_options(p):
 def loop_config_from_args(args, need_rate=True, default_n=20.0):
     """Build the :class:`LoopConfig` the loop options describe."""
     n, t = args.samples_per_cycle, args.period
-    if n is None and t is None:
-        if need_rate:
-            raise UsageError('give --samples-per-cycle N or --period T')
-        n = default_n
     spec = load_plant(getattr(args, 'plant', None))
+    if n is None and t is None and spec.doc.get('period') is None:
+        # without a rate, a plant document's period is the sample period (LoopConfig.make)
+        if need_rate:
+            raise UsageError('give --samples-per-cycle N or --period T (or a plant document '
+                             'with a period)')
+        n = default_n
     params = parse_sets(getattr(args, 'set', None))
     if not spec.is_pitch:
         try:

@@ -17,8 +17,8 @@ import numpy as np
 from .adaptreport import delay_track
 from .campaign import interpolated_limit
 
-__all__ = ['drift_figure', 'locus_figure', 'MARKS', 'run_figure', 'scenario_figure',
-           'sweep_figure']
+__all__ = ['drift_figure', 'locus_figure', 'MARKS', 'measured_channel', 'run_figure',
+           'scenario_figure', 'splane_panel', 'sweep_figure', 'tracking_panel']
 
 #: samples per cycle annotated along each locus
 MARKS = (4, 6, 8, 10, 13, 16, 20, 28, 40, 64, 100)
@@ -148,16 +148,19 @@ def run_figure(rec, result, path):
     """
     Draw a run's time histories (with the held-output staircase) and its s-plane.
 
-    A run with windowed roots gets a panel of the largest |z| against time, a wall run one of
-    where it lost real time (:func:`lateness_panel`).  ``result`` is
-    :func:`~hybrid_tools.analysis.analyze`'s result for ``rec``.
+    An excited run gets a panel of the actuator's target against what was measured (and the
+    plant document's reference, if it has one: :func:`tracking_panel`), a run with windowed
+    roots one of the largest |z| against time, a wall run one of where it lost real time
+    (:func:`lateness_panel`).  ``result`` is :func:`~hybrid_tools.analysis.analyze`'s result
+    for ``rec``.
     """
     plt = _plt()
     loop = rec.config.loop
     st = rec.state
     win = result.get('windows')
     wall = rec.config.clock == 'wall' and rec.output['j'].size > 0
-    cols = 2 + bool(win) + wall
+    track = loop.excited and rec.output['j'].size > 0
+    cols = 2 + track + bool(win) + wall
     fig = plt.figure(figsize=(6.5 * cols, 5.5))
     ax1 = fig.add_subplot(1, cols, 1)
     t = st['t']
@@ -184,39 +187,121 @@ def run_figure(rec, result, path):
                   f'({rec.config.clock})', fontsize=9)
     ax1.legend(fontsize=8)
     ax1.grid(True, lw=0.3)
-    ax2 = fig.add_subplot(1, cols, 2)
-    ns = np.geomspace(400, 3, 300)
-    loc = locus(loop, ns)
-    pr = loc.principal
-    ax2.plot(loc.s[pr].real, loc.s[pr].imag, '.', ms=1.5, color='tab:blue',
-             label='analytic locus (principal)')
-    ax2.plot(loc.s[~pr].real, loc.s[~pr].imag, '.', ms=1.0, color='tab:blue', alpha=0.3,
-             label='analytic locus (extra)')
-    a = np.array(result['analytic']['s'])
-    if a.size:
-        ax2.plot(a[:, 0], a[:, 1], 's', mfc='none', color='k', label='analytic roots, this T')
-    i = np.array(result['identified']['s'])
-    if i.size:
-        ax2.plot(i[:, 0], i[:, 1], 'x', color='tab:red', ms=8, label='identified from the run')
-    ax2.axvline(0, color='k', lw=0.8)
-    # to the roots' scale, whatever the plant (real and imaginary parts alike)
-    parts = [np.abs(v).ravel() for v in (a, i) if v.size]
-    big = float(np.nanmax(np.concatenate(parts))) if parts else 0.0
-    lim = 1.3 * big if big > 0 else 3.0
-    ax2.set_xlim(-lim, lim * 0.6)
-    ax2.set_ylim(-lim, lim)
-    ax2.set_xlabel('Re s (1/s)')
-    ax2.set_ylabel('Im s (rad/s)')
-    ax2.set_title('s-plane: ' + ('stable' if result['stable'] else 'UNSTABLE'), fontsize=9)
-    ax2.legend(fontsize=7)
-    ax2.grid(True, lw=0.3)
+    col = 2
+    if track:
+        tracking_panel(fig.add_subplot(1, cols, 2), rec)
+        col = 3
+    splane_panel(fig.add_subplot(1, cols, col), loop, result)
     if win:
-        radius_panel(fig.add_subplot(1, cols, 3), rec, result)
+        radius_panel(fig.add_subplot(1, cols, col + 1), rec, result)
     if wall:
         lateness_panel(fig.add_subplot(1, cols, cols), rec)
     fig.tight_layout()
     _save(fig, path, 100)
     plt.close(fig)
+
+
+def splane_panel(ax, loop, result):
+    """
+    Draw the s-plane of a run: the analytic roots at its T, the identified ones, a locus.
+
+    The locus over samples per cycle is the loop's without its excitation and rig (neither
+    moves a root; an excitation would refuse the slow rates at which it aliases).  A plant with
+    a law of its own has no locus (its roots have no continuous counterparts to follow):
+    the continuous loop's roots are marked instead.
+    """
+    bare = loop.replace(excitation=None, rig=None)
+    if bare.model.dynamic_law:
+        sc = bare.continuous_roots()
+        ax.plot(sc.real, sc.imag, '+', ms=9, color='tab:blue',
+                label='continuous loop (no sampling, no delay)')
+    else:
+        loc = locus(bare, np.geomspace(400, 3, 300))
+        pr = loc.principal
+        ax.plot(loc.s[pr].real, loc.s[pr].imag, '.', ms=1.5, color='tab:blue',
+                label='analytic locus (principal)')
+        ax.plot(loc.s[~pr].real, loc.s[~pr].imag, '.', ms=1.0, color='tab:blue', alpha=0.3,
+                label='analytic locus (extra)')
+    a = np.array(result['analytic']['s'])
+    if a.size:
+        ax.plot(a[:, 0], a[:, 1], 's', mfc='none', color='k', label='analytic roots, this T')
+    i = np.array(result['identified']['s'])
+    if i.size:
+        ax.plot(i[:, 0], i[:, 1], 'x', color='tab:red', ms=8, label='identified from the run')
+    ax.axvline(0, color='k', lw=0.8)
+    # to the roots' scale, whatever the plant (real and imaginary parts alike)
+    parts = [np.abs(v).ravel() for v in (a, i) if v.size]
+    big = float(np.nanmax(np.concatenate(parts))) if parts else 0.0
+    lim = 1.3 * big if big > 0 else 3.0
+    ax.set_xlim(-lim, lim * 0.6)
+    ax.set_ylim(-lim, lim)
+    ax.set_xlabel('Re s (1/s)')
+    ax.set_ylabel('Im s (rad/s)')
+    none = '' if i.size else '; no roots identified'
+    ax.set_title('s-plane: ' + ('stable' if result['stable'] else 'UNSTABLE') + none,
+                 fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(True, lw=0.3)
+
+
+def measured_channel(model):
+    """
+    Return (name, row) of what follows the plant's input, or None: ``row @ x`` is its value.
+
+    With a reference, the plant's first output (what the RTHS criteria take as measured);
+    otherwise the output, else the state, whose static gain from the input is nearest 1
+    (within a factor of 2): the actuator's displacement or force that tracks its command.
+    """
+    if model.reference is not None:
+        return model.outputs[0], model.c[0]
+    try:
+        x = -np.linalg.solve(model.a, model.b)      # the states per unit of steady input
+    except np.linalg.LinAlgError:
+        return None
+    rows = [(name, row) for name, row in zip(model.outputs, model.c)]
+    rows += [(name, np.eye(model.n)[i]) for i, name in enumerate(model.states)]
+    best = None
+    for name, row in rows:
+        g = float(row @ x)
+        if g > 0 and math.isfinite(g) and abs(math.log(g)) < math.log(2.0):
+            if best is None or abs(math.log(g)) < best[0]:
+                best = (abs(math.log(g)), name, row)
+    return None if best is None else best[1:]
+
+
+def tracking_panel(ax, rec):
+    """
+    Draw an excited run's target against what was measured, and the reference if any.
+
+    The target is the law's output m at each sample (the actuator's command before the
+    compensator), the held command the plant's input as applied; the measured channel is
+    :func:`measured_channel`'s at every recorded state; the reference is the plant
+    document's all-numerical system under the same excitation, from rest (its first output).
+    """
+    from compensators.sim import reference_response
+    loop = rec.config.loop
+    model = loop.model
+    o = rec.output
+    order = np.argsort(o['j'], kind='stable')
+    ts, m = o['t_sample'][order], o['m'][order]
+    st = rec.state
+    ax.plot(ts, m, '-', lw=1.0, color='k', label="target m (the law's output)")
+    if st['t'].size:
+        ax.step(st['t'], st['u'], where='post', lw=0.6, color='tab:gray', alpha=0.8,
+                label=f'held command {model.input}')
+    ch = measured_channel(model)
+    if ch is not None and st['t'].size:
+        x = np.c_[tuple(st[k] for k in model.states)]
+        ax.plot(st['t'], x @ ch[1], lw=0.9, color='tab:red', label=f'measured {ch[0]}')
+    if model.reference is not None and ts.size:
+        ref = reference_response(loop, ts)[:, 0]
+        ax.plot(ts, ref, '--', lw=0.9, color='tab:green',
+                label=f'reference {model.reference["outputs"][0]} (all numerical)')
+    ex = model.excitation
+    ax.set_xlabel('problem time (s)')
+    ax.set_title(f'target against measured under {loop.excitation.kind} {ex[0]}', fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(True, lw=0.3)
 
 
 def lateness_panel(ax, rec):

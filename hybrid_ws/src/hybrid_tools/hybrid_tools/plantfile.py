@@ -7,12 +7,14 @@ finds and reads the file, and turns every problem into a :class:`UsageError`.
 
 import os
 
+from compensators.plant import _EXCITATION_KEYS, _KEYS, _REFERENCE_KEYS
 from compensators.plant import PlantError, PlantSpec, PRESETS
+import yaml
 
 from .errors import UsageError
 from .yamlfile import load_yaml, YamlRefused
 
-__all__ = ['load_plant', 'parse_sets', 'MAX_PLANT_FILE_BYTES']
+__all__ = ['document_yaml', 'load_plant', 'parse_sets', 'MAX_PLANT_FILE_BYTES']
 
 #: a plant document is a few lines; anything much larger is not one
 MAX_PLANT_FILE_BYTES = 1_000_000
@@ -44,6 +46,26 @@ def load_plant(value, option='--plant'):
         return PlantSpec.from_doc(doc)
     except PlantError as e:
         raise UsageError(f'{option} {value}: {e}') from None
+
+
+def document_yaml(spec):
+    """
+    Return a plant as the YAML document ``--plant FILE`` reads back as the same plant.
+
+    The document is the spec's canonical one (its parameters as numbers, its entries as
+    written), its keys in the order :mod:`compensators.plant` lists them; the matrices' rows
+    in flow style, one row a line.
+    """
+    doc = spec.doc
+    for key, order in (('excitation', _EXCITATION_KEYS), ('reference', _REFERENCE_KEYS)):
+        if isinstance(doc.get(key), dict):
+            doc[key] = {k: doc[key][k] for k in order if k in doc[key]}
+    if isinstance(doc.get('law'), dict):
+        doc['law'] = {k: doc['law'][k] for k in ('continuous', 'A', 'B', 'C', 'D')
+                      if k in doc['law']}
+    doc = {k: doc[k] for k in _KEYS if k in doc}
+    return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=99,
+                          allow_unicode=True)
 
 
 def parse_sets(items, option='--set'):

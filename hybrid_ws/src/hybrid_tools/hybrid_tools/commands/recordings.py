@@ -2,6 +2,8 @@
 
 import json
 import math
+import os
+import sys
 
 from hybrid_common.exits import EXIT_FAILED
 from hybrid_common.files import OutputError
@@ -13,7 +15,7 @@ import numpy as np
 
 from ..analysis import analyze, is_verdict, timing_counts
 from ..args import check_png
-from ..errors import ToolError, UsageError
+from ..errors import UsageError
 from ..figures import run_figure
 from ..recording import read_recording
 from ..replay import RATE_RANGE, replay, serve_recording
@@ -22,19 +24,43 @@ __all__ = ['register']
 
 
 def cmd_analyze(args):
-    """Print (or give as JSON) the root and error analysis of a recording."""
+    """
+    Print (or give as JSON) the root and error analysis of a recording; then its figure.
+
+    The text comes first, so a figure that cannot be drawn or written never takes it along:
+    that is one line on stderr and exit status 1 after it.
+    """
     if args.plot:
         check_png(args.plot, '--plot', args.force)
     rec = read_recording(args.file)
     res = analyze(rec)
-    code = 0 if is_verdict(res['verdict']) else EXIT_FAILED
+    code = _print_analysis(args, rec, res)
     if args.plot:
         try:
             run_figure(rec, res, args.plot)
-        except OSError as e:
-            raise ToolError(f'cannot write {args.plot}: {e.strerror or e}') from None
-        except OutputError as e:
-            raise ToolError(str(e)) from None
+        except Exception as e:      # noqa: B902 (whatever it is, the text is out already)
+            if os.environ.get('HYBRID_DEBUG'):
+                raise
+            sys.stdout.flush()
+            print(f'hybrid: error: --plot {args.plot}: {_figure_failure(e)}', file=sys.stderr)
+            return EXIT_FAILED
+    return code
+
+
+def _figure_failure(e):
+    """Say in one line why a figure was not made."""
+    if isinstance(e, OutputError):
+        text = str(e)
+    elif isinstance(e, OSError):
+        text = f'cannot write it: {e.strerror or e}'
+    else:
+        text = f'the figure could not be drawn ({type(e).__name__}: {e})'
+    return ' '.join(text.split())[:300]
+
+
+def _print_analysis(args, rec, res):
+    """Print the analysis (text or JSON); return the exit status its verdict gives."""
+    code = 0 if is_verdict(res['verdict']) else EXIT_FAILED
     if args.json:
         print(json.dumps(res))
         return code
@@ -68,17 +94,21 @@ def cmd_analyze(args):
         print(f'excitation: {ex["spec"]} ({ex["name"]}, {ex["unit"] or "no unit"}); {how}')
     if res.get('rig'):
         print(f'rig: {res["rig"]["spec"]} ({res["rig"]["note"]})')
-    print(f'identified roots (order {res["identified"]["order"]}, from {res["samples"]} samples'
-          f'{where}):')
-    for r in res['identified']['roots']:
+    idf = res['identified']
+    if idf['order']:
+        print(f'identified roots (order {idf["order"]}, from {res["samples"]} samples{where}):')
+    else:
+        print(f'identified roots: none, from {res["samples"]} samples{where} '
+              f'({_why_none(res)})')
+    for r in idf['roots']:
         zeta = '-' if r['zeta'] is None else f'{r["zeta"]:.4f}'
-        print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
+        print(f'  s = {_s_text(r["s"])}   |z| = {r["abs_z"]:.6f}   '
               f'wn {r["wn"]:.5f} rad/s   zeta {zeta}')
     design = res['analytic']['design']
     print('analytic roots' + _design_text(design) + ':')
-    for r in res['analytic']['roots']:
-        print(f'  s = {r["s"][0]:+.6f} {r["s"][1]:+.6f}j   |z| = {r["abs_z"]:.6f}   '
-              f'{"principal" if r["principal"] else "extra"}')
+    for r, principal in zip(res['analytic']['roots'], _principal(res['analytic']['roots'], lp)):
+        print(f'  s = {_s_text(r["s"])}   |z| = {r["abs_z"]:.6f}   '
+              f'{"principal" if principal else "extra"}')
     if res.get('dominant'):
         print('dominant root: identified vs analytic relative distance '
               f'{res["dominant"]["relative"]:.2e}')
@@ -156,6 +186,48 @@ def cmd_analyze(args):
         print(f'verdict: {res["verdict"]} (the identified stretch alone looks {ident}'
               f'{", overload" if res["overload"] else ""}; not a verdict on the whole run)')
     return code
+
+
+def _s_text(s):
+    """Format a root s = [re, im]: six decimals below 100 (1/s), else seven digits."""
+    re, im = (f'{v:+.6f}' if abs(v) < 100 else f'{v:+.7g}' for v in s)
+    return f'{re:>10} {im:>10}j'
+
+
+def _why_none(res):
+    """Say why an analysis identified no root."""
+    ex = res.get('excitation') or {}
+    src = ex.get('identified_from', '')
+    if src.startswith('nothing'):
+        return ('every one of them is the response to the excitation, none a free response; '
+                "the verdict is the exact model's")
+    return ('no mode stands out of the samples above their relative tolerance '
+            f'{res["identified"]["rel_tol"]:g}: the response had decayed, or was too small')
+
+
+def _principal(roots, loop):
+    """
+    Tell for each exact root whether it is principal: the sampled image of a continuous one.
+
+    The roots say so themselves, except those of a plant with a continuous law (the
+    structure a real-time hybrid test integrates), which have no locus to follow: there the
+    root nearest exp(s T) of each root s of the continuous loop (plant and law, no sampling,
+    no delay) is principal, and the others (the delay's and the compensator's) are extra.
+    """
+    flags = [bool(r['principal']) for r in roots]
+    if any(flags) or loop.is_pitch or loop.model.law_continuous is None or not roots:
+        return flags
+    zc = np.exp(np.asarray(loop.continuous_roots(), dtype=complex) * loop.period)
+    za = np.array([complex(*r['z']) for r in roots])
+    dist = np.abs(za[:, None] - zc[None, :])
+    used_a, used_c = set(), set()
+    for k in np.argsort(dist, axis=None, kind='stable'):
+        i, c = divmod(int(k), zc.size)
+        if i not in used_a and c not in used_c:
+            used_a.add(i)
+            used_c.add(c)
+            flags[i] = True
+    return flags
 
 
 def _num(v):
