@@ -11,8 +11,8 @@ starts a process without saying so fails in every tier instead of slipping into 
 that start no process (the fast tier), ``tests/integration/`` the others.
 
 A test that runs a loop on the wall clock requests ``wall_clock`` (marker ``wall``):
-``scripts/test`` runs every other test first, two at a time (a lockstep run is exact under any
-load, so they share the cores), then the ``wall`` tests one at a time on a quiet machine.  A
+``scripts/test`` runs the ``wall`` tests first, one at a time on a quiet machine, then every
+other test two at a time (a lockstep run is exact under any load, so they share the cores).  A
 wall-clock run in a test without it (started in the test's process, or ``--clock wall`` given to
 the ``cli`` fixture) fails, so a timing test cannot slip into the parallel phase.
 """

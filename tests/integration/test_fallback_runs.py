@@ -43,7 +43,9 @@ def test_helicopter_scenario_end_to_end(cli, tmp_path):
     win = res['windows']
     pairs = [(live[j], r) for j, r, e in zip(win['j'], win['identified_radius'], win['residual'])
              if r is not None and e is not None and e < 1e-9 and live.get(j, -1) > 0]
-    assert len(pairs) > 100
+    # the guard fits no window in which the gains, the delay or the law changed (it judges by
+    # the model there): 72 windows of this story's fixed stretches are fitted live
+    assert len(pairs) > 60
     a, b2 = np.array(pairs).T
     np.testing.assert_allclose(a, b2, rtol=1e-6)
     # an existing output is never replaced without --force

@@ -11,7 +11,29 @@ from hybrid_common import topics as tp
 from .analysis import final_reports, guard_final, timing
 from .recording import read_recording, RecordingError
 
-__all__ = ['check_outcome']
+__all__ = ['check_outcome', 'stale_after_the_plant_stopped']
+
+
+def stale_after_the_plant_stopped(run, rec, plant, stale):
+    """
+    Count the ``stale`` samples of a wall run's computer that found the plant stopped.
+
+    A plant that ends the run early (the guard's stop, an overload) publishes no state after
+    its last one; the computer's samples until it hears of the end find that state again,
+    which is the plant's end, not a late state.  Those are the samples counted stale that
+    either left no output in the recording (the run ended before their release) or used the
+    plant's last state (``last_state_seq`` of its final status); a repeat of any earlier
+    state is a stale sample, and a plant that ran to its end excuses none.
+    """
+    t_plant = plant.get('t', run.t_end)
+    if not stale or t_plant >= run.t_end - 0.5 * run.fine_time(1) or \
+            'state_seq' not in rec.output or 'last_state_seq' not in plant:
+        return 0
+    j = rec.output['j']
+    seq = rec.output['state_seq'][j.argsort()]
+    again = seq[1:][seq[1:] == seq[:-1]]
+    real = int((again != plant['last_state_seq']).sum())
+    return max(0, stale - real)
 
 
 def check_outcome(run, rec, tm=None, effects=None):
@@ -79,8 +101,10 @@ def check_outcome(run, rec, tm=None, effects=None):
         timing_problems.append(f'the computer released {outs} of about {expected} outputs')
     if comp.get('missed', 0):
         timing_problems.append(f'the computer missed {comp["missed"]} sample frames')
-    if comp.get('stale', 0):
-        timing_problems.append(f'the computer sampled a stale plant state {comp["stale"]} times')
+    stale = comp.get('stale', 0)
+    stale -= stale_after_the_plant_stopped(run, rec, plant, stale)
+    if stale > 0:
+        timing_problems.append(f'the computer sampled a stale plant state {stale} times')
     if run.link_faults is not None and effects is not None:
         effects.extend(timing_problems)
     else:
