@@ -67,6 +67,58 @@ def test_lockstep_run_with_a_moving_delay_equals_the_reference(tmp_path, comp, m
     assert 0.0 < ad['estimate_error_max_over_t'] < 0.25
 
 
+def _radius(comp, mq, advance):
+    """
+    Largest |z| of the pitch loop at tau = 2T, 20 samples/cycle, under a Munroe predictor.
+
+    Written from the model alone (shared/reference/model.md): the plant advanced over one
+    period by scipy's ``expm`` with the moment held; the moment in force over a period is
+    the one computed two samples before; the predictor of degree Q extrapolates the sampled
+    moment ``advance`` steps ahead with the Lagrange polynomial through its last Q + 1
+    samples (linear: advance 1.5 by default, quadratic 2.5 ... here the design in use).
+    """
+    from scipy.linalg import expm
+    deg = {'linear': 1, 'quadratic': 2}[comp]
+    if advance is None:
+        advance = 1.0 + 0.5             # tau/T = 1 at the design, plus half a period
+    taps = []
+    for i in range(deg + 1):           # Lagrange weights at x = advance on nodes 0, -1, ...
+        w = 1.0
+        for k in range(deg + 1):
+            if k != i:
+                w *= (advance + k) / (k - i)
+        taps.append(w)
+    period = 2 * np.pi / 20
+    a = np.array([[0.0, 0.0], [1.0, 0.0]])       # states (Q, alpha): dQ/dt = m, dalpha/dt = Q
+    b = np.array([1.0, 0.0])
+    big = np.zeros((3, 3))
+    big[:2, :2], big[:2, 2] = a, b
+    e = expm(big * period)
+    phi, gam = e[:2, :2], e[:2, 2]
+    k = np.array([mq, -1.0])                     # the moment m = M_Q Q + M_alpha alpha
+    # loop state: x_j, the computed moments m_{j-1}..m_{j-deg} (filter memory), the two
+    # outputs not yet applied (y_{j-1}, y_{j-2}): y_j = sum taps_i m_{j-i}, applied over
+    # [t_j, t_{j+1}) is y_{j-2}
+    nm = deg
+    n = 2 + nm + 2
+    mat = np.zeros((n, n))
+    # m_j = k x_j;  y_j = taps_0 k x_j + sum_{i>=1} taps_i m_{j-i}
+    row_y = np.zeros(n)
+    row_y[:2] = taps[0] * k
+    for i in range(1, deg + 1):
+        row_y[2 + i - 1] = taps[i]
+    # x_{j+1} = phi x_j + gam y_{j-2}
+    mat[:2, :2] = phi
+    mat[:2, 2 + nm + 1] = gam
+    # memory shifts: new m_{j} -> slot 0, slot i -> slot i+1
+    mat[2, :2] = k
+    for i in range(1, nm):
+        mat[2 + i, 2 + i - 1] = 1.0
+    mat[2 + nm] = row_y                    # y_j becomes y_{(j+1)-1}
+    mat[2 + nm + 1, 2 + nm] = 1.0          # y_{j-1} becomes y_{(j+1)-2}
+    return float(np.max(np.abs(np.linalg.eigvals(mat))))
+
+
 @pytest.mark.usefixtures('nodes')
 def test_drift_scenario_end_to_end(cli, tmp_path):
     out = tmp_path / 'sc'
@@ -88,6 +140,20 @@ def test_drift_scenario_end_to_end(cli, tmp_path):
         assert r['first_alarm_t'] == r['first_unstable_t']
     for good in (('linear', 'none'), ('quadratic', 'match')):
         assert runs[good]['radius_max'] < 1.0 and runs[good]['first_alarm_t'] is None
+    # driven until 55 s, the loop is far from rest when the delay nears two samples: the
+    # growth of an unstable design is in the recorded samples, identified from its free
+    # samples, and equal to an independent model of that design: the loop matrix of the
+    # last design built here from scipy's expm and numpy's eigenvalues (below)
+    assert summary['excitation'].startswith('chirp:')
+    for (comp, mode), r in runs.items():
+        f = r['free']
+        assert f['t0'] > 60.0 and f['samples'] >= 90 and f['residual'] < 1e-6, (comp, mode, f)
+        last = r['advance_last'] if mode != 'none' else None
+        want = _radius(comp, r['mq'], last)
+        assert f['model_radius'] == pytest.approx(want, abs=1e-9)
+        assert f['radius'] == pytest.approx(want, abs=1e-6), (comp, mode)
+        unstable = (comp, mode) in (('linear', 'match'), ('quadratic', 'none'))
+        assert (f['growth'] > 3.0) if unstable else (f['growth'] < 0.5), (comp, mode, f)
     assert os.path.getsize(summary['figure']) > 20_000
     again = cli('scenario', 'drift', '--out', str(out), timeout=60)
     assert again.returncode == 2 and 'exists' in again.stderr

@@ -23,8 +23,10 @@ A window that cannot be identified is judged by the model alone, and the report 
 (``identification``): the loop changed within it (the gains, the scheduled delay, the law or
 the design in use differ between its samples, or a design changed within the bumpless
 transition before it: a time-varying window is no sum of fixed modes, and its fit may find
-any |z|), or it is too small against its own rounding (its largest value below
-:data:`ROUNDING_FLOOR` of the largest the run has had: what is left is rounding and noise).
+any |z|), the excitation drives the loop within it (a forced response is no sum of the loop's
+modes: the fit finds the excitation's), or it is too small against its own rounding (its
+largest value below :data:`ROUNDING_FLOOR` of the largest the run has had: what is left is
+rounding and noise).
 
 With a fallback policy (a table of compensators,
 :attr:`~compensators.runconfig.RunConfig.compensators`) the first ALARM also names a law to
@@ -317,7 +319,8 @@ class StabilityGuard:
         self.samples[j] = (float(t_sample),) + tuple(float(v) for v in x) + (float(m),)
         self._trim(self.samples, j)
         t = float(t_sample)
-        self._loop_at[j] = (law, self.base.gains_at(t), self.base.tau_over_t_at(t), design)
+        self._loop_at[j] = (law, self.base.gains_at(t), self.base.tau_over_t_at(t), design,
+                            self.base.excitation_at(t) != 0.0)
         self._trim(self._loop_at, j)
         self._peak = max(self._peak, max((abs(float(v)) for v in x), default=0.0))
 
@@ -467,8 +470,9 @@ class StabilityGuard:
         Return why the window ending at ``j`` cannot be identified (None: it can be).
 
         The loop changed within it (gains, scheduled delay, law or design; a law's or
-        design's change also within the bumpless transition before the window), or its values
-        are too small against their own rounding (:data:`ROUNDING_FLOOR`).
+        design's change also within the bumpless transition before the window), the
+        excitation was not zero at one of its samples (the state after it then depends on
+        it), or its values are too small against their own rounding (:data:`ROUNDING_FLOOR`).
         """
         w = self.settings.window
         ks = range(j - w + 1, j + 1)
@@ -491,6 +495,8 @@ class StabilityGuard:
             changed.append('design')
         if changed:
             return f'the {", ".join(changed)} changed within the window'
+        if any(h[4] for h in here):
+            return 'the excitation drives the loop within the window (no free response)'
         big = max(abs(v) for k in ks for v in self.samples[k][1:-1])
         if big <= ROUNDING_FLOOR * self._peak:
             return (f'too small against its rounding: {big:.3g}, {big / self._peak:.2g} of '

@@ -435,7 +435,8 @@ def scenario_figure(scenario, results, path):
 
     Rows: alpha with the ideal solution, M_Q(t), the guard's level, the largest |z|
     (predicted by the exact model at the gains and law in use, identified over windows).
-    ``results`` holds (label, RunConfig, summary, Recording, analysis) per run.
+    ``results`` holds (label, RunConfig, summary, Recording, analysis) per run; ``free`` each
+    run's free-sample block (:func:`hybrid_tools.scenario.free_growth`), if given.
     """
     plt = _plt()
     cols = len(results)
@@ -505,13 +506,15 @@ _MODE_STYLE = {'none': ('tab:blue', '-'), 'match': ('tab:orange', '-'),
                'model': ('tab:green', '-')}
 
 
-def drift_figure(scenario, results, path):
+def drift_figure(scenario, results, path, free=None):
     """
     Draw the ``drift`` scenario: one column per compensator, its three adaptations overlaid.
 
     Rows: tau/T (scheduled, and each run's live estimate), the design advance in use, the
-    largest |z| of the design in use at the realised delay (exact model; a dashed line where
-    the guard first raised ALARM), and the error |alpha - ideal alpha| (log scale).
+    largest |z| of the design in use at the realised delay (exact model; a dotted line where
+    the guard first raised ALARM), the recorded |alpha| (log scale; a grey line where the
+    excitation ends and one where each run's free samples start, from which its largest mode
+    is identified), and the error |alpha - ideal alpha| (log scale).
     ``results`` holds (label, RunConfig, summary, Recording, analysis) per run.
     """
     plt = _plt()
@@ -519,9 +522,9 @@ def drift_figure(scenario, results, path):
     for _, run, *_ in results:
         if run.loop.compensator.spec not in comps:
             comps.append(run.loop.compensator.spec)
-    fig, axes = plt.subplots(4, len(comps), figsize=(6.0 * len(comps), 10.5), sharex=True,
+    fig, axes = plt.subplots(5, len(comps), figsize=(6.0 * len(comps), 13.0), sharex=True,
                              squeeze=False)
-    for label, run, summary, rec, res in results:
+    for i, (label, run, summary, rec, res) in enumerate(results):
         loop = run.loop
         c = comps.index(loop.compensator.spec)
         colour, ls = _MODE_STYLE.get(run.adapt, ('k', '-'))
@@ -540,12 +543,19 @@ def drift_figure(scenario, results, path):
         if alarm is not None:
             axes[2, c].axvline(alarm, color=colour, lw=0.8, ls=':')
         st = rec.state
+        here = (free[i] if free else None) or {}
         if st['t'].size:
             order = np.argsort(st['t'], kind='stable')
             ts = st['t'][order]
+            a = np.abs(st['alpha'][order])
+            axes[3, c].semilogy(ts[a > 0], a[a > 0], color=colour, lw=0.8, label=run.adapt)
             err = np.abs(st['alpha'][order] - ideal_solution(loop, ts)[:, 1])
             keep = err > 0.0                      # the exact start has no error to show
-            axes[3, c].semilogy(ts[keep], err[keep], color=colour, lw=0.8, label=run.adapt)
+            axes[4, c].semilogy(ts[keep], err[keep], color=colour, lw=0.8, label=run.adapt)
+        if here.get('t0') is not None:
+            axes[3, c].axvline(here['t0'], color=colour, lw=0.8, ls='--')
+        if loop.excitation is not None and math.isfinite(loop.excitation.duration):
+            axes[3, c].axvline(loop.excitation.duration, color='tab:gray', lw=0.8)
         axes[0, c].set_title(f'{loop.compensator.spec}, {loop.short_label}, '
                              f'{loop.samples_per_cycle:.3g} samples/cycle', fontsize=10)
     for c in range(len(comps)):
@@ -553,13 +563,17 @@ def drift_figure(scenario, results, path):
         axes[1, c].set_ylabel('advance in use (steps)')
         axes[2, c].axhline(1.0, color='tab:gray', lw=0.8)
         axes[2, c].set_ylabel('largest |z|, design in use')
-        axes[3, c].set_ylabel('|alpha - ideal| (rad)')
-        axes[3, c].set_xlabel('problem time (s)')
-        for r in range(4):
+        axes[3, c].set_ylabel('|alpha| recorded (rad)')
+        axes[4, c].set_ylabel('|alpha - ideal| (rad)')
+        axes[4, c].set_xlabel('problem time (s)')
+        for r in range(5):
             axes[r, c].grid(True, lw=0.3)
             axes[r, c].legend(fontsize=7, loc='upper left')
     text = textwrap.fill(f'{scenario.name}: {scenario.text}', 110)
-    fig.suptitle(f"{text}\n(dotted: the guard's first ALARM)", fontsize=10)
+    ex = results[0][1].loop.excitation
+    drive = '' if ex is None else f'; driven by {ex.spec} (grey: its end)'
+    fig.suptitle(f"{textwrap.fill(text + drive, 110)}\n(dotted: the guard's first ALARM; "
+                 "dashed: each run's free samples start)", fontsize=10)
     fig.tight_layout()
     _save(fig, path, 90)
     plt.close(fig)

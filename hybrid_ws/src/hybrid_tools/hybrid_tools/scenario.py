@@ -12,7 +12,12 @@ the linear predictor at M_Q = -1 and the quadratic at M_Q = -0.2 (20 samples per
 with the computer's three adaptations (``none``, ``match``, ``model``) and the guard's
 ``warn`` policy beside it.  The exact model says which design stays stable: matching the
 advance to the delay destabilises the linear predictor, keeping it fixed destabilises the
-quadratic one, and the model's own choice keeps both stable.
+quadratic one, and the model's own choice keeps both stable.  The pitch loop is driven by a
+pitch-moment sweep (:data:`DRIFT_EXCITATION`, on the pitch document with a disturbance input,
+:data:`DRIFT_PLANT`) until the delay has nearly reached two samples, so that the loop is not at
+rest when it matters; from then on it runs free, and the growth (or decay) of the design in use
+is in the recorded samples and identified from them (``free``: matrix pencil over the free
+samples at the last design), beside the model's crossing.
 
 ``rths-benchmark`` is the virtual RTHS benchmark (:mod:`compensators.benchmark`) driven by a
 chirp and by a synthetic ground motion, without compensation, with linear prediction of the
@@ -29,11 +34,15 @@ import os
 
 from compensators import LoopConfig, RunConfig
 from compensators.guard import simulate_guarded
+from compensators.identify import (fit_residual, IdentificationError, identify_modes,
+                                   scaled_channels)
+from compensators.plant import PITCH
 from compensators.schedule import DRIFT, HELICOPTER
 from compensators.sim import simulate
 from hybrid_common.files import write_text
 import numpy as np
 
+from .adaptreport import delay_track
 from .analysis import analyze
 from .figures import drift_figure, rths_figure, scenario_figure
 from .launch import run_loop
@@ -103,12 +112,26 @@ class Scenario:
                 for v in self.variants]
 
 
+#: the drift scenario's plant: the pitch document with a disturbance input, a pitch moment
+#: (rad/s^2) added to dQ/dt that the computer does not see
+DRIFT_PLANT = dict(PITCH.doc, name='pitch-disturbed',
+                   description=PITCH.doc['description'] + '; a pitch-moment disturbance g '
+                   'enters dQ/dt (the computer does not measure it)',
+                   excitation={'name': 'disturbance_moment', 'unit': 'rad/s^2',
+                               'plant': [1, 0]})
+#: and its drive: a sweep through the short-period mode (0.159 Hz at M_alpha = -1) that ends
+#: at 55 s, as the delay nears two samples (the linear design matched to it crosses |z| = 1
+#: at 56.55 s): the loop is then far from rest, and runs free
+DRIFT_EXCITATION = 'chirp:f0=0.05,f1=0.3,duration=55,amp=0.5'
+
+
 def _drift_variants():
     out = []
     for comp, mq in (('linear', -1.0), ('quadratic', -0.2)):
         for mode in ('none', 'match', 'model'):
             out.append(Variant(label=f'{comp} M_Q={mq:g}, adapt {mode}', slug=f'{comp}_{mode}',
-                               loop={'mq': mq, 'compensator': comp},
+                               loop={'plant_params': {'mq': mq, 'ma': -1.0},
+                                     'compensator': comp},
                                run={'adapt': mode, 'guard': 'warn'}))
     return tuple(out)
 
@@ -142,8 +165,9 @@ SCENARIOS = {
         text='tau/T rising from 1 to 2 at 20 samples/cycle: linear (M_Q = -1) and quadratic '
              '(M_Q = -0.2) prediction, designed once, matched to the delay, or chosen by the '
              'exact model',
-        loop={'samples_per_cycle': 20.0, 'ma': -1.0, 'schedule': DRIFT},
-        variants=_drift_variants(), cycles=13.0, kind='drift'),
+        loop={'samples_per_cycle': 20.0, 'plant': DRIFT_PLANT, 'schedule': DRIFT,
+              'excitation': DRIFT_EXCITATION},
+        variants=_drift_variants(), cycles=16.0, kind='drift'),
     'rths-benchmark': Scenario(
         name='rths-benchmark',
         text='the virtual RTHS benchmark at 1024 Hz under a chirp and a synthetic ground '
@@ -185,7 +209,7 @@ def run_scenario(name, out_dir, clock='lockstep', time_scale=1.0, force=False,
         results.append((label, run, s, rec, res))
     if sc.kind == 'drift':
         summary = _summarise_drift(sc, results)
-        drift_figure(sc, results, png)
+        drift_figure(sc, results, png, [r['free'] for r in summary['runs']])
     elif sc.kind == 'rths':
         summary = _summarise_rths(sc, results)
         rths_figure(sc, results, png)
@@ -257,7 +281,9 @@ def _summarise_drift(sc, results):
         e = res.get('error') or {}
         designs = ad.get('designs') or []
         said = [d['predicted_radius'] for d in designs if d['predicted_radius'] is not None]
-        item = {'label': label, 'compensator': run.loop.compensator.spec, 'mq': run.loop.mq,
+        mq = (run.loop.mq if run.loop.is_pitch else
+              float(run.loop.plant.params(run.loop.plant_params)['mq']))
+        item = {'label': label, 'compensator': run.loop.compensator.spec, 'mq': mq,
                 'adapt': run.adapt, 'outcome': s['outcome'], 'file': s['file'],
                 'verdict': res['verdict'], 'wall_seconds': s['wall_seconds'],
                 'designs': len(designs), 'advance_last': (designs[-1]['advance'] if designs
@@ -268,11 +294,76 @@ def _summarise_drift(sc, results):
                 'first_alarm_t': g.get('first_alarm_t'),
                 'estimate_error_max_over_t': ad.get('estimate_error_max_over_t'),
                 'error_rms_alpha': e.get('rms_alpha'), 'error_max_alpha': e.get('max_alpha')}
+        item['free'] = free_growth(rec, designs)
         if run.clock == 'lockstep':
             item.update(_reference(run, rec)[1])
         runs.append(item)
+    loop = results[0][1].loop
     return {'scenario': sc.name, 'kind': sc.kind, 'text': sc.text,
-            'schedule': results[0][1].loop.schedule.text(), 'runs': runs}
+            'schedule': loop.schedule.text(),
+            'excitation': None if loop.excitation is None else loop.excitation.spec,
+            'runs': runs}
+
+
+#: samples skipped after the last change before the free samples count (the outputs still
+#: held from before it, and the bumpless transition of a law)
+_SETTLE_SAMPLES = 6
+
+
+def free_growth(rec, designs=()):
+    """
+    Identify the loop's largest mode from the free samples at the end of a recording.
+
+    The free samples are those after the excitation's last non-zero sample, the schedule's
+    last breakpoint and the last re-design (``designs``: the ``adapt`` block's), less
+    :data:`_SETTLE_SAMPLES`: there the loop is one fixed design running free, so its sampled
+    signals are a sum of its modes.  Returns a dict: ``t0``, ``t1`` (s), ``samples``, the
+    identified largest ``radius`` (matrix pencil over the states, ``m`` and ``y``, each scaled
+    to its largest value) with its fit ``residual`` and ``order``, the exact model's largest
+    |z| of the design in use there (``model_radius``: its largest over the samples), and
+    ``growth`` (the largest |alpha| in the last natural period over that in the first); or
+    with ``why`` instead when there are too few such samples or nothing to fit.
+    """
+    loop = rec.config.loop
+    order = np.argsort(rec.output['j'], kind='stable')
+    o = {k: v[order] for k, v in rec.output.items()}
+    t = o['t_sample'].astype(float)
+    if not t.size:
+        return {'why': 'no samples'}
+    start = 0.0
+    if loop.excited:
+        g = np.array([loop.excitation_at(v) for v in t])
+        nz = np.flatnonzero(g != 0.0)
+        if nz.size:
+            start = max(start, float(t[nz[-1]]))
+    if loop.schedule is not None:
+        start = max([start] + [float(loop.schedule.points(k)[-1][0])
+                               for k in loop.schedule.names if loop.schedule.points(k)])
+    if designs:
+        start = max(start, float(designs[-1]['t']))
+    k0 = int(np.searchsorted(t, start, side='right')) + _SETTLE_SAMPLES
+    per_cycle = max(2, int(round(loop.samples_per_cycle)))
+    if t.size - k0 < 2 * per_cycle:
+        return {'why': f'{max(t.size - k0, 0)} free samples after t = {start:.4g} s: fewer '
+                       f'than two natural periods ({2 * per_cycle})'}
+    names = [k for k in loop.model.states + ('m', 'y') if k in o]
+    sig = scaled_channels(np.column_stack([o[k][k0:].astype(float) for k in names]))
+    out = {'t0': float(t[k0]), 't1': float(t[-1]), 'samples': int(t.size - k0)}
+    try:
+        z, _ = identify_modes(sig, rel_tol=1e-9)
+    except IdentificationError as e:
+        out['why'] = f'nothing to identify: {e}'
+        return out
+    track = delay_track(rec, o)
+    rad = track['radius'][k0:]
+    rad = rad[np.isfinite(rad)]
+    a = np.abs(o[loop.model.states[-1]][k0:].astype(float))
+    first, last = float(np.max(a[:per_cycle])), float(np.max(a[-per_cycle:]))
+    out.update(radius=float(np.max(np.abs(z))) if z.size else None, order=int(z.size),
+               residual=fit_residual(sig, z),
+               model_radius=float(np.max(rad)) if rad.size else None,
+               growth=last / first if first > 0 else None, channel=loop.model.states[-1])
+    return out
 
 
 _CRITERIA_KEYS = ('J1', 'J2', 'J3', 'J4', 'J5', 'J6', 'J7', 'J8', 'J9')

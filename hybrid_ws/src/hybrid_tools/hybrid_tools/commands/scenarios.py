@@ -21,20 +21,33 @@ def _fmt(v, spec='.4g', none='-'):
 
 def print_drift(summary):
     """Print the numbers of a moving-delay scenario: one row per run."""
-    print(f'{summary["scenario"]}: {summary["text"]}\nschedule: {summary["schedule"]}\n')
+    print(f'{summary["scenario"]}: {summary["text"]}\nschedule: {summary["schedule"]}')
+    if summary.get('excitation'):
+        print(f'excitation: {summary["excitation"]}')
     head = (f'{"run":34} {"designs":>7} {"max |z|":>8} {"unstable":>9} {"ALARM":>8} '
-            f'{"est.err":>8} {"alpha RMS":>10} {"vs ref":>8}')
-    print(head + '\n' + '-' * len(head))
+            f'{"est.err":>8} {"free from":>9} {"free |z|":>9} {"model":>8} {"growth":>8} '
+            f'{"vs ref":>8}')
+    print('\n' + head + '\n' + '-' * len(head))
     for r in summary['runs']:
+        f = r.get('free') or {}
         print(f'{r["label"]:34} {r["designs"]:7d} {_fmt(r["radius_max"], ".4f"):>8} '
               f'{_fmt(r["first_unstable_t"], ".2f"):>9} {_fmt(r["first_alarm_t"], ".2f"):>8} '
               f'{_fmt(r["estimate_error_max_over_t"], ".4f"):>8} '
-              f'{_fmt(r["error_rms_alpha"], ".3g"):>10} '
+              f'{_fmt(f.get("t0"), ".2f"):>9} '
+              f'{_fmt(f.get("radius"), ".5f"):>9} {_fmt(f.get("model_radius"), ".5f"):>8} '
+              f'{_fmt(f.get("growth"), ".3g"):>8} '
               f'{_fmt(r.get("reference_max_relative"), ".1e"):>8}')
     print('\nmax |z|: the design in use at the realised delay (exact model); unstable, ALARM: '
           'first time (s) the model says |z| >= 1 and the guard raised ALARM; est.err: the '
-          "delay estimate's largest error in T; vs ref: largest relative difference from the "
-          'reference simulation')
+          "delay estimate's largest error in T; free |z|: identified from the recorded samples "
+          'from "free from" (s) on, where the loop runs free at its last design (after the '
+          'excitation, the ramp and the last re-design), beside the exact model of that design '
+          '(model); growth: the largest |alpha| of the last natural period over that of the '
+          'first there; vs ref: largest relative difference from the reference simulation')
+    why = [(r['label'], r['free']['why']) for r in summary['runs']
+           if (r.get('free') or {}).get('why')]
+    for label, text in why:
+        print(f'{label}: not identified ({text})')
     print(f'\nfigure: {summary["figure"]}\nnumbers: {summary["json"]}')
 
 
