@@ -69,3 +69,15 @@ def test_atlas_shows_progress_on_a_terminal_only(spawn, cli, tmp_path):
     assert '\rpoints [' in err and '6/6' in err
     p = cli(*args, str(tmp_path / 'b'))
     assert p.returncode == 0 and 'points [' not in p.stderr
+
+
+def test_a_run_silent_for_seconds_says_on_a_terminal_what_it_does(spawn, nodes, tmp_path):
+    # a lockstep run of about ten seconds here (start-up alone takes more than the three
+    # seconds of silence the heartbeat waits for), which prints nothing until it has ended
+    args = ['run', '--mq', '-1', '-N', '40', '-c', 'linear', '--cycles', '80', '--out']
+    rc, out, err = _stderr_on_a_terminal(spawn, args + [str(tmp_path / 'a.mcap')], tmp_path)
+    assert rc == 0, err
+    assert 'run: 3201 samples, 502.7 s of problem time (lockstep' in err, err
+    assert err.rstrip(' ').endswith('\r\x1b[K')        # the line was erased before the result
+    assert 'outcome: done' in out
+    # off a terminal nothing is drawn: tests/unit/test_heartbeat.py

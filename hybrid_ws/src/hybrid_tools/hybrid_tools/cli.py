@@ -13,6 +13,7 @@ from hybrid_common.exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE
 from .args import one_line, Parser
 from .commands import GROUPS
 from .errors import ToolError, UsageError
+from .meter import Heartbeat
 from .runfile import expand_config
 
 __all__ = ['build_parser', 'main']
@@ -35,7 +36,8 @@ def main(argv=None):
         argv = sys.argv[1:] if argv is None else argv
         parser = build_parser()
         args = parser.parse_args(expand_config(argv, parser))
-        return int(args.func(args) or 0)
+        with Heartbeat(f'hybrid {getattr(args, "cmd", "") or ""}'.strip()):
+            return int(args.func(args) or 0)
     except UsageError as e:
         print(f'hybrid: error: {one_line(e)}', file=sys.stderr)
         return EXIT_USAGE

@@ -46,6 +46,7 @@ from .adaptreport import delay_track
 from .analysis import analyze
 from .figures import drift_figure, rths_figure, scenario_figure
 from .launch import run_loop
+from .meter import status
 from .recording import read_recording
 
 __all__ = ['Scenario', 'SCENARIOS', 'run_scenario', 'rths_table', 'scenario_paths', 'Variant',
@@ -200,13 +201,18 @@ def run_scenario(name, out_dir, clock='lockstep', time_scale=1.0, force=False,
     recs, png, js = scenario_paths(name, out_dir)
     results = []
     kw = {} if stall_timeout is None else {'stall_timeout': stall_timeout}
-    for (label, run), path in zip(sc.runs(clock, time_scale), recs):
+    pairs = sc.runs(clock, time_scale)
+    for i, ((label, run), path) in enumerate(zip(pairs, recs)):
         if progress:
             progress(f'{name}: {label} ...')
+        status(f'{name}: run {i + 1} of {len(pairs)} ({label}), {run.t_end:.4g} s of '
+               f'problem time, {run.clock}')
         s = run_loop(run, path, force=force, **kw)
+        status(f'{name}: analysing run {i + 1} of {len(pairs)} ({label})')
         rec = read_recording(path)
         res = analyze(rec)
         results.append((label, run, s, rec, res))
+    status(f'{name}: the summary and the figure')
     if sc.kind == 'drift':
         summary = _summarise_drift(sc, results)
         drift_figure(sc, results, png, [r['free'] for r in summary['runs']])

@@ -17,6 +17,7 @@ from ..analysis import analyze, is_verdict, timing_counts
 from ..args import check_png
 from ..errors import UsageError
 from ..figures import run_figure
+from ..meter import status
 from ..recording import read_recording
 from ..replay import RATE_RANGE, replay, serve_recording
 
@@ -32,11 +33,14 @@ def cmd_analyze(args):
     """
     if args.plot:
         check_png(args.plot, '--plot', args.force)
+    status(f'analyze: reading {args.file}')
     rec = read_recording(args.file)
+    status(f'analyze: {rec.output["j"].size} samples: timing, roots, the model and the error')
     res = analyze(rec)
     code = _print_analysis(args, rec, res)
     if args.plot:
         try:
+            status(f'analyze: drawing {args.plot}')
             run_figure(rec, res, args.plot)
         except Exception as e:      # noqa: B902 (whatever it is, the text is out already)
             if os.environ.get('HYBRID_DEBUG'):

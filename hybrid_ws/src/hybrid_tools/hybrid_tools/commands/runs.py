@@ -20,6 +20,7 @@ from ..ensemble import (BENCHMARK_PERTURBATIONS, ensemble_path, ensemble_points,
 from ..errors import ToolError, UsageError
 from ..figures import sweep_figure
 from ..launch import run_loop, write_params
+from ..meter import status
 
 __all__ = ['print_summary', 'register', 'SWEEP_FILES', 'ENSEMBLE_FILES']
 
@@ -79,6 +80,10 @@ def cmd_run(args):
     if live:
         print(f'live view: ws://{live} (open it in Foxglove or Lichtblick; the layout is '
               'docs/foxglove-layout.json)', flush=True)
+    how = (f'wall clock: {run.wall_seconds:.4g} s of wall time' if run.clock == 'wall' else
+           'lockstep: as fast as the processes go')
+    status(f'run: {run.n_samples} samples, {run.t_end:.4g} s of problem time ({how}), '
+           f'recording {args.out}')
     try:
         s = run_loop(run, args.out, force=args.force, stall_timeout=stall_timeout(args),
                      live=live, live_wait=args.live_wait, live_viewers=viewers)
