@@ -29,25 +29,30 @@ WALL_PAGES = docblocks.wall_clock_pages()
 
 
 @pytest.mark.usefixtures('nodes')
-@pytest.mark.parametrize('page', [p for p in docblocks.PAGES if p not in WALL_PAGES])
+@pytest.mark.parametrize('page', docblocks.PAGES)
 def test_the_commands_of_a_page_run_as_printed(tmp_path, page):
-    _run_page(tmp_path, page)
+    # every block but those with a wall-clock run (below: alone, in the suite's first phase);
+    # a block is self-contained against the other kind (a wall block's files are its own)
+    _run_page(tmp_path, page, wall=False)
 
 
 @pytest.mark.usefixtures('wall_clock')
 @pytest.mark.parametrize('page', WALL_PAGES)
-def test_the_commands_of_a_page_with_wall_clock_runs_run_as_printed(tmp_path, page):
-    _run_page(tmp_path, page)
+def test_the_wall_clock_blocks_of_a_page_run_as_printed(tmp_path, page):
+    _run_page(tmp_path, page, wall=True)
 
 
-def _run_page(tmp_path, page):
+def _run_page(tmp_path, page, wall):
     steps, _ = docblocks.plan(page)
-    if not any(s.kind == 'run' for s in steps):
-        pytest.skip(f'{page} has no command to run')
+    mine = [s for s in steps if s.kind == 'run' and docblocks.on_wall_clock(s) == wall]
+    if not mine:
+        pytest.skip(f'{page} has no {"wall-clock " if wall else ""}command to run')
     cwd = _folder(tmp_path)
     for step in steps:
         if step.kind == 'file':
             (cwd / step.name).write_text(step.block.text + '\n', encoding='utf-8')
+            continue
+        if docblocks.on_wall_clock(step) != wall:
             continue
         commands = step.block.commands()
         if step.root and os.geteuid() != 0:

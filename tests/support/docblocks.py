@@ -160,14 +160,14 @@ def plan(page):
     return steps, skips
 
 
+def on_wall_clock(step):
+    """Tell whether a run step starts a run on the wall clock (such blocks run alone)."""
+    return step.kind == 'run' and any('--clock wall' in c for c in step.block.commands())
+
+
 def wall_clock_pages():
-    """Return the pages of :data:`PAGES` that run a command on the wall clock (run alone)."""
-    out = []
-    for page in PAGES:
-        steps, _ = plan(page)
-        if any('--clock wall' in c for s in steps if s.kind == 'run' for c in s.block.commands()):
-            out.append(page)
-    return tuple(out)
+    """Return the pages of :data:`PAGES` with a block that runs on the wall clock."""
+    return tuple(page for page in PAGES if any(on_wall_clock(s) for s in plan(page)[0]))
 
 
 def _line_pattern(expected):

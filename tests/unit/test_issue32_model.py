@@ -177,8 +177,46 @@ def test_the_pitch_limit_is_unchanged(hybrid_main):
     assert d['unstable_above'] is None and not d['unstable_everywhere']
     assert d['stable_bands'] == [[pytest.approx(13.925, abs=0.01), 1000.0]]
     q = hybrid_main('limit', '--mq', '-1', '-c', 'linear')
-    assert q.stdout.startswith('linear (M_Q=-1, tau/T=1): unstable below 13.93 samples/cycle')
+    assert q.stdout.startswith('linear (M_Q=-1, tau/T=1): unstable below 13.92 samples/cycle')
     assert len(q.stdout.splitlines()) == 1
+
+
+def _pitch_linear_radius(n, mq=-1.0):
+    """
+    Largest |z| of the pitch loop under linear prediction at tau = T, n samples/cycle.
+
+    From shared/reference/model.md alone: dQ/dt = m, dalpha/dt = Q, m = M_Q Q - alpha
+    (M_alpha = -1, w_n = 1); the output computed at sample j is y_j = 2.5 m_j - 1.5 m_{j-1}
+    (linear extrapolation 1.5 steps ahead: the delay plus half a period) and is held over
+    [t_{j+1}, t_{j+2}).  Loop state (x_j, m_{j-1}, y_{j-1}); the plant over one period by
+    scipy's ``expm`` of the augmented matrix.
+    """
+    from scipy.linalg import expm
+    t = 2 * np.pi / n
+    big = np.zeros((3, 3))
+    big[1, 0] = 1.0
+    big[0, 2] = 1.0
+    e = expm(big * t)
+    phi, gam = e[:2, :2], e[:2, 2]
+    k = np.array([mq, -1.0])
+    mat = np.zeros((4, 4))
+    mat[:2, :2], mat[:2, 3] = phi, gam            # x_{j+1} = phi x_j + gam y_{j-1}
+    mat[2, :2] = k                                # m_j becomes m_{(j+1)-1}
+    mat[3, :2], mat[3, 2] = 2.5 * k, -1.5         # y_j becomes y_{(j+1)-1}
+    return float(np.max(np.abs(np.linalg.eigvals(mat))))
+
+
+def test_the_limit_is_the_exact_crossing_to_1e_5():
+    # issue 32 (new-user review): the crossing was bisected to 0.005 samples/cycle only, so
+    # 13.9242 printed as 13.93; here against scipy's brentq on an independent loop matrix
+    from scipy.optimize import brentq
+    from compensators import LoopConfig
+    from compensators.rates import stability_limit
+    exact = brentq(lambda n: _pitch_linear_radius(n) - 1.0, 12.0, 16.0, xtol=1e-12)
+    assert 13.920 < exact < 13.925            # it prints 13.92, not 13.93
+    got = stability_limit(LoopConfig.make(-1.0, -1.0, samples_per_cycle=20,
+                                          compensator='linear')).samples_per_cycle
+    assert got == pytest.approx(exact, abs=1e-5)
 
 
 def test_roots_print_the_continuous_loop_and_say_first_it_is_unstable(hybrid_main, frame):

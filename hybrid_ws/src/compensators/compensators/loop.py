@@ -86,19 +86,36 @@ def ordered_sum(weights, rows):
     return out
 
 
+#: segment maps already computed: (a, b, h as bytes and shapes) -> (E, F0, F1), read-only
+_SEGMENTS = {}
+_SEGMENTS_MAX = 1024
+
+
 def segment_maps(a, b, h):
     """
     Exact maps of one segment with input u(s) = u0 + u1 s over length h.
 
-    Returns E, F0, F1 with x(h) = E x(0) + F0 u0 + F1 u1 (batched over the first axis).
+    Returns E, F0, F1 with x(h) = E x(0) + F0 u0 + F1 u1 (batched over the first axis),
+    read-only: the same segment (one plant, one period, one delay: every design an
+    analysis or a scan evaluates there) is computed once per process.
     """
+    a, b, h = np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(h, dtype=float)
+    key = (a.shape, b.shape, h.shape, a.tobytes(), b.tobytes(), h.tobytes())
+    got = _SEGMENTS.get(key)
+    if got is not None:
+        return got
     p, n = a.shape[0], a.shape[-1]
     aug = np.zeros((p, n + 2, n + 2))
     aug[:, :n, :n] = a
     aug[:, :n, n] = b
     aug[:, n, n + 1] = 1.0
     e = expm(aug * h[:, None, None])
-    return e[:, :n, :n], e[:, :n, n], e[:, :n, n + 1]
+    e.setflags(write=False)
+    got = (e[:, :n, :n], e[:, :n, n], e[:, :n, n + 1])
+    if len(_SEGMENTS) >= _SEGMENTS_MAX:
+        _SEGMENTS.clear()
+    _SEGMENTS[key] = got
+    return got
 
 
 def measurement(cfg, periods):

@@ -317,6 +317,24 @@ class Plant:
         return s[np.lexsort((s.imag, np.abs(s)))]
 
 
+#: plants built from a document at given parameter values: (text, values) -> Plant
+_RESOLVED = {}
+#: at most this many are kept (a sweep over a parameter makes one per point)
+_RESOLVED_MAX = 512
+
+
+def _read_only(plant):
+    """Make a plant's arrays read-only (it is shared); return it."""
+    for v in vars(plant).values():
+        if isinstance(v, np.ndarray):
+            v.setflags(write=False)
+        elif isinstance(v, tuple):
+            for x in v:
+                if isinstance(x, np.ndarray):
+                    x.setflags(write=False)
+    return plant
+
+
 @dataclass(frozen=True)
 class PlantSpec:
     """
@@ -367,9 +385,23 @@ class PlantSpec:
         return env
 
     def resolve(self, overrides=None):
-        """Return the :class:`Plant` at the given parameter values (:class:`PlantError`)."""
+        """
+        Return the :class:`Plant` at the given parameter values (:class:`PlantError`).
+
+        A document at given values is built once per process (:data:`_RESOLVED`): every copy
+        of a loop (a design, a delay, a rate of a scan) asks for the same plant, and building
+        it (expressions, matrices, checks) was most of an analysis' time.  Its arrays are
+        read-only, so no caller can change the plant another holds.
+        """
         env = self.params(overrides)
-        return _build(self.doc, env)
+        key = (self.text, tuple(sorted((k, repr(v)) for k, v in env.items())))
+        got = _RESOLVED.get(key)
+        if got is None:
+            got = _read_only(_build(self.doc, env))
+            if len(_RESOLVED) >= _RESOLVED_MAX:
+                _RESOLVED.clear()
+            _RESOLVED[key] = got
+        return got
 
     @classmethod
     def from_doc(cls, doc):
@@ -652,9 +684,9 @@ _SDOF_DOC = {
                    'the numerical substructure (a stiffness and a damper) from the measured '
                    'displacement and velocity',
     'source': 'mass 1 000 kg, a 2 Hz specimen with 2 % damping, a numerical substructure as '
-              'stiff as the specimen with 3 % damping, an actuator time constant of 10 ms: the '
-              'orders of magnitude of the RTHS benchmark of Silva et al. (2020) and of '
-              'Horiuchi et al. (1999)',
+              'stiff as the specimen whose damper gives the whole frame 5 % of critical, an '
+              'actuator time constant of 5 ms: the orders of magnitude of the RTHS benchmark '
+              'of Silva et al. (2020) and of Horiuchi et al. (1999)',
     'parameters': {'mass': 1000.0, 'ks': '1000*(2*pi*2)**2', 'zeta_s': 0.02,
                    'kn': '1000*(2*pi*2)**2', 'zeta_n': 0.05, 'ta': 0.005},
     'states': ['x', 'v', 'f'], 'input': 'command', 'outputs': ['x', 'v'],

@@ -14,11 +14,14 @@ from .loop import eigenvalues, z_to_s
 from .search import bisect
 
 __all__ = ['AccuracyBound', 'accuracy_bound', 'complex_pairs', 'delay_margin', 'DelayMargin',
-           'limit_and_bands', 'Locus', 'locus', 'MAX_EXTRA_DELAY', 'N_MAX', 'N_MIN',
-           'principal_measures', 'Roots', 'roots', 'stability_limit', 'StabilityLimit',
-           'stable_bands', 'unstable_bands']
+           'limit_and_bands', 'LIMIT_TOL', 'Locus', 'locus', 'MAX_EXTRA_DELAY', 'N_MAX', 'N_MIN',
+           'principal_measures', 'Roots', 'roots', 'spectral_radius', 'stability_limit',
+           'StabilityLimit', 'stable_bands', 'unstable_bands']
 
 N_MIN, N_MAX = 2.0, 1000.0
+#: a crossing of |z| = 1 is bisected to this many samples/cycle (from the scan's 0.2 % steps:
+#: 14-21 halvings; at 0.005 a limit of 13.9242 was printed 13.93)
+LIMIT_TOL = 1e-6
 #: rates a stability scan evaluates at once (it stops at the first unstable block)
 _SCAN_BLOCK = 384
 _TRACK_TOP = 4000.0
@@ -326,7 +329,7 @@ def _limit_of(cfg, n_above, n_below, rng, solve):
     return StabilityLimit(**out)
 
 
-def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues):
+def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=LIMIT_TOL, solve=eigenvalues):
     """
     Find the samples per cycle below which the loop is unstable, and the crossing frequency.
 
@@ -368,7 +371,7 @@ def stability_limit(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues)
     return _limit_of(cfg, above, below, rng, solve)
 
 
-def limit_and_bands(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues):
+def limit_and_bands(cfg, n_min=N_MIN, n_max=N_MAX, tol=LIMIT_TOL, solve=eigenvalues):
     """
     Return :func:`stability_limit` and :func:`unstable_bands` of one scan of the range.
 
@@ -385,7 +388,7 @@ def limit_and_bands(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues)
     return _limit_of(cfg, above, below, rng, solve), bands
 
 
-def unstable_bands(cfg, n_min=N_MIN, n_max=N_MAX, tol=0.005, solve=eigenvalues):
+def unstable_bands(cfg, n_min=N_MIN, n_max=N_MAX, tol=LIMIT_TOL, solve=eigenvalues):
     """
     Return every band of samples per cycle in which the loop is unstable, highest first.
 
@@ -578,6 +581,18 @@ class Roots:
                 'principal': [bool(b) for b in self.principal],
                 'abs_z': [float(abs(v)) for v in self.z], 'stable': bool(self.stable),
                 'spectral_radius': self.spectral_radius, 'period': float(self.period)}
+
+
+def spectral_radius(cfg):
+    """
+    Return the largest |z| of the loop at ``cfg.period`` (0.0 for a loop without roots).
+
+    The same number as ``roots(cfg).spectral_radius`` without the continuation that marks
+    the principal roots (a dense grid of rates): what a scan of many designs needs.
+    """
+    z = eigenvalues(cfg, np.array([cfg.period]))[0]
+    z = z[~np.isnan(z)]
+    return float(np.max(np.abs(z))) if z.size else 0.0
 
 
 def roots(cfg):

@@ -17,7 +17,8 @@ from compensators.guard import GuardSettings
 from compensators.identify import (fit_residual, IdentificationError, identify_modes,
                                    scaled_channels)
 from compensators.loop import z_to_s
-from compensators.rates import complex_pairs, delay_margin, roots as analytic_roots
+from compensators.rates import (complex_pairs, delay_margin, roots as analytic_roots,
+                                spectral_radius)
 from compensators.runconfig import config_digest
 from compensators.sim import BUMPLESS_SAMPLES, DigitalComputer, forced_response, ideal_solution
 from hybrid_common import topics as tp
@@ -129,6 +130,8 @@ def timing(rec, stretch=None):
         # how long after its due instant (the scheduled delay's) each output took effect
         behind = [ta - ts - loop.tau_over_t_at(ts) * loop.period for ta, ts in pairs]
     res = {'period': _stats(period), 'delay': _stats(delay),
+           # each applied output's delay less the scheduled one at its sample
+           'delay_beyond_scheduled': _stats(behind),
            'nominal_period': loop.period, 'nominal_delay': loop.tau,
            # outputs that took effect more than half a period after their due instant: the
            # plant held the one before for that long (a late or lost-and-resent output)
@@ -594,6 +597,42 @@ def design_history(rec, o):
     return res
 
 
+#: samples skipped after the last change before the free samples count (outputs still held
+#: from before it, a law's bumpless transition)
+SETTLE_SAMPLES = 6
+
+
+def free_start(loop, o):
+    """
+    Return where a recording's free samples start: (index into ``o``, time of the change).
+
+    ``o``: the outputs sorted by j.  The free samples are those after the excitation's last
+    non-zero sample, the schedule's last breakpoint, and the last change of the law or the
+    design in use (an ATS run's taps move at every sample: it has none), less
+    :data:`SETTLE_SAMPLES`; from there the loop is one fixed design running free.
+    """
+    t = o['t_sample'].astype(float)
+    if not t.size:
+        return 0, 0.0
+    start = 0.0
+    if loop.excited:
+        g = np.array([loop.excitation_at(v) for v in t])
+        nz = np.flatnonzero(g != 0.0)
+        if nz.size:
+            start = max(start, float(t[nz[-1]]))
+    if loop.schedule is not None:
+        start = max([start] + [float(loop.schedule.points(k)[-1][0])
+                               for k in loop.schedule.names if loop.schedule.points(k)])
+    if loop.compensator.preset == 'ats':
+        return t.size, float(t[-1])
+    for key in ('compensator', 'advance'):
+        v = o[key].astype(float)
+        moved = np.flatnonzero(v[1:] != v[:-1])
+        if moved.size:
+            start = max(start, float(t[moved[-1] + 1]))
+    return int(np.searchsorted(t, start, side='right')) + SETTLE_SAMPLES, start
+
+
 def _free_part(o, run):
     """
     Return the samples to identify the loop's roots from, and the ``excitation`` block.
@@ -620,8 +659,24 @@ def _free_part(o, run):
         return o, block
     varying = (loop.schedule is not None or run.adaptation.active or len(run.compensators) > 1
                or loop.compensator.preset == 'ats')
-    if varying or o['j'].size == 0:
+    if o['j'].size == 0:
         return o, block
+    if varying:
+        # no one design's forced response to take away: the free samples at the end, where
+        # the excitation has ended and the loop no longer changes, are a sum of its modes
+        k0, start = free_start(loop, o)
+        need = 2 * max(2, int(round(loop.samples_per_cycle)))
+        if o['j'].size - k0 < need:
+            block.update(free_share=0.0, identified_from=(
+                f'nothing: the loop is driven or changes until t = {start:.6g} s, and '
+                f'{max(o["j"].size - k0, 0)} samples after it are fewer than two natural '
+                f"periods ({need}); the verdict is the exact model's"))
+            return o, block
+        block.update(identified_from=(
+            f'free samples from t = {float(o["t_sample"][k0]):.6g} s (after the excitation, '
+            f'the last change of the delay, law or design, and {SETTLE_SAMPLES} samples '
+            'more)'), free_from_t=float(o['t_sample'][k0]), free_samples=int(o['j'].size - k0))
+        return {k: v[k0:] for k, v in o.items()}, block
     j = o['j'].astype(int)
     forced = forced_response(loop, int(j.max()) + 1)[j]
     free = dict(o)
@@ -655,9 +710,8 @@ def _delay_margin(rec, o, tm, design, label):
         design = loop.at(0.0)
     m = delay_margin(design).to_dict()
     extra = 0.0
-    if tm.get('delay'):
-        nominal = np.mean([loop.tau_over_t_at(float(t)) for t in o['t_sample']]) * loop.period
-        extra = tm['delay']['mean'] - float(nominal)
+    if tm.get('delay_beyond_scheduled'):
+        extra = tm['delay_beyond_scheduled']['mean']
     m['realised_extra_s'] = float(extra)
     m['design'] = label
     m['exceeded'] = bool(m['nominal_stable'] and m['extra_delay_s'] is not None and
@@ -698,7 +752,8 @@ def windowed_roots(rec, o, period, rel_tol, window=None, taps=None):
     design adapted: each window of ``window`` samples (default the guard's) is identified on
     its own (the same matrix-pencil fit as the whole run, on Q and alpha), and compared with
     the exact model at the gains, delay, law and design in use of its last sample.  Windows
-    over a switch's transient are left out.  Returns a dict
+    over a switch's transient are left out; one in which the excitation is not zero is not
+    identified (a forced response is no sum of the loop's modes).  Returns a dict
     of lists: ``j``, ``t`` (the window's last sample), ``mq``, ``compensator``,
     ``identified_radius`` and ``residual`` (None where the window could not be identified),
     ``predicted_radius`` (of the design in use at the window's last sample: ``design``
@@ -718,6 +773,10 @@ def windowed_roots(rec, o, period, rel_tol, window=None, taps=None):
     laws = o['compensator'].astype(int)
     advs = o['advance'].astype(float)
     adaptive = run.adaptation.active
+    # a window the excitation drives is no free response: not identified (as the guard)
+    driven = (np.array([loop.excitation_at(float(v)) != 0.0 for v in o['t_sample']])
+              if loop.excited else np.zeros(n, dtype=bool))
+    last_driven = np.maximum.accumulate(np.where(driven, np.arange(n), -1))
     floor = 0
     step = max(1, (n - w + 1) // 2000)
     models = {}
@@ -741,9 +800,11 @@ def windowed_roots(rec, o, period, rel_tol, window=None, taps=None):
                     loop.tau_over_t_at(t))
             if period != loop.period:      # the realised period, the design kept
                 here = here.with_design_pinned(here.tau_over_t, period=period)
-            models[key] = analytic_roots(here).spectral_radius
+            models[key] = spectral_radius(here)
         seg = sig[k - w + 1:k + 1]
         try:
+            if last_driven[k] >= k - w + 1:
+                raise IdentificationError('driven by the excitation')
             z, _ = identify_modes(seg, rel_tol=rel_tol)
             rad = float(np.max(np.abs(z))) if z.size else None
             res = float(fit_residual(seg, z)) if z.size else None

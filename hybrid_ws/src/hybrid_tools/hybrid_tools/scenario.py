@@ -43,7 +43,7 @@ from hybrid_common.files import write_text
 import numpy as np
 
 from .adaptreport import delay_track
-from .analysis import analyze
+from .analysis import analyze, free_start
 from .figures import drift_figure, rths_figure, scenario_figure
 from .launch import run_loop
 from .meter import status
@@ -300,7 +300,7 @@ def _summarise_drift(sc, results):
                 'first_alarm_t': g.get('first_alarm_t'),
                 'estimate_error_max_over_t': ad.get('estimate_error_max_over_t'),
                 'error_rms_alpha': e.get('rms_alpha'), 'error_max_alpha': e.get('max_alpha')}
-        item['free'] = free_growth(rec, designs)
+        item['free'] = free_growth(rec)
         if run.clock == 'lockstep':
             item.update(_reference(run, rec)[1])
         runs.append(item)
@@ -311,24 +311,19 @@ def _summarise_drift(sc, results):
             'runs': runs}
 
 
-#: samples skipped after the last change before the free samples count (the outputs still
-#: held from before it, and the bumpless transition of a law)
-_SETTLE_SAMPLES = 6
-
-
-def free_growth(rec, designs=()):
+def free_growth(rec):
     """
     Identify the loop's largest mode from the free samples at the end of a recording.
 
-    The free samples are those after the excitation's last non-zero sample, the schedule's
-    last breakpoint and the last re-design (``designs``: the ``adapt`` block's), less
-    :data:`_SETTLE_SAMPLES`: there the loop is one fixed design running free, so its sampled
-    signals are a sum of its modes.  Returns a dict: ``t0``, ``t1`` (s), ``samples``, the
-    identified largest ``radius`` (matrix pencil over the states, ``m`` and ``y``, each scaled
-    to its largest value) with its fit ``residual`` and ``order``, the exact model's largest
-    |z| of the design in use there (``model_radius``: its largest over the samples), and
-    ``growth`` (the largest |alpha| in the last natural period over that in the first); or
-    with ``why`` instead when there are too few such samples or nothing to fit.
+    The free samples are :func:`~hybrid_tools.analysis.free_start`'s (after the excitation,
+    the schedule's last breakpoint and the last re-design, less a few samples): there the
+    loop is one fixed design running free, so its sampled signals are a sum of its modes.
+    Returns a dict: ``t0``, ``t1`` (s), ``samples``, the identified largest ``radius``
+    (matrix pencil over the states, ``m`` and ``y``, each scaled to its largest value) with
+    its fit ``residual`` and ``order``, the exact model's largest |z| of the design in use
+    there (``model_radius``: its largest over the samples), and ``growth`` (the largest
+    |alpha| in the last natural period over that in the first); or with ``why`` instead
+    when there are too few such samples or nothing to fit.
     """
     loop = rec.config.loop
     order = np.argsort(rec.output['j'], kind='stable')
@@ -336,18 +331,7 @@ def free_growth(rec, designs=()):
     t = o['t_sample'].astype(float)
     if not t.size:
         return {'why': 'no samples'}
-    start = 0.0
-    if loop.excited:
-        g = np.array([loop.excitation_at(v) for v in t])
-        nz = np.flatnonzero(g != 0.0)
-        if nz.size:
-            start = max(start, float(t[nz[-1]]))
-    if loop.schedule is not None:
-        start = max([start] + [float(loop.schedule.points(k)[-1][0])
-                               for k in loop.schedule.names if loop.schedule.points(k)])
-    if designs:
-        start = max(start, float(designs[-1]['t']))
-    k0 = int(np.searchsorted(t, start, side='right')) + _SETTLE_SAMPLES
+    k0, start = free_start(loop, o)
     per_cycle = max(2, int(round(loop.samples_per_cycle)))
     if t.size - k0 < 2 * per_cycle:
         return {'why': f'{max(t.size - k0, 0)} free samples after t = {start:.4g} s: fewer '

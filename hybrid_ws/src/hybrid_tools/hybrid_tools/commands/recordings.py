@@ -70,8 +70,10 @@ def _print_analysis(args, rec, res):
         return code
     cfg = rec.config
     lp = cfg.loop
+    moving = lp.schedule is not None and 'tau' in lp.schedule.names
+    tau = (f'tau/T following {lp.schedule.text()}' if moving else f'tau/T={lp.tau_over_t:g}')
     print(f'{args.file}: {lp.compensator.spec}, {lp.plant_text}, '
-          f'{lp.samples_per_cycle:.4g} samples/cycle, tau/T={lp.tau_over_t:g}, clock {cfg.clock}')
+          f'{lp.samples_per_cycle:.4g} samples/cycle, {tau}, clock {cfg.clock}')
     if rec.truncated:
         print(f'TRUNCATED recording: analysed the {rec.messages_used} messages recovered')
     for p in rec.problems:
@@ -80,8 +82,11 @@ def _print_analysis(args, rec, res):
     for name in ('period', 'delay'):
         s = tm[name]
         if s:
-            nom = tm[f'nominal_{name}']
-            print(f'realised {name}: mean {s["mean"]:.6g} s (nominal {nom:.6g}), '
+            nom = f'nominal {tm[f"nominal_{name}"]:.6g}'
+            beyond = tm.get('delay_beyond_scheduled')
+            if name == 'delay' and moving and beyond:
+                nom = f'scheduled: {beyond["mean"]:+.3g} s beyond it on average'
+            print(f'realised {name}: mean {s["mean"]:.6g} s ({nom}), '
                   f'p50 {s["p50"]:.6g}, '
                   f'p99 {s["p99"]:.6g}, max {s["max"]:.6g}')
     print(timing_counts(tm))
@@ -99,10 +104,11 @@ def _print_analysis(args, rec, res):
     if res.get('rig'):
         print(f'rig: {res["rig"]["spec"]} ({res["rig"]["note"]})')
     idf = res['identified']
+    used = (ex or {}).get('free_samples', res['samples'])
     if idf['order']:
-        print(f'identified roots (order {idf["order"]}, from {res["samples"]} samples{where}):')
+        print(f'identified roots (order {idf["order"]}, from {used} samples{where}):')
     else:
-        print(f'identified roots: none, from {res["samples"]} samples{where} '
+        print(f'identified roots: none, from {used} samples{where} '
               f'({_why_none(res)})')
     for r in idf['roots']:
         zeta = '-' if r['zeta'] is None else f'{r["zeta"]:.4f}'
