@@ -37,8 +37,9 @@ def expm(a):
         term = term @ x / k
         result = result + term
     smax = int(s.max()) if s.size else 0
-    for i in range(smax):
-        sq = result @ result
-        mask = (s > i)[..., None, None]
-        result = np.where(mask, sq, result)
+    with np.errstate(over='ignore', invalid='ignore'):    # beyond any number: inf, said later
+        for i in range(smax):
+            sq = result @ result
+            mask = (s > i)[..., None, None]
+            result = np.where(mask, sq, result)
     return result

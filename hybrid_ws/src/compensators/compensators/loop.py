@@ -31,6 +31,7 @@ import math
 import numpy as np
 
 from .linalg import expm
+from .validate import ConfigError
 
 __all__ = ['LoopModel', 'loop_model', 'loop_matrix', 'eigenvalues', 'z_to_s', 'delay_split',
            'segment_maps', 'ZERO_TOL', 'plant_ab', 'measurement', 'law_gains', 'analog_model',
@@ -320,6 +321,11 @@ def loop_model(cfg, periods=None):
     meas[:, :, :n] = np.eye(n)
     if cfg.compensator.kind == 'miura-iwata':
         meas[:, :, iy(lag_now)] += (periods * cfg.lead)[:, None] * model.b[None, :]
+    if not np.all(np.isfinite(mat)):
+        bad = float(np.asarray(periods, dtype=float).reshape(-1)[
+            int(np.argmax(~np.all(np.isfinite(mat.reshape(mat.shape[0], -1)), axis=1)))])
+        raise ConfigError(f'the loop grows beyond any number within one period (T = {bad:g} '
+                          's): its sampled model is not finite; take a shorter period')
     exc = {}
     if getattr(cfg, 'excited', False):
         exc = _excitation_columns(cfg, a, periods, segs, g.get(0), s, nx, ny, nm, c[0])

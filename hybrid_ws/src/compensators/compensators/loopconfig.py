@@ -196,7 +196,10 @@ class LoopConfig:
         object.__setattr__(self, 'period', t)
         object.__setattr__(self, 'tau_over_t', r)
         if model.law_continuous is not None:           # its discrete law at this period
-            object.__setattr__(self, '_model', model.at_period(t))
+            try:
+                object.__setattr__(self, '_model', model.at_period(t))
+            except PlantError as e:
+                raise ConfigError(str(e)) from None
 
     def _timing(self, comp):
         """Return the checked (period, tau/T) for compensator ``comp``."""
@@ -556,9 +559,16 @@ class LoopConfig:
             if schedule is not None and schedule.gain_names:
                 raise ConfigError(f'gain schedules are for the pitch plant; plant {spec.name} '
                                   'has none (its delay may follow one: tau=T:V,...)')
+            if period is None:          # a first look at the plant: at its own period, if any
+                try:
+                    own = spec.resolve(dict(plant_params or ())).period
+                except (PlantError, TypeError, ValueError):
+                    own = None                 # said below, by the constructor
+                first = 1.0 if own is None else own
+            else:
+                first = period
             cfg_t = cls(plant=spec, plant_params=plant_params or (), mq=mq, ma=ma,
-                        compensator=comp, q0=q0, alpha0=alpha0,
-                        period=1.0 if period is None else period)
+                        compensator=comp, q0=q0, alpha0=alpha0, period=first)
             if samples_per_cycle is not None:
                 period = _period_for(cfg_t.wn, _samples_per_cycle(samples_per_cycle))
             elif period is None:

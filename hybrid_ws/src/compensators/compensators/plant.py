@@ -283,7 +283,11 @@ class Plant:
         aug = np.zeros((w * 2, w * 2))
         aug[:w, :w] = ac
         aug[:w, w:] = np.eye(w)
-        e = expm(aug[None, :, :] * float(period))[0]
+        with np.errstate(over='ignore', invalid='ignore'):
+            e = expm(aug[None, :, :] * float(period))[0]
+        if not np.all(np.isfinite(e)):
+            raise PlantError(f'plant {self.name}: its continuous law grows beyond any number '
+                             f'over one period ({float(period):g} s): exp(A T) is not finite')
         ad, gam = e[:w, :w], e[:w, w:]
         return replace(self, law_a=ad, law_b=gam @ bc, exc_law_b=gam @ ec)
 
@@ -520,10 +524,16 @@ def _build(doc, env):
     else:
         raise PlantError(f'plant {name}: initial (the initial state, {n} numbers) is missing')
     period = None
+    if 'period' in doc and doc['period'] is None:
+        raise PlantError(f'plant {name}: period: is empty; give the sample period (s) or '
+                         'leave the key out')
     if doc.get('period') is not None:
+        from .params import param
         period = _expr(doc['period'], env, f'plant {name}: period')
-        if period <= 0:
-            raise PlantError(f'plant {name}: period must be > 0, got {period!r}')
+        lo, hi = param('period').lo, param('period').hi
+        if not lo <= period <= hi:
+            raise PlantError(f'plant {name}: period must be in {lo:g} .. {hi:g} s (the range '
+                             f'of every sample period), got {period!r}')
     allow = doc.get('allow_unstable', False)
     if not isinstance(allow, bool):
         raise PlantError(f'plant {name}: allow_unstable must be true or false')
@@ -573,6 +583,9 @@ def _limits(doc, env, states):
     name = doc['name']
     lim = doc.get('limits')
     if lim is None:
+        if 'limits' in doc:
+            raise PlantError(f'plant {name}: limits: is empty; give state limits (e.g. '
+                             f'{{{states[0]}: 0.5}}) or leave the key out')
         return (math.inf,) * len(states)
     if not isinstance(lim, dict) or not lim:
         raise PlantError(f'plant {name}: limits must be a mapping of state names to their '

@@ -32,6 +32,7 @@ import http
 import ipaddress
 import json
 import logging
+import re
 import socket
 import struct
 import sys
@@ -111,10 +112,9 @@ def parse_address(text, option='--live'):
             host, port = DEFAULT_HOST, raw
         elif not host:
             raise LiveError(f'{form}, got {raw!r}')
-    try:
-        p = int(port)
-    except ValueError:
-        raise LiveError(f'{form}, got {raw!r}') from None
+    if not re.fullmatch(r'[0-9]{1,5}', port):   # int() takes '1_8706', ' 1', other digits
+        raise LiveError(f'{form}, got {raw!r}')
+    p = int(port)
     if not 1 <= p <= 65535:
         raise LiveError(f'{option} port must be 1..65535, got {p}')
     if host != 'localhost':
@@ -125,6 +125,9 @@ def parse_address(text, option='--live'):
                             f'{host!r}') from None
         if raw.startswith('[') != (ip.version == 6):
             raise LiveError(f'{form}, got {raw!r}')
+        if ip.version == 6 and ip.ipv4_mapped is not None:
+            raise LiveError(f'{option}: {host} is an IPv4 address written as IPv6; give '
+                            f'{ip.ipv4_mapped}:{p}')
     return host, p
 
 

@@ -8,6 +8,7 @@ something that started (a run, a damaged recording) with one line and exit statu
 import os
 import sys
 
+from compensators import ConfigError
 from hybrid_common.exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE
 
 from .args import one_line, Parser
@@ -38,7 +39,9 @@ def main(argv=None):
         args = parser.parse_args(expand_config(argv, parser))
         with Heartbeat(f'hybrid {getattr(args, "cmd", "") or ""}'.strip()):
             return int(args.func(args) or 0)
-    except UsageError as e:
+    except (UsageError, ConfigError) as e:
+        # a ConfigError this far up: input found unusable only once computed with (a loop
+        # that grows beyond any number within a period); as bad input, one line and 2
         print(f'hybrid: error: {one_line(e)}', file=sys.stderr)
         return EXIT_USAGE
     except ToolError as e:

@@ -29,6 +29,9 @@ def load_plant(value, option='--plant'):
         raise UsageError(f'{option}: unknown plant {value!r}; presets: {", ".join(PRESETS)} '
                          '(or the path of a YAML plant file)')
     if not os.path.isfile(value):
+        if os.path.lexists(value):
+            raise UsageError(f'{option}: {value!r} is not a regular file (a plant file is a '
+                             'YAML document)')
         raise UsageError(f'{option}: no plant file {value!r}')
     try:
         if os.path.getsize(value) > MAX_PLANT_FILE_BYTES:

@@ -63,8 +63,10 @@ def cmd_run(args):
     """Run the distributed loop once and print its summary."""
     run = run_config_from_args(args)
     live, viewers = '', MAX_VIEWERS
-    if args.live_viewers is not None and args.live is None:
-        raise UsageError('--live-viewers is for --live')
+    for given, name in ((args.live_viewers, '--live-viewers'), (args.live_wait, '--live-wait')):
+        if given is not None and args.live is None:
+            raise UsageError(f'{name} is for --live')
+    live_wait = 0.0 if args.live_wait is None else args.live_wait
     if args.live is not None:
         try:
             host, port = servable(args.live)  # before anything starts
@@ -72,9 +74,9 @@ def cmd_run(args):
                 viewers = check_viewers(args.live_viewers)
         except LiveError as e:
             raise UsageError(str(e)) from None
-        if not (math.isfinite(args.live_wait) and 0 <= args.live_wait <= MAX_WAIT):
+        if not (math.isfinite(live_wait) and 0 <= live_wait <= MAX_WAIT):
             raise UsageError(f'--live-wait must be 0..{MAX_WAIT:g} s (the nodes wait 60 s for '
-                             f'each other at start), got {args.live_wait!r}')
+                             f'each other at start), got {live_wait!r}')
         live = format_address(host, port)
     check_recording_out(args.out, force=args.force)   # makes its folder: after every refusal
     if live:
@@ -86,7 +88,7 @@ def cmd_run(args):
            f'recording {args.out}')
     try:
         s = run_loop(run, args.out, force=args.force, stall_timeout=stall_timeout(args),
-                     live=live, live_wait=args.live_wait, live_viewers=viewers)
+                     live=live, live_wait=live_wait, live_viewers=viewers)
     except OutputError as e:
         raise UsageError(f'--out: {e}') from None
     s.pop('recording', None)
@@ -268,7 +270,7 @@ def register(sub):
                    help='serve the run to Foxglove or Lichtblick as it is recorded (default '
                         f'{DEFAULT_HOST}:{DEFAULT_PORT}; another host exposes the run to that '
                         'network: anyone who reaches it can watch)')
-    p.add_argument('--live-wait', type=float, default=0.0, metavar='S',
+    p.add_argument('--live-wait', type=float, default=None, metavar='S',
                    help='with --live: start the run once a viewer subscribes, or after S '
                         'seconds (default 0: at once)')
     p.add_argument('--live-viewers', type=int, default=None, metavar='N',
