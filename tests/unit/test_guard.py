@@ -82,3 +82,19 @@ def test_bad_settings():
     for kw in ({'window': 3}, {'warn_margin': 0.5}):
         with pytest.raises(ValueError):
             GuardSettings(**kw)
+
+
+def test_a_realised_delay_beyond_every_model_is_an_alarm_not_a_crash():
+    # a stalled 2 ms wall run realised 142 T of delay: the guard exited with "tau/T must be
+    # in 0 .. 50" and the run failed; it now judges at the model's edge and says so
+    from compensators.guard import TAU_OVER_T_MAX
+    loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=200, compensator='delay')
+    g = StabilityGuard(loop, GuardSettings(window=16))
+    for j in range(40):
+        tj = j * loop.period
+        g.add_applied(j, tj + 142.0 * loop.period)
+        r = g.add_sample(j, tj, 0.0, 1.0, -1.0)
+    assert r.level == 'ALARM' and r.delay == pytest.approx(142.0 * loop.period, rel=1e-9)
+    assert any('beyond the model range' in why for why in r.reasons), r.reasons
+    edge = loop.with_design_pinned(TAU_OVER_T_MAX)
+    assert r.predicted_radius == pytest.approx(roots(edge).spectral_radius, rel=1e-9)

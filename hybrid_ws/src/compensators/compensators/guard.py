@@ -53,6 +53,7 @@ from .adapt import adaptable, with_advance
 from .ats import AtsEstimator
 from .identify import fit_residual, IdentificationError, identify_modes, scaled_channels
 from .loop import eigenvalues
+from .params import param
 from .sim import BUMPLESS_SAMPLES, outputs_of, simulate
 
 __all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'rank_fallbacks', 'ROUNDING_FLOOR',
@@ -60,6 +61,8 @@ __all__ = ['GuardReport', 'GuardSettings', 'LEVELS', 'rank_fallbacks', 'ROUNDING
 
 #: guard levels, in increasing severity
 LEVELS = ('OK', 'WARN', 'ALARM')
+#: the largest delay a loop model takes (tau/T): a realised delay beyond it is judged there
+TAU_OVER_T_MAX = param('tau_over_t').hi
 #: the margin grid spans the current rate divided and multiplied by this
 _MARGIN_SPAN = 4.0
 _MARGIN_POINTS = 41
@@ -364,11 +367,18 @@ class StabilityGuard:
         # re-evaluate the model only when the timing moved by more than half the standard
         # error of its own estimate (the window mean's), and never by less than the bins
         se = 0.5 * max(per_sd / per, dl_sd / max(dl, 1e-300)) / math.sqrt(st.window)
-        cfg, z_now, radius, margin = self._model_now(t_sample, per, dl, tol=se,
+        # a stalled machine may realise more delay than any loop model takes: judged at the
+        # largest (where every loop this guard watches has long gone unstable), and said
+        dl_model = min(dl, TAU_OVER_T_MAX * per)
+        cfg, z_now, radius, margin = self._model_now(t_sample, per, dl_model, tol=se,
                                                      advance=advance)
         n_now = cfg.samples_per_cycle
         reasons = []
         level = 0
+        if dl_model < dl:
+            level = 2
+            reasons.append(f'realised delay {dl / per:.4g} T beyond the model range '
+                           f'({TAU_OVER_T_MAX:g} T): judged at {TAU_OVER_T_MAX:g} T')
         if radius >= 1.0:
             level = 2
             reasons.append(f'model: largest |z| = {radius:.4f} >= 1')
@@ -385,7 +395,7 @@ class StabilityGuard:
         elif trusted and any(r.startswith('identified') for r in reasons):
             level = max(level, 1)
         if level == 2 and self.pending is None and len(self.table) > 1:
-            self.pending = self._choose(t_sample, per, dl, reasons)
+            self.pending = self._choose(t_sample, per, dl_model, reasons)
         pitch = cfg.is_pitch                # other plants have no M_Q, M_alpha: 0 in the report
         return GuardReport(j=j, t=float(t_sample), level=LEVELS[level],
                            mq=cfg.mq if pitch else 0.0, ma=cfg.ma if pitch else 0.0,
