@@ -43,7 +43,7 @@ def _cycles(seconds, t_wall):
 
 def _ran_or_said_why(plant, comp, tm):
     """
-    The run reached its end, or a stall of the machine ended it and the run says so.
+    Check that the run reached its end, or that a stall of the machine ended it, said.
 
     These tests' subject is the transport and the latch, not how long this machine keeps up
     at 1-2 ms (``scripts/bench_realtime`` measures that): a machine that stalls for tens of

@@ -16,35 +16,14 @@ samples.  The references are built here, not taken from the tool:
 import json
 import math
 
+from frames import C, FRAME_YAML, K, MASS, TA
 import numpy as np
 import pytest
 from scipy.linalg import expm
 
-MASS, K, C, TA = 1000.0, 4.0e5, 2000.0, 0.01
 WN = math.sqrt(K / MASS)
 ADVANCE = 11.24
 COMP = f'munroe:taps=2,degree=1,advance={ADVANCE}'
-
-FRAME_YAML = f"""\
-name: frame
-description: a single-storey frame; mass and damper numerical, the spring a specimen
-parameters: {{mass: {MASS!r}, k: {K!r}, c: {C!r}, ta: {TA!r}}}
-states: [xa]
-input: target
-outputs: [fm]
-A: [['-1/ta']]
-B: ['1/ta']
-C: [['k']]
-law:
-  continuous: true
-  A: [[0, 1], [0, '-c/mass']]
-  B: [[0], ['-1/mass']]
-  C: [1, 0]
-  D: [0]
-natural_frequency: 'sqrt(k/mass)'
-period: 1/1024
-initial: [0]
-"""
 
 
 @pytest.fixture

@@ -11,28 +11,8 @@ the nodes had started); ``--live-wait`` without ``--live``, silently ignored.
 
 import os
 
+from frames import FRAME_YAML
 import pytest
-
-# a single-storey frame whose mass and damper are the computer's continuous law
-FRAME_YAML = """\
-name: frame
-parameters: {mass: 1000.0, k: 400000.0, c: 2000.0, ta: 0.01}
-states: [xa]
-input: target
-outputs: [fm]
-A: [['-1/ta']]
-B: ['1/ta']
-C: [['k']]
-law:
-  continuous: true
-  A: [[0, 1], [0, '-c/mass']]
-  B: [[0], ['-1/mass']]
-  C: [1, 0]
-  D: [0]
-natural_frequency: 'sqrt(k/mass)'
-period: 1/1024
-initial: [0]
-"""
 
 
 def _doc(tmp_path, text, name='p.yaml'):
