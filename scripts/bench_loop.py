@@ -52,6 +52,28 @@ def pingpong(seconds=5.0, fast_repair=True):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def paced_round_trip(period, seconds=3.0):
+    """
+    Round-trip times (s) of one message per ``period`` between two real-time processes.
+
+    The DDS floor of a wall loop: a computer's output cannot take effect sooner after the
+    state it answers than a ping-pong's round trip.  Returns pingpong.py's ``paced`` line.
+    """
+    with DomainLock() as lock, tempfile.TemporaryDirectory() as tmp:
+        env = ros_env(lock.domain)
+        env[PROFILE_ENV] = write_profile(tmp)
+        script = os.path.join(HERE, 'pingpong.py')
+        pong = subprocess.Popen([sys.executable, script, 'pong', 'rt'], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            out = subprocess.run([sys.executable, script, 'paced', repr(period), repr(seconds)],
+                                 env=env, capture_output=True, text=True, timeout=120)
+        finally:
+            pong.terminate()
+            pong.wait(timeout=10)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def lockstep_throughput(tmp, fine, n=20.0, cycles=40.0):
     loop = LoopConfig.make(-1.0, -1.0, samples_per_cycle=n, compensator='linear')
     run = RunConfig(loop=loop, clock='lockstep', cycles=cycles, fine_steps=fine)

@@ -1,16 +1,22 @@
 """
 Benchmark of the wall-clock loop at real-time hybrid simulation rates (not a test).
 
-For T = 10, 5, 2 and 1 ms of wall time per sample (20 samples per cycle, tau = T, fine steps
-2), it measures first the machine's floor at that period, a bare SCHED_FIFO thread sleeping to
-absolute deadlines (its lateness p99 and max, and how many wake-ups came later than T), then a
-wall run of the loop with each release (``computer``: the computer sends tau after the sample;
-``latched``: it sends at once and the plant applies at the due instant), and prints: realised
-delay p50 / p99 / max (from the plant's applied instants), the loop's excess (p99 - tau less
-the floor's p99), period error p99, missed frames, stale samples, late outputs, recorded and
-expected states, messages lost; and the guard's compute per verdict at 10 ms and at 2 ms,
-judging every sample and every fifth (``guard_every``).
-``--seconds S`` sets each run's length (default 10; the 2 ms aim is for 20).
+For each period T of wall time per sample (default 10, 5, 2 ms and 1/1024 s; 20 samples per
+cycle per tau/T, fine steps 2), it measures first the run's two physical limits: the machine's
+floor (a bare SCHED_FIFO thread sleeping to absolute deadlines at T: lateness p99, max, wake-
+ups later than T) and the DDS round trip between two real-time processes, one message per T
+(p50 and p99). Then a wall run of the loop with each release (``computer``, the default: the
+computer sends tau after the sample; ``latched``: it sends at once and the plant applies at the
+due instant), at tau = T where the round trip allows it (p99 + floor p99 + one fine step, the
+age a sampled state may have, within T), else at the smallest whole tau/T that does; and prints
+realised delay p50 / p99 / max (from the plant's applied instants), the loop's excess (p99 -
+tau - the floor's p99), missed frames, stale samples, outputs applied late, recorded and
+expected states, messages lost, and the plant's and the computer's CPU time over the run's wall
+time (each process's own ``process_time``; 1.00 = one core). Last, the guard's compute per
+verdict at 10 ms and at 2 ms, judging every sample and every fifth.
+
+``--seconds S`` sets each run's length (default 10; issue 33 asks 60); ``--periods`` the
+periods in ms; ``--repeats N`` runs each row N times.
 """
 
 import argparse
@@ -18,6 +24,7 @@ import math
 import os
 import tempfile
 
+from bench_loop import paced_round_trip
 from bench_scale import sleep_lateness
 from compensators import LoopConfig, RunConfig
 from hybrid_common import topics as tp
@@ -25,6 +32,8 @@ from hybrid_tools.analysis import final_reports, guard_final, timing
 from hybrid_tools.launch import run_loop
 from hybrid_tools.recording import read_recording
 import numpy as np
+
+FINE_STEPS = 2
 
 
 def floor(period, seconds=3.0):
@@ -34,30 +43,39 @@ def floor(period, seconds=3.0):
             'over_T': int(np.sum(late > period)), 'n': int(late.size), 'rt': rt}
 
 
-def loop_run(tmp, t_wall, seconds, release, guard='', every=1, spc=20, **launch):
+def whole_tau(period, rtt_p99, floor_p99):
+    """Return the smallest whole tau/T >= 1 the measured round trip allows, and its need."""
+    need = rtt_p99 + floor_p99 + period / FINE_STEPS
+    return max(1, math.ceil(need / period - 1e-9)), need
+
+
+def loop_run(tmp, t_wall, seconds, release, guard='', every=1, spc=20, tau_over_t=1.0,
+             tag='', **launch):
     """
     One wall run at ``t_wall`` s per sample, ``spc`` samples per cycle; timing, integrity.
 
     ``launch`` are :class:`~hybrid_tools.launch.LaunchOptions` fields.
     """
+    spc = spc * tau_over_t          # the same delay per cycle as tau = T at spc: stable
     ma = -(2 * math.pi / (spc * t_wall)) ** 2          # time scale 1
-    loop = LoopConfig(mq=-math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=1.0,
+    loop = LoopConfig(mq=-math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=tau_over_t,
                       compensator='delay')
-    run = RunConfig(loop=loop, clock='wall', cycles=seconds / (spc * t_wall), fine_steps=2,
-                    release=release, guard=guard, guard_every=every)
-    path = os.path.join(tmp, f'w{t_wall * 1e3:g}{release}{guard}.mcap')
+    run = RunConfig(loop=loop, clock='wall', cycles=seconds / (spc * t_wall),
+                    fine_steps=FINE_STEPS, release=release, guard=guard, guard_every=every)
+    path = os.path.join(tmp, f'w{t_wall * 1e6:.0f}{release}{guard}{tag}.mcap')
     s = run_loop(run, path, verify=False, force=True, **launch)
     rec = read_recording(path)
     tm = timing(rec)
-    plant, _ = final_reports(rec)
+    plant, comp = final_reports(rec)
     d = tm['delay'] or {}
     out = {'outcome': s['outcome'], 'p50': d.get('p50', math.nan) / t_wall,
            'p99': d.get('p99', math.nan) / t_wall, 'max': d.get('max', math.nan) / t_wall,
-           'period_err_p99': (tm['period']['p99'] - t_wall) / t_wall if tm['period'] else None,
            'missed': tm.get('missed', 0), 'stale': tm.get('stale', 0),
-           'late': (plant or {}).get('late_outputs'),
+           'late': (plant or {}).get('late_outputs'), 'outputs': rec.counts.get(tp.OUTPUT, 0),
            'states': rec.counts.get(tp.STATE, 0), 'expected': run.n_states,
-           'lost': tm['lost'], 'recorded': sum(rec.counts.values())}
+           'lost': tm['lost'], 'recorded': sum(rec.counts.values()),
+           'cpu_plant': (plant or {}).get('cpu_share', math.nan),
+           'cpu_computer': (comp or {}).get('cpu_share', math.nan)}
     if guard:
         g = guard_final(rec)
         out['guard'] = (g['compute_p50'] / t_wall, g['compute_p99'] / t_wall, g['reports'],
@@ -68,36 +86,57 @@ def loop_run(tmp, t_wall, seconds, release, guard='', every=1, spc=20, **launch)
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     p.add_argument('--seconds', type=float, default=10.0)
+    p.add_argument('--periods', type=float, nargs='+', default=[10, 5, 2, 1000 / 1024],
+                   metavar='MS')
+    p.add_argument('--repeats', type=int, default=1)
+    p.add_argument('--no-guard', action='store_true', help='skip the guard rows')
     args = p.parse_args()
-    print(f'wall runs of {args.seconds:g} s, 20 samples/cycle, tau = T, fine steps 2 '
-          '(delays in T)')
-    head = (f'{"T":>6} {"release":9} {"floor p99/max":>14} {">T":>4} {"delay p50/p99/max":>19} '
-            f'{"excess":>7} {"per.err":>7} {"missed":>6} {"stale":>5} {"late":>5} '
-            f'{"states":>13} {"lost":>4}')
+    print(f'wall runs of {args.seconds:g} s, 20 tau/T samples/cycle, fine steps {FINE_STEPS} '
+          '(delays in T; cpu: process time / wall time, plant and computer)')
+    head = (f'{"T ms":>7} {"rtt p50/p99 ms":>14} {"tau":>4} {"release":9} {"floor p99/max":>13} '
+            f'{">T":>3} {"delay p50/p99/max":>18} {"excess":>6} {"missed":>6} {"stale":>5} '
+            f'{"late":>6} {"states":>13} {"lost":>4} {"cpu p/c":>9}')
     print(head + '\n' + '-' * len(head))
+    notes = []
     with tempfile.TemporaryDirectory() as tmp:
-        for t_wall in (0.010, 0.005, 0.002, 0.001):
-            for release in ('computer', 'latched'):
-                f = floor(t_wall)
-                r = loop_run(tmp, t_wall, args.seconds, release)
-                excess = r['p99'] - 1.0 - f['p99'] / t_wall
-                print(f'{t_wall * 1e3:4g}ms {release:9} {f["p99"] / t_wall:6.3f}/'
-                      f'{f["max"] / t_wall:7.3f} {f["over_T"]:4d} '
-                      f'{r["p50"]:5.2f}/{r["p99"]:5.2f}/{r["max"]:6.2f} {excess:7.3f} '
-                      f'{r["period_err_p99"]:7.3f} {r["missed"]:6d} {r["stale"]:5d} '
-                      f'{r["late"] if r["late"] is not None else "-":>5} '
-                      f'{r["states"]:>6}/{r["expected"]:<6} {r["lost"]:4d}')
-        print()
-        for t_wall, every in ((0.010, 1), (0.002, 1), (0.002, 5)):
-            g = loop_run(tmp, t_wall, args.seconds, 'latched', guard='warn', every=every)
-            p50, p99, reports, noted = g['guard']
-            print(f'guard at T = {t_wall * 1e3:g} ms wall (latched), a verdict every {every} '
-                  f'sample(s): compute per verdict p50 {p50:.3f} T, p99 {p99:.3f} T '
-                  f'({reports} verdicts, {noted} samples only noted); missed {g["missed"]}, '
-                  f'lost {g["lost"]}')
+        for ms in args.periods:
+            t_wall = ms / 1000.0
+            f0 = floor(t_wall)
+            rtt = paced_round_trip(t_wall)
+            tau, need = whole_tau(t_wall, rtt['p99'], f0['p99'])
+            if tau > 1:
+                notes.append(f'T = {ms:g} ms: tau = {tau} T, because round trip p99 '
+                             f'{rtt["p99"] * 1e3:.3f} ms + floor p99 {f0["p99"] * 1e3:.3f} ms + '
+                             f'a fine step {t_wall / FINE_STEPS * 1e3:.3f} ms = '
+                             f'{need * 1e3:.3f} ms > T')
+            for k in range(args.repeats):
+                for release in ('computer', 'latched'):
+                    f = floor(t_wall)
+                    r = loop_run(tmp, t_wall, args.seconds, release, tau_over_t=float(tau),
+                                 tag=str(k))
+                    excess = r['p99'] - tau - f['p99'] / t_wall
+                    late = r['late'] if r['late'] is not None else -1
+                    print(f'{ms:7.4g} {rtt["p50"] * 1e3:6.3f}/{rtt["p99"] * 1e3:6.3f} {tau:4d} '
+                          f'{release:9} {f["p99"] / t_wall:6.3f}/{f["max"] / t_wall:6.3f} '
+                          f'{f["over_T"]:3d} {r["p50"]:5.2f}/{r["p99"]:5.2f}/{r["max"]:6.2f} '
+                          f'{excess:6.3f} {r["missed"]:6d} {r["stale"]:5d} '
+                          f'{late:6d} {r["states"]:>6}/{r["expected"]:<6} {r["lost"]:4d} '
+                          f'{r["cpu_plant"]:4.2f}/{r["cpu_computer"]:4.2f}')
+        if not args.no_guard:
+            print()
+            for t_wall, every in ((0.010, 1), (0.002, 1), (0.002, 5)):
+                g = loop_run(tmp, t_wall, args.seconds, 'latched', guard='warn', every=every)
+                p50, p99, reports, noted = g['guard']
+                print(f'guard at T = {t_wall * 1e3:g} ms wall (latched), a verdict every '
+                      f'{every} sample(s): compute per verdict p50 {p50:.3f} T, p99 {p99:.3f} T '
+                      f'({reports} verdicts, {noted} samples only noted); missed {g["missed"]}, '
+                      f'lost {g["lost"]}')
+    for n in notes:
+        print(n)
     print('\nfloor: a bare SCHED_FIFO thread sleeping to absolute deadlines at T, measured just '
-          'before each run (p99 and max lateness in T; >T: wake-ups later than T); excess: '
-          'delay p99 - tau - floor p99')
+          'before each run (p99 and max lateness in T; >T: wake-ups later than T); rtt: a DDS '
+          'round trip between two SCHED_FIFO processes, one message per T; excess: delay p99 '
+          '- tau - floor p99; late: outputs applied over T/2 after their due instant')
 
 
 if __name__ == '__main__':

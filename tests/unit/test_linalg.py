@@ -22,3 +22,25 @@ def test_defective_and_nilpotent():
     # double integrator: exp([[0,0],[1,0]] T) = [[1,0],[T,1]]
     np.testing.assert_allclose(expm(np.array([[0.0, 0.0], [2.0, 0.0]])), [[1, 0], [2, 1]],
                                atol=1e-15)
+
+
+def test_series_against_scipy_for_any_step():
+    # ExpmSeries (a wall plant's maps for steps of any length) against scipy.linalg.expm:
+    # 1e-12 relative, random 4 x 4 matrices and the stiff augmented pitch matrix at 1024 Hz
+    from compensators.linalg import ExpmSeries
+    rng = np.random.default_rng(7)
+    w = 2 * np.pi / (20 / 1024)
+    pitch = np.array([[-w, -w * w, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0, 0, 0, 1.0], [0, 0, 0, 0]])
+    for a in [rng.normal(size=(4, 4)) * s for s in (0.01, 1.0, 30.0)] + [pitch]:
+        series = ExpmSeries(a)
+        for h in np.concatenate([[0.0], rng.uniform(0, 2e-3, 20), rng.uniform(0, 2, 5)]):
+            ref = scipy.linalg.expm(a * h)
+            assert np.max(np.abs(series(h) - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+
+
+def test_series_of_zero_and_tiny_steps():
+    from compensators.linalg import ExpmSeries
+    np.testing.assert_array_equal(ExpmSeries(np.zeros((3, 3)))(0.5), np.eye(3))
+    a = np.array([[0.0, 1.0], [-4.0, -0.2]])
+    np.testing.assert_allclose(ExpmSeries(a)(1e-300), np.eye(2) + a * 1e-300, rtol=1e-15,
+                               atol=0)

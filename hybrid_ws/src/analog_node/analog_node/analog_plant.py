@@ -25,10 +25,10 @@ from hybrid_common import exits
 from hybrid_common import topics as tp
 from hybrid_common.exits import EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_node_parameters, declare_run_config, DIAG_QOS, LATCHED_QOS,
-                               LOOP_QOS, loop_reader_qos, LoopNode, make_process_realtime,
-                               make_thread_realtime, pack, quiet_memory, run_node, status_json,
-                               unpack)
+from hybrid_common.ros import (CpuMeter, declare_node_parameters, declare_run_config, DIAG_QOS,
+                               LATCHED_QOS, LOOP_QOS, loop_reader_qos, LoopNode,
+                               make_process_realtime, make_thread_realtime, pack, quiet_memory,
+                               RawPacker, run_node, status_json, take_all, unpack, unpack_raw)
 import rclpy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -75,6 +75,9 @@ class AnalogPlantNode(LoopNode):
         self.pub_block = (self.pub_state if self.lockstep else
                           self.create_publisher(JointState, tp.STATE_BLOCK, LOOP_QOS))
         self.block_rows = tp.BLOCK_ROWS
+        # a wall run's per-step messages, serialized once per step without a message object
+        self.raw_state = RawPacker(self.state_layout)
+        self.raw_applied = RawPacker(tp.APPLIED_FIELDS)
         self.block = []                 # the states not yet sent in a block (rows, flattened)
         self.block_t = 0.0
         self.clocks = 0
@@ -93,7 +96,7 @@ class AnalogPlantNode(LoopNode):
             # thread waits for the interpreter behind the ticker and holds the outputs late)
             self.io_node = rclpy.create_node(tp.PLANT + '_io', context=self.context)
             self.sub_out = self.io_node.create_subscription(
-                JointState, tp.OUTPUT, lambda m: None, loop_reader_qos(self.run))
+                JointState, tp.OUTPUT, lambda m: None, loop_reader_qos(self.run), raw=True)
         else:
             self.sub_out = self.create_subscription(JointState, tp.OUTPUT, self.on_output,
                                                     loop_reader_qos(self.run))
@@ -142,6 +145,7 @@ class AnalogPlantNode(LoopNode):
         self.duplicates = 0
         self.nonfinite = False
         self.progress = ProgressReporter(progress, lambda: (self.seq, self.waiting))
+        self.cpu = CpuMeter()           # this process's CPU time in the run (final status)
 
     # ---- messages ----------------------------------------------------------------------
     def on_ready(self, msg):
@@ -209,7 +213,7 @@ class AnalogPlantNode(LoopNode):
         row = (t,) + x + (u, mom, self.seq, sample_j, 1.0 if over else 0.0, self.held_j)
         self.seq += 1
         if not self.lockstep:
-            self.pub_state.publish(pack(self.state_layout, row, t))
+            self.pub_state.publish(self.raw_state.pack(row, t))
             if not self.block:
                 self.block_t = t
             self.block.extend(row)
@@ -270,22 +274,17 @@ class AnalogPlantNode(LoopNode):
 
     def _poll_outputs(self):
         """Latched (ticker, under the lock): take every output that has arrived."""
-        sub = self.sub_out
-        try:
-            with sub.handle:
-                while True:
-                    info = sub.handle.take_message(sub.msg_type, False)
-                    if info is None:
-                        return
-                    d = unpack(info[0])
-                    j = int(d['j'])
-                    if j <= self.held_j or any(k == j for _, k, _ in self.due):
-                        self.duplicates += 1
-                        continue
-                    self.outputs_received += 1
-                    self._take_wall(j, d)
-        except RuntimeError:          # InvalidHandle: destroyed at shutdown
-            return
+        for data, _ in take_all(self.sub_out):
+            try:
+                d = unpack_raw(data)
+                j = int(d['j'])
+            except (ValueError, KeyError):        # CdrError is a ValueError
+                continue
+            if j <= self.held_j or any(k == j for _, k, _ in self.due):
+                self.duplicates += 1
+                continue
+            self.outputs_received += 1
+            self._take_wall(j, d)
 
     def _apply_due(self, t):
         """Latched release (under the lock): apply every output due by ``t`` at its instant."""
@@ -299,7 +298,7 @@ class AnalogPlantNode(LoopNode):
     def _apply(self, j, y, t):
         self.plant.release(y)
         self.held_j = j
-        self.pub_applied.publish(pack(tp.APPLIED_FIELDS, (j, y, t, self.applied_seq), t))
+        self.pub_applied.publish(self.raw_applied.pack((j, y, t, self.applied_seq), t))
         self.applied_seq += 1
 
     def _advance(self, t):
@@ -314,6 +313,8 @@ class AnalogPlantNode(LoopNode):
         else:
             extra.update(late_outputs=self.late_outputs, skipped_stale=self.skipped_stale,
                          arrived_late=self.arrived_late)
+        if state in tp.PLANT_FINAL:
+            extra.update(self.cpu.report())
         msg.data = status_json(state=state, node=tp.PLANT, run_id=self.run_id, t=self.plant.t,
                                last_state_seq=self.seq - 1, last_applied_seq=self.applied_seq - 1,
                                outputs_received=self.outputs_received,
@@ -387,6 +388,7 @@ class AnalogPlantNode(LoopNode):
         fs = run.fine_steps
         i_end = int(math.floor(run.t_end / cfg.period * fs + 1e-9))
         fine_t, rel_t = run.fine_time, cfg.release_time
+        self.cpu.start()
         self.publish_status('started', clock='lockstep', config=run.digest())
         i, sampled = 0, 0
         while True:
@@ -529,6 +531,7 @@ class AnalogPlantNode(LoopNode):
             spare.release(0.0)
             spare.measured(), spare.applied_moment()
         quiet_memory()
+        self.cpu.start()
         self.t0_wall = time.monotonic()
         self.publish_state(0)
         self.publish_status('started', clock='wall', time_scale=run.time_scale,

@@ -175,10 +175,14 @@ class DelayEstimator:
         """Note that the output of the sample of ``t_sample`` takes effect at ``t_release``."""
         self.waiting.append((float(t_release), float(t_release) - float(t_sample)))
 
-    def estimate(self, now):
-        """Return the :class:`DelayEstimate` at ``now`` (None before two samples and a release)."""
+    def advance(self, now):
+        """Count the releases that have happened by ``now`` (what :meth:`estimate` does first)."""
         while self.waiting and self.waiting[0][0] <= now:
             self.delays.append(self.waiting.popleft()[1])
+
+    def estimate(self, now):
+        """Return the :class:`DelayEstimate` at ``now`` (None before two samples and a release)."""
+        self.advance(now)
         if len(self.samples) < 2 or not self.delays:
             return None
         d, d_se = _mean_se(self.delays)

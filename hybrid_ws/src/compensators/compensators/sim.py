@@ -17,7 +17,7 @@ from .adapt import (adaptable, Adaptation, DelayEstimator, Design, design_advanc
 from .ats import AtsEstimator
 from .compensator import SWITCHABLE_KINDS
 from .design import munroe
-from .linalg import expm
+from .linalg import expm, ExpmSeries
 from .loop import analog_model, law_gains, loop_model, ordered_sum, plant_ab
 
 __all__ = ['AnalogPlant', 'DigitalComputer', 'simulate', 'Trajectory', 'ideal_solution',
@@ -80,7 +80,7 @@ class AnalogPlant:
         if mhat is not None:
             mhat = np.asarray(mhat, dtype=float)
             a = a + np.outer(model.b, ordered_sum(mhat, model.c))
-        self.mhat, self.a, self._cache = mhat, a, {}
+        self.mhat, self.a, self._cache, self._series = mhat, a, {}, None
 
     def _set_excitation(self, j):
         """Hold g's interpolation over [jT, (j+1)T): its value at jT and its slope."""
@@ -100,18 +100,27 @@ class AnalogPlant:
         return self.g_0 + (t - self.g_t0) * self.g_slope
 
     def _maps(self, h):
+        """
+        Return the exact maps of a step ``h`` (state, held input, its ramp, excitation's).
+
+        A step length seen before is a cache hit (lockstep: the fine step and the release
+        offsets); a new one (every step of a wall-clock plant) costs one series evaluation.
+        """
         m = self._cache.get(h)
         if m is None:
-            n = self.a.shape[0]
-            ex = self.exc_e is not None
-            aug = np.zeros((n + 4, n + 4) if ex else (n + 2, n + 2))
-            aug[:n, :n] = self.a
-            aug[:n, n] = self.b
-            aug[n, n + 1] = 1.0
-            if ex:
-                aug[:n, n + 2] = self.exc_e
-                aug[n + 2, n + 3] = 1.0
-            e = expm(aug * h)
+            if self._series is None:
+                n = self.a.shape[0]
+                ex = self.exc_e is not None
+                aug = np.zeros((n + 4, n + 4) if ex else (n + 2, n + 2))
+                aug[:n, :n] = self.a
+                aug[:n, n] = self.b
+                aug[n, n + 1] = 1.0
+                if ex:
+                    aug[:n, n + 2] = self.exc_e
+                    aug[n + 2, n + 3] = 1.0
+                self._series = ExpmSeries(aug)
+            n, ex = self.a.shape[0], self.exc_e is not None
+            e = self._series(h)
             m = (e[:n, :n].copy(), e[:n, n].copy(), e[:n, n + 1].copy())
             if ex:
                 m = m + (e[:n, n + 2].copy(), e[:n, n + 3].copy())
@@ -244,7 +253,8 @@ class DigitalComputer:
         self.adapt = adapt if adapt is not None else Adaptation()
         self.adapt.check(cfg.compensator)
         self.estimator = DelayEstimator(self.adapt.window)
-        self.estimate = None                      # the newest estimate of the realised timing
+        self._estimate = None                     # see estimate; _t_est: the last sample's t
+        self._t_est = None
         self.advance = design_advance(cfg) if adaptable(cfg.compensator) else 0.0
         self.designs = []                         # Design, one per change
         self.redesign_seconds = []                # the wall time of each re-design
@@ -350,7 +360,7 @@ class DigitalComputer:
         if self.rig is not None:
             y = self.rig.measure(self.samples if j is None else j, y)
         m_plain = self._law_out(y)
-        self.hist = np.roll(self.hist, 1)
+        self.hist[1:] = self.hist[:-1]            # in place: no array per sample
         self.hist[0] = m_plain
         nxt = self.pending        # read once: a node may set it from another thread
         if nxt is not None:
@@ -399,10 +409,26 @@ class DigitalComputer:
         """Note that the output of the sample of ``t_sample`` takes effect at ``t_release``."""
         self.estimator.released(t_sample, t_release)
 
+    @property
+    def estimate(self):
+        """
+        Return the estimate of the realised timing at the last sample (None before one).
+
+        Worked out when asked (a node's diagnostics ask once a second; a re-design at the
+        end of each window), not at every sample: the statistics cost more than the law.
+        """
+        if self._estimate is None and self._t_est is not None:
+            self._estimate = self.estimator.estimate(self._t_est)
+        return self._estimate
+
     def _adapt(self, t):
         """At the end of a window: estimate the timing, re-design from the next sample on."""
-        self.estimate = est = self.estimator.estimate(t)
-        if not self.adapt.active or self.samples % self.adapt.window or est is None:
+        self.estimator.advance(t)
+        self._estimate, self._t_est = None, t
+        if not self.adapt.active or self.samples % self.adapt.window:
+            return
+        est = self.estimate
+        if est is None:
             return
         if self.active != 0:
             return

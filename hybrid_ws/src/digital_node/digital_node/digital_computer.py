@@ -39,10 +39,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
 from hybrid_common.exits import EXIT_DONE, EXIT_SIGNAL
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_run_config, DIAG_QOS, exit_when_done_alone, LATCHED_QOS,
-                               LOOP_QOS, loop_reader_qos, LoopNode, make_process_realtime,
-                               make_thread_realtime, pack, quiet_memory, run_node, status_json,
-                               unpack)
+from hybrid_common.ros import (CpuMeter, declare_run_config, DIAG_QOS, exit_when_done_alone,
+                               LATCHED_QOS, LOOP_QOS, loop_reader_qos, LoopNode,
+                               make_process_realtime, make_thread_realtime, quiet_memory,
+                               RawPacker, run_node, status_json, take_all, unpack_raw)
 import numpy as np
 import rclpy
 from sensor_msgs.msg import JointState
@@ -77,6 +77,8 @@ class DigitalComputerNode(LoopNode):
         if self.follow_guard:
             self.create_subscription(JointState, tp.GUARD_STATUS, self.on_guard, LOOP_QOS)
         self.pub_out = self.create_publisher(JointState, tp.OUTPUT, LOOP_QOS)
+        self.raw_out = RawPacker(self.out_layout)       # serialized without a message object
+        self.raw_exc = RawPacker(tp.EXCITATION_FIELDS)
         self.pub_exc = (self.create_publisher(JointState, tp.EXCITATION, LOOP_QOS)
                         if self.cfg.excited else None)
         self.exc_seq = 0
@@ -92,7 +94,8 @@ class DigitalComputerNode(LoopNode):
             self.io_node = rclpy.create_node(tp.COMPUTER + '_io',
                                              context=self.context)
             self.sub_state = self.io_node.create_subscription(
-                JointState, tp.STATE, lambda m: None, loop_reader_qos(self.run, latest=True))
+                JointState, tp.STATE, lambda m: None, loop_reader_qos(self.run, latest=True),
+                raw=True)
         self.sub_status = self.create_subscription(String, tp.STATUS, self.on_status, LATCHED_QOS)
         self.pub_status = self.create_publisher(String, tp.STATUS, LATCHED_QOS)
         self.latest = None
@@ -121,6 +124,7 @@ class DigitalComputerNode(LoopNode):
         self.progress = ProgressReporter(
             progress, lambda: (self.computer.samples + self.out_seq,
                                None if self.stopped else 'plant states'))
+        self.cpu = CpuMeter()             # this process's CPU time in the run (final report)
         exit_when_done_alone(self, lambda: self.finished)
 
     def on_status(self, msg):
@@ -149,7 +153,8 @@ class DigitalComputerNode(LoopNode):
                                                      'stale', 'late_releases', 'sample_gaps',
                                                      'duplicates_dropped', 'designs', 'redesigns',
                                                      'redesign_p50', 'redesign_p99',
-                                                     'redesign_max') if k in tm})
+                                                     'redesign_max') if k in tm},
+                               **self.cpu.report())
         self.pub_status.publish(out)
 
     def on_guard(self, msg):
@@ -204,6 +209,8 @@ class DigitalComputerNode(LoopNode):
                 self.get_logger().error(f'a block on {tp.STATE_BLOCK} is not in the plant state '
                                         'layout; ignored')
             return
+        if self.cpu.t0 is None:
+            self.cpu.start()
         at = self.sample_at
         for r in range(0, len(pos), n):
             if pos[r + at] >= 0:
@@ -256,21 +263,17 @@ class DigitalComputerNode(LoopNode):
 
     def _take_latest(self):
         """Newest state from the depth-1 reader (None if nothing new)."""
-        got = None
-        try:
-            with self.sub_state.handle:
-                while True:
-                    info = self.sub_state.handle.take_message(self.sub_state.msg_type, False)
-                    if info is None:
-                        break
-                    got, meta = info
-        except RuntimeError:          # InvalidHandle: destroyed at shutdown
+        taken = take_all(self.sub_state)
+        if not taken:
             return None
-        if got is not None:
-            d = unpack(got)
-            self.latest = d
-            self.latest_seq = int(d['seq'])
-            self.latest_sent = meta.get('source_timestamp') if isinstance(meta, dict) else None
+        got, meta = taken[-1]
+        try:
+            d = unpack_raw(got)
+            seq = int(d['seq'])
+        except (ValueError, KeyError):          # CdrError is a ValueError
+            return None
+        self.latest, self.latest_seq = d, seq
+        self.latest_sent = meta.get('source_timestamp') if isinstance(meta, dict) else None
         return got
 
     def _age(self, most):
@@ -290,11 +293,11 @@ class DigitalComputerNode(LoopNode):
 
     def _publish(self, j, y, m, d, t_sample, t_rel, law, advance, late=0.0):
         x = tuple(d[k] for k in self.state_names)
-        self.pub_out.publish(pack(self.out_layout, (j, y, m) + x + (
+        self.pub_out.publish(self.raw_out.pack((j, y, m) + x + (
             d['u'], t_sample, self.out_seq, d['seq'], law, advance, late), t_rel))
         self.out_seq += 1
         if self.pub_exc is not None:      # the excitation at the instant the law used
-            self.pub_exc.publish(pack(tp.EXCITATION_FIELDS, (
+            self.pub_exc.publish(self.raw_exc.pack((
                 j, t_sample, self.cfg.excitation_at(t_sample), self.exc_seq), t_sample))
             self.exc_seq += 1
 
@@ -313,6 +316,7 @@ class DigitalComputerNode(LoopNode):
         scale, period = self.run.time_scale, self.cfg.period
         t_wall = period / scale
         start = time.monotonic()
+        self.cpu.start()
         self.t0_wall = start
         events = [(start, 0, 'sample', 0)]         # (deadline, order, kind, payload)
         order = 1

@@ -20,6 +20,7 @@ from sensor_msgs.msg import JointState
 
 from . import exits
 from . import topics as tp
+from .cdr import decode_joint_state, JointStateEncoder
 from .live import MAX_VIEWERS, MAX_WAIT, VIEWERS_RANGE
 
 #: loop topics: reliable, deep queue; transient local, so that a peer that lost its match
@@ -194,6 +195,49 @@ def unpack(msg):
     return dict(zip(msg.name, msg.position))
 
 
+class RawPacker:
+    """
+    A wall loop's per-step messages of one layout, serialized here (what :func:`pack` builds).
+
+    ``publish(bytes)`` hands the middleware the CDR bytes as they are: no message object to
+    build and convert per step (about 40 us of a fine step's 80 in the plant; the bytes are
+    rclpy's own, ``tests/unit/test_cdr.py``).
+    """
+
+    def __init__(self, fields):
+        self.encoder = JointStateEncoder(tuple(fields), tp.FRAME_ID)
+
+    def pack(self, values, stamp_s):
+        """Return the serialized JointState of these positions, stamped ``stamp_s``."""
+        sec, nanosec = tp.to_stamp(stamp_s)
+        return self.encoder.encode(sec, nanosec, values)
+
+
+def unpack_raw(data):
+    """Return the dict name -> value of a serialized JointState (CdrError if it is none)."""
+    _, names, pos = decode_joint_state(data)
+    return dict(zip(names, pos))
+
+
+def take_all(sub):
+    """
+    Take every message waiting at ``sub`` (created with ``raw=True``): a list of (bytes, info).
+
+    For a frame thread that reads a reader no executor spins; empty if the reader is
+    destroyed (shutdown).
+    """
+    got = []
+    try:
+        with sub.handle:
+            while True:
+                info = sub.handle.take_message(sub.msg_type, True)
+                if info is None:
+                    return got
+                got.append(info)
+    except RuntimeError:          # InvalidHandle: destroyed at shutdown
+        return got
+
+
 def status_json(**kw):
     return json.dumps(kw, sort_keys=True)
 
@@ -296,6 +340,31 @@ def make_thread_realtime(priority=20):
         return True
     except (AttributeError, OSError):
         return False
+
+
+class CpuMeter:
+    """
+    The CPU time this process spends in a run, against the run's wall time.
+
+    ``start()`` at the run's first instant; :meth:`report` is the final status's share:
+    ``cpu_s`` (user and system time of every thread of the process since the start),
+    ``run_wall_s``, and their ratio ``cpu_share`` (1.0: one core busy all the run).
+    """
+
+    def __init__(self):
+        self.t0 = self.cpu0 = None
+
+    def start(self):
+        self.t0, self.cpu0 = time.monotonic(), time.process_time()
+
+    def report(self):
+        """Return the dict of the figures (empty before :meth:`start`)."""
+        if self.t0 is None:
+            return {}
+        wall = time.monotonic() - self.t0
+        cpu = time.process_time() - self.cpu0
+        return {'cpu_s': cpu, 'run_wall_s': wall,
+                'cpu_share': cpu / wall if wall > 0 else 0.0}
 
 
 def quiet_memory():
