@@ -34,6 +34,8 @@ from hybrid_tools.recording import read_recording
 import numpy as np
 
 FINE_STEPS = 2
+#: beyond this tau/T (from the round trip) a period is reported as not held, without a run
+MAX_TAU = 8
 
 
 def floor(period, seconds=3.0):
@@ -104,6 +106,12 @@ def main():
             f0 = floor(t_wall)
             rtt = paced_round_trip(t_wall)
             tau, need = whole_tau(t_wall, rtt['p99'], f0['p99'])
+            if rtt['lost'] or tau > MAX_TAU:
+                # the middleware alone cannot keep up one message per T: no loop can
+                print(f'{ms:7.4g} {rtt["p50"] * 1e3:6.3f}/{rtt["p99"] * 1e3:6.3f}  not held: a '
+                      f'round trip per T is beyond this machine (p99 {rtt["p99"] / t_wall:.0f} '
+                      f'T, {rtt["lost"]} of {rtt["sent"]} never back); no run')
+                continue
             if tau > 1:
                 notes.append(f'T = {ms:g} ms: tau = {tau} T, because round trip p99 '
                              f'{rtt["p99"] * 1e3:.3f} ms + floor p99 {f0["p99"] * 1e3:.3f} ms + '

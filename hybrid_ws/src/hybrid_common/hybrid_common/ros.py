@@ -77,7 +77,7 @@ NODE_PARAMETERS = {
                                     'to the recorder'),
     'startup_timeout': Param('startup_timeout', 'float', 60.0, 1.0, 3600.0,
                              text='plant: wall seconds to wait for peers at start'),
-    'max_state_rate': Param('max_state_rate', 'float', 2000.0, 1.0, 1.0e5,
+    'max_state_rate': Param('max_state_rate', 'float', 2048.0, 1.0, 1.0e5,
                             text='plant, wall clock: cap on state messages per wall second'),
     'output': Param('output', 'str', '', text='recorder: MCAP file to write'),
     'force': Param('force', 'bool', False, text='recorder: replace an existing output file'),
