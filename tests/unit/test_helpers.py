@@ -176,3 +176,56 @@ def test_loop_nodes_have_no_services_and_no_event_handlers(monkeypatch):
     finally:
         rclpy.try_shutdown(context=ctx)
         lock.release()
+
+
+def test_a_node_stopped_past_the_gap_renews_its_subscriptions(monkeypatch):
+    # the remedy for peers that dropped this participant during a stop and never match its
+    # old readers again: after a gap of more than REMATCH_GAP between two turns of the watch
+    # timer, every subscription is new (an attribute holding one holds its successor) and
+    # the publishers' transient-local history reaches it again
+    from hybrid_common import ros
+    from hybrid_tools.processes import DomainLock
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.delenv('ROS_LOCALHOST_ONLY', raising=False)
+    now = [1000.0]
+    monkeypatch.setattr(ros, 'time', SimpleNamespace(monotonic=lambda: now[0]))
+    ctx = Context()
+    lock = DomainLock()
+    rclpy.init(context=ctx, domain_id=lock.domain)
+    try:
+        node = ros.LoopNode('renew_test', context=ctx)
+        got = []
+        node.sub = node.create_subscription(type(pack(('a',), (0.0,), 0.0)), 'renew_test',
+                                            lambda m: got.append(m.position[0]),
+                                            ros.LOOP_QOS)
+        first = node.sub
+        node.watch_matches(period=0.01)
+        pub = node.create_publisher(type(first.msg_type()), 'renew_test', ros.LOOP_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        for v in (1.0, 2.0, 3.0):
+            pub.publish(pack(('a',), (v,), 0.0))
+
+        def spin_until(n):
+            for _ in range(500):
+                ex.spin_once(timeout_sec=0.01)
+                if len(got) >= n:
+                    return
+        spin_until(3)
+        assert got == [1.0, 2.0, 3.0] and node.sub is first
+        now[0] += ros.REMATCH_GAP / 2          # a slow turn: nothing renewed
+        ex.spin_once(timeout_sec=0.05)
+        assert node.sub is first
+        now[0] += ros.REMATCH_GAP + 1.0        # a stop
+        spin_until(6)
+        assert node.sub is not first and node.sub in list(node.subscriptions)
+        assert first not in list(node.subscriptions)
+        assert got == [1.0, 2.0, 3.0] * 2      # the history again, for its receiver to drop
+        ex.remove_node(node)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        lock.release()

@@ -59,6 +59,7 @@ class AnalogPlantNode(LoopNode):
 
     def __init__(self):
         super().__init__(tp.PLANT)
+        self.watch_matches()
         self.run, self.run_id, progress = declare_run_config(self)
         (self.wait_for_recorder, self.startup_timeout,
          self.max_state_rate) = declare_node_parameters(
@@ -457,7 +458,8 @@ class AnalogPlantNode(LoopNode):
         while True:
             if self.wait_for_recorder and self.seq - self.recorder_taken > w:
                 self.waiting = (f'{tp.RECORDER} (took state {self.recorder_taken}, '
-                                f'plant at {self.seq})')
+                                f'plant at {self.seq}; its {tp.ACK} writers matched: '
+                                f'{self.sub_ack.get_publisher_count()})')
             elif self.wait_for_recorder and self.clocks - self.clock_taken > w:
                 self.waiting = (f'{tp.RECORDER} (took {self.clock_taken} of {tp.CLOCK}, '
                                 f'plant at {self.clocks})')

@@ -59,6 +59,7 @@ class DigitalComputerNode(LoopNode):
 
     def __init__(self):
         super().__init__(tp.COMPUTER)
+        self.watch_matches()
         self.run, self.run_id, progress = declare_run_config(self)
         self.cfg = self.run.loop
         self.table = self.run.compensators

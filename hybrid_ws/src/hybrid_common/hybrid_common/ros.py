@@ -23,6 +23,10 @@ from . import topics as tp
 from .cdr import decode_joint_state, JointStateEncoder
 from .live import MAX_VIEWERS, MAX_WAIT, VIEWERS_RANGE
 
+#: seconds between two turns of a node's match watcher that mean the process was stopped
+#: (SIGSTOP, a debugger) long enough to approach the DDS participant lease (20 s)
+REMATCH_GAP = 10.0
+
 #: loop topics: reliable, deep queue; transient local, so that a peer that lost its match
 #: (a process stopped past the DDS lease) gets the recent history again when it rematches
 #: (receivers drop what they already have by sequence number)
@@ -166,6 +170,62 @@ class LoopNode(Node):
         extra['parameter_overrides'] = list(extra.get('parameter_overrides') or []) + [
             Parameter('start_type_description_service', value=False)]
         super().__init__(name, **extra)
+
+    def watch_matches(self, period=0.5):
+        """
+        Watch this node's matches, and renew its subscriptions after the process was stopped.
+
+        Logs when a topic loses a matched peer endpoint and when it has it again (a peer that
+        drops out of DDS discovery mid-run shows here first: which topic, and when).  A gap
+        of more than :data:`REMATCH_GAP` between two turns of the timer means this process
+        was stopped (SIGSTOP, a debugger) near the DDS participant lease: the peers may have
+        dropped this participant and, not this process having dropped them, never match its
+        old readers again (Fast DDS, eProsima/Fast-DDS#155); the node's subscriptions are
+        then made anew (:meth:`renew_subscriptions`).  Until the timer's first turn nothing
+        is judged (start-up may be slow).
+        """
+        matched = {}            # (kind, topic) -> (count now, the most it has had)
+        last = [None]
+
+        def check():
+            now = time.monotonic()
+            if last[0] is not None and now - last[0] > REMATCH_GAP:
+                self.renew_subscriptions(now - last[0])
+            last[0] = now
+            for kind, ents, count in (('writers', self.subscriptions,
+                                       lambda e: e.get_publisher_count()),
+                                      ('readers', self.publishers,
+                                       lambda e: e.get_subscription_count())):
+                for e in ents:
+                    key = (kind, e.topic_name)
+                    n = count(e)
+                    was, most = matched.get(key, (n, n))
+                    if n < was or (n > was and was < most):     # a loss, or back after one
+                        self.get_logger().warning(f'{e.topic_name}: {n} {kind} matched '
+                                                  f'(was {was})')
+                    matched[key] = (n, max(n, most))
+        self.create_timer(period, check)
+
+    def renew_subscriptions(self, gap):
+        """
+        Make every subscription of this node anew, so that its peers match it as new.
+
+        The peers' transient-local history (deeper than the lockstep window) is delivered
+        again and the receivers drop what they already have by sequence number.  An attribute
+        of the node that held an old subscription holds its successor.
+        """
+        self.get_logger().warning(f'this process was stopped for {gap:.0f} s: renewing its '
+                                  'subscriptions so that its peers match them anew')
+        new = {}
+        for sub in list(self.subscriptions):
+            spec = (sub.msg_type, sub.topic, sub.callback, sub.qos_profile)
+            kw = {'raw': sub.raw, 'callback_group': sub.callback_group}
+            self.destroy_subscription(sub)
+            new[id(sub)] = self.create_subscription(*spec, **kw)
+        for name, value in list(vars(self).items()):
+            if id(value) in new:
+                setattr(self, name, new[id(value)])
+        return new
 
     def create_publisher(self, *args, **kw):
         """Create a publisher as :class:`rclpy.node.Node` does, without event handlers."""

@@ -44,9 +44,6 @@ from .schema import full_definition, qos_yaml
 _MSG = {'sensor_msgs/msg/JointState': JointState,
         'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray,
         'rosgraph_msgs/msg/Clock': Clock, 'std_msgs/msg/String': String}
-#: seconds between two turns of the recorder's 20 ms timer that mean the process was stopped
-#: (SIGSTOP, a debugger) long enough to approach the DDS participant lease (20 s)
-REMATCH_GAP = 10.0
 #: acknowledge at least every this many state messages (and on a timer)
 _ACK_EVERY = 200
 
@@ -65,6 +62,7 @@ class HybridRecorderNode(LoopNode):
 
     def __init__(self):
         super().__init__(tp.RECORDER)
+        self.watch_matches()
         self.run, self.run_id, progress = declare_run_config(self)
         self.exited_alone = False       # set when the recorder ends itself after the run
         layouts = tp.layouts(self.run.loop.model.states)
@@ -99,7 +97,7 @@ class HybridRecorderNode(LoopNode):
             'config': self.run.to_json(), 'run_id': self.run_id,
             'format': 'hybrid-loop/2', 'topics': json.dumps(tp.TYPES, sort_keys=True)})
         self.topics = list(tp.recorded_topics(self.run))
-        self.channels, self.counts, self.subs, self.sub_specs = {}, {}, {}, {}
+        self.channels, self.counts, self.subs = {}, {}, {}
         self.next_seq = dict.fromkeys(self.seq_at, 0)
         self.gaps = dict.fromkeys(self.seq_at, 0)
         self.duplicates = dict.fromkeys(self.topics, 0)
@@ -117,16 +115,13 @@ class HybridRecorderNode(LoopNode):
                 metadata={'offered_qos_profiles': qos_yaml(TOPIC_QOS[topic])})
             self.counts[topic] = 0
             if topic == tp.STATE:             # both clocks: the plant's blocks of states
-                self.sub_specs[topic] = (JointState, tp.STATE_BLOCK, self._block_cb(),
-                                         TOPIC_QOS[topic])
+                spec = (JointState, tp.STATE_BLOCK, self._block_cb(), TOPIC_QOS[topic])
             else:
-                self.sub_specs[topic] = (_MSG[typ], topic, self._make_cb(topic),
-                                         TOPIC_QOS[topic])
-            self.subs[topic] = self.create_subscription(*self.sub_specs[topic], raw=True)
+                spec = (_MSG[typ], topic, self._make_cb(topic), TOPIC_QOS[topic])
+            self.subs[topic] = self.create_subscription(*spec, raw=True)
         self.pub_ready = self.create_publisher(Bool, tp.READY, LATCHED_QOS)
         self.pub_ack = self.create_publisher(JointState, tp.ACK, LATCHED_QOS)
         self.acked = None
-        self.last_turn = time.monotonic()
         self.ready = False
         self.final = None
         self.final_digital = None
@@ -237,10 +232,6 @@ class HybridRecorderNode(LoopNode):
         return True
 
     def _ack(self):
-        now = time.monotonic()
-        if now - self.last_turn > REMATCH_GAP and not self.closed:
-            self._rematch(now - self.last_turn)
-        self.last_turn = now
         counts = tuple(self.counts.get(k, 0) for k in (tp.STATE, tp.CLOCK, tp.OUTPUT, tp.APPLIED))
         if counts != self.acked and not self.closed:
             self.acked = counts
@@ -290,25 +281,23 @@ class HybridRecorderNode(LoopNode):
         return {topic: n - self.counts.get(topic, 0) for topic, n in want.items()
                 if self.counts.get(topic, 0) < n}
 
-    def _rematch(self, gap):
+    def renew_subscriptions(self, gap):
         """
         Renew every subscription and the acknowledgement writer after this process was stopped.
 
-        A stop near the DDS participant lease can leave the peers and this process disagreeing
-        on whether the other was ever gone (Fast DDS, eProsima/Fast-DDS#155): a peer that
-        dropped this participant may then never match its old readers again, and a run loses
-        every message past that peer's history.  New endpoints are matched as new: the
-        peers' transient-local history (deeper than the lockstep window) is delivered again,
-        and what was already written is dropped by sequence number.
+        As every node does (:meth:`hybrid_common.ros.LoopNode.renew_subscriptions`); the
+        acknowledgement writer too, so that the plant matches it anew and takes its latest
+        count (its history), and what was already written is dropped by sequence number.
         """
-        self.get_logger().warning(f'this process was stopped for {gap:.0f} s: renewing its '
-                                  'subscriptions so that its peers match them anew')
+        if self.closed:
+            return {}
+        new = super().renew_subscriptions(gap)
         for topic, sub in self.subs.items():
-            self.destroy_subscription(sub)
-            self.subs[topic] = self.create_subscription(*self.sub_specs[topic], raw=True)
+            self.subs[topic] = new.get(id(sub), sub)
         self.destroy_publisher(self.pub_ack)
         self.pub_ack = self.create_publisher(JointState, tp.ACK, LATCHED_QOS)
         self.acked = None
+        return new
 
     def _check_done(self):
         if self.final is None or self.closed:

@@ -46,6 +46,7 @@ class StabilityGuardNode(LoopNode):
 
     def __init__(self):
         super().__init__(tp.GUARD)
+        self.watch_matches()
         self.run, self.run_id, progress = declare_run_config(self)
         self.cfg = self.run.loop
         self.state_names = self.cfg.model.states
