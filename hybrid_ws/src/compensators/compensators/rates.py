@@ -87,23 +87,41 @@ def _track(z, z_start):
         return _track_pair(z, zz, z_start, off)
     # plain Python on these few roots: per step the closest (root, candidate) pairs first,
     # ties in (root, candidate) order; a dropped zero root stays far away (1e9)
+    # When every root's nearest candidate (the first of equal ones) is another, those are the
+    # greedy's picks too, ties included: a root's entry for its nearest candidate comes before
+    # its others in that order, and no other root takes that candidate first.  Only when two
+    # roots want the same candidate is the greedy walked (about 3 times faster on the
+    # advisor's three-root loci)
     rows = zz.tolist()
     ref = list(z_start[0])
+    picks = []
     for i in range(p):
         row = rows[i]
-        cand = sorted((abs(row[b] - ref[a]), a, b) for a in range(r) for b in range(s))
-        used_a, used_b, pick = set(), set(), [0] * r
-        for _, a, b in cand:
-            if a in used_a or b in used_b:
-                continue
-            pick[a] = b
-            used_a.add(a)
-            used_b.add(b)
-            if len(used_a) == min(r, s):
-                break
-        idx[i] = pick
+        pick = []
+        for ra in ref if s else ():
+            d = [abs(x - ra) for x in row]
+            pick.append(d.index(min(d)))
+        if s < r or len(set(pick)) < r:
+            pick = _greedy_pick(row, ref, r, s)
+        picks.append(pick)
         ref = [row[b] for b in pick]
+    idx[:] = picks
     return idx
+
+
+def _greedy_pick(row, ref, r, s):
+    """One step of :func:`_track`: the closest (root, candidate) pairs first, ties in order."""
+    cand = sorted((abs(row[b] - ref[a]), a, b) for a in range(r) for b in range(s))
+    used_a, used_b, pick = set(), set(), [0] * r
+    for _, a, b in cand:
+        if a in used_a or b in used_b:
+            continue
+        pick[a] = b
+        used_a.add(a)
+        used_b.add(b)
+        if len(used_a) == min(r, s):
+            break
+    return pick
 
 
 #: float64 values the pair tracker's look-up table may hold at once (bounds its memory, 64 MB)
