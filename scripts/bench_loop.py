@@ -83,9 +83,14 @@ def lockstep_throughput(tmp, fine, n=20.0, cycles=40.0):
     t = rec.state['log_time']
     span = t.max() - t.min()
     msgs = sum(rec.counts.get(k, 0) for k in LOOP_TOPICS)
-    return {'fine_steps': fine, 'samples_per_s': rec.output['j'].size / span,
+    samples = rec.output['j'].size
+    # CPU time per sample of each process (its own final report), where the time goes
+    cpu = {st.get('node'): st['cpu_s'] for st in rec.status if 'cpu_s' in st}
+    cpu['hybrid_recorder'] = (s.get('recorder_cpu') or {}).get('cpu_s')
+    per_sample = {k: v / samples for k, v in cpu.items() if v is not None and samples}
+    return {'fine_steps': fine, 'samples_per_s': samples / span,
             'loop_messages_per_s': msgs / span, 'run_wall_s': s['wall_seconds'],
-            'loop_span_s': span}
+            'loop_span_s': span, 'cpu_per_sample_s': per_sample}
 
 
 def short_run(tmp):

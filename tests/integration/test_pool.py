@@ -93,7 +93,7 @@ def test_a_run_that_goes_wrong_does_not_poison_the_next(fresh, tmp_path, how):
             run_loop(make(cycles=20.0), str(tmp_path / 'bad.mcap'), pool=pool, on_start=hurt,
                      stall_timeout=3.0)
         assert 'digital_computer' in str(e.value)
-        assert pool.replaced == 1 and not pool.servers       # every process replaced
+        assert pool.replaced == 1 and not pool.servers, pool.why_replaced   # every one anew
         path = str(tmp_path / 'after.mcap')
         assert run_loop(run, path, pool=pool)['outcome'] == 'done'
         assert_same_recording(path, ref)

@@ -32,8 +32,8 @@ from hybrid_common.exits import EXIT_BAD_PARAM, EXIT_DONE, EXIT_FAILED
 from hybrid_common.files import finalize, open_partial, OutputError, partial_path
 from hybrid_common.live import LiveError, LiveServer, parse_address, WAITING
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (declare_node_parameters, declare_run_config, LATCHED_QOS, LoopNode,
-                               pack, run_node, TOPIC_QOS)
+from hybrid_common.ros import (CpuMeter, declare_node_parameters, declare_run_config,
+                               LATCHED_QOS, LoopNode, pack, run_node, TOPIC_QOS)
 from mcap.writer import CompressionType, Writer
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -123,6 +123,7 @@ class HybridRecorderNode(LoopNode):
         self.pub_ack = self.create_publisher(JointState, tp.ACK, LATCHED_QOS)
         self.acked = None
         self.ready = False
+        self.cpu = CpuMeter()           # this process's CPU time from the run's start
         self.final = None
         self.final_digital = None
         self.final_guard = None
@@ -264,6 +265,7 @@ class HybridRecorderNode(LoopNode):
             return                  # the run starts once a viewer watches (or live_wait passed)
         if all(self.subs[t].get_publisher_count() >= n for t, n in need.items()):
             self.ready = True
+            self.cpu.start()
             self.pub_ready.publish(Bool(data=True))
 
     def _flush(self):
@@ -345,7 +347,7 @@ class HybridRecorderNode(LoopNode):
                   file=sys.stderr)
             code = EXIT_FAILED
         report = {'output': where, 'messages': self.counts, 'duplicates': self.duplicates,
-                  'gaps': self.gaps}
+                  'gaps': self.gaps, **self.cpu.report()}
         if self.live is not None:
             self.live.close()
             report['live'] = dict(self.live.report(), line=self.live.summary_line())

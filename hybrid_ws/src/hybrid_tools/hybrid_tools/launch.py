@@ -313,6 +313,10 @@ def _run(run, files, opts):
     if rec:
         summary['messages'] = rec.get('messages')
         summary['duplicates'] = rec.get('duplicates')
+        # the recorder's CPU time over the run (the plant's and the computer's are in their
+        # final reports)
+        summary['recorder_cpu'] = {k: rec[k] for k in ('cpu_s', 'run_wall_s', 'cpu_share')
+                                   if k in rec}
         if rec.get('live'):                     # what the live viewers got and lost
             summary['live'] = rec['live']
     for fh in logs.values():

@@ -115,6 +115,7 @@ class LoopPool:
         #: runs taken, and how many times the processes were replaced after one went wrong
         self.runs = 0
         self.replaced = 0
+        self.why_replaced = []
 
     def server(self, name, module):
         """Return the process that serves node ``name`` (started if none is alive)."""
@@ -159,6 +160,9 @@ class LoopPool:
             and p.server.poll() is None for name, p in procs.items())
         if not normal:
             self.replaced += 1
+            # why (the status each node's part of the run ended with, the processes alive)
+            self.why_replaced.append({name: (p.poll(), p.server.poll() is None)
+                                      for name, p in procs.items()})
             self.stop_servers()
         self.spoiled = False
         if self.on_free is not None:
