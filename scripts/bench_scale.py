@@ -108,8 +108,8 @@ def main():
         print(f'lockstep at the default fine rate ({RunConfig.fine_steps} states per sample): '
               f'{ls["samples_per_s"]:.0f} digital samples/s = {ratio:.2f} x the round trips/s '
               f'(aim >= 0.25)')
-        print('  CPU per sample: ' + ', '.join(f'{k} {v * 1e3:.2f} ms' for k, v in
-                                             sorted(ls['cpu_per_sample_s'].items())))
+        cpu = sorted(ls['cpu_per_sample_s'].items())
+        print('  CPU per sample: ' + ', '.join(f'{k} {v * 1e3:.2f} ms' for k, v in cpu))
         for reuse in (False, True):
             secs, per, failed, lim, fine = sweep(tmp, reuse)
             cost = (secs / len(GRID)) / (per / rt)
