@@ -166,9 +166,11 @@ class AnalogPlant:
         if h > 0:
             maps = self._maps(h)
             e, f0, f1 = maps[:3]
-            u0 = self.input_at()
-            u1 = (self.y_cur - self.y_prev) / self.period if self.foh else 0.0
-            self.x = e @ self.x + f0 * u0 + f1 * u1
+            if self.foh:
+                u1 = (self.y_cur - self.y_prev) / self.period
+                self.x = e @ self.x + f0 * self.input_at() + f1 * u1
+            else:               # a held input: no ramp term (it would add 0)
+                self.x = e @ self.x + f0 * self.y_cur
             if self.exc_e is not None:
                 self.x = self.x + maps[3] * self.excitation_now() + maps[4] * self.g_slope
         self.t = t_new
