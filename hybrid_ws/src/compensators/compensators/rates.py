@@ -85,13 +85,11 @@ def _track(z, z_start):
     off = ~np.eye(s, dtype=bool)
     if r == 2:
         return _track_pair(z, zz, z_start, off)
-    # plain Python on these few roots: per step the closest (root, candidate) pairs first,
-    # ties in (root, candidate) order; a dropped zero root stays far away (1e9)
-    # When every root's nearest candidate (the first of equal ones) is another, those are the
-    # greedy's picks too, ties included: a root's entry for its nearest candidate comes before
-    # its others in that order, and no other root takes that candidate first.  Only when two
-    # roots want the same candidate is the greedy walked (about 3 times faster on the
-    # advisor's three-root loci)
+    # plain Python on these few roots (a dropped zero root stays far away, 1e9).  When every
+    # root's nearest candidate (the first of equal ones) is another, those are the greedy's
+    # picks (_greedy_pick), ties included: a root's entry for its nearest candidate comes
+    # before its others in the greedy's order, and no other root takes that candidate first.
+    # Only when two roots want the same candidate is the greedy walked
     rows = zz.tolist()
     ref = list(z_start[0])
     picks = []

@@ -188,6 +188,8 @@ class LoopNode(Node):
         last = [None]
 
         def check():
+            if not self.context.ok():
+                return              # the run is ending: nothing left to watch
             now = time.monotonic()
             if last[0] is not None and now - last[0] > REMATCH_GAP:
                 self.renew_subscriptions(now - last[0])

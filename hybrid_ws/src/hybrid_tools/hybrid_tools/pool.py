@@ -112,10 +112,15 @@ class LoopPool:
         self.spoiled = False
         #: called (no arguments) once a run is done with the processes (see :meth:`finish_run`)
         self.on_free = None
-        #: runs taken, and how many times the processes were replaced after one went wrong
+        #: runs taken; for each time the processes were replaced after a run went wrong, the
+        #: status each node's part of that run ended with and whether its process was alive
         self.runs = 0
-        self.replaced = 0
         self.why_replaced = []
+
+    @property
+    def replaced(self):
+        """How many times the processes were replaced after a run went wrong."""
+        return len(self.why_replaced)
 
     def server(self, name, module):
         """Return the process that serves node ``name`` (started if none is alive)."""
@@ -159,8 +164,6 @@ class LoopPool:
             p.poll() in NORMAL_END.get(name, _STOPPED)
             and p.server.poll() is None for name, p in procs.items())
         if not normal:
-            self.replaced += 1
-            # why (the status each node's part of the run ended with, the processes alive)
             self.why_replaced.append({name: (p.poll(), p.server.poll() is None)
                                       for name, p in procs.items()})
             self.stop_servers()
