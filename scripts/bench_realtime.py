@@ -29,6 +29,7 @@ from bench_scale import sleep_lateness
 from compensators import LoopConfig, RunConfig
 from hybrid_common import topics as tp
 from hybrid_tools.analysis import final_reports, guard_final, timing
+from hybrid_tools.capacity import check_capacity
 from hybrid_tools.launch import run_loop
 from hybrid_tools.recording import read_recording
 import numpy as np
@@ -51,6 +52,16 @@ def whole_tau(period, rtt_p99, floor_p99):
     return max(1, math.ceil(need / period - 1e-9)), need
 
 
+def wall_config(t_wall, seconds, release, guard='', every=1, spc=20, tau_over_t=1.0):
+    """Return the benchmark's wall run at ``t_wall`` s per sample (the same delay per cycle)."""
+    spc = spc * tau_over_t          # the same delay per cycle as tau = T at spc: stable
+    ma = -(2 * math.pi / (spc * t_wall)) ** 2          # time scale 1
+    loop = LoopConfig(mq=-math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=tau_over_t,
+                      compensator='delay')
+    return RunConfig(loop=loop, clock='wall', cycles=seconds / (spc * t_wall),
+                     fine_steps=FINE_STEPS, release=release, guard=guard, guard_every=every)
+
+
 def loop_run(tmp, t_wall, seconds, release, guard='', every=1, spc=20, tau_over_t=1.0,
              tag='', **launch):
     """
@@ -58,12 +69,7 @@ def loop_run(tmp, t_wall, seconds, release, guard='', every=1, spc=20, tau_over_
 
     ``launch`` are :class:`~hybrid_tools.launch.LaunchOptions` fields.
     """
-    spc = spc * tau_over_t          # the same delay per cycle as tau = T at spc: stable
-    ma = -(2 * math.pi / (spc * t_wall)) ** 2          # time scale 1
-    loop = LoopConfig(mq=-math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=tau_over_t,
-                      compensator='delay')
-    run = RunConfig(loop=loop, clock='wall', cycles=seconds / (spc * t_wall),
-                    fine_steps=FINE_STEPS, release=release, guard=guard, guard_every=every)
+    run = wall_config(t_wall, seconds, release, guard, every, spc, tau_over_t)
     path = os.path.join(tmp, f'w{t_wall * 1e6:.0f}{release}{guard}{tag}.mcap')
     s = run_loop(run, path, verify=False, force=True, **launch)
     rec = read_recording(path)
@@ -77,7 +83,8 @@ def loop_run(tmp, t_wall, seconds, release, guard='', every=1, spc=20, tau_over_
            'states': rec.counts.get(tp.STATE, 0), 'expected': run.n_states,
            'lost': tm['lost'], 'recorded': sum(rec.counts.values()),
            'cpu_plant': (plant or {}).get('cpu_share', math.nan),
-           'cpu_computer': (comp or {}).get('cpu_share', math.nan)}
+           'cpu_computer': (comp or {}).get('cpu_share', math.nan),
+           'cpu_recorder': (s.get('recorder_cpu') or {}).get('cpu_share', math.nan)}
     if guard:
         g = guard_final(rec)
         out['guard'] = (g['compute_p50'] / t_wall, g['compute_p99'] / t_wall, g['reports'],
@@ -99,7 +106,7 @@ def main():
             f'{">T":>3} {"delay p50/p99/max":>18} {"excess":>6} {"missed":>6} {"stale":>5} '
             f'{"late":>6} {"states":>13} {"lost":>4} {"cpu p/c":>9}')
     print(head + '\n' + '-' * len(head))
-    notes = []
+    notes, caps, measured = [], [], {}
     with tempfile.TemporaryDirectory() as tmp:
         for ms in args.periods:
             t_wall = ms / 1000.0
@@ -111,12 +118,19 @@ def main():
                 print(f'{ms:7.4g} {rtt["p50"] * 1e3:6.3f}/{rtt["p99"] * 1e3:6.3f}  not held: a '
                       f'round trip per T is beyond this machine (p99 {rtt["p99"] / t_wall:.0f} '
                       f'T, {rtt["lost"]} of {rtt["sent"]} never back); no run')
+                cap = check_capacity(wall_config(t_wall, args.seconds, 'latched'), 'warn')
+                if cap is not None:
+                    print(f'        hybrid run would say: {cap.line()}')
                 continue
             if tau > 1:
                 notes.append(f'T = {ms:g} ms: tau = {tau} T, because round trip p99 '
                              f'{rtt["p99"] * 1e3:.3f} ms + floor p99 {f0["p99"] * 1e3:.3f} ms + '
                              f'a fine step {t_wall / FINE_STEPS * 1e3:.3f} ms = '
                              f'{need * 1e3:.3f} ms > T')
+            cap = check_capacity(wall_config(t_wall, args.seconds, 'latched',
+                                             tau_over_t=float(tau)), 'warn')
+            if cap is not None:
+                caps.append((ms, tau, cap))
             for k in range(args.repeats):
                 for release in ('computer', 'latched'):
                     f = floor(t_wall)
@@ -124,6 +138,8 @@ def main():
                                  tag=str(k))
                     excess = r['p99'] - tau - f['p99'] / t_wall
                     late = r['late'] if r['late'] is not None else -1
+                    measured.setdefault(ms, []).append(
+                        (r['cpu_plant'], r['cpu_computer'], r['cpu_recorder']))
                     print(f'{ms:7.4g} {rtt["p50"] * 1e3:6.3f}/{rtt["p99"] * 1e3:6.3f} {tau:4d} '
                           f'{release:9} {f["p99"] / t_wall:6.3f}/{f["max"] / t_wall:6.3f} '
                           f'{f["over_T"]:3d} {r["p50"]:5.2f}/{r["p99"]:5.2f}/{r["max"]:6.2f} '
@@ -141,6 +157,16 @@ def main():
                       f'lost {g["lost"]}')
     for n in notes:
         print(n)
+    if caps:
+        print('\ncapacity estimate before the runs (hybrid_tools.capacity, as `hybrid run` '
+              "makes it) against the runs' own CPU time (plant / computer / recorder, of a "
+              'core; measured: each run of that period)')
+        for ms, tau, cap in caps:
+            sh = cap.shares
+            got = '; '.join(f'{p:.2f} / {c:.2f} / {r:.2f}' for p, c, r in measured.get(ms, []))
+            print(f'T = {ms:g} ms, tau {tau} T: projected {sh["analog_plant"]:.2f} / '
+                  f'{sh["digital_computer"]:.2f} / {sh["hybrid_recorder"]:.2f} '
+                  f'({cap.verdict}; holds up to {cap.holds_hz:.4g} Hz); measured {got}')
     print('\nfloor: a bare SCHED_FIFO thread sleeping to absolute deadlines at T, measured just '
           'before each run (p99 and max lateness in T; >T: wake-ups later than T); rtt: a DDS '
           'round trip between two SCHED_FIFO processes, one message per T; excess: delay p99 '

@@ -433,11 +433,22 @@ def check_out_dir(path, option):
         raise UsageError(f'{option}: {e}') from None
 
 
-def check_recording_out(path, suffix='.mcap', force=False, option='--out'):
-    """Check a recording path: writable, and replacing no recording (unless ``force``)."""
+def check_recording_out(path, suffix='.mcap', force=False, option='--out', make=True):
+    """
+    Check a recording path: writable, and replacing no recording (unless ``force``).
+
+    Makes its folder, unless ``make`` is false (then only what can be said without it).
+    """
     if not path.endswith(suffix):
         raise UsageError(f'{option} must name a {suffix} file, got {path!r}')
     d = os.path.dirname(os.path.abspath(path))
+    if not make:
+        if os.path.lexists(path) or os.path.isdir(d):
+            try:
+                check_output(path, force)
+            except OutputError as e:
+                raise UsageError(f'{option}: {e}') from None
+        return
     if not os.path.isdir(d):
         try:
             os.makedirs(d, exist_ok=True)

@@ -3,6 +3,7 @@
 import json
 import math
 import os
+import sys
 
 from compensators import ConfigError
 from hybrid_common.files import check_output, OutputError, write_text
@@ -15,6 +16,8 @@ from ..args import (add_campaign_options, add_grid_options, add_loop_options, ad
                     run_config_from_args, scheduler_address, stall_timeout)
 from ..campaign import (CampaignInterrupted, failure_summary, interpolated_limit, point_path,
                         run_points, run_sweep, sweep_runs, sweep_table)
+from ..capacity import (CapacityError, check_capacity, MODES as CAPACITY_MODES, PROBE_BELOW,
+                        probed)
 from ..ensemble import (BENCHMARK_PERTURBATIONS, ensemble_path, ensemble_points, ensemble_runs,
                         ensemble_stats, ensemble_table, EnsembleError, parse_perturbations)
 from ..errors import ToolError, UsageError
@@ -78,6 +81,8 @@ def cmd_run(args):
             raise UsageError(f'--live-wait must be 0..{MAX_WAIT:g} s (the nodes wait 60 s for '
                              f'each other at start), got {live_wait!r}')
         live = format_address(host, port)
+    check_recording_out(args.out, force=args.force, make=False)
+    cap = capacity(args, [run])                       # measured: after every cheap refusal
     check_recording_out(args.out, force=args.force)   # makes its folder: after every refusal
     if live:
         print(f'live view: ws://{live} (open it in Foxglove or Lichtblick; the layout is '
@@ -92,11 +97,39 @@ def cmd_run(args):
     except OutputError as e:
         raise UsageError(f'--out: {e}') from None
     s.pop('recording', None)
+    if cap:
+        s['capacity'] = cap[0].as_dict()
     if args.json:
         print(json.dumps(s))
     else:
         print_summary(s)
     return 0
+
+
+def capacity(args, runs):
+    """
+    Measure the capacity of each distinct wall period among ``runs`` before any starts.
+
+    Refuses (exit 2) a run the machine cannot hold under ``--capacity check``; prints the
+    estimate of each period measured, and its warning, to stderr.  Returns the estimates.
+    """
+    seen, out = set(), []
+    for run in runs:
+        key = (run.loop.period / run.time_scale, run.loop.tau_over_t, run.fine_steps,
+               run.guard, run.guard_every)
+        try:
+            if key in seen or not probed(run, args.capacity):
+                continue
+            seen.add(key)
+            status('measuring the capacity of this machine (DDS round trip, CPU per message)')
+            cap = check_capacity(run, args.capacity)
+        except CapacityError as e:
+            raise UsageError(str(e)) from None
+        if cap is not None:
+            head = 'warning: ' if cap.verdict != 'holds' else ''
+            print(f'hybrid: {head}{cap.line()}', file=sys.stderr, flush=True)
+            out.append(cap)
+    return out
 
 
 def cmd_sweep(args):
@@ -108,9 +141,10 @@ def cmd_sweep(args):
     args.samples_per_cycle, args.period = grid[0], None
     base = run_config_from_args(args)
     try:
-        sweep_runs(base, grid)                     # every point checked before any starts
+        runs = sweep_runs(base, grid)              # every point checked before any starts
     except ConfigError as e:
         raise UsageError(str(e)) from None
+    capacity(args, runs)
     out, runs_dir = campaign_out(args, SWEEP_FILES)
     try:
         for n in grid:
@@ -185,6 +219,7 @@ def cmd_ensemble(args):
         runs, keys = ensemble_runs(base, points, comps)
     except ConfigError as e:
         raise UsageError(str(e)) from None
+    capacity(args, runs)
     out, runs_dir = campaign_out(args, ENSEMBLE_FILES)
     paths = [ensemble_path(runs_dir, c, k) for c, k in keys]
     try:
@@ -276,12 +311,14 @@ def register(sub):
     p.add_argument('--live-viewers', type=int, default=None, metavar='N',
                    help=f'with --live: viewers served at once (default {MAX_VIEWERS}, '
                         f'{VIEWERS_RANGE[0]}..{VIEWERS_RANGE[1]}); one more is refused')
+    _capacity_option(p)
     p.set_defaults(func=cmd_run)
     p = sub.add_parser('sweep', help='distributed runs over a grid of samples per cycle')
     add_grid_options(p)
     add_run_options(p)
     p.add_argument('--out', default='out/sweep', help='output directory (default out/sweep)')
     add_campaign_options(p, 'points')
+    _capacity_option(p)
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser('ensemble', help='every compensator on a Latin hypercube of perturbed '
                        'plants: the RTHS criteria J1-J9, their mean, spread and worst')
@@ -298,6 +335,7 @@ def register(sub):
     p.add_argument('--out', default='out/ensemble', help='output directory (default '
                    'out/ensemble)')
     add_campaign_options(p, 'runs')
+    _capacity_option(p)
     p.set_defaults(func=cmd_ensemble)
     p = sub.add_parser('params', help="write a run's parameters file for nodes started on hosts "
                        'of their own (scripts/start-node)')
@@ -307,6 +345,14 @@ def register(sub):
     p.add_argument('--record', required=True,
                    help="the MCAP file the recorder writes (a path on the recorder's host)")
     p.set_defaults(func=cmd_params)
+
+
+def _capacity_option(p):
+    p.add_argument('--capacity', choices=CAPACITY_MODES, default='check',
+                   help=f'a wall run faster than {PROBE_BELOW * 1e3:g} ms per sample: measure '
+                        "this machine's DDS round trip and CPU cost first and refuse a run it "
+                        'cannot hold (check, default), only warn (warn), or measure nothing '
+                        '(off)')
 
 
 def _scheduler(text):

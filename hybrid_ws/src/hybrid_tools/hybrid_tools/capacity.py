@@ -1,0 +1,392 @@
+"""
+What this machine can hold: a wall run's capacity, measured before the run starts (issue 33).
+
+A wall run at a rate the machine cannot carry used to be discovered afterwards, as missed frames
+and states lost from the recording.  Before a fast wall run starts, :func:`check_capacity`
+measures the two things that decide it, on this machine and now (a virtual machine's round trip
+moves by a factor of 25 within an hour, so no figure is carried over):
+
+* the **DDS round trip** at the run's own period: two real-time processes, one message each way
+  per T for :data:`PROBE_SECONDS` (:func:`probe`; its p50, p99 and the messages that never came
+  back), and each process's own CPU time per round trip;
+* the **plant's arithmetic** per fine step: the run's own plant stepped in this process at
+  lengths that vary as a wall clock's do; and with ``--guard``, the **guard's verdict**: its
+  judgement of the run's own loop, fed by the reference simulation.
+
+From them, :func:`estimate` projects each process's share of a core: a message sent or taken
+costs what half a probe round costs one probe process (its CPU time per round, both ends
+averaged: the executor's turn, the middleware's threads and the copy), times the messages the
+process handles per second (:func:`message_rates`), plus the plant's steps.  The run is refused
+(:class:`CapacityError`) when the round trip cannot carry a message per T (any lost, or its
+p99 alone beyond tau), or a real-time process would need more than :data:`REALTIME_SHARE` of a
+core, or the real-time processes more than that share of the cores; it is warned about when
+everything, the recorder included, would take more than :data:`RECORD_SHARE` of the cores (the
+recorder is not real-time: it is what falls behind, and the recording loses messages).
+Either way the line names the figure and the highest rate the same estimate would hold.
+
+Runs slower than :data:`PROBE_BELOW` per sample are not probed: at 5 ms the loop has held with
+every process under a third of a core (``docs/measured.md``); nor are runs across network
+namespaces (the probe measures this host's loopback, not their link).
+
+``python -m hybrid_tools.capacity pong|ping PERIOD SECONDS`` are the probe's two processes.
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+from compensators.guard import GuardSettings, StabilityGuard
+from compensators.sim import AnalogPlant, simulate
+from hybrid_common.dds import PROFILE_ENV, write_profile
+
+from .processes import DomainLock, ros_env
+
+__all__ = ['Capacity', 'CapacityError', 'check_capacity', 'estimate', 'message_rates',
+           'MODES', 'PROBE_BELOW', 'probe', 'probed', 'RECORD_SHARE', 'REALTIME_SHARE',
+           'step_cost', 'verdict_cost']
+
+#: wall seconds per sample below which a wall run is probed before it starts
+PROBE_BELOW = 0.005
+#: seconds of paced round trips in the probe
+PROBE_SECONDS = 1.0
+#: the share of a core (and of the cores) a real-time process may be projected to need
+REALTIME_SHARE = 0.9
+#: the share of the cores all the run's processes may need before the recording may fall behind
+#: (1024 Hz at two fine steps is projected at about 0.7 here and lost messages in 60 s)
+RECORD_SHARE = 0.6
+#: wall seconds between the plant's state blocks to the recorder (its ``BLOCK_WALL``)
+BLOCK_WALL = 0.01
+#: ``--capacity``: refuse what cannot hold, only warn, or measure nothing
+MODES = ('check', 'warn', 'off')
+#: the probe's topics (not the loop's: the probe shares no domain with a run anyway)
+PING, PONG = '/capacity/ping', '/capacity/pong'
+
+
+class CapacityError(ValueError):
+    """The run asked for cannot be held on this machine (measured), or a bad mode: not run."""
+
+
+class Capacity:
+    """
+    A run's projected load and what decides it (the result of :func:`estimate`).
+
+    Attributes
+    ----------
+    period, tau : float
+        The run's wall seconds per sample and its delay in wall seconds.
+    rtt : dict
+        The probe's round trip at that period: ``p50``, ``p99``, ``max`` (s), ``sent``, ``lost``.
+    shares : dict
+        Each process's projected share of a core (``analog_plant``, ``digital_computer``,
+        ``stability_guard`` when guarded, ``hybrid_recorder``).
+    cores : int
+        The cores this process may run on.
+    refuse, warn : list of str
+        Why the run cannot hold, and what it may lose (empty: neither).
+    holds_hz : float
+        The highest sample rate (Hz) at which the same CPU projection neither refuses nor
+        warns (the round trip was measured at this run's rate only).
+
+    """
+
+    def __init__(self, run, rtt, message_end, step, cores, verdict_cost=0.0):  # noqa: D107
+        self.run, self.rtt, self.message_end, self.step, self.cores = (
+            run, rtt, message_end, step, cores)
+        self.verdict_cost = verdict_cost
+        self.period = run.loop.period / run.time_scale
+        self.tau = self.period * run.loop.tau_over_t
+        self.shares = self.shares_at(self.period)
+        self.refuse, self.warn = self._cpu(self.shares)
+        if rtt['lost']:
+            self.refuse.insert(0, f'{rtt["lost"]} of {rtt["sent"]} probe messages at one per '
+                                  'T never came back: the middleware alone cannot carry the rate')
+        elif rtt['p99'] > self.tau:
+            self.refuse.insert(0, f'the DDS round trip alone, p99 {rtt["p99"] * 1e3:.3g} ms, '
+                                  f'is beyond tau {self.tau * 1e3:.3g} ms')
+        if self.refuse:
+            self.warn = []
+        self.holds_hz = self._highest_rate()
+
+    def shares_at(self, period):
+        """Return each process's projected share of a core at ``period`` wall s per sample."""
+        msgs = message_rates(self.run, period)
+        per_sample = {k: v * self.message_end for k, v in msgs.items()}
+        per_sample['analog_plant'] += self.run.fine_steps * self.step
+        if self.run.guard:
+            per_sample['stability_guard'] += self.verdict_cost / self.run.guard_every
+        return {k: v / period for k, v in per_sample.items()}
+
+    def _cpu(self, shares):
+        refuse, warn = [], []
+        rt = {k: v for k, v in shares.items() if k != 'hybrid_recorder'}
+        worst = max(rt, key=rt.get)
+        if rt[worst] > REALTIME_SHARE:
+            refuse.append(f'{worst} would need {rt[worst]:.2f} of a core '
+                          f'(at most {REALTIME_SHARE:g})')
+        if sum(rt.values()) > REALTIME_SHARE * self.cores:
+            refuse.append(f'the real-time processes would need {sum(rt.values()):.2f} of '
+                          f'{self.cores} cores')
+        total = sum(shares.values())
+        if not refuse and total > RECORD_SHARE * self.cores:
+            warn.append(f'the run would take {total:.2f} of {self.cores} cores: the recorder '
+                        '(not real-time) may fall behind and the recording lose messages')
+        return refuse, warn
+
+    def _highest_rate(self):
+        """Bisect the sample rate at which the CPU projection starts to warn or refuse."""
+        def fits(hz):
+            return self._cpu(self.shares_at(1.0 / hz)) == ([], [])
+        lo, hi = 1.0, 1.0e6
+        if not fits(lo):
+            return 0.0
+        if fits(hi):
+            return hi
+        while hi / lo > 1.0 + 1e-6:
+            mid = math.sqrt(lo * hi)
+            lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+        return lo
+
+    @property
+    def verdict(self):
+        """Return ``'refused'``, ``'warned'`` or ``'holds'``."""
+        return 'refused' if self.refuse else 'warned' if self.warn else 'holds'
+
+    def line(self):
+        """Return the estimate in one line: the figures, the verdict and the rate it holds."""
+        sh = ', '.join(f'{k.split("_")[-1]} {v:.2f}' for k, v in self.shares.items())
+        why = '; '.join(self.refuse or self.warn)
+        head = (f'capacity at T = {self.period * 1e3:.4g} ms wall ({1 / self.period:.5g} Hz, '
+                f'{self.run.fine_steps} fine steps), measured here: DDS round trip p50 '
+                f'{self.rtt["p50"] * 1e3:.3g} / p99 {self.rtt["p99"] * 1e3:.3g} ms, projected '
+                f'CPU {sh} of a core')
+        tail = f'the CPU projection holds up to {self.holds_hz:.4g} Hz'
+        return f'{head}: {self.verdict}' + (f': {why}' if why else '') + f'; {tail}'
+
+    def as_dict(self):
+        """Return the estimate as plain data (for a run's summary)."""
+        return {'period': self.period, 'tau': self.tau, 'rtt': self.rtt, 'shares': self.shares,
+                'cores': self.cores, 'verdict': self.verdict, 'refuse': self.refuse,
+                'warn': self.warn, 'holds_hz': self.holds_hz, 'message_end_s': self.message_end,
+                'step_s': self.step, 'verdict_s': self.verdict_cost}
+
+
+def message_rates(run, period=None):
+    """
+    Return the messages each process sends and takes per sample in a wall run of ``run``.
+
+    ``period`` is the wall seconds per sample (default the run's).  The plant sends a state per
+    fine step, an applied instant per output and a block of states to the recorder every
+    :data:`BLOCK_WALL` of wall time, and takes the output; the computer takes every state and
+    sends the output (and an excitation where excited); the guard takes the states and the
+    output and sends a verdict per judged sample; the recorder takes what is recorded:
+    outputs, applied instants, blocks, excitations, verdicts.
+    """
+    fs = run.fine_steps
+    period = run.loop.period / run.time_scale if period is None else period
+    blocks = min(fs, period / BLOCK_WALL)
+    excited = 1 if run.loop.excitation is not None else 0
+    judged = 1.0 / run.guard_every if run.guard else 0.0
+    rates = {'analog_plant': fs + 1 + blocks + 1,
+             'digital_computer': fs + 1 + excited}
+    if run.guard:
+        rates['stability_guard'] = fs + 1 + judged
+    rates['hybrid_recorder'] = 2 + blocks + excited + judged
+    return rates
+
+
+def step_cost(run, n=400):
+    """Return the run's own plant's CPU seconds per fine step at wall-like varying lengths."""
+    plant = AnalogPlant(run.loop)
+    h = run.loop.period / run.fine_steps
+    t0 = time.process_time()
+    for k in range(n):
+        plant.advance_to(plant.t + h * (1.0 + 1e-3 * ((k * 7919) % 13 - 6) / 6))
+    return (time.process_time() - t0) / n
+
+
+def verdict_cost(run, n=40):
+    """
+    Return the guard's CPU seconds per verdict on the run's own loop (0 for an unguarded run).
+
+    The wall guard's settings, fed by the reference simulation; the mean over the verdicts
+    after its windows fill (the first ones find too little to identify and cost less).
+    """
+    if not run.guard:
+        return 0.0
+    settings = GuardSettings.for_clock('wall')
+    guard = StabilityGuard(run.loop, settings, nominal_timing=True,
+                           compensators=run.compensators)
+    cost = []
+
+    def judge(j, t, x, m, law, advance):
+        c0 = time.process_time()
+        guard.add_state(j, t, x, m, law)
+        cost.append(time.process_time() - c0)
+        return None
+
+    simulate(run.loop, n, overload=run.overload, compensators=run.compensators,
+             on_sample=judge)
+    tail = cost[len(cost) // 2:] or [0.0]
+    return sum(tail) / len(tail)
+
+
+def estimate(run, rtt, ping_cpu, pong_cpu, step, cores, verdict=0.0):
+    """
+    Project a wall run's load from the probe's figures (pure: no process, no clock).
+
+    ``rtt`` is the probe's round trip (``p50``, ``p99``, ``max`` s, ``sent``, ``lost``);
+    ``ping_cpu`` and ``pong_cpu`` its two processes' CPU seconds per round (a message sent and
+    one taken each: half a round, both ends averaged, is one message in one process); ``step``
+    the plant's CPU seconds per fine step; ``verdict`` the guard's per verdict.  Returns a
+    :class:`Capacity`.
+    """
+    return Capacity(run, rtt, (ping_cpu + pong_cpu) / 4.0, step, cores, verdict)
+
+
+def probe(period, seconds=PROBE_SECONDS, timeout=60.0):
+    """
+    Measure the DDS round trip at one message per ``period`` between two real-time processes.
+
+    Returns ``(rtt, ping_cpu, pong_cpu)``: the round trip (``p50``, ``p99``, ``max`` s,
+    ``sent``, ``lost``) and each process's CPU seconds per round while the messages flowed.
+    """
+    cmd = [sys.executable, '-m', 'hybrid_tools.capacity']
+    with DomainLock() as lock, tempfile.TemporaryDirectory() as tmp:
+        env = ros_env(lock.domain)
+        env[PROFILE_ENV] = write_profile(tmp)
+        args = [repr(period), repr(seconds)]
+        pong = subprocess.Popen(cmd + ['pong'] + args, env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.DEVNULL, text=True)
+        try:
+            ping = subprocess.run(cmd + ['ping'] + args, env=env, capture_output=True,
+                                  text=True, timeout=timeout)
+            pong_out = pong.communicate(timeout=timeout)[0]
+        finally:
+            if pong.poll() is None:
+                pong.kill()
+                pong.wait()
+    try:
+        got = json.loads(ping.stdout.strip().splitlines()[-1])
+        back = json.loads(pong_out.strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        raise RuntimeError(f'the capacity probe failed (exit {ping.returncode}): '
+                           f'{ping.stderr.strip()[-300:]}') from None
+    rounds = max(1, got['rounds'])
+    return got['rtt'], got['cpu_s'] / rounds, back['cpu_s'] / max(1, back['taken'])
+
+
+def probed(run, mode='check'):
+    """Tell whether :func:`check_capacity` measures ``run`` under ``mode`` (refuse a bad one)."""
+    if mode not in MODES:
+        raise CapacityError(f'--capacity must be one of {", ".join(MODES)}, got {mode!r}')
+    return (mode != 'off' and run.clock == 'wall' and run.hosts != 'netns'
+            and run.loop.period / run.time_scale < PROBE_BELOW)
+
+
+def check_capacity(run, mode='check', measure=probe):
+    """
+    Measure and judge a wall run's capacity before it starts; return a :class:`Capacity`.
+
+    Returns None where nothing is measured (a lockstep run, ``mode`` ``'off'``, a run slower
+    than :data:`PROBE_BELOW`, hosts in network namespaces).  Raises :class:`CapacityError`
+    when the estimate refuses and ``mode`` is ``'check'``.
+    """
+    if not probed(run, mode):
+        return None
+    period = run.loop.period / run.time_scale
+    rtt, ping_cpu, pong_cpu = measure(period)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count()
+    cap = estimate(run, rtt, ping_cpu, pong_cpu, step_cost(run), cores or 1,
+                   verdict_cost(run))
+    if cap.refuse and mode == 'check':
+        raise CapacityError(cap.line() + ' (--capacity warn runs it anyway)')
+    return cap
+
+
+# ---- the probe's two processes -------------------------------------------------------------
+
+def _realtime(priority):
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError):
+        pass
+
+
+def _main(role, period, seconds):
+    import threading
+    import numpy as np
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from hybrid_common.ros import LOOP_QOS, make_process_realtime, pack
+    from hybrid_common.topics import STATE_FIELDS
+    rclpy.init()
+    node = rclpy.create_node(f'capacity_{role}')
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    make_process_realtime()
+    n = max(1, int(seconds / period))
+    end = time.monotonic() + seconds + 30.0
+    if role == 'pong':
+        pub = node.create_publisher(JointState, PONG, LOOP_QOS)
+        seen = {'n': 0, 'cpu0': 0.0}
+
+        def answer(m):
+            pub.publish(m)
+            seen['n'] += 1
+            if seen['n'] == 1:
+                seen['cpu0'] = time.process_time()
+        node.create_subscription(JointState, PING, answer, LOOP_QOS)
+        while seen['n'] < n and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        cpu = time.process_time() - seen['cpu0']
+        t = time.monotonic() + 1.0          # the last answers reach the ping
+        while time.monotonic() < t:
+            ex.spin_once(timeout_sec=0.05)
+        print(json.dumps({'taken': max(0, seen['n'] - 1), 'cpu_s': cpu}), flush=True)
+        return 0
+    pub = node.create_publisher(JointState, PING, LOOP_QOS)
+    back = {}
+    node.create_subscription(JointState, PONG,
+                             lambda m: back.setdefault(int(m.position[0]), time.monotonic()),
+                             LOOP_QOS)
+    while (pub.get_subscription_count() < 1 or not node.count_publishers(PONG)) \
+            and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    t = time.monotonic() + 0.5               # discovery settles both ways
+    while time.monotonic() < t:
+        ex.spin_once(timeout_sec=0.05)
+    width = len(STATE_FIELDS)
+    msgs = [pack(STATE_FIELDS, [float(k)] + [0.0] * (width - 1), 0.0) for k in range(n)]
+    sent = [0.0] * n
+
+    def sender():
+        _realtime(20)
+        t0 = time.monotonic() + 0.05
+        for k in range(n):
+            left = t0 + k * period - time.monotonic()
+            if left > 0:
+                time.sleep(left)
+            sent[k] = time.monotonic()
+            pub.publish(msgs[k])
+
+    cpu0 = time.process_time()
+    th = threading.Thread(target=sender, daemon=True)
+    th.start()
+    stop = time.monotonic() + seconds + 1.0
+    while (th.is_alive() or len(back) < n) and time.monotonic() < stop:
+        ex.spin_once(timeout_sec=0.05)
+    cpu = time.process_time() - cpu0
+    rtt = np.array([back[k] - sent[k] for k in range(n) if k in back] or [math.inf])
+    out = {'p50': float(np.percentile(rtt, 50)), 'p99': float(np.percentile(rtt, 99)),
+           'max': float(rtt.max()), 'sent': n, 'lost': n - len(back)}
+    print(json.dumps({'rtt': out, 'rounds': n, 'cpu_s': cpu}), flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(_main(sys.argv[1], float(sys.argv[2]), float(sys.argv[3])))
