@@ -55,11 +55,14 @@ def whole_tau(period, rtt_p99, floor_p99):
 def wall_config(t_wall, seconds, release, guard='', every=1, spc=20, tau_over_t=1.0):
     """Return the benchmark's wall run at ``t_wall`` s per sample (the same delay per cycle)."""
     spc = spc * tau_over_t          # the same delay per cycle as tau = T at spc: stable
-    ma = -(2 * math.pi / (spc * t_wall)) ** 2          # time scale 1
-    loop = LoopConfig(mq=-math.sqrt(-ma), ma=ma, period=t_wall, tau_over_t=tau_over_t,
+    scale = max(1.0, 1e-3 / t_wall)     # problem T at least 1 ms (M_alpha within its range)
+    period = t_wall * scale
+    ma = -(2 * math.pi / (spc * period)) ** 2
+    loop = LoopConfig(mq=-math.sqrt(-ma), ma=ma, period=period, tau_over_t=tau_over_t,
                       compensator='delay')
     return RunConfig(loop=loop, clock='wall', cycles=seconds / (spc * t_wall),
-                     fine_steps=FINE_STEPS, release=release, guard=guard, guard_every=every)
+                     time_scale=scale, fine_steps=FINE_STEPS, release=release, guard=guard,
+                     guard_every=every)
 
 
 def loop_run(tmp, t_wall, seconds, release, guard='', every=1, spc=20, tau_over_t=1.0,
@@ -76,8 +79,9 @@ def loop_run(tmp, t_wall, seconds, release, guard='', every=1, spc=20, tau_over_
     tm = timing(rec)
     plant, comp = final_reports(rec)
     d = tm['delay'] or {}
-    out = {'outcome': s['outcome'], 'p50': d.get('p50', math.nan) / t_wall,
-           'p99': d.get('p99', math.nan) / t_wall, 'max': d.get('max', math.nan) / t_wall,
+    T = run.loop.period                  # realised delays are in problem time
+    out = {'outcome': s['outcome'], 'p50': d.get('p50', math.nan) / T,
+           'p99': d.get('p99', math.nan) / T, 'max': d.get('max', math.nan) / T,
            'missed': tm.get('missed', 0), 'stale': tm.get('stale', 0),
            'late': (plant or {}).get('late_outputs'), 'outputs': rec.counts.get(tp.OUTPUT, 0),
            'states': rec.counts.get(tp.STATE, 0), 'expected': run.n_states,

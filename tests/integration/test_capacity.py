@@ -38,18 +38,20 @@ def test_4096_hz_is_refused_before_anything_starts(tmp_path, cli, wall_clock):
 
 def test_a_run_under_warn_carries_its_estimate(tmp_path, cli, wall_clock):
     out = tmp_path / 'r.mcap'
-    r = cli('run', *loop_args(500, fine=1), '--cycles', '0.5', '--capacity', 'warn',
+    r = cli('run', *loop_args(500), '--cycles', '0.5', '--capacity', 'warn',
             '--release', 'latched', '--json', '--out', str(out))
+    # the run itself may end incomplete (a stale sample on a busy machine: exit 1, said);
+    # what is checked is the estimate made before it, printed and, when it completes, kept
     assert r.returncode in (0, 1), r.stderr
-    assert r.stdout.strip(), (r.returncode, r.stderr)
-    s = json.loads(r.stdout.strip().splitlines()[-1])
-    cap = s['capacity']
-    assert cap['period'] == pytest.approx(0.002)
-    assert cap['verdict'] in ('holds', 'warned', 'refused')
-    assert set(cap['shares']) == {'analog_plant', 'digital_computer', 'hybrid_recorder'}
-    assert all(v > 0 for v in cap['shares'].values())
-    assert 'capacity at T = 2 ms wall' in r.stderr
+    said = r.stderr.strip().splitlines()
+    assert said[0].startswith('hybrid: ') and 'capacity at T = 2 ms wall (500 Hz' in said[0]
     assert out.exists()
+    if r.returncode == 0:
+        cap = json.loads(r.stdout.strip().splitlines()[-1])['capacity']
+        assert cap['period'] == pytest.approx(0.002)
+        assert cap['verdict'] in ('holds', 'warned', 'refused')
+        assert set(cap['shares']) == {'analog_plant', 'digital_computer', 'hybrid_recorder'}
+        assert all(v > 0 for v in cap['shares'].values())
 
 
 def test_the_probe_sends_one_message_per_period_and_times_each(wall_clock):

@@ -12,8 +12,8 @@ processes over DDS) and the refusal through ``hybrid run`` are in
 import math
 
 from compensators import LoopConfig, RunConfig
-from hybrid_tools.capacity import (CapacityError, check_capacity, estimate, message_rates,
-                                   PROBE_BELOW, REALTIME_SHARE, RECORD_SHARE)
+from hybrid_tools.capacity import (CapacityError, check_capacity, estimate, PROBE_BELOW,
+                                   REALTIME_SHARE, RECORD_SHARE, rounds_per_sample)
 import pytest
 
 GOOD = {'p50': 2e-4, 'p99': 4e-4, 'max': 6e-4, 'sent': 1000, 'lost': 0}
@@ -30,17 +30,22 @@ def wall_run(hz, fine=2, tau=1.0, **kw):
                      **kw)
 
 
-def test_shares_are_the_messages_times_half_a_round_plus_the_steps():
+def test_shares_are_the_rounds_per_sample_times_a_round_plus_the_arithmetic():
     run = wall_run(1024)
-    cap = estimate(run, GOOD, CPU, CPU, STEP, cores=2)
-    m = message_rates(run)
-    # the plant: 2 states, 1 applied, 1 output taken, a block per 10 ms (0.098 per sample)
-    assert m['analog_plant'] == pytest.approx(2 + 1 + 1 + (1 / 1024) / 0.01)
-    assert m['digital_computer'] == 3
-    assert cap.shares['analog_plant'] == pytest.approx(1024 * (m['analog_plant'] * CPU / 2
+    cap = estimate(run, GOOD, CPU, 2 * CPU, STEP, cores=2)
+    c = 1.5 * CPU                               # the mean of the two processes' round
+    k = rounds_per_sample(run)
+    assert k['analog_plant'] == pytest.approx(0.8 + 0.15 * 2 + 0.4)    # the computer release
+    assert cap.shares['analog_plant'] == pytest.approx(1024 * (k['analog_plant'] * c
                                                                + 2 * STEP))
-    assert cap.shares['digital_computer'] == pytest.approx(1024 * 3 * CPU / 2)
+    assert cap.shares['digital_computer'] == pytest.approx(1024 * 0.45 * c)
+    assert cap.shares['hybrid_recorder'] == pytest.approx(1024 * 0.9 * c)
     assert 'stability_guard' not in cap.shares
+    latched = estimate(wall_run(1024, release='latched'), GOOD, CPU, 2 * CPU, STEP, cores=2)
+    assert latched.shares['analog_plant'] == pytest.approx(1024 * (1.1 * c + 2 * STEP))
+    guarded = estimate(wall_run(1024, guard='warn', guard_every=4), GOOD, CPU, 2 * CPU, STEP,
+                       cores=2, verdict=1e-3)
+    assert guarded.shares['stability_guard'] == pytest.approx(1024 * (0.45 * c + 1e-3 / 4))
 
 
 def test_a_rate_far_beyond_the_cores_is_refused_and_names_what_would_hold():
@@ -103,7 +108,10 @@ def test_check_measures_only_fast_wall_runs_and_refuses_with_exit_2():
         check_capacity(wall_run(4096), measure=measure)
     cap = check_capacity(wall_run(4096), 'warn', measure=measure)
     assert cap.verdict == 'refused'
-    assert calls == [pytest.approx(1 / 4096)] * 2
+    # each refusal probed twice: at the rate asked, then at the rate the first said holds
+    assert calls[0::2] == [pytest.approx(1 / 4096)] * 2
+    assert calls[3] == pytest.approx(1 / cap.holds_probed_at)
+    assert f'probed again at {cap.holds_probed_at:.4g} Hz)' in cap.line()
     # time-scaled: the wall period decides, not the problem period
     scaled = RunConfig(loop=wall_run(100).loop, clock='wall', cycles=2.0, fine_steps=2,
                        time_scale=100.0 / 4096)
@@ -113,3 +121,46 @@ def test_check_measures_only_fast_wall_runs_and_refuses_with_exit_2():
     assert check_capacity(fast, 'warn', measure=measure).period == pytest.approx(1 / 4096)
     with pytest.raises(CapacityError, match='--capacity must be'):
         check_capacity(wall_run(4096), 'maybe', measure=measure)
+
+
+# ---- through the command line (the probe stood in for: no process starts) -----------------
+
+def _loop_args(hz):
+    wn = 2 * math.pi / (200 * 0.01)
+    return ['--mq', f'{-wn:.12g}', '--ma', f'{-wn * wn:.12g}', '-T', '0.01', '-c', 'delay',
+            '--clock', 'wall', '--time-scale', f'{hz / 100:g}', '--fine-steps', '2']
+
+
+@pytest.mark.parametrize('command,extra', [
+    ('run', ['--out', 'new/r.mcap']),
+    ('sweep', ['--out', 'new/sw']),
+])
+def test_a_refusal_is_one_line_exit_2_and_makes_nothing(hybrid_main, monkeypatch, tmp_path,
+                                                        command, extra):
+    import hybrid_tools.capacity as capacity
+    monkeypatch.setattr(capacity, 'probe', lambda period: (dict(GOOD, lost=7), CPU, CPU))
+    monkeypatch.chdir(tmp_path)
+    args = _loop_args(4096)
+    if command == 'sweep':            # a grid: the point at 4096 Hz is refused before any runs
+        args = [a if a != '-T' else '-N' for a in args]
+        args[args.index('-N') + 1] = '10,20'
+    r = hybrid_main(command, *args, '--cycles', '1', *extra)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count('\n') == 1 and r.stderr.startswith('hybrid: error: capacity at T')
+    assert '7 of 1000 probe messages' in r.stderr and '--capacity warn' in r.stderr
+    assert not (tmp_path / 'new').exists()
+
+
+def test_a_probe_that_cannot_run_is_one_line_exit_1(hybrid_main, monkeypatch, tmp_path):
+    import hybrid_tools.capacity as capacity
+
+    def broken(period):
+        raise capacity.ProbeError('the capacity probe failed (exit 1): no DDS here')
+    monkeypatch.setattr(capacity, 'probe', broken)
+    monkeypatch.chdir(tmp_path)
+    r = hybrid_main('run', *_loop_args(4096), '--cycles', '1', '--out', 'r.mcap')
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.strip().splitlines()[-1] == (
+        'hybrid: error: the capacity probe failed (exit 1): no DDS here (--capacity off starts '
+        'the run without it)')
+    assert not (tmp_path / 'r.mcap').exists()

@@ -13,15 +13,20 @@ moves by a factor of 25 within an hour, so no figure is carried over):
   lengths that vary as a wall clock's do; and with ``--guard``, the **guard's verdict**: its
   judgement of the run's own loop, fed by the reference simulation.
 
-From them, :func:`estimate` projects each process's share of a core: a message sent or taken
-costs what half a probe round costs one probe process (its CPU time per round, both ends
-averaged: the executor's turn, the middleware's threads and the copy), times the messages the
-process handles per second (:func:`message_rates`), plus the plant's steps.  The run is refused
-(:class:`CapacityError`) when the round trip cannot carry a message per T (any lost, or its
-p99 alone beyond tau), or a real-time process would need more than :data:`REALTIME_SHARE` of a
-core, or the real-time processes more than that share of the cores; it is warned about when
-everything, the recorder included, would take more than :data:`RECORD_SHARE` of the cores (the
-recorder is not real-time: it is what falls behind, and the recording loses messages).
+From them, :func:`estimate` projects each process's share of a core: its CPU time per sample
+is a multiple of the probe's CPU time per round trip (:func:`rounds_per_sample`: the executor's
+turn, the middleware's threads and the copies are what both pay), plus the plant's steps and
+the guard's verdicts.  The multiples are measured, not derived: whole wall runs' own CPU time
+against the probe in the same sitting (2026-12-22, 2 and 1/1024 ms, 1, 2 and 4 fine steps,
+both releases: plant 0.83-1.23 rounds per sample latched, 1.5 with the ``computer`` release,
+computer 0.38-0.52, recorder 0.74-0.88; ``scripts/bench_realtime`` prints the projection
+beside each run's measured share, so a drift of the calibration shows), and taken at the
+upper edge of what was measured.  The run is refused (:class:`CapacityError`) when the round
+trip cannot carry a message per T (any lost, or its p99 alone beyond tau), or a real-time
+process would need more than :data:`REALTIME_SHARE` of a core, or the real-time processes more
+than that share of the cores; it is warned about when everything, the recorder included,
+would take more than :data:`RECORD_SHARE` of the cores (the recorder is not real-time: it is
+what falls behind, and the recording loses messages).
 Either way the line names the figure and the highest rate the same estimate would hold.
 
 Runs slower than :data:`PROBE_BELOW` per sample are not probed: at 5 ms the loop has held with
@@ -45,8 +50,8 @@ from hybrid_common.dds import PROFILE_ENV, write_profile
 
 from .processes import DomainLock, ros_env
 
-__all__ = ['Capacity', 'CapacityError', 'check_capacity', 'estimate', 'message_rates',
-           'MODES', 'PROBE_BELOW', 'probe', 'probed', 'RECORD_SHARE', 'REALTIME_SHARE',
+__all__ = ['Capacity', 'CapacityError', 'check_capacity', 'estimate', 'MODES', 'PROBE_BELOW',
+           'probe', 'probed', 'ProbeError', 'RECORD_SHARE', 'REALTIME_SHARE', 'rounds_per_sample',
            'step_cost', 'verdict_cost']
 
 #: wall seconds per sample below which a wall run is probed before it starts
@@ -58,8 +63,6 @@ REALTIME_SHARE = 0.9
 #: the share of the cores all the run's processes may need before the recording may fall behind
 #: (1024 Hz at two fine steps is projected at about 0.7 here and lost messages in 60 s)
 RECORD_SHARE = 0.6
-#: wall seconds between the plant's state blocks to the recorder (its ``BLOCK_WALL``)
-BLOCK_WALL = 0.01
 #: ``--capacity``: refuse what cannot hold, only warn, or measure nothing
 MODES = ('check', 'warn', 'off')
 #: the probe's topics (not the loop's: the probe shares no domain with a run anyway)
@@ -68,6 +71,10 @@ PING, PONG = '/capacity/ping', '/capacity/pong'
 
 class CapacityError(ValueError):
     """The run asked for cannot be held on this machine (measured), or a bad mode: not run."""
+
+
+class ProbeError(RuntimeError):
+    """The probe's processes did not give their figures (the machine, not the input)."""
 
 
 class Capacity:
@@ -93,9 +100,9 @@ class Capacity:
 
     """
 
-    def __init__(self, run, rtt, message_end, step, cores, verdict_cost=0.0):  # noqa: D107
-        self.run, self.rtt, self.message_end, self.step, self.cores = (
-            run, rtt, message_end, step, cores)
+    def __init__(self, run, rtt, round_cost, step, cores, verdict_cost=0.0):  # noqa: D107
+        self.run, self.rtt, self.round_cost, self.step, self.cores = (
+            run, rtt, round_cost, step, cores)
         self.verdict_cost = verdict_cost
         self.period = run.loop.period / run.time_scale
         self.tau = self.period * run.loop.tau_over_t
@@ -110,11 +117,12 @@ class Capacity:
         if self.refuse:
             self.warn = []
         self.holds_hz = self._highest_rate()
+        #: the rate a second probe measured the round at, for :attr:`holds_hz` (None: this one)
+        self.holds_probed_at = None
 
     def shares_at(self, period):
         """Return each process's projected share of a core at ``period`` wall s per sample."""
-        msgs = message_rates(self.run, period)
-        per_sample = {k: v * self.message_end for k, v in msgs.items()}
+        per_sample = {k: v * self.round_cost for k, v in rounds_per_sample(self.run).items()}
         per_sample['analog_plant'] += self.run.fine_steps * self.step
         if self.run.guard:
             per_sample['stability_guard'] += self.verdict_cost / self.run.guard_every
@@ -164,38 +172,37 @@ class Capacity:
                 f'{self.rtt["p50"] * 1e3:.3g} / p99 {self.rtt["p99"] * 1e3:.3g} ms, projected '
                 f'CPU {sh} of a core')
         tail = f'the CPU projection holds up to {self.holds_hz:.4g} Hz'
+        if self.holds_probed_at:
+            tail += f' (its round cost probed again at {self.holds_probed_at:.4g} Hz)'
         return f'{head}: {self.verdict}' + (f': {why}' if why else '') + f'; {tail}'
 
     def as_dict(self):
         """Return the estimate as plain data (for a run's summary)."""
         return {'period': self.period, 'tau': self.tau, 'rtt': self.rtt, 'shares': self.shares,
                 'cores': self.cores, 'verdict': self.verdict, 'refuse': self.refuse,
-                'warn': self.warn, 'holds_hz': self.holds_hz, 'message_end_s': self.message_end,
+                'warn': self.warn, 'holds_hz': self.holds_hz,
+                'holds_probed_at': self.holds_probed_at,
+                'round_s': self.round_cost,
                 'step_s': self.step, 'verdict_s': self.verdict_cost}
 
 
-def message_rates(run, period=None):
+def rounds_per_sample(run):
     """
-    Return the messages each process sends and takes per sample in a wall run of ``run``.
+    Return each process's CPU time per sample of a wall run, in probe round trips.
 
-    ``period`` is the wall seconds per sample (default the run's).  The plant sends a state per
-    fine step, an applied instant per output and a block of states to the recorder every
-    :data:`BLOCK_WALL` of wall time, and takes the output; the computer takes every state and
-    sends the output (and an excitation where excited); the guard takes the states and the
-    output and sends a verdict per judged sample; the recorder takes what is recorded:
-    outputs, applied instants, blocks, excitations, verdicts.
+    Measured (see the module's text) and taken at the upper edge: the plant 0.8 + 0.15 per
+    fine step (+ 0.4 with the ``computer`` release, whose outputs arrive between its steps),
+    the computer 0.35 + 0.05 per fine step, the guard as the computer (its verdicts are timed
+    apart), the recorder 0.9.  Their arithmetic, the plant's steps and the guard's verdicts,
+    is timed on the run's own loop and added by :class:`Capacity`.
     """
     fs = run.fine_steps
-    period = run.loop.period / run.time_scale if period is None else period
-    blocks = min(fs, period / BLOCK_WALL)
-    excited = 1 if run.loop.excitation is not None else 0
-    judged = 1.0 / run.guard_every if run.guard else 0.0
-    rates = {'analog_plant': fs + 1 + blocks + 1,
-             'digital_computer': fs + 1 + excited}
+    rounds = {'analog_plant': 0.8 + 0.15 * fs + (0.4 if run.release == 'computer' else 0.0),
+              'digital_computer': 0.35 + 0.05 * fs}
     if run.guard:
-        rates['stability_guard'] = fs + 1 + judged
-    rates['hybrid_recorder'] = 2 + blocks + excited + judged
-    return rates
+        rounds['stability_guard'] = 0.35 + 0.05 * fs
+    rounds['hybrid_recorder'] = 0.9
+    return rounds
 
 
 def step_cost(run, n=400):
@@ -240,11 +247,11 @@ def estimate(run, rtt, ping_cpu, pong_cpu, step, cores, verdict=0.0):
 
     ``rtt`` is the probe's round trip (``p50``, ``p99``, ``max`` s, ``sent``, ``lost``);
     ``ping_cpu`` and ``pong_cpu`` its two processes' CPU seconds per round (a message sent and
-    one taken each: half a round, both ends averaged, is one message in one process); ``step``
-    the plant's CPU seconds per fine step; ``verdict`` the guard's per verdict.  Returns a
+    one taken each; their mean is the unit of :func:`rounds_per_sample`); ``step`` the plant's
+    CPU seconds per fine step; ``verdict`` the guard's per verdict.  Returns a
     :class:`Capacity`.
     """
-    return Capacity(run, rtt, (ping_cpu + pong_cpu) / 4.0, step, cores, verdict)
+    return Capacity(run, rtt, (ping_cpu + pong_cpu) / 2.0, step, cores, verdict)
 
 
 def probe(period, seconds=PROBE_SECONDS, timeout=60.0):
@@ -255,6 +262,13 @@ def probe(period, seconds=PROBE_SECONDS, timeout=60.0):
     ``sent``, ``lost``) and each process's CPU seconds per round while the messages flowed.
     """
     cmd = [sys.executable, '-m', 'hybrid_tools.capacity']
+    try:
+        return _probe(cmd, period, seconds, timeout)
+    except (OSError, subprocess.SubprocessError) as e:
+        raise ProbeError(f'the capacity probe could not run: {e}') from None
+
+
+def _probe(cmd, period, seconds, timeout):
     with DomainLock() as lock, tempfile.TemporaryDirectory() as tmp:
         env = ros_env(lock.domain)
         env[PROFILE_ENV] = write_profile(tmp)
@@ -273,8 +287,8 @@ def probe(period, seconds=PROBE_SECONDS, timeout=60.0):
         got = json.loads(ping.stdout.strip().splitlines()[-1])
         back = json.loads(pong_out.strip().splitlines()[-1])
     except (IndexError, ValueError):
-        raise RuntimeError(f'the capacity probe failed (exit {ping.returncode}): '
-                           f'{ping.stderr.strip()[-300:]}') from None
+        last = (ping.stderr.strip().splitlines() or ['no output'])[-1][-200:]
+        raise ProbeError(f'the capacity probe failed (exit {ping.returncode}): {last}') from None
     rounds = max(1, got['rounds'])
     return got['rtt'], got['cpu_s'] / rounds, back['cpu_s'] / max(1, back['taken'])
 
@@ -287,21 +301,28 @@ def probed(run, mode='check'):
             and run.loop.period / run.time_scale < PROBE_BELOW)
 
 
-def check_capacity(run, mode='check', measure=probe):
+def check_capacity(run, mode='check', measure=None):
     """
     Measure and judge a wall run's capacity before it starts; return a :class:`Capacity`.
 
     Returns None where nothing is measured (a lockstep run, ``mode`` ``'off'``, a run slower
     than :data:`PROBE_BELOW`, hosts in network namespaces).  Raises :class:`CapacityError`
-    when the estimate refuses and ``mode`` is ``'check'``.
+    when the estimate refuses and ``mode`` is ``'check'``.  ``measure`` stands in for
+    :func:`probe` (a function of the wall period).
     """
     if not probed(run, mode):
         return None
     period = run.loop.period / run.time_scale
+    measure = measure or probe
     rtt, ping_cpu, pong_cpu = measure(period)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count()
-    cap = estimate(run, rtt, ping_cpu, pong_cpu, step_cost(run), cores or 1,
-                   verdict_cost(run))
+    step, verdict = step_cost(run), verdict_cost(run)
+    cap = estimate(run, rtt, ping_cpu, pong_cpu, step, cores or 1, verdict)
+    if cap.verdict != 'holds' and 1.0 <= cap.holds_hz < 1.0 / period:
+        # a round costs more at a lower rate (fewer messages share a wake-up): the rate that
+        # holds is projected again from a probe at that rate, so the figure is its own
+        again = estimate(run, *measure(1.0 / cap.holds_hz), step, cores or 1, verdict)
+        cap.holds_hz, cap.holds_probed_at = min(cap.holds_hz, again.holds_hz), cap.holds_hz
     if cap.refuse and mode == 'check':
         raise CapacityError(cap.line() + ' (--capacity warn runs it anyway)')
     return cap

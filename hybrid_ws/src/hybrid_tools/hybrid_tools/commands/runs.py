@@ -17,7 +17,7 @@ from ..args import (add_campaign_options, add_grid_options, add_loop_options, ad
 from ..campaign import (CampaignInterrupted, failure_summary, interpolated_limit, point_path,
                         run_points, run_sweep, sweep_runs, sweep_table)
 from ..capacity import (CapacityError, check_capacity, MODES as CAPACITY_MODES, PROBE_BELOW,
-                        probed)
+                        probed, ProbeError)
 from ..ensemble import (BENCHMARK_PERTURBATIONS, ensemble_path, ensemble_points, ensemble_runs,
                         ensemble_stats, ensemble_table, EnsembleError, parse_perturbations)
 from ..errors import ToolError, UsageError
@@ -125,6 +125,8 @@ def capacity(args, runs):
             cap = check_capacity(run, args.capacity)
         except CapacityError as e:
             raise UsageError(str(e)) from None
+        except ProbeError as e:
+            raise ToolError(f'{e} (--capacity off starts the run without it)') from None
         if cap is not None:
             head = 'warning: ' if cap.verdict != 'holds' else ''
             print(f'hybrid: {head}{cap.line()}', file=sys.stderr, flush=True)
