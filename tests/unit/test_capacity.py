@@ -13,7 +13,7 @@ import math
 
 from compensators import LoopConfig, RunConfig
 from hybrid_tools.capacity import (CapacityError, check_capacity, estimate, PROBE_BELOW,
-                                   REALTIME_SHARE, RECORD_SHARE, rounds_per_sample)
+                                   REALTIME_SHARE, RECORD_SHARE, rounds_per_sample, SPREAD)
 import pytest
 
 GOOD = {'p50': 2e-4, 'p99': 4e-4, 'max': 6e-4, 'sent': 1000, 'lost': 0}
@@ -35,17 +35,17 @@ def test_shares_are_the_rounds_per_sample_times_a_round_plus_the_arithmetic():
     cap = estimate(run, GOOD, CPU, 2 * CPU, STEP, cores=2)
     c = 1.5 * CPU                               # the mean of the two processes' round
     k = rounds_per_sample(run)
-    assert k['analog_plant'] == pytest.approx(0.8 + 0.15 * 2 + 0.4)    # the computer release
+    assert k['analog_plant'] == pytest.approx(0.8 + 0.1 * 2 + 0.35)    # the computer release
     assert cap.shares['analog_plant'] == pytest.approx(1024 * (k['analog_plant'] * c
                                                                + 2 * STEP))
-    assert cap.shares['digital_computer'] == pytest.approx(1024 * 0.45 * c)
-    assert cap.shares['hybrid_recorder'] == pytest.approx(1024 * 0.9 * c)
+    assert cap.shares['digital_computer'] == pytest.approx(1024 * 0.5 * c)
+    assert cap.shares['hybrid_recorder'] == pytest.approx(1024 * 0.75 * c)
     assert 'stability_guard' not in cap.shares
     latched = estimate(wall_run(1024, release='latched'), GOOD, CPU, 2 * CPU, STEP, cores=2)
-    assert latched.shares['analog_plant'] == pytest.approx(1024 * (1.1 * c + 2 * STEP))
+    assert latched.shares['analog_plant'] == pytest.approx(1024 * (1.0 * c + 2 * STEP))
     guarded = estimate(wall_run(1024, guard='warn', guard_every=4), GOOD, CPU, 2 * CPU, STEP,
                        cores=2, verdict=1e-3)
-    assert guarded.shares['stability_guard'] == pytest.approx(1024 * (0.45 * c + 1e-3 / 4))
+    assert guarded.shares['stability_guard'] == pytest.approx(1024 * (0.5 * c + 1e-3 / 4))
 
 
 def test_a_rate_far_beyond_the_cores_is_refused_and_names_what_would_hold():
@@ -77,9 +77,54 @@ def test_the_recorder_falling_behind_warns_and_does_not_refuse():
         if cap.verdict != 'holds':
             break
     assert cap.verdict == 'warned', cap.line()
-    assert sum(cap.shares.values()) > RECORD_SHARE * 2
+    assert sum(cap.shares.values()) * (1 + SPREAD) > RECORD_SHARE * 2
+    assert 'other work' not in cap.warn[-1]
     rt = [v for k, v in cap.shares.items() if k != 'hybrid_recorder']
-    assert max(rt) <= REALTIME_SHARE and 'recorder' in cap.warn[0]
+    assert max(rt) * (1 + SPREAD) <= REALTIME_SHARE and 'recorder' in cap.warn[-1]
+
+
+def test_a_process_within_its_core_but_not_with_the_spread_is_warned_not_refused():
+    # provenance: 1024 Hz latched, tau 3 T was projected at 0.94 of a core for the plant with
+    # the upper-edge calibration and refused, and held (delay 3.00 T, 2 missed frames)
+    for hz in range(100, 8000, 10):
+        cap = estimate(wall_run(hz, release='latched'), GOOD, 2 * CPU, 2 * CPU, STEP, cores=4)
+        if cap.verdict != 'holds':
+            break
+    assert cap.verdict == 'warned', cap.line()
+    plant = cap.shares['analog_plant']
+    assert plant <= REALTIME_SHARE < plant * (1 + SPREAD)
+    assert f'analog_plant may need up to {plant * (1 + SPREAD):.2f} of a core' in cap.warn[0]
+    over = estimate(wall_run(hz * REALTIME_SHARE / plant * 1.01, release='latched'), GOOD,
+                    2 * CPU, 2 * CPU, STEP, cores=4)
+    assert over.verdict == 'refused' and 'analog_plant would need' in over.refuse[0]
+
+
+def test_other_work_on_the_machine_lowers_what_holds_and_is_named():
+    idle = estimate(wall_run(500), GOOD, CPU, CPU, STEP, cores=2)
+    busy = estimate(wall_run(500), dict(GOOD, others=0.8), CPU, CPU, STEP, cores=2)
+    assert busy.shares == idle.shares
+    assert busy.holds_hz < idle.holds_hz
+    total = sum(busy.shares.values()) * (1 + SPREAD)
+    assert (busy.verdict == 'warned') == (total + 0.8 > RECORD_SHARE * 2)
+    if busy.warn:
+        assert 'beside 0.80 busy with other work' in busy.warn[-1]
+    unknown = estimate(wall_run(500), dict(GOOD, others=None), CPU, CPU, STEP, cores=2)
+    assert unknown.holds_hz == idle.holds_hz
+
+
+def test_the_machines_busy_time_is_the_kernels_exact_count(tmp_path, monkeypatch):
+    # provenance: /proc/stat's sampled ticks charged a 500 Hz probe 1.2 cores it did not use
+    # (one probe in three, 2026-12-22); the cgroup's usage counts run time exactly
+    from hybrid_tools import capacity
+    v1, v2 = tmp_path / 'cpuacct.usage', tmp_path / 'cpu.stat'
+    v1.write_text('2500000000\n')
+    v2.write_text('usage_usec 7000000\nuser_usec 5000000\n')
+    monkeypatch.setattr(capacity, '_CPU_USAGE', ((str(v1), 1e-9), (str(v2), 1e-6)))
+    assert capacity._busy_s() == pytest.approx(2.5)
+    v1.write_text('damaged')
+    assert capacity._busy_s() == pytest.approx(7.0)
+    monkeypatch.setattr(capacity, '_CPU_USAGE', ((str(tmp_path / 'none'), 1e-9),))
+    assert capacity._busy_s() is None
 
 
 @pytest.mark.parametrize('rtt,why', [
@@ -111,7 +156,7 @@ def test_check_measures_only_fast_wall_runs_and_refuses_with_exit_2():
     # each refusal probed twice: at the rate asked, then at the rate the first said holds
     assert calls[0::2] == [pytest.approx(1 / 4096)] * 2
     assert calls[3] == pytest.approx(1 / cap.holds_probed_at)
-    assert f'probed again at {cap.holds_probed_at:.4g} Hz)' in cap.line()
+    assert f'(from a round cost probed at {cap.holds_probed_at:.4g} Hz)' in cap.line()
     # time-scaled: the wall period decides, not the problem period
     scaled = RunConfig(loop=wall_run(100).loop, clock='wall', cycles=2.0, fine_steps=2,
                        time_scale=100.0 / 4096)

@@ -17,17 +17,24 @@ From them, :func:`estimate` projects each process's share of a core: its CPU tim
 is a multiple of the probe's CPU time per round trip (:func:`rounds_per_sample`: the executor's
 turn, the middleware's threads and the copies are what both pay), plus the plant's steps and
 the guard's verdicts.  The multiples are measured, not derived: whole wall runs' own CPU time
-against the probe in the same sitting (2026-12-22, 2 and 1/1024 ms, 1, 2 and 4 fine steps,
-both releases: plant 0.83-1.23 rounds per sample latched, 1.5 with the ``computer`` release,
-computer 0.38-0.52, recorder 0.74-0.88; ``scripts/bench_realtime`` prints the projection
-beside each run's measured share, so a drift of the calibration shows), and taken at the
-upper edge of what was measured.  The run is refused (:class:`CapacityError`) when the round
-trip cannot carry a message per T (any lost, or its p99 alone beyond tau), or a real-time
-process would need more than :data:`REALTIME_SHARE` of a core, or the real-time processes more
-than that share of the cores; it is warned about when everything, the recorder included,
-would take more than :data:`RECORD_SHARE` of the cores (the recorder is not real-time: it is
-what falls behind, and the recording loses messages).
-Either way the line names the figure and the highest rate the same estimate would hold.
+against the probe in the same sitting (2026-12-22, 2, 1.13 and 1/1024 ms, 1, 2 and 4 fine
+steps, both releases, idle and beside other work: plant 0.81-1.3 rounds per sample latched,
+1.27-1.5 with the ``computer`` release, computer 0.38-0.66, recorder 0.5-0.98;
+``scripts/bench_realtime`` prints the projection beside each run's measured share, so a
+drift of the calibration shows), taken in the middle of what was measured; runs came up to
+:data:`SPREAD` above it.
+
+The run is refused (:class:`CapacityError`) when the round trip cannot carry a message per T
+(any lost, or its p99 alone beyond tau), or a real-time process would need more than
+:data:`REALTIME_SHARE` of a core, or the real-time processes more than that share of the
+cores, on the projection; it is warned about when the projection :data:`SPREAD` up would: a
+real-time process beyond that share, or everything, the recorder included, with the other
+processes' load measured during the probe, more than :data:`RECORD_SHARE` of the cores (beyond
+it the loop sampled stale states and missed frames, and the recorder, not real-time, fell
+behind).  The estimate is of the CPU and the round trip: a run it says holds can still end
+``incomplete`` on a machine whose load changes after the probe, which the run reports.  Either
+way the line names the figures and the highest rate the CPU projection alone would hold (the
+round trip is measured at the run's rate only).
 
 Runs slower than :data:`PROBE_BELOW` per sample are not probed: at 5 ms the loop has held with
 every process under a third of a core (``docs/measured.md``); nor are runs across network
@@ -52,7 +59,7 @@ from .processes import DomainLock, ros_env
 
 __all__ = ['Capacity', 'CapacityError', 'check_capacity', 'estimate', 'MODES', 'PROBE_BELOW',
            'probe', 'probed', 'ProbeError', 'RECORD_SHARE', 'REALTIME_SHARE', 'rounds_per_sample',
-           'step_cost', 'verdict_cost']
+           'SPREAD', 'step_cost', 'verdict_cost']
 
 #: wall seconds per sample below which a wall run is probed before it starts
 PROBE_BELOW = 0.005
@@ -63,6 +70,10 @@ REALTIME_SHARE = 0.9
 #: the share of the cores all the run's processes may need before the recording may fall behind
 #: (1024 Hz at two fine steps is projected at about 0.7 here and lost messages in 60 s)
 RECORD_SHARE = 0.6
+#: how far a run's CPU time came above its projection, from one probe to the next (measured:
+#: the rounds per sample of whole runs against the probe in the same sitting spread by +-25 %,
+#: 2026-12-22): a run is refused on its projection, warned about on the projection this much up
+SPREAD = 0.3
 #: ``--capacity``: refuse what cannot hold, only warn, or measure nothing
 MODES = ('check', 'warn', 'off')
 #: the probe's topics (not the loop's: the probe shares no domain with a run anyway)
@@ -138,10 +149,19 @@ class Capacity:
         if sum(rt.values()) > REALTIME_SHARE * self.cores:
             refuse.append(f'the real-time processes would need {sum(rt.values()):.2f} of '
                           f'{self.cores} cores')
-        total = sum(shares.values())
-        if not refuse and total > RECORD_SHARE * self.cores:
-            warn.append(f'the run would take {total:.2f} of {self.cores} cores: the recorder '
-                        '(not real-time) may fall behind and the recording lose messages')
+        if refuse:
+            return refuse, warn
+        up = 1.0 + SPREAD
+        if rt[worst] * up > REALTIME_SHARE:
+            warn.append(f'{worst} may need up to {rt[worst] * up:.2f} of a core (the '
+                        f'projection +{SPREAD:.0%}, as runs came above it): it may fall '
+                        'behind its period')
+        total, others = sum(shares.values()) * up, self.rtt.get('others') or 0.0
+        if total + others > RECORD_SHARE * self.cores:
+            load = f' beside {others:.2f} busy with other work' if others >= 0.05 else ''
+            warn.append(f'the run may take up to {total:.2f} of {self.cores} cores{load}: '
+                        'the loop may sample stale states and miss frames, and the recorder '
+                        '(not real-time) fall behind and lose messages')
         return refuse, warn
 
     def _highest_rate(self):
@@ -168,12 +188,13 @@ class Capacity:
         sh = ', '.join(f'{k.split("_")[-1]} {v:.2f}' for k, v in self.shares.items())
         why = '; '.join(self.refuse or self.warn)
         head = (f'capacity at T = {self.period * 1e3:.4g} ms wall ({1 / self.period:.5g} Hz, '
-                f'{self.run.fine_steps} fine steps), measured here: DDS round trip p50 '
+                f'tau {self.run.loop.tau_over_t:g} T, {self.run.fine_steps} fine steps, '
+                f'{self.run.release} release), measured here: DDS round trip p50 '
                 f'{self.rtt["p50"] * 1e3:.3g} / p99 {self.rtt["p99"] * 1e3:.3g} ms, projected '
                 f'CPU {sh} of a core')
-        tail = f'the CPU projection holds up to {self.holds_hz:.4g} Hz'
+        tail = f'the CPU projection alone holds up to {self.holds_hz:.4g} Hz'
         if self.holds_probed_at:
-            tail += f' (its round cost probed again at {self.holds_probed_at:.4g} Hz)'
+            tail += f' (from a round cost probed at {self.holds_probed_at:.4g} Hz)'
         return f'{head}: {self.verdict}' + (f': {why}' if why else '') + f'; {tail}'
 
     def as_dict(self):
@@ -190,18 +211,19 @@ def rounds_per_sample(run):
     """
     Return each process's CPU time per sample of a wall run, in probe round trips.
 
-    Measured (see the module's text) and taken at the upper edge: the plant 0.8 + 0.15 per
-    fine step (+ 0.4 with the ``computer`` release, whose outputs arrive between its steps),
-    the computer 0.35 + 0.05 per fine step, the guard as the computer (its verdicts are timed
-    apart), the recorder 0.9.  Their arithmetic, the plant's steps and the guard's verdicts,
-    is timed on the run's own loop and added by :class:`Capacity`.
+    Measured (see the module's text), the middle of what was measured: the plant 0.8 + 0.1
+    per fine step (+ 0.35 with the ``computer`` release, whose outputs arrive between its
+    steps), the computer 0.4 + 0.05 per fine step, the guard as the computer (its verdicts are
+    timed apart), the recorder 0.75; runs came up to :data:`SPREAD` above it.  Their
+    arithmetic, the plant's steps and the guard's verdicts, is timed on the run's own loop and
+    added by :class:`Capacity`.
     """
     fs = run.fine_steps
-    rounds = {'analog_plant': 0.8 + 0.15 * fs + (0.4 if run.release == 'computer' else 0.0),
-              'digital_computer': 0.35 + 0.05 * fs}
+    rounds = {'analog_plant': 0.8 + 0.1 * fs + (0.35 if run.release == 'computer' else 0.0),
+              'digital_computer': 0.4 + 0.05 * fs}
     if run.guard:
-        rounds['stability_guard'] = 0.35 + 0.05 * fs
-    rounds['hybrid_recorder'] = 0.9
+        rounds['stability_guard'] = 0.4 + 0.05 * fs
+    rounds['hybrid_recorder'] = 0.75
     return rounds
 
 
@@ -259,7 +281,9 @@ def probe(period, seconds=PROBE_SECONDS, timeout=60.0):
     Measure the DDS round trip at one message per ``period`` between two real-time processes.
 
     Returns ``(rtt, ping_cpu, pong_cpu)``: the round trip (``p50``, ``p99``, ``max`` s,
-    ``sent``, ``lost``) and each process's CPU seconds per round while the messages flowed.
+    ``sent``, ``lost``, and ``others``: the cores the machine's other processes kept busy
+    meanwhile, None where the kernel does not say) and each process's CPU seconds per round
+    while the messages flowed.
     """
     cmd = [sys.executable, '-m', 'hybrid_tools.capacity']
     try:
@@ -290,7 +314,12 @@ def _probe(cmd, period, seconds, timeout):
         last = (ping.stderr.strip().splitlines() or ['no output'])[-1][-200:]
         raise ProbeError(f'the capacity probe failed (exit {ping.returncode}): {last}') from None
     rounds = max(1, got['rounds'])
-    return got['rtt'], got['cpu_s'] / rounds, back['cpu_s'] / max(1, back['taken'])
+    rtt = dict(got['rtt'])
+    # the other processes' load over the probe: the machine's busy time less the probe's own
+    window, busy = max(got.get('window_s', 0.0), 1e-3), got.get('busy_s')
+    rtt['others'] = (None if busy is None
+                     else max(0.0, busy - got['cpu_s'] - back['cpu_s']) / window)
+    return rtt, got['cpu_s'] / rounds, back['cpu_s'] / max(1, back['taken'])
 
 
 def probed(run, mode='check'):
@@ -329,6 +358,34 @@ def check_capacity(run, mode='check', measure=None):
 
 
 # ---- the probe's two processes -------------------------------------------------------------
+
+#: where the kernel keeps every task's CPU time exactly, exited ones included (cgroup v1, v2)
+_CPU_USAGE = (('/sys/fs/cgroup/cpuacct/cpuacct.usage', 1e-9),
+              ('/sys/fs/cgroup/cpu.stat', 1e-6))
+
+
+def _busy_s():
+    """
+    Return the CPU seconds every task on this machine has run so far (None: not known).
+
+    The root cgroup's usage counts run time exactly.  ``/proc/stat`` is not used: its ticks are
+    sampled, and a loop waking on a period locked to the tick is charged whole ticks or none
+    (measured here: 1.2 cores of load that was not there, one probe in three).
+    """
+    for path, unit in _CPU_USAGE:
+        try:
+            with open(path) as f:
+                text = f.read()
+        except OSError:
+            continue
+        try:
+            if path.endswith('cpu.stat'):
+                return int(dict(line.split() for line in text.splitlines())['usage_usec']) * unit
+            return int(text.strip()) * unit
+        except (KeyError, ValueError):
+            continue
+    return None
+
 
 def _realtime(priority):
     try:
@@ -395,17 +452,20 @@ def _main(role, period, seconds):
             sent[k] = time.monotonic()
             pub.publish(msgs[k])
 
-    cpu0 = time.process_time()
+    cpu0, busy0, t0 = time.process_time(), _busy_s(), time.monotonic()
     th = threading.Thread(target=sender, daemon=True)
     th.start()
     stop = time.monotonic() + seconds + 1.0
     while (th.is_alive() or len(back) < n) and time.monotonic() < stop:
         ex.spin_once(timeout_sec=0.05)
     cpu = time.process_time() - cpu0
+    busy1, window = _busy_s(), time.monotonic() - t0
+    busy = None if busy0 is None or busy1 is None else busy1 - busy0
     rtt = np.array([back[k] - sent[k] for k in range(n) if k in back] or [math.inf])
     out = {'p50': float(np.percentile(rtt, 50)), 'p99': float(np.percentile(rtt, 99)),
            'max': float(rtt.max()), 'sent': n, 'lost': n - len(back)}
-    print(json.dumps({'rtt': out, 'rounds': n, 'cpu_s': cpu}), flush=True)
+    print(json.dumps({'rtt': out, 'rounds': n, 'cpu_s': cpu, 'busy_s': busy,
+                      'window_s': window}), flush=True)
     return 0
 
 
