@@ -85,24 +85,38 @@ def _track(z, z_start):
     off = ~np.eye(s, dtype=bool)
     if r == 2:
         return _track_pair(z, zz, z_start, off)
-    # plain Python on these few roots (a dropped zero root stays far away, 1e9).  When every
-    # root's nearest candidate (the first of equal ones) is another, those are the greedy's
-    # picks (_greedy_pick), ties included: a root's entry for its nearest candidate comes
-    # before its others in the greedy's order, and no other root takes that candidate first.
-    # Only when two roots want the same candidate is the greedy walked
+    # a dropped zero root stays far away (1e9).  When every root's nearest candidate (the first
+    # of equal ones) is another, those are the greedy's picks (_greedy_pick), ties included: a
+    # root's entry for its nearest candidate comes before its others in the greedy's order, and
+    # no other root takes that candidate first.  Only when two roots want the same candidate is
+    # the greedy walked.  From the second step on, a root's nearest candidate depends only on
+    # which candidate it took the step before, so each step's nearest-of-every-candidate is
+    # tabulated in a few array operations (blocks sized to _TRACK_VALUES) and the walk is a
+    # chain of look-ups: the same distances and the same first minimum as step by step
     rows = zz.tolist()
     ref = list(z_start[0])
     picks = []
-    for i in range(p):
-        row = rows[i]
-        pick = []
-        for ra in ref if s else ():
-            d = [abs(x - ra) for x in row]
-            pick.append(d.index(min(d)))
+    if p and s:
+        d = [[abs(x - ra) for x in rows[0]] for ra in ref]
+        pick = [v.index(min(v)) for v in d]
         if s < r or len(set(pick)) < r:
-            pick = _greedy_pick(row, ref, r, s)
+            pick = _greedy_pick(rows[0], ref, r, s)
         picks.append(pick)
-        ref = [row[b] for b in pick]
+    block = max(1, _TRACK_VALUES // (s * s)) if s else 1
+    for lo in range(1, p, block):
+        hi = min(p, lo + block)
+        # near[i, b] = the first k minimising |zz[i, k] - zz[i - 1, b]|
+        near = np.argmin(np.abs(zz[lo:hi, :, None] - zz[lo - 1:hi - 1, None, :]),
+                         axis=1).tolist()
+        for i in range(lo, hi):
+            prev = picks[-1]
+            nb = near[i - lo]
+            pick = [nb[b] for b in prev]
+            if s < r or len(set(pick)) < r:
+                pick = _greedy_pick(rows[i], [rows[i - 1][b] for b in prev], r, s)
+            picks.append(pick)
+    if not s:
+        picks = [[0] * r for _ in range(p)]
     idx[:] = picks
     return idx
 
