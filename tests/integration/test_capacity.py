@@ -13,6 +13,10 @@ lost, CPU per round positive); how close the projection comes to a run's own CPU
 
 import json
 import math
+import signal
+import subprocess
+import sys
+import time
 
 from hybrid_tools.capacity import probe
 import pytest
@@ -61,3 +65,74 @@ def test_the_probe_sends_one_message_per_period_and_times_each(wall_clock):
     if rtt['lost'] < rtt['sent']:
         assert 0 < rtt['p50'] <= rtt['p99'] <= rtt['max'] < 5.0
     assert ping_cpu > 0 and pong_cpu > 0
+
+
+def _session_pids(sid, pattern=None):
+    cmd = ['pgrep', '-s', str(sid)] + (['-f', pattern] if pattern else [])
+    return [int(v) for v in subprocess.run(cmd, capture_output=True, text=True).stdout.split()]
+
+
+def _start_probed_run(out):
+    return subprocess.Popen([sys.executable, '-m', 'hybrid_tools', 'run', *loop_args(4096),
+                             '--cycles', '2', '--out', str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _wait_for(sid, pattern, timeout=60.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        pids = _session_pids(sid, pattern)
+        if pids:
+            return pids[0]
+        time.sleep(0.05)
+    raise AssertionError(f'no {pattern!r} process in {timeout:g} s')
+
+
+def _nothing_left(sid, timeout=10.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and _session_pids(sid):
+        time.sleep(0.1)
+    return _session_pids(sid)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_during_the_probe_ends_it_and_leaves_nothing(tmp_path, wall_clock, sig):
+    # provenance: SIGTERM here ended the command silently (exit 143) and left the probe's
+    # two processes running, and its temporary folder behind
+    out = tmp_path / 'r.mcap'
+    p = _start_probed_run(out)
+    try:
+        _wait_for(p.pid, 'hybrid_tools.capacity ping')
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, err
+    assert err.strip().splitlines()[-1] == 'hybrid: interrupted', err
+    assert _nothing_left(p.pid) == []
+    assert not out.exists()
+
+
+@pytest.mark.parametrize('role', ['ping', 'pong'])
+def test_a_probe_process_that_dies_is_named_at_once(tmp_path, wall_clock, role):
+    # provenance: a killed probe process hung the command ~32 s, then said "exit 0" and the
+    # last line of a numpy warning
+    out = tmp_path / 'r.mcap'
+    p = _start_probed_run(out)
+    try:
+        pid = _wait_for(p.pid, f'hybrid_tools.capacity {role}')
+        killed = time.monotonic()
+        subprocess.run(['kill', '-KILL', str(pid)])
+        _, err = p.communicate(timeout=60)
+        took = time.monotonic() - killed
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 1, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(f"hybrid: error: the capacity probe's {role} process was killed "
+                           'by SIGKILL'), err
+    assert 'Traceback' not in err and took < 10.0, (took, err)
+    assert _nothing_left(p.pid) == []
+    assert not out.exists()

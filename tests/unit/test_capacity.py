@@ -77,26 +77,34 @@ def test_the_recorder_falling_behind_warns_and_does_not_refuse():
         if cap.verdict != 'holds':
             break
     assert cap.verdict == 'warned', cap.line()
-    assert sum(cap.shares.values()) * (1 + SPREAD) > RECORD_SHARE * 2
+    assert sum(cap.shares.values()) * SPREAD[1] > RECORD_SHARE * 2
     assert 'other work' not in cap.warn[-1]
     rt = [v for k, v in cap.shares.items() if k != 'hybrid_recorder']
-    assert max(rt) * (1 + SPREAD) <= REALTIME_SHARE and 'recorder' in cap.warn[-1]
+    assert max(rt) * SPREAD[1] <= REALTIME_SHARE and 'recorder' in cap.warn[-1]
 
 
-def test_a_process_within_its_core_but_not_with_the_spread_is_warned_not_refused():
+def test_only_a_run_beyond_the_limit_at_the_spreads_low_end_is_refused():
     # provenance: 1024 Hz latched, tau 3 T was projected at 0.94 of a core for the plant with
-    # the upper-edge calibration and refused, and held (delay 3.00 T, 2 missed frames)
+    # an upper-edge calibration and refused, and held (delay 3.00 T, 2 missed frames); the
+    # same guarded command was refused once and warned three times as the probe moved
+    low, high = SPREAD
     for hz in range(100, 8000, 10):
         cap = estimate(wall_run(hz, release='latched'), GOOD, 2 * CPU, 2 * CPU, STEP, cores=4)
         if cap.verdict != 'holds':
             break
     assert cap.verdict == 'warned', cap.line()
     plant = cap.shares['analog_plant']
-    assert plant <= REALTIME_SHARE < plant * (1 + SPREAD)
-    assert f'analog_plant may need up to {plant * (1 + SPREAD):.2f} of a core' in cap.warn[0]
-    over = estimate(wall_run(hz * REALTIME_SHARE / plant * 1.01, release='latched'), GOOD,
-                    2 * CPU, 2 * CPU, STEP, cores=4)
-    assert over.verdict == 'refused' and 'analog_plant would need' in over.refuse[0]
+    assert plant * high > REALTIME_SHARE >= plant * high * 0.99
+    assert f'analog_plant may need up to {plant * high:.2f} of a core' in cap.warn[0]
+    edges = ((REALTIME_SHARE / low * 0.99, 'warned'), (REALTIME_SHARE / low * 1.01, 'refused'))
+    for k, want in edges:
+        # the plant projected at k of a core (its share is linear in the rate)
+        near = estimate(wall_run(hz * k / plant, release='latched'), GOOD, 2 * CPU, 2 * CPU,
+                        STEP, cores=4)
+        assert near.shares['analog_plant'] == pytest.approx(k, rel=1e-9)
+        assert near.verdict == want, near.line()
+    assert 'analog_plant would need' in near.refuse[0] and 'times their projection' in \
+        near.refuse[0]
 
 
 def test_other_work_on_the_machine_lowers_what_holds_and_is_named():
@@ -104,7 +112,7 @@ def test_other_work_on_the_machine_lowers_what_holds_and_is_named():
     busy = estimate(wall_run(500), dict(GOOD, others=0.8), CPU, CPU, STEP, cores=2)
     assert busy.shares == idle.shares
     assert busy.holds_hz < idle.holds_hz
-    total = sum(busy.shares.values()) * (1 + SPREAD)
+    total = sum(busy.shares.values()) * SPREAD[1]
     assert (busy.verdict == 'warned') == (total + 0.8 > RECORD_SHARE * 2)
     if busy.warn:
         assert 'beside 0.80 busy with other work' in busy.warn[-1]
@@ -191,8 +199,11 @@ def test_a_refusal_is_one_line_exit_2_and_makes_nothing(hybrid_main, monkeypatch
         args[args.index('-N') + 1] = '10,20'
     r = hybrid_main(command, *args, '--cycles', '1', *extra)
     assert r.returncode == 2, r.stderr
-    assert r.stderr.count('\n') == 1 and r.stderr.startswith('hybrid: error: capacity at T')
+    named = '-N 10: ' if command == 'sweep' else ''        # a sweep's line names its point
+    assert r.stderr.count('\n') == 1, r.stderr
+    assert r.stderr.startswith(f'hybrid: error: {named}capacity at T'), r.stderr
     assert '7 of 1000 probe messages' in r.stderr and '--capacity warn' in r.stderr
+    assert 'projected CPU' not in r.stderr       # a probe that lost messages projects nothing
     assert not (tmp_path / 'new').exists()
 
 
@@ -209,3 +220,94 @@ def test_a_probe_that_cannot_run_is_one_line_exit_1(hybrid_main, monkeypatch, tm
         'hybrid: error: the capacity probe failed (exit 1): no DDS here (--capacity off starts '
         'the run without it)')
     assert not (tmp_path / 'r.mcap').exists()
+
+
+def test_a_probe_with_nothing_back_is_said_plainly_and_its_json_is_strict():
+    import json
+    lost = dict(GOOD, p50=None, p99=None, max=math.inf, lost=1000)
+    cap = estimate(wall_run(500), lost, CPU, 1e3 * CPU, STEP, cores=2)
+    assert cap.verdict == 'refused' and '1000 of 1000 probe messages' in cap.refuse[0]
+    assert 'p50 - / p99 - ms' in cap.line() and 'holds up to' not in cap.line()
+    text = json.dumps(cap.as_dict(), allow_nan=False)
+    assert '"p99": null' in text and '"max": null' in text
+
+
+def test_the_probe_sends_at_most_max_probe_messages():
+    from hybrid_tools.capacity import _messages, MAX_PROBE_MESSAGES
+    assert _messages(1e-3, 1.0) == 1000
+    assert _messages(1e-8, 1.0) == MAX_PROBE_MESSAGES     # was 1e8 messages, 3 GB, a hang
+    assert _messages(10.0, 1.0) == 1
+
+
+def test_the_line_names_a_guard_and_says_when_no_rate_holds():
+    cap = estimate(wall_run(1024, guard='warn', guard_every=4), dict(GOOD, others=1.9), CPU,
+                   CPU, STEP, cores=2, verdict=1e-4)
+    line = cap.line()
+    assert 'guard warn every 4 sample(s)' in line and '2 fine steps' in line
+    assert cap.holds_hz == 0.0 and 'no rate holds beside the other work measured now' in line
+    one = estimate(wall_run(300, fine=1), dict(GOOD, others=0.6), CPU, CPU, STEP, cores=2)
+    assert '1 fine step,' in one.line()
+    if 1.0 <= one.holds_hz < 1 / PROBE_BELOW:
+        assert 'beside the other work measured now, holds up to' in one.line()
+        assert 'starts unprobed' in one.line()
+
+
+def _counting_probe(monkeypatch):
+    import hybrid_tools.capacity as capacity
+    calls = []
+
+    def measure(period):
+        calls.append(period)
+        return GOOD, CPU, CPU
+    monkeypatch.setattr(capacity, 'probe', measure)
+    return calls
+
+
+@pytest.mark.parametrize('command,setup,extra,said', [
+    ('sweep', 'sw/sweep.md', ['--out', 'sw'], 'sweep.md already exists'),
+    ('sweep', '', ['--out', 'sw', '--jobs', '99'], '--jobs must be 1..16'),
+    ('sweep', 'f', ['--out', 'f/sw'], 'is not a directory'),
+    ('run', 'f', ['--out', 'f/x/r.mcap'], 'is not a directory'),
+    ('run', '', ['--out', 'r.mcap', '--stall-timeout', '-5'], '--stall-timeout must be'),
+])
+def test_every_cheap_refusal_comes_before_the_probe(hybrid_main, monkeypatch, tmp_path, command,
+                                                    setup, extra, said):
+    calls = _counting_probe(monkeypatch)
+    monkeypatch.chdir(tmp_path)
+    if setup:
+        (tmp_path / setup).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / setup).write_text('keep')
+    args = _loop_args(1024)
+    if command == 'sweep':
+        args = [a if a != '-T' else '-N' for a in args]
+        args[args.index('-N') + 1] = '10,20'
+    r = hybrid_main(command, *args, '--cycles', '1', *extra)
+    assert r.returncode == 2 and said in r.stderr, r.stderr
+    assert r.stderr.count('\n') == 1 and calls == []
+    if setup:
+        assert (tmp_path / setup).read_text() == 'keep'
+
+
+def test_a_sweep_probes_each_wall_period_once(monkeypatch):
+    from hybrid_tools import capacity
+    calls = _counting_probe(monkeypatch)
+    measure = capacity.cached_probe()
+    runs = [wall_run(1024), wall_run(1024, guard='warn'), wall_run(2048)]
+    caps = [check_capacity(r, 'warn', measure=measure) for r in runs]
+    assert all(c is not None for c in caps)
+    rates = [round(1 / c) for c in calls]         # and the rates that hold, probed again
+    assert rates.count(1024) == 1 and rates.count(2048) == 1
+    assert len(rates) == len(set(rates))
+
+
+def test_an_unquoted_off_in_a_run_file_is_off(tmp_path):
+    from hybrid_tools.cli import build_parser
+    from hybrid_tools.runfile import expand_config
+    from hybrid_tools.errors import UsageError
+    f = tmp_path / 'c.yaml'
+    f.write_text('capacity: off\n')              # YAML 1.1 reads it as false
+    argv = expand_config(['run', '--config', str(f)], build_parser())
+    assert '--capacity=off' in argv
+    f.write_text('capacity: on\n')
+    with pytest.raises(UsageError, match='quote it'):
+        expand_config(['run', '--config', str(f)], build_parser())

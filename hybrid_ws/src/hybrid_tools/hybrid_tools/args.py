@@ -146,11 +146,12 @@ def add_campaign_options(p, what):
                         'at once keeps its processes from run to run)')
 
 
-def campaign_out(args, files):
+def campaign_out(args, files, make=True):
     """
     Check a campaign's ``--jobs`` and ``--out``; return (out, its runs/ folder).
 
     ``files`` are the result files beside runs/: existing ones are refused without --force.
+    Unless ``make`` is false, the runs/ folder is made (false: checked, nothing made).
     """
     if args.jobs is not None and not 1 <= args.jobs <= 16:
         raise UsageError(f'--jobs must be 1..16, got {args.jobs}')
@@ -159,6 +160,11 @@ def campaign_out(args, files):
     out = args.out
     runs_dir = os.path.join(out, 'runs')
     check_results([os.path.join(out, name) for name in files], args.force)
+    if not make:
+        if os.path.exists(runs_dir) and not os.path.isdir(runs_dir):
+            raise UsageError(f'--out {runs_dir} exists and is not a directory')
+        check_makeable(runs_dir, '--out')
+        return out, runs_dir
     check_out_dir(runs_dir, '--out')
     return out, runs_dir
 
@@ -420,6 +426,23 @@ def check_results(paths, force, option='--out'):
                 raise UsageError(f'{option}: {e}') from None
 
 
+def check_makeable(path, option):
+    """
+    Check, making nothing, that directory ``path`` exists or could be made and written in.
+
+    The nearest part of it that exists must be a directory this process can write in.
+    """
+    d = os.path.abspath(path)
+    while not os.path.lexists(d):
+        d = os.path.dirname(d)
+    if not os.path.isdir(d):
+        raise UsageError(f'{option} directory {path} cannot be created: {d} is not a directory')
+    try:
+        probe_writable(d)
+    except OutputError as e:
+        raise UsageError(f'{option} directory {path} cannot be created: {e}') from None
+
+
 def check_out_dir(path, option):
     """Check a directory: it exists or can be made, and can be written in."""
     if os.path.exists(path) and not os.path.isdir(path):
@@ -448,6 +471,8 @@ def check_recording_out(path, suffix='.mcap', force=False, option='--out', make=
                 check_output(path, force)
             except OutputError as e:
                 raise UsageError(f'{option}: {e}') from None
+        else:
+            check_makeable(d, option)
         return
     if not os.path.isdir(d):
         try:

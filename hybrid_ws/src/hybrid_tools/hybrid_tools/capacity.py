@@ -46,18 +46,22 @@ namespaces (the probe measures this host's loopback, not their link).
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 from compensators.guard import GuardSettings, StabilityGuard
 from compensators.sim import AnalogPlant, simulate
+from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
 
 from .processes import DomainLock, ros_env
 
-__all__ = ['Capacity', 'CapacityError', 'check_capacity', 'estimate', 'MODES', 'PROBE_BELOW',
+__all__ = ['cached_probe', 'Capacity', 'CapacityError', 'check_capacity', 'estimate',
+           'MAX_PROBE_MESSAGES', 'MODES', 'PROBE_BELOW',
            'probe', 'probed', 'ProbeError', 'RECORD_SHARE', 'REALTIME_SHARE', 'rounds_per_sample',
            'SPREAD', 'step_cost', 'verdict_cost']
 
@@ -70,10 +74,15 @@ REALTIME_SHARE = 0.9
 #: the share of the cores all the run's processes may need before the recording may fall behind
 #: (1024 Hz at two fine steps is projected at about 0.7 here and lost messages in 60 s)
 RECORD_SHARE = 0.6
-#: how far a run's CPU time came above its projection, from one probe to the next (measured:
-#: the rounds per sample of whole runs against the probe in the same sitting spread by +-25 %,
-#: 2026-12-22): a run is refused on its projection, warned about on the projection this much up
-SPREAD = 0.3
+#: what whole runs used, as multiples of their projection, from one probe to the next
+#: (measured: 0.75 to 1.3, 2026-12-22): a run is refused when even the low end passes a limit,
+#: warned about when the high end does
+SPREAD = (0.75, 1.3)
+#: the most messages the probe sends (a period far below any machine's reach is refused on
+#: what they show, without building a message per nanosecond)
+MAX_PROBE_MESSAGES = 20000
+#: seconds without a message after which the probe's answering process stops waiting
+PROBE_QUIET = 2.0
 #: ``--capacity``: refuse what cannot hold, only warn, or measure nothing
 MODES = ('check', 'warn', 'off')
 #: the probe's topics (not the loop's: the probe shares no domain with a run anyway)
@@ -141,22 +150,22 @@ class Capacity:
 
     def _cpu(self, shares):
         refuse, warn = [], []
+        low, high = SPREAD
         rt = {k: v for k, v in shares.items() if k != 'hybrid_recorder'}
         worst = max(rt, key=rt.get)
-        if rt[worst] > REALTIME_SHARE:
-            refuse.append(f'{worst} would need {rt[worst]:.2f} of a core '
-                          f'(at most {REALTIME_SHARE:g})')
-        if sum(rt.values()) > REALTIME_SHARE * self.cores:
+        spread = f'runs used {low:g}-{high:g} times their projection'
+        if rt[worst] * low > REALTIME_SHARE:
+            refuse.append(f'{worst} would need {rt[worst]:.2f} of a core (at most '
+                          f'{REALTIME_SHARE:g}; {spread})')
+        if sum(rt.values()) * low > REALTIME_SHARE * self.cores:
             refuse.append(f'the real-time processes would need {sum(rt.values()):.2f} of '
                           f'{self.cores} cores')
         if refuse:
             return refuse, warn
-        up = 1.0 + SPREAD
-        if rt[worst] * up > REALTIME_SHARE:
-            warn.append(f'{worst} may need up to {rt[worst] * up:.2f} of a core (the '
-                        f'projection +{SPREAD:.0%}, as runs came above it): it may fall '
-                        'behind its period')
-        total, others = sum(shares.values()) * up, self.rtt.get('others') or 0.0
+        if rt[worst] * high > REALTIME_SHARE:
+            warn.append(f'{worst} may need up to {rt[worst] * high:.2f} of a core ({spread}): '
+                        'it may fall behind its period')
+        total, others = sum(shares.values()) * high, self.rtt.get('others') or 0.0
         if total + others > RECORD_SHARE * self.cores:
             load = f' beside {others:.2f} busy with other work' if others >= 0.05 else ''
             warn.append(f'the run may take up to {total:.2f} of {self.cores} cores{load}: '
@@ -185,26 +194,56 @@ class Capacity:
 
     def line(self):
         """Return the estimate in one line: the figures, the verdict and the rate it holds."""
-        sh = ', '.join(f'{k.split("_")[-1]} {v:.2f}' for k, v in self.shares.items())
+        run = self.run
         why = '; '.join(self.refuse or self.warn)
+        steps = f'{run.fine_steps} fine step{"s" if run.fine_steps != 1 else ""}'
+        guard = (f', guard {run.guard} every {run.guard_every} sample(s)' if run.guard else '')
         head = (f'capacity at T = {self.period * 1e3:.4g} ms wall ({1 / self.period:.5g} Hz, '
-                f'tau {self.run.loop.tau_over_t:g} T, {self.run.fine_steps} fine steps, '
-                f'{self.run.release} release), measured here: DDS round trip p50 '
-                f'{self.rtt["p50"] * 1e3:.3g} / p99 {self.rtt["p99"] * 1e3:.3g} ms, projected '
-                f'CPU {sh} of a core')
-        tail = f'the CPU projection alone holds up to {self.holds_hz:.4g} Hz'
-        if self.holds_probed_at:
-            tail += f' (from a round cost probed at {self.holds_probed_at:.4g} Hz)'
+                f'tau {run.loop.tau_over_t:g} T, {steps}, {run.release} release{guard}), '
+                f'measured here: DDS round trip p50 {_ms(self.rtt["p50"])} / p99 '
+                f'{_ms(self.rtt["p99"])} ms')
+        if self.rtt['lost']:
+            # a probe that lost messages measured no cost per message worth projecting
+            return f'{head}: {self.verdict}: {why}'
+        sh = ', '.join(f'{k.split("_")[-1]} {v:.2f}' for k, v in self.shares.items())
+        head += f', projected CPU {sh} of a core'
+        others = (self.rtt.get('others') or 0.0) >= 0.05
+        if self.holds_hz < 1.0:
+            tail = 'no rate holds beside the other work measured now'
+        else:
+            where = ', beside the other work measured now,' if others else ' alone'
+            tail = f'the CPU projection{where} holds up to {self.holds_hz:.4g} Hz'
+            if self.holds_probed_at:
+                tail += f' (from a round cost probed at {self.holds_probed_at:.4g} Hz)'
+            if self.holds_hz < 1.0 / PROBE_BELOW:
+                tail += (f'; a run slower than {PROBE_BELOW * 1e3:g} ms per sample starts '
+                         'unprobed')
         return f'{head}: {self.verdict}' + (f': {why}' if why else '') + f'; {tail}'
 
     def as_dict(self):
         """Return the estimate as plain data (for a run's summary)."""
-        return {'period': self.period, 'tau': self.tau, 'rtt': self.rtt, 'shares': self.shares,
+        return _finite({
+                'period': self.period, 'tau': self.tau, 'rtt': self.rtt, 'shares': self.shares,
                 'cores': self.cores, 'verdict': self.verdict, 'refuse': self.refuse,
                 'warn': self.warn, 'holds_hz': self.holds_hz,
                 'holds_probed_at': self.holds_probed_at,
                 'round_s': self.round_cost,
-                'step_s': self.step, 'verdict_s': self.verdict_cost}
+                'step_s': self.step, 'verdict_s': self.verdict_cost})
+
+
+def _ms(v):
+    return '-' if v is None or not math.isfinite(v) else f'{v * 1e3:.3g}'
+
+
+def _finite(v):
+    """Return ``v`` with every float that is not finite as None (strict JSON)."""
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
 
 
 def rounds_per_sample(run):
@@ -296,23 +335,24 @@ def _probe(cmd, period, seconds, timeout):
     with DomainLock() as lock, tempfile.TemporaryDirectory() as tmp:
         env = ros_env(lock.domain)
         env[PROFILE_ENV] = write_profile(tmp)
+        env[tp.PARENT_ENV] = str(os.getpid())          # they die with this process
         args = [repr(period), repr(seconds)]
-        pong = subprocess.Popen(cmd + ['pong'] + args, env=env, stdout=subprocess.PIPE,
-                                stderr=subprocess.DEVNULL, text=True)
+        procs, outs, errs = {}, {}, {}
         try:
-            ping = subprocess.run(cmd + ['ping'] + args, env=env, capture_output=True,
-                                  text=True, timeout=timeout)
-            pong_out = pong.communicate(timeout=timeout)[0]
+            for role in ('pong', 'ping'):
+                outs[role] = open(os.path.join(tmp, f'{role}.out'), 'w+')
+                errs[role] = open(os.path.join(tmp, f'{role}.err'), 'w+')
+                procs[role] = subprocess.Popen(cmd + [role] + args, env=env, stdout=outs[role],
+                                               stderr=errs[role], stdin=subprocess.DEVNULL)
+            _wait_both(procs, errs, timeout)
+            got, back = (_last_json(outs[r], errs[r], procs[r], r) for r in ('ping', 'pong'))
         finally:
-            if pong.poll() is None:
-                pong.kill()
-                pong.wait()
-    try:
-        got = json.loads(ping.stdout.strip().splitlines()[-1])
-        back = json.loads(pong_out.strip().splitlines()[-1])
-    except (IndexError, ValueError):
-        last = (ping.stderr.strip().splitlines() or ['no output'])[-1][-200:]
-        raise ProbeError(f'the capacity probe failed (exit {ping.returncode}): {last}') from None
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+            for f in list(outs.values()) + list(errs.values()):
+                f.close()
     rounds = max(1, got['rounds'])
     rtt = dict(got['rtt'])
     # the other processes' load over the probe: the machine's busy time less the probe's own
@@ -320,6 +360,70 @@ def _probe(cmd, period, seconds, timeout):
     rtt['others'] = (None if busy is None
                      else max(0.0, busy - got['cpu_s'] - back['cpu_s']) / window)
     return rtt, got['cpu_s'] / rounds, back['cpu_s'] / max(1, back['taken'])
+
+
+def _how(code):
+    if code < 0:
+        try:
+            return f'was killed by {signal.Signals(-code).name}'
+        except ValueError:
+            return f'was killed by signal {-code}'
+    return f'exited with status {code}'
+
+
+def _last_line(f):
+    f.seek(0)
+    lines = [ln.strip() for ln in f.read().splitlines() if ln.strip()]
+    return lines[-1][-200:] if lines else ''
+
+
+def _wait_both(procs, errs, timeout):
+    """Wait for the probe's two processes; the first to fail ends the other (ProbeError)."""
+    end = time.monotonic() + timeout
+    while True:
+        codes = {r: p.poll() for r, p in procs.items()}
+        for role, code in codes.items():
+            if code not in (None, 0):
+                said = _last_line(errs[role])
+                raise ProbeError(f"the capacity probe's {role} process {_how(code)}"
+                                 + (f': {said}' if said else ''))
+        if all(c == 0 for c in codes.values()):
+            return
+        if time.monotonic() > end:
+            raise ProbeError(f'the capacity probe did not finish in {timeout:g} s')
+        time.sleep(0.02)
+
+
+def _last_json(out, err, proc, role):
+    out.seek(0)
+    try:
+        return json.loads(out.read().strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        said = _last_line(err) or 'no output'
+        raise ProbeError(f"the capacity probe's {role} process gave no figures "
+                         f'({_how(proc.returncode)}): {said}') from None
+
+
+def _messages(period, seconds):
+    """Return how many messages the probe sends: one per period, at most MAX_PROBE_MESSAGES."""
+    return max(1, min(MAX_PROBE_MESSAGES, int(seconds / period)))
+
+
+def cached_probe(on_probe=None):
+    """
+    Return a :func:`probe` of each wall period once, for several runs (a sweep's points).
+
+    ``on_probe`` is called before each probe that is made (a status line).
+    """
+    got = {}
+
+    def measure(period):
+        if period not in got:
+            if on_probe is not None:
+                on_probe()
+            got[period] = probe(period)
+        return got[period]
+    return measure
 
 
 def probed(run, mode='check'):
@@ -341,13 +445,27 @@ def check_capacity(run, mode='check', measure=None):
     """
     if not probed(run, mode):
         return None
+    old = None
+    if threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGTERM, _term_as_interrupt)   # its processes end too
+    try:
+        return _check(run, mode, measure or probe)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+
+
+def _term_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _check(run, mode, measure):
     period = run.loop.period / run.time_scale
-    measure = measure or probe
     rtt, ping_cpu, pong_cpu = measure(period)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count()
     step, verdict = step_cost(run), verdict_cost(run)
     cap = estimate(run, rtt, ping_cpu, pong_cpu, step, cores or 1, verdict)
-    if cap.verdict != 'holds' and 1.0 <= cap.holds_hz < 1.0 / period:
+    if cap.verdict != 'holds' and not rtt['lost'] and 1.0 <= cap.holds_hz < 1.0 / period:
         # a round costs more at a lower rate (fewer messages share a wake-up): the rate that
         # holds is projected again from a probe at that rate, so the figure is its own
         again = estimate(run, *measure(1.0 / cap.holds_hz), step, cores or 1, verdict)
@@ -395,31 +513,34 @@ def _realtime(priority):
 
 
 def _main(role, period, seconds):
-    import threading
     import numpy as np
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
-    from hybrid_common.ros import LOOP_QOS, make_process_realtime, pack
+    from hybrid_common.ros import die_with_parent, LOOP_QOS, make_process_realtime, pack
     from hybrid_common.topics import STATE_FIELDS
+    die_with_parent()
     rclpy.init()
     node = rclpy.create_node(f'capacity_{role}')
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     make_process_realtime()
-    n = max(1, int(seconds / period))
+    n = _messages(period, seconds)
     end = time.monotonic() + seconds + 30.0
     if role == 'pong':
         pub = node.create_publisher(JointState, PONG, LOOP_QOS)
-        seen = {'n': 0, 'cpu0': 0.0}
+        seen = {'n': 0, 'cpu0': 0.0, 'last': 0.0}
 
         def answer(m):
             pub.publish(m)
             seen['n'] += 1
+            seen['last'] = time.monotonic()
             if seen['n'] == 1:
                 seen['cpu0'] = time.process_time()
         node.create_subscription(JointState, PING, answer, LOOP_QOS)
         while seen['n'] < n and time.monotonic() < end:
+            if seen['n'] and time.monotonic() - seen['last'] > PROBE_QUIET:
+                break                        # the rest were lost: the ping counts them
             ex.spin_once(timeout_sec=0.05)
         cpu = time.process_time() - seen['cpu0']
         t = time.monotonic() + 1.0          # the last answers reach the ping
@@ -461,9 +582,11 @@ def _main(role, period, seconds):
     cpu = time.process_time() - cpu0
     busy1, window = _busy_s(), time.monotonic() - t0
     busy = None if busy0 is None or busy1 is None else busy1 - busy0
-    rtt = np.array([back[k] - sent[k] for k in range(n) if k in back] or [math.inf])
-    out = {'p50': float(np.percentile(rtt, 50)), 'p99': float(np.percentile(rtt, 99)),
-           'max': float(rtt.max()), 'sent': n, 'lost': n - len(back)}
+    rtt = np.array([back[k] - sent[k] for k in range(n) if k in back and sent[k]])
+    got = rtt.size > 0                       # None: no message came back to time
+    out = {'p50': float(np.percentile(rtt, 50)) if got else None,
+           'p99': float(np.percentile(rtt, 99)) if got else None,
+           'max': float(rtt.max()) if got else None, 'sent': n, 'lost': n - len(back)}
     print(json.dumps({'rtt': out, 'rounds': n, 'cpu_s': cpu, 'busy_s': busy,
                       'window_s': window}), flush=True)
     return 0

@@ -101,9 +101,13 @@ def _value(path, key, action, v):
         raise UsageError(f'{path}: {key} must be a whole number, got {v!r:.60}')
     if kind == 'number' and not (_is_number(v) or _numeric_text(v)):
         raise UsageError(f'{path}: {key} must be a number, got {v!r:.60}')
+    if kind == 'text' and action.choices and v is False and 'off' in action.choices:
+        return 'off'                       # YAML 1.1 reads an unquoted off as false
     if kind == 'text' and (action.choices and not isinstance(v, str)):
+        quote = (' (quote it: YAML reads on, off, yes and no as true or false)'
+                 if isinstance(v, bool) else '')
         raise UsageError(f'{path}: {key} must be one of {", ".join(map(str, action.choices))}, '
-                         f'got {v!r:.60}')
+                         f'got {v!r:.60}{quote}')
     if not (isinstance(v, str) or _is_number(v)):
         raise UsageError(f'{path}: {key} must be a number or text, got {v!r:.60}')
     if isinstance(v, float) and not math.isfinite(v):

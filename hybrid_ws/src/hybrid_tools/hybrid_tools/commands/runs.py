@@ -16,8 +16,8 @@ from ..args import (add_campaign_options, add_grid_options, add_loop_options, ad
                     run_config_from_args, scheduler_address, stall_timeout)
 from ..campaign import (CampaignInterrupted, failure_summary, interpolated_limit, point_path,
                         run_points, run_sweep, sweep_runs, sweep_table)
-from ..capacity import (CapacityError, check_capacity, MODES as CAPACITY_MODES, PROBE_BELOW,
-                        probed, ProbeError)
+from ..capacity import (cached_probe, CapacityError, check_capacity, MODES as CAPACITY_MODES,
+                        PROBE_BELOW, probed, ProbeError)
 from ..ensemble import (BENCHMARK_PERTURBATIONS, ensemble_path, ensemble_points, ensemble_runs,
                         ensemble_stats, ensemble_table, EnsembleError, parse_perturbations)
 from ..errors import ToolError, UsageError
@@ -82,6 +82,7 @@ def cmd_run(args):
                              f'each other at start), got {live_wait!r}')
         live = format_address(host, port)
     check_recording_out(args.out, force=args.force, make=False)
+    stall_timeout(args)
     cap = capacity(args, [run])                       # measured: after every cheap refusal
     check_recording_out(args.out, force=args.force)   # makes its folder: after every refusal
     if live:
@@ -98,7 +99,7 @@ def cmd_run(args):
         raise UsageError(f'--out: {e}') from None
     s.pop('recording', None)
     if cap:
-        s['capacity'] = cap[0].as_dict()
+        s['capacity'] = cap[0]
     if args.json:
         print(json.dumps(s))
     else:
@@ -106,31 +107,38 @@ def cmd_run(args):
     return 0
 
 
-def capacity(args, runs):
+def capacity(args, runs, names=None):
     """
-    Measure the capacity of each distinct wall period among ``runs`` before any starts.
+    Measure the capacity of each distinct wall run among ``runs`` before any starts.
 
-    Refuses (exit 2) a run the machine cannot hold under ``--capacity check``; prints the
-    estimate of each period measured, and its warning, to stderr.  Returns the estimates.
+    Refuses (exit 2) a run the machine cannot hold under ``--capacity check``, naming it
+    (``names[i]`` for run i: a sweep's point, an ensemble's plant and compensator); prints
+    the estimate of each distinct run measured, and its warning, to stderr.  The round trip
+    is probed once per wall period; the plant's steps and the guard's verdicts are timed for
+    each distinct plant, compensator and guard.  Returns the estimates (plain data).
     """
     seen, out = set(), []
-    for run in runs:
+    measure = cached_probe(lambda: status('measuring the capacity of this machine (DDS round '
+                                          'trip, CPU per message)'))
+    for i, run in enumerate(runs):
         key = (run.loop.period / run.time_scale, run.loop.tau_over_t, run.fine_steps,
-               run.guard, run.guard_every)
+               run.release, run.guard, run.guard_every, run.loop.plant.name,
+               run.loop.compensator.spec)
+        name = f'{names[i]}: ' if names else ''
         try:
             if key in seen or not probed(run, args.capacity):
                 continue
             seen.add(key)
-            status('measuring the capacity of this machine (DDS round trip, CPU per message)')
-            cap = check_capacity(run, args.capacity)
+            cap = check_capacity(run, args.capacity, measure=measure)
         except CapacityError as e:
-            raise UsageError(str(e)) from None
+            raise UsageError(f'{name}{e}') from None
         except ProbeError as e:
             raise ToolError(f'{e} (--capacity off starts the run without it)') from None
         if cap is not None:
             head = 'warning: ' if cap.verdict != 'holds' else ''
-            print(f'hybrid: {head}{cap.line()}', file=sys.stderr, flush=True)
-            out.append(cap)
+            anyway = ' (--capacity warn: running it anyway)' if cap.refuse else ''
+            print(f'hybrid: {head}{name}{cap.line()}{anyway}', file=sys.stderr, flush=True)
+            out.append(dict(cap.as_dict(), run=names[i] if names else None))
     return out
 
 
@@ -146,7 +154,8 @@ def cmd_sweep(args):
         runs = sweep_runs(base, grid)              # every point checked before any starts
     except ConfigError as e:
         raise UsageError(str(e)) from None
-    capacity(args, runs)
+    campaign_out(args, SWEEP_FILES, make=False)     # every cheap refusal before the probe
+    caps = capacity(args, runs, [f'-N {n:g}' for n in grid])
     out, runs_dir = campaign_out(args, SWEEP_FILES)
     try:
         for n in grid:
@@ -172,7 +181,8 @@ def cmd_sweep(args):
         write_text(os.path.join(out, 'sweep.json'), json.dumps(
             {'results': results, 'measured_limit': meas, 'analytic_limit': al,
              'measured_limit_interpolated': interpolated_limit(results), 'seconds': secs,
-             'config': base.to_dict(), 'partial': bool(stopped), 'points': len(grid)}),
+             'config': base.to_dict(), 'partial': bool(stopped), 'points': len(grid),
+             'capacity': caps}),
             args.force)
         sweep_figure(base, results, os.path.join(out, 'sweep.png'))
     except OutputError as e:
@@ -221,7 +231,8 @@ def cmd_ensemble(args):
         runs, keys = ensemble_runs(base, points, comps)
     except ConfigError as e:
         raise UsageError(str(e)) from None
-    capacity(args, runs)
+    campaign_out(args, ENSEMBLE_FILES, make=False)  # every cheap refusal before the probe
+    caps = capacity(args, runs, [f'plant {k}, {c}' for c, k in keys])
     out, runs_dir = campaign_out(args, ENSEMBLE_FILES)
     paths = [ensemble_path(runs_dir, c, k) for c, k in keys]
     try:
@@ -248,7 +259,7 @@ def cmd_ensemble(args):
     doc = {'stats': stats, 'points': points, 'seed': args.seed,
            'perturbations': [{'name': p.name, 'lo': p.lo, 'hi': p.hi} for p in perts],
            'compensators': comps, 'config': base.to_dict(), 'seconds': secs,
-           'partial': bool(stopped),
+           'partial': bool(stopped), 'capacity': caps,
            'runs': [{'compensator': c, 'point': k,
                      'file': p if r is not None and os.path.lexists(p) else None,
                      'criteria': None if r is None else r.get('criteria'),
