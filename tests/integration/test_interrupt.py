@@ -87,3 +87,34 @@ def test_a_second_ctrl_c_ends_at_once_and_leaves_nothing_half_written(tmp_path):
         time.sleep(0.2)
         left = subprocess.run(['pgrep', '-s', str(p.pid)], capture_output=True, text=True)
     assert left.stdout.split() == []
+
+
+def test_a_scenario_stopped_by_sigterm_keeps_its_finished_runs_only(tmp_path):
+    # a lockstep scenario runs two at a time as a sweep does, and stops as one does
+    out = tmp_path / 'sc'
+    p = subprocess.Popen([sys.executable, '-m', 'hybrid_tools', 'scenario', 'drift', '--out',
+                          str(out)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True)
+    deadline = time.monotonic() + 180
+    while not list(out.glob('drift_*.mcap')) if out.exists() else True:
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    p.send_signal(signal.SIGTERM)
+    _, stderr = p.communicate(timeout=180)
+    assert p.returncode == 130, stderr
+    assert 'Traceback' not in stderr and stderr.strip().splitlines()[-1] == 'hybrid: interrupted'
+    assert not (out / 'drift.json').exists()            # no summary of a scenario not run
+    assert not list(out.glob('*.partial'))
+    left = list(out.glob('drift_*.mcap'))
+    assert 1 <= len(left) < 6
+    for f in left:
+        rec = read_recording(str(f))
+        assert not rec.truncated, f
+        assert any(st.get('state') in ('done', 'overload') for st in rec.status), f
+    deadline = time.monotonic() + 15
+    while subprocess.run(['pgrep', '-s', str(p.pid)], capture_output=True,
+                         text=True).stdout.split() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert subprocess.run(['pgrep', '-s', str(p.pid)], capture_output=True,
+                          text=True).stdout.split() == []

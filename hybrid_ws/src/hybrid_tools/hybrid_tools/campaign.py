@@ -51,9 +51,13 @@ def point_path(out_dir, n):
     return os.path.join(out_dir, f'n{int(whole):04d}.{frac.ljust(3, "0")}.mcap')
 
 
-def _one(run, path, force, stall_timeout, slot, on_start=None):
+def _one(run, path, force, stall_timeout, slot, on_start=None, detail=False):
     """
     Run one point and analyse it: its result dict (:class:`ToolError` if it failed).
+
+    ``detail``: the run's whole summary (``summary``, its recording included) and analysis
+    (``analysis``) are in the result too, and an analysis without a verdict is returned, not
+    raised (a scenario summarises every run it made).
 
     ``slot`` is a context manager that gives the loop processes to run on (a
     :class:`LoopPool`, or None for fresh ones) and holds one of the campaign's run slots;
@@ -65,6 +69,8 @@ def _one(run, path, force, stall_timeout, slot, on_start=None):
         s = run_loop(run, path, force=force, stall_timeout=stall_timeout, pool=pool,
                      on_start=on_start)
     a = analyze(s['recording'])
+    if detail:
+        return {'file': path, 'summary': s, 'analysis': a}
     if not is_verdict(a['verdict']):
         raise ToolError(f'analysis: {a["verdict"]}: ' + '; '.join(a['mismatch'] + a['incomplete']))
     return {'n': run.loop.samples_per_cycle, 'file': path, 'outcome': s['outcome'],
@@ -291,12 +297,13 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
 
 
 def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout=STALL_TIMEOUT,
-               scheduler=None, fetch=True, reuse=True, label='sweep'):
+               scheduler=None, fetch=True, reuse=True, label='sweep', detail=False):
     """
     Run and analyse each of ``runs``, recording run i to ``paths[i]``, several at once.
 
     Returns ``(results, seconds)``: per run the analysis' result dict (or ``error`` and
-    ``stable: None``), in the order of ``runs``.  The other arguments as :func:`run_sweep`.
+    ``stable: None``), in the order of ``runs``.  The other arguments as :func:`run_sweep`;
+    ``detail`` as :func:`_one` (on this host only).
 
     The first SIGINT or SIGTERM (from the main thread's point of view) stops the campaign:
     no new point starts (not even one whose slot frees after it), the running ones end (a
@@ -333,7 +340,7 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
                             fetch, reuse, force, t0)
             else:
                 _on_this_host(runs, paths, settle, meter, stop, jobs, reuse, force,
-                              stall_timeout)
+                              stall_timeout, detail)
             clean = True
         except KeyboardInterrupt:
             if not stop.is_set():
@@ -463,7 +470,8 @@ def _signal(procs, sig):
             pass
 
 
-def _on_this_host(runs, paths, settle, meter, stop, jobs, reuse, force, stall_timeout):
+def _on_this_host(runs, paths, settle, meter, stop, jobs, reuse, force, stall_timeout,
+                  detail=False):
     """
     Run the points here: at most ``jobs`` runs at once, none started after ``stop``.
 
@@ -477,7 +485,7 @@ def _on_this_host(runs, paths, settle, meter, stop, jobs, reuse, force, stall_ti
     def job(i):
         try:
             return _one(runs[i], paths[i], force, stall_timeout, slots.take(runs[i]),
-                        on_start=lambda procs: running.add(i, procs))
+                        on_start=lambda procs: running.add(i, procs), detail=detail)
         except _NotStarted:
             return None
         finally:

@@ -44,10 +44,13 @@ import numpy as np
 
 from .adaptreport import delay_track
 from .analysis import analyze, free_start
+from .campaign import run_points
+from .errors import ToolError
 from .figures import drift_figure, rths_figure, scenario_figure
 from .launch import run_loop
 from .meter import status
 from .recording import read_recording
+from .supervise import STALL_TIMEOUT
 
 __all__ = ['Scenario', 'SCENARIOS', 'run_scenario', 'rths_table', 'scenario_paths', 'Variant',
            'RTHS_COMPENSATORS', 'RTHS_EXCITATIONS']
@@ -178,6 +181,10 @@ SCENARIOS = {
 }
 
 
+#: lockstep runs of a scenario at once (at most the cores)
+LOCKSTEP_JOBS = 2
+
+
 def scenario_paths(name, out_dir):
     """Return the files a scenario writes: one recording per run, the figure, the JSON."""
     sc = SCENARIOS[name]
@@ -202,16 +209,32 @@ def run_scenario(name, out_dir, clock='lockstep', time_scale=1.0, force=False,
     results = []
     kw = {} if stall_timeout is None else {'stall_timeout': stall_timeout}
     pairs = sc.runs(clock, time_scale)
-    for i, ((label, run), path) in enumerate(zip(pairs, recs)):
-        if progress:
-            progress(f'{name}: {label} ...')
-        status(f'{name}: run {i + 1} of {len(pairs)} ({label}), {run.t_end:.4g} s of '
-               f'problem time, {run.clock}')
-        s = run_loop(run, path, force=force, **kw)
-        status(f'{name}: analysing run {i + 1} of {len(pairs)} ({label})')
-        rec = read_recording(path)
-        res = analyze(rec)
-        results.append((label, run, s, rec, res))
+    if clock == 'lockstep':
+        # lockstep runs are exact under any load: two at a time, each on its own processes
+        # (a run's analysis overlaps the next run), interrupted as a sweep is
+        jobs = max(1, min(LOCKSTEP_JOBS, os.cpu_count() or 1, len(pairs)))
+        status(f'{name}: {len(pairs)} runs, {jobs} at a time, lockstep')
+        got, _ = run_points([run for _, run in pairs], recs, jobs=jobs,
+                            progress=progress is not None, force=force,
+                            stall_timeout=kw.get('stall_timeout', STALL_TIMEOUT),
+                            reuse=False, label=name, detail=True)
+        for (label, run), r in zip(pairs, got):
+            if 'summary' not in r:
+                raise ToolError(f'{name}: run {label!r}: {r["error"]}')
+            results.append((label, run, r['summary'], r['summary']['recording'],
+                            r['analysis']))
+    else:
+        # wall-clock runs one at a time, nothing beside them: their timing is what they show
+        for i, ((label, run), path) in enumerate(zip(pairs, recs)):
+            if progress:
+                progress(f'{name}: {label} ...')
+            status(f'{name}: run {i + 1} of {len(pairs)} ({label}), {run.t_end:.4g} s of '
+                   f'problem time, {run.clock}')
+            s = run_loop(run, path, force=force, **kw)
+            status(f'{name}: analysing run {i + 1} of {len(pairs)} ({label})')
+            rec = read_recording(path)
+            res = analyze(rec)
+            results.append((label, run, s, rec, res))
     status(f'{name}: the summary and the figure')
     if sc.kind == 'drift':
         summary = _summarise_drift(sc, results)
