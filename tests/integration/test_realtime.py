@@ -161,3 +161,25 @@ def test_newest_output_policy_after_an_outage(tmp_path, policy):
         assert tm['not_applied'] >= tm['skipped_stale']
     else:
         assert behind.max() >= loop.period and tm.get('skipped_stale', 0) == 0
+
+
+@pytest.mark.usefixtures('nodes')
+@pytest.mark.usefixtures('wall_clock')
+def test_the_plant_starts_when_the_computer_reads_its_states(tmp_path):
+    # provenance: the plant started on its own view of the match while the computer still
+    # waited for its outputs' readers: 31 samples (0.31 s of problem time) ran on the initial
+    # input before the computer's first, which it numbered 0, and the run said "done, 0
+    # missed"; with a 1 ms start poll, 2 runs of 10 took the plant's sample 1 as frame 0
+    loop = _fast_loop(0.002)
+    run = RunConfig(loop=loop, clock='wall', cycles=_cycles(0.5, 0.002), fine_steps=2,
+                    release='latched')
+    s = run_loop(run, str(tmp_path / 'w.mcap'), verify=False)
+    rec = read_recording(s['file'])
+    said = [(st['node'], st['state']) for st in rec.status]
+    assert said.index(('digital_computer', 'ready')) < said.index(('analog_plant', 'started'))
+    plant, comp = final_reports(rec)
+    first = float(rec.output['t_sample'][0])
+    # the first frame takes the state of sample 0 (or its fine step): a later one is a stall
+    # of the start, and then counted as missed frames, never hidden
+    late = int(math.floor(first / loop.period + 1e-9))
+    assert late == 0 or comp['missed'] >= late, (first, comp)

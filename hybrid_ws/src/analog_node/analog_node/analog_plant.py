@@ -14,6 +14,7 @@ Exit status (``hybrid_common.topics``): 0 run complete, 3 overload, 2 bad parame
 4 peer not found at start, 130 stopped by a signal, 1 other.
 """
 
+import json
 import math
 import sys
 import threading
@@ -103,6 +104,10 @@ class AnalogPlantNode(LoopNode):
                                                     loop_reader_qos(self.run))
         self.recorder_ready = not self.wait_for_recorder
         self.sub_ready = self.create_subscription(Bool, tp.READY, self.on_ready, LATCHED_QOS)
+        # wall clock: the computer says when its reader has the states (its 'ready' status)
+        self.computer_ready = self.lockstep
+        self.sub_status = (None if self.lockstep else self.create_subscription(
+            String, tp.STATUS, self.on_status, LATCHED_QOS))
         self.sub_ack = self.create_subscription(JointState, tp.ACK, self.on_ack, LATCHED_QOS)
         # lockstep with a guard: its verdict on sample j is in before sample j + 1 is published;
         # with the stop policy, the first ALARM ends the run at the next sample instant
@@ -151,6 +156,14 @@ class AnalogPlantNode(LoopNode):
     # ---- messages ----------------------------------------------------------------------
     def on_ready(self, msg):
         self.recorder_ready = self.recorder_ready or bool(msg.data)
+
+    def on_status(self, msg):
+        try:
+            st = json.loads(msg.data)
+        except ValueError:
+            return
+        if tp.is_computer_ready(st) and st.get('run_id') == self.run_id:
+            self.computer_ready = True
 
     def on_ack(self, msg):
         if len(msg.position) == len(tp.ACK_FIELDS):
@@ -369,6 +382,7 @@ class AnalogPlantNode(LoopNode):
                   and (self.lockstep or not self.wait_for_recorder
                        or self.pub_block.get_subscription_count() >= 1)
                   and self.sub_out.get_publisher_count() >= 1 and self.recorder_ready
+                  and self.computer_ready
                   and (self.sub_guard is None or self.sub_guard.get_publisher_count() >= 1))
             if self.wait_for_recorder:
                 ok = ok and all(p.get_subscription_count() >= 1 for p in

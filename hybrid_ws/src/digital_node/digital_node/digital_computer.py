@@ -30,6 +30,7 @@ that computed it, which the guard's model takes.
 import collections
 import heapq
 import json
+import math
 import sys
 import threading
 import time
@@ -262,6 +263,23 @@ class DigitalComputerNode(LoopNode):
         self.thread = threading.Thread(target=self._wall_loop, name='sampler', daemon=True)
         self.thread.start()
 
+    def _say_ready(self):
+        """
+        Wall clock: once this reader has the plant's states, tell the plant it may start.
+
+        The plant's own view (its writer matched this reader) can come before this reader's,
+        and this process also waits for its outputs' readers: a plant that started on its own
+        view ran up to 31 samples on its initial input before the first was taken (2 ms,
+        measured), and the samples were numbered from the computer's start, not the plant's.
+        """
+        deadline = time.monotonic() + 10.0
+        while (self.sub_state.get_publisher_count() < 1 and not self.stopped
+               and time.monotonic() < deadline):
+            time.sleep(0.002)
+        out = String()
+        out.data = status_json(state='ready', node=tp.COMPUTER, run_id=self.run_id)
+        self.pub_status.publish(out)
+
     def _take_latest(self):
         """Newest state from the depth-1 reader (None if nothing new)."""
         taken = take_all(self.sub_state)
@@ -310,15 +328,30 @@ class DigitalComputerNode(LoopNode):
         schedule never drifts; a frame that starts late is counted as an overrun.
         """
         self._wait_outputs_matched()
-        while self.latest is None and not self.stopped and rclpy.ok():
-            self._take_latest()            # the plant's first state starts the frame
-            time.sleep(0.001)
         self.realtime = make_thread_realtime()
+        self._say_ready()
+        while self.latest is None and not self.stopped and rclpy.ok():
+            # the plant's first state starts the frame: polled finely, so that it is the state
+            # at t = 0 and not the next fine step's (a 1 ms poll took the plant's sample 1 as
+            # frame 0 in 2 of 10 runs at 2 ms, fine steps 1 ms apart)
+            self._take_latest()
+            time.sleep(0.0002)
         scale, period = self.run.time_scale, self.cfg.period
         t_wall = period / scale
-        start = time.monotonic()
+        # frame j half a fine step after the plant published sample j's state: the state has
+        # had that long to arrive, and the next fine step's is still half a step away
+        h_wall = t_wall / self.run.fine_steps
+        start = time.monotonic() - self._age(h_wall) + 0.5 * h_wall
         self.cpu.start()
         self.t0_wall = start
+        if self.latest is not None:
+            # the plant's samples that went by before the first state was taken ran on the
+            # initial input: frames missed, said (the frames count from here, sample 0)
+            late = int(math.floor(self.latest['t'] / period + 1e-9))
+            if late > 0:
+                self.missed += late
+                self.get_logger().error(f'the first state taken was of sample {late}: samples '
+                                        f'0..{late - 1} ran on the initial input (missed)')
         events = [(start, 0, 'sample', 0)]         # (deadline, order, kind, payload)
         order = 1
         while not self.stopped and rclpy.ok():

@@ -156,6 +156,11 @@ def is_plant_final(status):
     return status.get('node', PLANT) == PLANT and status.get('state') in PLANT_FINAL
 
 
+def is_computer_ready(status):
+    """Tell whether ``status`` is the computer's word that it reads the states (wall clock)."""
+    return status.get('node') == COMPUTER and status.get('state') == 'ready'
+
+
 def is_computer_final(status):
     """Tell whether ``status`` is the computer's final report."""
     return status.get('node') == COMPUTER and status.get('state') == 'final'
