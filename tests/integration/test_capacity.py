@@ -136,3 +136,20 @@ def test_a_probe_process_that_dies_is_named_at_once(tmp_path, wall_clock, role):
     assert 'Traceback' not in err and took < 10.0, (took, err)
     assert _nothing_left(p.pid) == []
     assert not out.exists()
+
+
+def test_a_stopped_probe_process_is_named_at_once(spawn):
+    # provenance: a SIGSTOPped ping or pong hung the command for the whole 60 s timeout
+    from hybrid_tools import capacity
+    procs = {r: subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)'])
+             for r in ('ping', 'pong')}
+    try:
+        procs['pong'].send_signal(signal.SIGSTOP)
+        t0 = time.monotonic()
+        with pytest.raises(capacity.ProbeError, match="probe's pong process was stopped"):
+            capacity._wait_both(procs, {}, timeout=20.0, stopped_for=0.3)
+        assert time.monotonic() - t0 < 5.0
+    finally:
+        for p in procs.values():
+            p.kill()
+            p.wait()

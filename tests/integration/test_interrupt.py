@@ -89,8 +89,11 @@ def test_a_second_ctrl_c_ends_at_once_and_leaves_nothing_half_written(tmp_path):
     assert left.stdout.split() == []
 
 
-def test_a_scenario_stopped_by_sigterm_keeps_its_finished_runs_only(tmp_path):
-    # a lockstep scenario runs two at a time as a sweep does, and stops as one does
+@pytest.mark.parametrize('how', ['ctrl-c', 'sigterm'])
+def test_a_stopped_scenario_keeps_its_complete_recordings_only(tmp_path, how):
+    # a lockstep scenario runs two at a time as a sweep does, and stops as one does; a
+    # recording complete under its final name is kept (Ctrl-C the moment it appeared removed
+    # it, 3 times of 3: its processes were still ending)
     out = tmp_path / 'sc'
     p = subprocess.Popen([sys.executable, '-m', 'hybrid_tools', 'scenario', 'drift', '--out',
                           str(out)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -99,15 +102,19 @@ def test_a_scenario_stopped_by_sigterm_keeps_its_finished_runs_only(tmp_path):
     while not list(out.glob('drift_*.mcap')) if out.exists() else True:
         assert p.poll() is None, p.communicate()
         assert time.monotonic() < deadline
-        time.sleep(0.05)
-    p.send_signal(signal.SIGTERM)
+        time.sleep(0.02)
+    first = list(out.glob('drift_*.mcap'))
+    if how == 'ctrl-c':
+        os.killpg(p.pid, signal.SIGINT)
+    else:
+        p.send_signal(signal.SIGTERM)
     _, stderr = p.communicate(timeout=180)
     assert p.returncode == 130, stderr
     assert 'Traceback' not in stderr and stderr.strip().splitlines()[-1] == 'hybrid: interrupted'
     assert not (out / 'drift.json').exists()            # no summary of a scenario not run
     assert not list(out.glob('*.partial'))
     left = list(out.glob('drift_*.mcap'))
-    assert 1 <= len(left) < 6
+    assert set(first) <= set(left) and len(left) < 6
     for f in left:
         rec = read_recording(str(f))
         assert not rec.truncated, f

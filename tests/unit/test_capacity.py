@@ -311,3 +311,25 @@ def test_an_unquoted_off_in_a_run_file_is_off(tmp_path):
     f.write_text('capacity: on\n')
     with pytest.raises(UsageError, match='quote it'):
         expand_config(['run', '--config', str(f)], build_parser())
+
+
+def test_a_sweeps_own_point_file_is_refused_before_the_probe(hybrid_main, monkeypatch,
+                                                             tmp_path):
+    # provenance: the check looked for n0200.000.mcap, the run writes its own samples per
+    # cycle's name (n0199.99999999999997.mcap at M_alpha -1), and it came after the probe
+    from compensators import LoopConfig, RunConfig
+    from hybrid_tools.campaign import point_path, sweep_runs
+    calls = _counting_probe(monkeypatch)
+    monkeypatch.chdir(tmp_path)
+    base = RunConfig(loop=LoopConfig(mq=-1.0, ma=-1.0, period=2 * math.pi / 100,
+                                     compensator='delay'), clock='lockstep', cycles=1.0,
+                     fine_steps=2)
+    own = point_path('sw/runs', sweep_runs(base, [200.0])[0].loop.samples_per_cycle)
+    assert own != point_path('sw/runs', 200.0)
+    (tmp_path / 'sw' / 'runs').mkdir(parents=True)
+    (tmp_path / own).write_text('keep')
+    r = hybrid_main('sweep', '--mq', '-1', '--ma', '-1', '-c', 'delay', '-N', '200', '--clock',
+                    'wall', '--time-scale', '20', '--fine-steps', '2', '--cycles', '1',
+                    '--out', 'sw')
+    assert r.returncode == 2 and 'already exists' in r.stderr, r.stderr
+    assert calls == [] and (tmp_path / own).read_text() == 'keep'

@@ -23,6 +23,7 @@ import threading
 import time
 
 from compensators import ConfigError, RunConfig, stability_limit
+from hybrid_common import topics as tp
 from hybrid_common.files import OutputError, partial_in_use, partial_path, write_result
 
 from .analysis import analyze, is_verdict
@@ -31,6 +32,7 @@ from .launch import run_loop
 from .meter import Meter
 from .pool import LoopPool
 from .processes import private_folder
+from .recording import read_recording
 from .supervise import STALL_TIMEOUT
 
 __all__ = ['bracket_path', 'bracketed', 'CampaignInterrupted', 'cluster_point', 'failure_summary',
@@ -71,10 +73,15 @@ def _one(run, path, force, stall_timeout, slot, on_start=None, detail=False):
     a = analyze(s['recording'])
     if detail:
         return {'file': path, 'summary': s, 'analysis': a}
+    return _row(run, path, s['outcome'], s['wall_seconds'], a)
+
+
+def _row(run, path, outcome, wall_seconds, a):
+    """Return a point's result dict from its analysis (:class:`ToolError` if no verdict)."""
     if not is_verdict(a['verdict']):
         raise ToolError(f'analysis: {a["verdict"]}: ' + '; '.join(a['mismatch'] + a['incomplete']))
-    return {'n': run.loop.samples_per_cycle, 'file': path, 'outcome': s['outcome'],
-            'wall_seconds': s['wall_seconds'], 'stable': a['stable'], 'verdict': a['verdict'],
+    return {'n': run.loop.samples_per_cycle, 'file': path, 'outcome': outcome,
+            'wall_seconds': wall_seconds, 'stable': a['stable'], 'verdict': a['verdict'],
             'identified_radius': a['identified']['spectral_radius'],
             'analytic_radius': a['analytic']['spectral_radius'],
             'analytic_stable': a['analytic']['stable'],
@@ -297,13 +304,15 @@ def run_sweep(base: RunConfig, grid, out_dir, jobs=None, progress=True, force=Fa
 
 
 def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout=STALL_TIMEOUT,
-               scheduler=None, fetch=True, reuse=True, label='sweep', detail=False):
+               scheduler=None, fetch=True, reuse=True, label='sweep', detail=False,
+               stop_on_error=False):
     """
     Run and analyse each of ``runs``, recording run i to ``paths[i]``, several at once.
 
     Returns ``(results, seconds)``: per run the analysis' result dict (or ``error`` and
     ``stable: None``), in the order of ``runs``.  The other arguments as :func:`run_sweep`;
-    ``detail`` as :func:`_one` (on this host only).
+    ``detail`` as :func:`_one` (on this host only); ``stop_on_error``: no point starts
+    after one failed (those not started stay None), on this host.
 
     The first SIGINT or SIGTERM (from the main thread's point of view) stops the campaign:
     no new point starts (not even one whose slot frees after it), the running ones end (a
@@ -322,6 +331,7 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
     t0 = time.monotonic()
     meter = Meter(label, len(runs), enabled=progress)
     stop = _StopOnSignal(label)
+    halt = threading.Event()          # a point failed and stop_on_error: start no other
 
     def settle(i, get):
         try:
@@ -331,6 +341,8 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
         except Exception as e:    # one point's defect must not lose the others
             results[i] = {'n': runs[i].loop.samples_per_cycle, 'stable': None,
                           'error': f'internal error: {type(e).__name__}: {e}'}
+        if stop_on_error and results[i].get('error'):
+            halt.set()
 
     clean = False
     with stop:                     # held through the clean-up: a third Ctrl-C cannot cut it
@@ -339,8 +351,8 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
                 _on_cluster(runs, paths, results, settle, meter, stop, scheduler, stall_timeout,
                             fetch, reuse, force, t0)
             else:
-                _on_this_host(runs, paths, settle, meter, stop, jobs, reuse, force,
-                              stall_timeout, detail)
+                _on_this_host(runs, paths, settle, meter, _AnyOf(stop, halt), jobs, reuse,
+                              force, stall_timeout, detail)
             clean = True
         except KeyboardInterrupt:
             if not stop.is_set():
@@ -349,7 +361,7 @@ def run_points(runs, paths, jobs=None, progress=True, force=False, stall_timeout
         finally:
             meter.close()
             if stop.is_set() or not clean:
-                _remove_unfinished(paths, results, existed)
+                _remove_unfinished(paths, results, existed, runs, detail)
     secs = time.monotonic() - t0
     if stop.is_set():
         raise CampaignInterrupted(results, secs, stop.why)
@@ -405,12 +417,15 @@ class _StopOnSignal:
         self._old = {}
 
 
-def _remove_unfinished(paths, results, existed):
+def _remove_unfinished(paths, results, existed, runs, detail=False):
     """
     Remove what this campaign's unfinished points left under their final names.
 
     A point whose run did not end with a result (interrupted, failed by the interruption) has
-    no row that vouches for its file, complete or not, so the file goes; files that were there
+    no row that vouches for its file.  A recording that is complete on its own (read whole,
+    the plant's end and the computer's final report in it) is kept and given its row from
+    its analysis: the signal came while its processes were ending (a scenario's complete
+    recordings were removed so, 3 times of 3).  Anything else goes; files that were there
     before the campaign (``existed``) are never touched.
     """
     deadline = time.monotonic() + 10.0           # an interrupted recorder is still finishing
@@ -420,12 +435,48 @@ def _remove_unfinished(paths, results, existed):
         while os.path.lexists(partial_path(path)) and partial_in_use(partial_path(path)) \
                 and time.monotonic() < deadline:
             time.sleep(0.1)
+        kept = _complete_row(runs[i], path, detail)
+        if kept is not None:
+            results[i] = kept
+            continue
         for leftover in (path, partial_path(path)):
             if os.path.lexists(leftover) and not partial_in_use(leftover):
                 try:
                     os.unlink(leftover)
                 except OSError:
                     pass
+
+
+def _complete_row(run, path, detail):
+    """Return the row of a recording complete on its own at ``path`` (None: it is not)."""
+    if not os.path.isfile(path) or os.path.islink(path):
+        return None
+    try:
+        rec = read_recording(path)
+    except Exception:                  # damaged, short, not a recording: not complete
+        return None
+    if rec.truncated or not any(tp.is_plant_final(st) for st in rec.status) or \
+            not any(tp.is_computer_final(st) for st in rec.status):
+        return None
+    plant = next(st for st in reversed(rec.status) if tp.is_plant_final(st))
+    try:
+        a = analyze(rec)
+        if detail:
+            return {'file': path, 'analysis': a, 'kept': True}
+        return dict(_row(run, path, plant['state'], None, a), kept=True)
+    except Exception as e:             # kept, but its analysis says why it has no verdict
+        return {'n': run.loop.samples_per_cycle, 'file': path, 'stable': None, 'kept': True,
+                'error': f'interrupted; its complete recording is kept: {e}'}
+
+
+class _AnyOf:
+    """Set when any of the flags is (``is_set()``): a signal or a failed point."""
+
+    def __init__(self, *flags):
+        self.flags = flags
+
+    def is_set(self):
+        return any(f.is_set() for f in self.flags)
 
 
 class _Running:

@@ -58,7 +58,7 @@ from compensators.sim import AnalogPlant, simulate
 from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
 
-from .processes import DomainLock, ros_env
+from .processes import DomainLock, process_state, ros_env
 
 __all__ = ['cached_probe', 'Capacity', 'CapacityError', 'check_capacity', 'estimate',
            'MAX_PROBE_MESSAGES', 'MODES', 'PROBE_BELOW',
@@ -377,9 +377,15 @@ def _last_line(f):
     return lines[-1][-200:] if lines else ''
 
 
-def _wait_both(procs, errs, timeout):
-    """Wait for the probe's two processes; the first to fail ends the other (ProbeError)."""
+def _wait_both(procs, errs, timeout, stopped_for=1.0):
+    """
+    Wait for the probe's two processes; the first to fail ends the other (ProbeError).
+
+    One stopped (SIGSTOP, a debugger) for ``stopped_for`` seconds fails too: the other would
+    wait for it to the end of ``timeout`` (60 s, seen).
+    """
     end = time.monotonic() + timeout
+    since = {}
     while True:
         codes = {r: p.poll() for r, p in procs.items()}
         for role, code in codes.items():
@@ -387,6 +393,13 @@ def _wait_both(procs, errs, timeout):
                 said = _last_line(errs[role])
                 raise ProbeError(f"the capacity probe's {role} process {_how(code)}"
                                  + (f': {said}' if said else ''))
+            if code is None and process_state(procs[role].pid) == 'T':
+                since.setdefault(role, time.monotonic())
+                if time.monotonic() - since[role] > stopped_for:
+                    raise ProbeError(f"the capacity probe's {role} process was stopped "
+                                     f'(SIGSTOP or a debugger) for {stopped_for:g} s')
+            else:
+                since.pop(role, None)
         if all(c == 0 for c in codes.values()):
             return
         if time.monotonic() > end:
@@ -445,14 +458,15 @@ def check_capacity(run, mode='check', measure=None):
     """
     if not probed(run, mode):
         return None
-    old = None
+    old = {}
     if threading.current_thread() is threading.main_thread():
-        old = signal.signal(signal.SIGTERM, _term_as_interrupt)   # its processes end too
+        for sig in (signal.SIGTERM, signal.SIGHUP):           # its processes end too
+            old[sig] = signal.signal(sig, _term_as_interrupt)
     try:
         return _check(run, mode, measure or probe)
     finally:
-        if old is not None:
-            signal.signal(signal.SIGTERM, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def _term_as_interrupt(signum, frame):
@@ -468,8 +482,10 @@ def _check(run, mode, measure):
     if cap.verdict != 'holds' and not rtt['lost'] and 1.0 <= cap.holds_hz < 1.0 / period:
         # a round costs more at a lower rate (fewer messages share a wake-up): the rate that
         # holds is projected again from a probe at that rate, so the figure is its own
-        again = estimate(run, *measure(1.0 / cap.holds_hz), step, cores or 1, verdict)
-        cap.holds_hz, cap.holds_probed_at = min(cap.holds_hz, again.holds_hz), cap.holds_hz
+        # at a rate of two significant figures: runs of one campaign share the probe
+        at = float(f'{cap.holds_hz:.2g}')
+        again = estimate(run, *measure(1.0 / at), step, cores or 1, verdict)
+        cap.holds_hz, cap.holds_probed_at = min(cap.holds_hz, again.holds_hz), at
     if cap.refuse and mode == 'check':
         raise CapacityError(cap.line() + ' (--capacity warn runs it anyway)')
     return cap

@@ -217,10 +217,12 @@ def run_scenario(name, out_dir, clock='lockstep', time_scale=1.0, force=False,
         got, _ = run_points([run for _, run in pairs], recs, jobs=jobs,
                             progress=progress is not None, force=force,
                             stall_timeout=kw.get('stall_timeout', STALL_TIMEOUT),
-                            reuse=False, label=name, detail=True)
+                            reuse=False, label=name, detail=True, stop_on_error=True)
+        failed = [(label, r) for (label, _), r in zip(pairs, got) if r and 'summary' not in r]
+        if failed or None in got:          # the first failure stopped the runs not started
+            label, r = failed[0] if failed else (None, {'error': 'not run'})
+            raise ToolError(f'{name}: run {label!r}: {r["error"]}')
         for (label, run), r in zip(pairs, got):
-            if 'summary' not in r:
-                raise ToolError(f'{name}: run {label!r}: {r["error"]}')
             results.append((label, run, r['summary'], r['summary']['recording'],
                             r['analysis']))
     else:

@@ -118,6 +118,9 @@ def capacity(args, runs, names=None):
     each distinct plant, compensator and guard.  Returns the estimates (plain data).
     """
     seen, out = set(), []
+    if getattr(args, 'scheduler', None) and args.capacity != 'off':
+        status("capacity not measured: the runs go to the cluster's workers, not this machine")
+        return out
     measure = cached_probe(lambda: status('measuring the capacity of this machine (DDS round '
                                           'trip, CPU per message)'))
     for i, run in enumerate(runs):
@@ -142,6 +145,24 @@ def capacity(args, runs, names=None):
     return out
 
 
+def _check_existing(paths, force, made=False):
+    """
+    Refuse recordings a campaign would replace, before anything runs (unless ``force``).
+
+    Before the folders are made (``made`` false) only what is there can be refused: a file
+    where a recording or its folder would go.
+    """
+    try:
+        for path in paths:
+            d = os.path.dirname(path)
+            if made or os.path.isdir(d):
+                check_output(path, force)
+            elif os.path.lexists(d):
+                raise OutputError(f'{d} exists and is not a directory')
+    except OutputError as e:
+        raise UsageError(f'--out: {e}') from None
+
+
 def cmd_sweep(args):
     """Run the loop over a grid of samples per cycle; write table, JSON and figure."""
     try:
@@ -154,14 +175,14 @@ def cmd_sweep(args):
         runs = sweep_runs(base, grid)              # every point checked before any starts
     except ConfigError as e:
         raise UsageError(str(e)) from None
-    campaign_out(args, SWEEP_FILES, make=False)     # every cheap refusal before the probe
+    _, runs_dir = campaign_out(args, SWEEP_FILES, make=False)  # cheap refusals first
+    # the files the runs write (a run's own samples per cycle, which may differ from the
+    # grid's text in the last digit), checked where the folder is there already
+    paths = [point_path(runs_dir, r.loop.samples_per_cycle) for r in runs]
+    _check_existing(paths, args.force)
     caps = capacity(args, runs, [f'-N {n:g}' for n in grid])
     out, runs_dir = campaign_out(args, SWEEP_FILES)
-    try:
-        for n in grid:
-            check_output(point_path(runs_dir, n), args.force)
-    except OutputError as e:
-        raise UsageError(f'--out: {e}') from None
+    _check_existing(paths, args.force, made=True)
     scheduler = _scheduler(args.scheduler)
     stopped = None
     try:
@@ -231,10 +252,11 @@ def cmd_ensemble(args):
         runs, keys = ensemble_runs(base, points, comps)
     except ConfigError as e:
         raise UsageError(str(e)) from None
-    campaign_out(args, ENSEMBLE_FILES, make=False)  # every cheap refusal before the probe
+    _, runs_dir = campaign_out(args, ENSEMBLE_FILES, make=False)  # cheap refusals first
+    paths = [ensemble_path(runs_dir, c, k) for c, k in keys]
+    _check_existing(paths, args.force)
     caps = capacity(args, runs, [f'plant {k}, {c}' for c, k in keys])
     out, runs_dir = campaign_out(args, ENSEMBLE_FILES)
-    paths = [ensemble_path(runs_dir, c, k) for c, k in keys]
     try:
         for path in paths:
             os.makedirs(os.path.dirname(path), exist_ok=True)
