@@ -27,7 +27,8 @@ drift of the calibration shows), taken in the middle of what was measured; runs 
 The run is refused (:class:`CapacityError`) when the round trip cannot carry a message per T
 (any lost, or its p99 alone beyond tau), or a real-time process would need more than
 :data:`REALTIME_SHARE` of a core, or the real-time processes more than that share of the
-cores, on the projection; it is warned about when the projection :data:`SPREAD` up would: a
+cores, even at the low end of :data:`SPREAD` times the projection; it is warned about when
+the high end would: a
 real-time process beyond that share, or everything, the recorder included, with the other
 processes' load measured during the probe, more than :data:`RECORD_SHARE` of the cores (beyond
 it the loop sampled stale states and missed frames, and the recorder, not real-time, fell
