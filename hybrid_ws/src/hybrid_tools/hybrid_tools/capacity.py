@@ -59,7 +59,7 @@ from compensators.sim import AnalogPlant, simulate
 from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
 
-from .processes import DomainLock, process_state, ros_env
+from .processes import Child, DomainLock, process_state, ros_env
 
 __all__ = ['cached_probe', 'Capacity', 'CapacityError', 'check_capacity', 'estimate',
            'MAX_PROBE_MESSAGES', 'MODES', 'PROBE_BELOW',
@@ -343,8 +343,8 @@ def _probe(cmd, period, seconds, timeout):
             for role in ('pong', 'ping'):
                 outs[role] = open(os.path.join(tmp, f'{role}.out'), 'w+')
                 errs[role] = open(os.path.join(tmp, f'{role}.err'), 'w+')
-                procs[role] = subprocess.Popen(cmd + [role] + args, env=env, stdout=outs[role],
-                                               stderr=errs[role], stdin=subprocess.DEVNULL)
+                procs[role] = Child(cmd + [role] + args, env=env, stdout=outs[role],
+                                    stderr=errs[role], stdin=subprocess.DEVNULL)
             _wait_both(procs, errs, timeout)
             got, back = (_last_json(outs[r], errs[r], procs[r], r) for r in ('ping', 'pong'))
         finally:

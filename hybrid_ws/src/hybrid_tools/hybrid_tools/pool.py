@@ -24,6 +24,8 @@ from hybrid_common import exits
 from hybrid_common import topics as tp
 from hybrid_common.dds import PROFILE_ENV, write_profile
 
+from .processes import Child
+
 __all__ = ['LoopPool', 'ServedRun']
 
 #: how each node ends a run the normal way (any other ending replaces the pool's processes)
@@ -129,9 +131,8 @@ class LoopPool:
             return p
         log = open(os.path.join(self.folder, f'{name}.serve.log'), 'a')
         try:
-            p = subprocess.Popen([sys.executable, '-m', 'hybrid_common.serve', module],
-                                 env=self.env, stdin=subprocess.PIPE, stdout=log,
-                                 stderr=subprocess.STDOUT, text=True)
+            p = Child([sys.executable, '-m', 'hybrid_common.serve', module], env=self.env,
+                      stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT, text=True)
         finally:
             log.close()
         self.servers[name] = p
