@@ -6,17 +6,23 @@ Runs ``--runs`` short wall runs (default 50 of 1.5 s at T = 2 ms, tau 2 T, the d
 lateness of every frame of the computer after its deadline, in T: pooled by when in the run
 the frame fell (the first 0.1 s of wall time, 0.1-0.5 s, after 0.5 s), so a stall that
 belongs to a run's start shows beside the steady state; how many runs had a frame later than
-T/2 and than T, and where their worst frame was; missed frames, stale samples, outputs
-applied late, and the outcomes; frames taken against the plant's samples (a computer that
-began after the plant takes fewer); the five worst frames. Beside them, the machine's floor (a
-bare SCHED_FIFO thread sleeping to absolute deadlines at T) measured before the first run and
-after the last. Run it before and after a change to the loop's start or its hygiene (run the
-same script in a checkout of each commit) and compare the two tables.
+T/2 and than T, where their worst frame was, and whether a bare sleeper at the highest
+real-time priority, a process beside each run, woke later than T/2 in the same run (its
+window is longer than the run's: it also sees the processes start and end); missed frames,
+stale samples, outputs applied late, and the outcomes; frames taken against the plant's
+samples (a computer that began after the plant takes fewer); the five worst frames.
+Beside them, the machine's floor (a bare SCHED_FIFO thread sleeping to absolute deadlines
+at T) measured before the first run and after the last. Run it before and after a change
+to the loop's start or its hygiene (the same script in a checkout of each commit) and
+compare the two tables.
 """
 
 import argparse
+import json
 import math
 import os
+import subprocess
+import sys
 import tempfile
 
 from bench_realtime import wall_config
@@ -30,11 +36,54 @@ import numpy as np
 PHASES = ((0.0, 0.1), (0.1, 0.5), (0.5, math.inf))
 
 
+#: the sleeper beside a run, a process of its own (in this one it would wait for this
+#: process's GIL), sleeping to deadlines at SCHED_FIFO 90, above every thread of the loop
+#: (at theirs it waited for them): late only when the machine is
+_SLEEPER = """
+import json, os, signal, sys, time
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(90))
+except OSError:
+    pass
+period, stop, late = float(sys.argv[1]), [], []
+signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+t0, k = time.monotonic(), 0
+print('up', flush=True)
+while not stop:
+    k += 1
+    left = t0 + k * period - time.monotonic()
+    if left > 0:
+        time.sleep(left)
+    late.append(time.monotonic() - (t0 + k * period))
+print(json.dumps({'max': max(late, default=0) / period,
+                  'half': sum(x > 0.5 * period for x in late), 'n': len(late)}))
+"""
+
+
+class FloorBeside:
+    """A bare real-time sleeper at T in a process of its own while a run goes."""
+
+    def __init__(self, period):
+        self.p = subprocess.Popen([sys.executable, '-c', _SLEEPER, repr(period)],
+                                  stdout=subprocess.PIPE, text=True)
+        self.p.stdout.readline()                 # 'up': sleeping from here
+
+    def result(self):
+        """Stop it; return ``{'max': T, 'half': wake-ups later than T/2, 'n'}``."""
+        self.p.terminate()
+        out, _ = self.p.communicate(timeout=10)
+        return json.loads(out.strip().splitlines()[-1])
+
+
 def one_run(tmp, k, t_wall, seconds, release, tau):
     """One short wall run; returns its frames' lateness (T) and wall instants, and counts."""
     run = wall_config(t_wall, seconds, release, tau_over_t=float(tau))
     path = os.path.join(tmp, f's{k}.mcap')
-    s = run_loop(run, path, verify=False, force=True)
+    beside = FloorBeside(t_wall)
+    try:
+        s = run_loop(run, path, verify=False, force=True)
+    finally:
+        floor = beside.result()
     rec = read_recording(path)
     tm = timing(rec)
     plant, _ = final_reports(rec)
@@ -46,7 +95,7 @@ def one_run(tmp, k, t_wall, seconds, release, tau):
             'missed': tm.get('missed', 0), 'stale': tm.get('stale', 0),
             'late_outputs': (plant or {}).get('late_outputs', 0),
             'first_j': int(j.min()) if j.size else -1, 'frames': int(j.size),
-            'samples': run.n_samples}
+            'samples': run.n_samples, 'floor_max': floor['max'], 'floor_half': floor['half']}
 
 
 def floor_line(t_wall, seconds=3.0):
@@ -103,6 +152,11 @@ def main():
     print(f'runs with a frame later than T/2: {len(over_half)} of {len(runs)} ({early} of them '
           f'with their worst frame in the first {PHASES[0][1]:g} s); later than T: '
           f'{len(over_t)}')
+    both = sum(1 for w in over_half if runs[w[1]]['floor_half'])
+    print(f"a sleeper at SCHED_FIFO 90 beside each run, from its processes' start to their "
+          f'end: max {max(r["floor_max"] for r in runs):.2f} T, wake-ups later than T/2 '
+          f'{sum(r["floor_half"] for r in runs)} (in {sum(1 for r in runs if r["floor_half"])} '
+          f'runs); of the runs with a frame later than T/2, {both} had one too')
     print(f'missed frames {sum(r["missed"] for r in runs)} (in '
           f'{sum(1 for r in runs if r["missed"])} runs), stale samples '
           f'{sum(r["stale"] for r in runs)}, outputs applied late '
@@ -113,8 +167,9 @@ def main():
     print(f'frames taken: {sum(r["frames"] for r in runs)} of the plant\'s '
           f'{sum(r["samples"] for r in runs)} samples, {min(short)}-{max(short)} short per run '
           '(more than the fewest: the computer began after the plant)')
-    print('worst frames: ' + '; '.join(f'run {k} at {t * 1e3:.0f} ms: {v:.2f} T'
-                                       for v, k, t in sorted(worst, reverse=True)[:5]))
+    print('worst frames: ' + '; '.join(
+        f'run {k} at {t * 1e3:.0f} ms: {v:.2f} T (floor max {runs[k]["floor_max"]:.2f} T)'
+        for v, k, t in sorted(worst, reverse=True)[:5]))
 
 
 if __name__ == '__main__':

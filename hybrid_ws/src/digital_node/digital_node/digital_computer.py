@@ -46,12 +46,15 @@ from hybrid_common.ros import (CpuMeter, declare_run_config, DIAG_QOS, exit_when
                                RawPacker, run_node, status_json, take_all, unpack_raw)
 import numpy as np
 import rclpy
+from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 _GUARD_J = tp.GUARD_FIELDS.index('j')
 #: the live diagnostics' statistics cover this many recent samples (the final report all)
 _LIVE_WINDOW = 1000
+#: wall seconds between two live diagnostics messages of a wall run
+DIAG_PERIOD = 1.0
 _GUARD_SWITCH = tp.GUARD_FIELDS.index('switch_to')
 
 
@@ -122,7 +125,6 @@ class DigitalComputerNode(LoopNode):
         self.duplicates = 0
         self.sample_gaps = 0
         self.finished = False
-        self.last_diag = time.monotonic()
         self.progress = ProgressReporter(
             progress, lambda: (self.computer.samples + self.out_seq,
                                None if self.stopped else 'plant states'))
@@ -258,7 +260,11 @@ class DigitalComputerNode(LoopNode):
             spare.released(t, self.cfg.release_time(j))
         np.percentile(np.arange(8.0), [50.0, 99.0])   # the diagnostics' statistics, once
         self.publish_diag()
-        self.last_diag = time.monotonic()
+        # the live diagnostics from the executor, not the frame thread: built and published
+        # there they cost a frame 0.7-1.1 T once a second at 2 ms (scripts/bench_stalls);
+        # this thread waits for the GIL at most the switch interval when the frames need it
+        self.create_timer(DIAG_PERIOD, self._live_diag,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         quiet_memory()
         self.thread = threading.Thread(target=self._wall_loop, name='sampler', daemon=True)
         self.thread.start()
@@ -385,9 +391,6 @@ class DigitalComputerNode(LoopNode):
                         order += 1
             else:
                 self._release(*payload, now)
-            if now - self.last_diag > 1.0:
-                self.last_diag = now
-                self.publish_diag()
 
     def _sample(self, j, now, deadline):
         period = self.cfg.period
@@ -435,8 +438,8 @@ class DigitalComputerNode(LoopNode):
         Realised timing in problem seconds (wall clock) as a dict.
 
         ``recent``: the statistics of the last that many samples only (what the live
-        diagnostics show, at a cost that does not grow with the run: the frame thread
-        publishes them); None: of the whole run (the final report).
+        diagnostics show every :data:`DIAG_PERIOD`, at a cost that does not grow with the
+        run); None: of the whole run (the final report).
         """
         out = {'samples': self.computer.samples, 'outputs': self.out_seq,
                'duplicates_dropped': self.duplicates, 'sample_gaps': self.sample_gaps}
@@ -479,6 +482,10 @@ class DigitalComputerNode(LoopNode):
                    late_releases=self.late_releases, nominal_period=self.cfg.period,
                    nominal_delay=self.cfg.tau)
         return out
+
+    def _live_diag(self):
+        if not (self.stopped or self.finished):
+            self.publish_diag()
 
     def publish_diag(self):
         arr = DiagnosticArray()
