@@ -27,7 +27,7 @@ from hybrid_common import topics as tp
 from hybrid_common.exits import EXIT_DONE, EXIT_OVERLOAD, EXIT_PEER
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (CpuMeter, declare_node_parameters, declare_run_config, DIAG_QOS,
-                               LATCHED_QOS, LOOP_QOS, loop_reader_qos, LoopNode,
+                               diag_timer, LATCHED_QOS, LOOP_QOS, loop_reader_qos, LoopNode,
                                make_process_realtime, make_thread_realtime, pack, quiet_memory,
                                RawPacker, run_node, status_json, take_all, unpack, unpack_raw)
 import rclpy
@@ -553,7 +553,8 @@ class AnalogPlantNode(LoopNode):
         self.publish_status('started', clock='wall', time_scale=run.time_scale,
                             config=run.digest())
         self.result = None
-        last_diag = [time.monotonic()]
+        # the live diagnostics from the executor (the loop below), not the ticker
+        diag_timer(self, lambda: self.result is None and self.publish_diag())
 
         def ticker():
             # fine-step publication on absolute deadlines (the integration itself is exact
@@ -582,9 +583,6 @@ class AnalogPlantNode(LoopNode):
                     if self.publish_state(-1):
                         self.result = self.stop_overload()
                         return
-                    if time.monotonic() - last_diag[0] > 1.0:
-                        last_diag[0] = time.monotonic()
-                        self.publish_diag()
                     if t >= run.t_end or self.guard_stop is not None:
                         self.result = self.end_run('wall')
                         return

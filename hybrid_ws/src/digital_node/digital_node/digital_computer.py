@@ -40,21 +40,19 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hybrid_common import topics as tp
 from hybrid_common.exits import EXIT_DONE, EXIT_SIGNAL
 from hybrid_common.progress import ProgressReporter
-from hybrid_common.ros import (CpuMeter, declare_run_config, DIAG_QOS, exit_when_done_alone,
-                               LATCHED_QOS, LOOP_QOS, loop_reader_qos, LoopNode,
-                               make_process_realtime, make_thread_realtime, quiet_memory,
-                               RawPacker, run_node, status_json, take_all, unpack_raw)
+from hybrid_common.ros import (CpuMeter, declare_run_config, DIAG_QOS, diag_timer,
+                               exit_when_done_alone, LATCHED_QOS, LOOP_QOS, loop_reader_qos,
+                               LoopNode, make_process_realtime, make_thread_realtime,
+                               quiet_memory, RawPacker, run_node, status_json, take_all,
+                               unpack_raw)
 import numpy as np
 import rclpy
-from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 _GUARD_J = tp.GUARD_FIELDS.index('j')
 #: the live diagnostics' statistics cover this many recent samples (the final report all)
 _LIVE_WINDOW = 1000
-#: wall seconds between two live diagnostics messages of a wall run
-DIAG_PERIOD = 1.0
 _GUARD_SWITCH = tp.GUARD_FIELDS.index('switch_to')
 
 
@@ -260,11 +258,7 @@ class DigitalComputerNode(LoopNode):
             spare.released(t, self.cfg.release_time(j))
         np.percentile(np.arange(8.0), [50.0, 99.0])   # the diagnostics' statistics, once
         self.publish_diag()
-        # the live diagnostics from the executor, not the frame thread: built and published
-        # there they cost a frame 0.7-1.1 T once a second at 2 ms (scripts/bench_stalls);
-        # this thread waits for the GIL at most the switch interval when the frames need it
-        self.create_timer(DIAG_PERIOD, self._live_diag,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        diag_timer(self, self._live_diag)        # from the executor, not the frame thread
         quiet_memory()
         self.thread = threading.Thread(target=self._wall_loop, name='sampler', daemon=True)
         self.thread.start()
@@ -438,7 +432,7 @@ class DigitalComputerNode(LoopNode):
         Realised timing in problem seconds (wall clock) as a dict.
 
         ``recent``: the statistics of the last that many samples only (what the live
-        diagnostics show every :data:`DIAG_PERIOD`, at a cost that does not grow with the
+        diagnostics show every ``DIAG_PERIOD``, at a cost that does not grow with the
         run); None: of the whole run (the final report).
         """
         out = {'samples': self.computer.samples, 'outputs': self.out_seq,

@@ -37,6 +37,8 @@ LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=History
                          depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAG_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       depth=100, durability=DurabilityPolicy.VOLATILE)
+#: wall seconds between two live diagnostics messages of a node in a wall run
+DIAG_PERIOD = 1.0
 #: wall clock, digital side: only the newest state matters (older ones are dropped unread)
 LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         depth=1, durability=DurabilityPolicy.VOLATILE)
@@ -388,6 +390,19 @@ def die_with_parent():
         return
     if str(os.getppid()) != parent:
         sys.exit(exits.EXIT_SIGNAL)
+
+
+def diag_timer(node, callback):
+    """
+    Call ``callback`` every :data:`DIAG_PERIOD` wall seconds from ``node``'s executor.
+
+    On the steady clock, whatever the node's own clock.  A wall run's live diagnostics come
+    from here, never from its frame or tick thread: built and published there they delayed
+    the next frame once a second (the computer's by 0.7-1.1 T at 2 ms, ``scripts/
+    bench_stalls``); from the executor that thread waits for the GIL at most the switch
+    interval.
+    """
+    return node.create_timer(DIAG_PERIOD, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def make_thread_realtime(priority=20):
