@@ -19,6 +19,7 @@ the ``cli`` fixture) fails, so a timing test cannot slip into the parallel phase
 
 import _posixsubprocess
 import os
+import signal
 import subprocess
 import sys
 
@@ -122,8 +123,26 @@ class _Tiers:
             self.wall = True
 
 
+def undo_inherited_ignores():
+    """
+    Give SIGINT, SIGHUP and SIGQUIT back their default action in the test process.
+
+    A suite started in the background by a non-interactive shell (``cmd &``) or under
+    ``nohup`` inherits them ignored, and so does every process a test starts (an ignored
+    signal stays ignored across exec): a test's Ctrl-C to a run then does nothing, as a
+    program started so must do (two fresh-clone suites started with ``(nohup ... &)`` failed
+    on it).  The test process takes Python's own SIGINT handler; its children the default.
+    """
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    for s in (signal.SIGHUP, signal.SIGQUIT):
+        if signal.getsignal(s) == signal.SIG_IGN:
+            signal.signal(s, signal.SIG_DFL)
+
+
 def pytest_configure(config):
     os.environ.setdefault('MPLBACKEND', 'Agg')
+    undo_inherited_ignores()
     try:        # matplotlib builds its font cache with fc-list on first use: do it here, once
         import matplotlib.font_manager  # noqa: F401
     except ImportError:
