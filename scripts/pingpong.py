@@ -10,12 +10,12 @@ threads SCHED_FIFO too (the paced ping's always are).
 """
 
 import json
-import os
 import sys
 import time
 
 from hybrid_common.ros import LOOP_QOS, make_process_realtime, pack
 from hybrid_common.topics import STATE_FIELDS
+from hybrid_tools.capacity import send_paced
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
@@ -88,20 +88,8 @@ def paced(node, ex, period, seconds):
     rows = [[0.0] * len(STATE_FIELDS) for _ in range(n)]
     msgs = [pack(STATE_FIELDS, [float(k)] + rows[k][1:], 0.0) for k in range(n)]
 
-    def sender():
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
-        except (AttributeError, OSError):
-            pass
-        t0 = time.monotonic() + 0.2
-        for k in range(n):
-            left = t0 + k * period - time.monotonic()
-            if left > 0:
-                time.sleep(left)
-            sent[k] = time.monotonic()
-            pub.publish(msgs[k])
-
-    th = threading.Thread(target=sender, daemon=True)
+    th = threading.Thread(target=send_paced, args=(pub.publish, msgs, period, sent, 0.2),
+                          daemon=True)
     th.start()
     end = time.monotonic() + seconds + 2.0
     while (th.is_alive() or len(back) < n) and time.monotonic() < end:

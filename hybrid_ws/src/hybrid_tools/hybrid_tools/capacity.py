@@ -64,7 +64,7 @@ from .processes import Child, DomainLock, process_state, ros_env
 __all__ = ['cached_probe', 'Capacity', 'CapacityError', 'check_capacity', 'estimate',
            'MAX_PROBE_MESSAGES', 'MODES', 'PROBE_BELOW',
            'probe', 'probed', 'ProbeError', 'RECORD_SHARE', 'REALTIME_SHARE', 'rounds_per_sample',
-           'SPREAD', 'step_cost', 'verdict_cost']
+           'send_paced', 'SPREAD', 'step_cost', 'verdict_cost']
 
 #: wall seconds per sample below which a wall run is probed before it starts
 PROBE_BELOW = 0.005
@@ -529,6 +529,24 @@ def _realtime(priority):
         pass
 
 
+def send_paced(publish, msgs, period, sent, start_in):
+    """
+    Publish ``msgs[k]`` at ``start_in + k * period`` s from now, as a loop's frame thread does.
+
+    From the calling thread, at SCHED_FIFO 20 where allowed, sleeping to absolute deadlines;
+    ``sent[k]`` is the instant (monotonic) message k went.  The probe's sender, and the
+    paced ping of ``scripts/pingpong.py``.
+    """
+    _realtime(20)
+    t0 = time.monotonic() + start_in
+    for k, m in enumerate(msgs):
+        left = t0 + k * period - time.monotonic()
+        if left > 0:
+            time.sleep(left)
+        sent[k] = time.monotonic()
+        publish(m)
+
+
 def _main(role, period, seconds):
     import numpy as np
     import rclpy
@@ -580,18 +598,9 @@ def _main(role, period, seconds):
     msgs = [pack(STATE_FIELDS, [float(k)] + [0.0] * (width - 1), 0.0) for k in range(n)]
     sent = [0.0] * n
 
-    def sender():
-        _realtime(20)
-        t0 = time.monotonic() + 0.05
-        for k in range(n):
-            left = t0 + k * period - time.monotonic()
-            if left > 0:
-                time.sleep(left)
-            sent[k] = time.monotonic()
-            pub.publish(msgs[k])
-
     cpu0, busy0, t0 = time.process_time(), _busy_s(), time.monotonic()
-    th = threading.Thread(target=sender, daemon=True)
+    th = threading.Thread(target=send_paced, args=(pub.publish, msgs, period, sent, 0.05),
+                          daemon=True)
     th.start()
     stop = time.monotonic() + seconds + 1.0
     while (th.is_alive() or len(back) < n) and time.monotonic() < stop:
