@@ -25,8 +25,7 @@ import subprocess
 import sys
 import tempfile
 
-from bench_realtime import wall_config
-from bench_scale import sleep_lateness
+from bench_realtime import floor, wall_config
 from hybrid_tools.analysis import final_reports, timing
 from hybrid_tools.launch import run_loop
 from hybrid_tools.recording import read_recording
@@ -100,9 +99,9 @@ def one_run(tmp, k, t_wall, seconds, release, tau):
 
 def floor_line(t_wall, seconds=3.0):
     """Return the floor's lateness p99 / max (T) and its wake-ups later than T, as a line."""
-    late, _ = sleep_lateness(seconds, t_wall)
-    return (f'p99 {np.percentile(late, 99) / t_wall:.3f} T, max {late.max() / t_wall:.3f} T, '
-            f'{int(np.sum(late > t_wall))} of {late.size} later than T')
+    f = floor(t_wall, seconds)
+    return (f'p99 {f["p99"] / t_wall:.3f} T, max {f["max"] / t_wall:.3f} T, '
+            f'{f["over_T"]} of {f["n"]} later than T')
 
 
 def _pct(x, q):
