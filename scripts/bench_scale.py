@@ -1,14 +1,15 @@
 """
-Benchmark of measured sweeps at scale (not a test): the figures of issue 12, from one run.
+Benchmark of measured sweeps at scale (not a test): the figures of issues 12 and 33, in one run.
 
 Prints, all measured in the same run on this machine:
 
 * a plain DDS ping-pong between two processes (round trips per second);
 * lockstep digital samples per second at the default fine rate, and their ratio to the
-  round trips (aim: at least 0.25);
+  round trips (aim: at least 0.5, issue 33 item 7; issue 12 asked 0.25);
 * the 23-point lockstep sweep (case III, M_Q = -1, 8:30:1 samples per cycle, 12 cycles, 2 points
   at once) on fresh processes per point and on reused ones, and for each the seconds per point
-  divided by (samples per point / round trips per second) (aim: at most 5);
+  divided by (samples per point / round trips per second) (aim on reused processes: at most
+  3, issue 33 item 7; issue 12 asked 5);
 * the realised delay (sample to the plant applying the output) at T = 10 ms wall, p50 and p99
   over T (aim: p99 at most 1.1 T), beside the machine's own floor: how late a bare real-time
   (SCHED_FIFO) thread that does nothing but sleep to 10 ms deadlines wakes, p50 and p99, and
@@ -107,7 +108,7 @@ def main():
         ratio = ls['samples_per_s'] / rt
         print(f'lockstep at the default fine rate ({RunConfig.fine_steps} states per sample): '
               f'{ls["samples_per_s"]:.0f} digital samples/s = {ratio:.2f} x the round trips/s '
-              f'(aim >= 0.25)')
+              f'(aim >= 0.5)')
         cpu = sorted(ls['cpu_per_sample_s'].items())
         print('  CPU per sample: ' + ', '.join(f'{k} {v * 1e3:.2f} ms' for k, v in cpu))
         for reuse in (False, True):
@@ -115,8 +116,8 @@ def main():
             cost = (secs / len(GRID)) / (per / rt)
             print(f'23-point lockstep sweep on {"reused" if reuse else "fresh"} processes: '
                   f'{secs:.1f} s ({secs / len(GRID):.2f} s per point of {per:.0f} samples, '
-                  f'{failed} failed, measured limit {lim}); per-point ratio {cost:.1f} '
-                  f'(aim <= 5)')
+                  f'{failed} failed, measured limit {lim}); per-point ratio {cost:.1f}'
+                  + (' (aim <= 3)' if reuse else ''))
         w = wall_run(tmp, 0.010, a.hold, fine=10)
         p50, p99, mx = w['delay_p50_over_T'], w['delay_p99_over_T'], w['delay_max_over_T']
         print(f'wall clock, T = 10 ms, tau = T, {a.hold:.0f} s: realised delay p50 {p50:.3f} T, '

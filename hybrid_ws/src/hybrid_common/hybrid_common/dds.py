@@ -13,6 +13,12 @@ happens only at the next heartbeat, up to 3 s later, in every run (``scripts/ben
 short lockstep run 4.4 s without the profile, 1.5 s with it).  The ROS QoS of each topic
 (reliability, durability, history) still comes from ``hybrid_common.ros``; the profile sets
 only the protocol's timers.
+
+The participants announce themselves every 10 ms for their first half second (Fast DDS's
+default: every 100 ms, five times, then every 3 s), so a run's processes find each other
+within a few announcements whatever the order they start in: a reused sweep point
+started its loop 130-300 ms after its request with the default and 130-210 ms with it
+(``scripts/bench_scale``; a point on fresh processes pays the interpreter's start besides).
 """
 
 import os
@@ -26,6 +32,18 @@ HEARTBEAT_NS = 2_000_000
 
 FAST_REPAIR = f"""<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="hybrid_fast_discovery" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <initialAnnouncements>
+            <count>50</count>
+            <period><sec>0</sec><nanosec>10000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
   <data_writer profile_name="hybrid_fast_repair_writer" is_default_profile="true">
     <times>
       <initialHeartbeatDelay><sec>0</sec><nanosec>1000000</nanosec></initialHeartbeatDelay>

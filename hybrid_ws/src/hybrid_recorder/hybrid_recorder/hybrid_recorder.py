@@ -33,7 +33,7 @@ from hybrid_common.files import finalize, open_partial, OutputError, partial_pat
 from hybrid_common.live import LiveError, LiveServer, parse_address, WAITING
 from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (CpuMeter, declare_node_parameters, declare_run_config,
-                               LATCHED_QOS, LoopNode, pack, run_node, TOPIC_QOS)
+                               LATCHED_QOS, LoopNode, pack, run_node, take_all, TOPIC_QOS)
 from mcap.writer import CompressionType, Writer
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -46,6 +46,11 @@ _MSG = {'sensor_msgs/msg/JointState': JointState,
         'rosgraph_msgs/msg/Clock': Clock, 'std_msgs/msg/String': String}
 #: acknowledge at least every this many state messages (and on a timer)
 _ACK_EVERY = 200
+#: seconds the recording stays open once it has every message the run's publishers say they
+#: sent (then what the readers hold is taken and written, and the file is closed): a margin
+#: for the messages not counted (the nodes' last diagnostics, written before their final
+#: status), which arrive ahead of that status on this machine
+_SETTLE = 0.02
 
 
 class WriteFailed(RuntimeError):
@@ -128,10 +133,11 @@ class HybridRecorderNode(LoopNode):
         self.final_digital = None
         self.final_guard = None
         self.final_at = None
+        self.complete_at = None
         self.create_timer(0.02, self._check_ready)
         self.create_timer(0.02, self._ack)
         self.create_timer(self.flush_period, self._flush)
-        self.create_timer(0.05, self._check_done)
+        self.create_timer(0.01, self._check_done)
         self.progress = ProgressReporter(progress, lambda: (
             sum(self.counts.values()),
             WAITING if self.live is not None and not self.live.viewer_or_timeout() else None))
@@ -304,17 +310,29 @@ class HybridRecorderNode(LoopNode):
     def _check_done(self):
         if self.final is None or self.closed:
             return
-        waited = time.monotonic() - self.final_at
+        now = time.monotonic()
+        waited = now - self.final_at
         complete = not self.missing() and self.final_digital is not None and (
             self.final_guard is not None or not self.run.guard)
-        if (complete and waited > 0.2) or waited > 10.0:
+        if complete and self.complete_at is None:
+            self.complete_at = now
+        if (complete and now - self.complete_at >= _SETTLE) or waited > 10.0:
             if not complete:
                 self.get_logger().warning(f'run ended but the recording lacks {self.missing()} '
                                           '(digital final report '
                                           f'{"received" if self.final_digital else "missing"}); '
                                           'closing anyway')
+            self.drain()
             self.exited_alone = True
             self.context.try_shutdown()
+
+    def drain(self):
+        """Write every message the readers hold (the run's last, not yet taken)."""
+        for sub in self.subs.values():
+            for data, _ in take_all(sub):
+                if self.closed or self.failed:
+                    return
+                sub.callback(data)
 
     def close(self):
         """Finish the file and put it in place; returns an exit status."""
