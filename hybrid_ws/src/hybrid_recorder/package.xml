@@ -13,6 +13,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>compensators</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>hybrid_common</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -35,10 +35,12 @@ from hybrid_common.progress import ProgressReporter
 from hybrid_common.ros import (CpuMeter, declare_node_parameters, declare_run_config,
                                LATCHED_QOS, LoopNode, pack, run_node, take_all, TOPIC_QOS)
 from mcap.writer import CompressionType, Writer
+import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 
+from .batch import BlockWriter
 from .schema import full_definition, qos_yaml
 
 _MSG = {'sensor_msgs/msg/JointState': JointState,
@@ -161,7 +163,7 @@ class HybridRecorderNode(LoopNode):
 
     def _block_cb(self):
         """
-        Write each state of a block as its own ``/plant/state`` message.
+        Write each state of a block as its own ``/plant/state`` message (all in one step).
 
         Wall runs: each state's log time is the block's receipt less how much earlier, in wall
         time, the state was made than the block's last (a replay is paced as the states were).
@@ -171,7 +173,7 @@ class HybridRecorderNode(LoopNode):
         wall = self.run.clock == 'wall'
         per_s = 1e9 / self.run.time_scale
         n, at = len(layout), self.seq_at[tp.STATE]
-        encoder = JointStateEncoder(layout, tp.FRAME_ID)
+        block = BlockWriter(self.writer, cid, JointStateEncoder(layout, tp.FRAME_ID))
 
         def cb(data):
             if self.closed or self.failed:
@@ -188,17 +190,42 @@ class HybridRecorderNode(LoopNode):
                 return
             now = time.time_ns()
             before = self.counts[topic]
-            t_last = pos[len(pos) - n]
-            for r in range(0, len(pos), n):
-                row = pos[r:r + n]
-                if not self._new_seq(topic, int(row[at])):
-                    self.duplicates[topic] += 1
-                    continue
-                when = now - int((t_last - row[0]) * per_s) if wall else now
-                self._write(topic, cid, when, encoder.encode(*tp.to_stamp(row[0]), row))
+            rows = np.array(pos, dtype=float).reshape(-1, n)
+            new = self._new_rows(topic, rows[:, at])
+            if not new.all():
+                self.duplicates[topic] += int(np.count_nonzero(~new))
+                rows = rows[new]
+            if not len(rows):
+                return
+            if wall:
+                when = now - ((rows[-1, 0] - rows[:, 0]) * per_s).astype(np.int64)
+            else:
+                when = np.full(len(rows), now, dtype=np.int64)
+            try:
+                written = block.write(rows, when, self.counts[topic])
+            except OSError as e:
+                self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
+                raise WriteFailed() from None
+            self.counts[topic] += len(rows)
+            if self.live is not None:               # never blocks: a slow viewer drops
+                for i in range(len(rows)):
+                    self.live.log(topic, written[i].tobytes(), int(when[i]))
             if self.counts[topic] // _ACK_EVERY != before // _ACK_EVERY:
                 self._ack()
         return cb
+
+    def _new_rows(self, topic, seqs):
+        """Which of a block's sequence numbers are new (as :meth:`_new_seq` one by one)."""
+        seqs = seqs.astype(np.int64)
+        nxt = self.next_seq[topic]
+        if len(seqs) > 1 and not np.all(np.diff(seqs) > 0):
+            return np.array([self._new_seq(topic, int(q)) for q in seqs], dtype=bool)
+        new = seqs >= nxt
+        if new.any():
+            k = int(np.count_nonzero(new))
+            self.gaps[topic] += int(seqs[-1]) + 1 - nxt - k
+            self.next_seq[topic] = int(seqs[-1]) + 1
+        return new
 
     def _write(self, topic, cid, now, data):
         """Append one message to the file (a write error ends the recording: WriteFailed)."""
