@@ -214,12 +214,22 @@ class LoopNode(Node):
         """
         Make every subscription of this node anew, so that its peers match it as new.
 
-        The peers' transient-local history (deeper than the lockstep window) is delivered
-        again and the receivers drop what they already have by sequence number.  An attribute
-        of the node that held an old subscription holds its successor.
+        A writer on :data:`~hybrid_common.topics.REMATCH` is made anew as well, so that they
+        learn this node's writers again too.  The peers' transient-local history (deeper than
+        the lockstep window) is delivered again and the receivers drop what they already have
+        by sequence number.  An attribute of the node that held an old subscription holds its
+        successor.
         """
         self.get_logger().warning(f'this process was stopped for {gap:.0f} s: renewing its '
                                   'subscriptions so that its peers match them anew')
+        # the writers too: a peer that dropped this participant learns its endpoints again
+        # from the discovery writers' history, but a discovery writer that thinks the peer
+        # has it all sends nothing until it has something new (the renewed readers are new
+        # to the subscriptions' writer; a writer made here is new to the publications')
+        old = getattr(self, '_rematch_pub', None)
+        self._rematch_pub = self.create_publisher(JointState, tp.REMATCH, 1)
+        if old is not None:
+            self.destroy_publisher(old)
         new = {}
         for sub in list(self.subscriptions):
             spec = (sub.msg_type, sub.topic, sub.callback, sub.qos_profile)

@@ -48,6 +48,9 @@ GUARD_STATUS = '/guard/status'
 EXCITATION = '/excitation'
 #: the recorder's running count of messages taken per topic (lockstep barrier; not recorded)
 ACK = '/recorder/ack'
+#: a writer a node makes anew after it was stopped past the DDS lease, carrying nothing: its
+#: announcement makes the peers learn again every writer of the node (not recorded)
+REMATCH = '/run/rematch'
 #: where the link emulator republishes the topics it delays, and the direction of each (the
 #: receiving node is remapped onto the delayed copy; the recorder keeps the original)
 LINKED = {OUTPUT: '/link/computer/output', STATE: '/link/plant/state',
