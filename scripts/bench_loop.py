@@ -34,6 +34,16 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 LOOP_TOPICS = (tp.STATE, tp.CLOCK, tp.OUTPUT, tp.APPLIED)
 
 
+def _stop(pong):
+    """End the pong process: SIGTERM, and SIGKILL if it has not ended within 10 s."""
+    pong.terminate()
+    try:
+        pong.wait(timeout=10)
+    except subprocess.TimeoutExpired:       # seen once: never left behind, busy
+        pong.kill()
+        pong.wait()
+
+
 def pingpong(seconds=5.0, fast_repair=True):
     """Round trips of a plain DDS ping-pong, with the runs' Fast DDS profile (default)."""
     with DomainLock() as lock, tempfile.TemporaryDirectory() as tmp:
@@ -47,8 +57,7 @@ def pingpong(seconds=5.0, fast_repair=True):
             out = subprocess.run([sys.executable, script, 'ping', str(seconds)],
                                  env=env, capture_output=True, text=True, timeout=120)
         finally:
-            pong.terminate()
-            pong.wait(timeout=10)
+            _stop(pong)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -69,8 +78,7 @@ def paced_round_trip(period, seconds=3.0):
             out = subprocess.run([sys.executable, script, 'paced', repr(period), repr(seconds)],
                                  env=env, capture_output=True, text=True, timeout=120)
         finally:
-            pong.terminate()
-            pong.wait(timeout=10)
+            _stop(pong)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

@@ -36,6 +36,8 @@ def main():
             ex.spin()
         except BaseException:  # noqa: BLE001
             pass
+        node.destroy_node()
+        rclpy.try_shutdown()
         return
     if role == 'paced':
         return paced(node, ex, float(sys.argv[2]), float(sys.argv[3]))
