@@ -17,7 +17,7 @@ only the protocol's timers.
 The participants announce themselves every 10 ms for their first half second (Fast DDS's
 default: every 100 ms, five times, then every 3 s), so a run's processes find each other
 within a few announcements whatever the order they start in: a reused sweep point
-started its loop 130-300 ms after its request with the default and 130-210 ms with it
+started its loop 130-700 ms after its request with the default and 130-210 ms with it
 (``scripts/bench_scale``; a point on fresh processes pays the interpreter's start besides).
 """
 

@@ -50,13 +50,12 @@ class BlockWriter:
             'formats': ['u1', '<u8', '<u2', '<u4', '<u8', '<u8', ('u1', size)],
             'offsets': [0, 1, 9, 11, 15, 23, _HEAD], 'itemsize': _HEAD + size})
         self.cdr = np.dtype({'names': ['sec', 'nanosec', 'values'],
-                             'formats': ['<i4', '<u4', ('<f8', n)] if n else ['<i4', '<u4',
-                                                                              ('<f8', 1)],
+                             'formats': ['<i4', '<u4', ('<f8', n)],
                              'offsets': [4, 8, encoder.values_at], 'itemsize': size})
         self.fast = all(hasattr(writer, a) for a in (
             '_Writer__chunk_builder', '_Writer__statistics', '_Writer__maybe_finalize_chunk',
             '_Writer__chunk_size'))
-        self.fast = self.fast and writer._Writer__chunk_builder is not None and n > 0
+        self.fast = self.fast and writer._Writer__chunk_builder is not None
 
     def serialize(self, rows):
         """Return the serialized states of ``rows`` (k x n, time first) as a k x size array."""

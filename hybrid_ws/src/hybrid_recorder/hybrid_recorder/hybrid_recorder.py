@@ -204,8 +204,7 @@ class HybridRecorderNode(LoopNode):
             try:
                 written = block.write(rows, when, self.counts[topic])
             except OSError as e:
-                self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
-                raise WriteFailed() from None
+                self._write_failed(e)
             self.counts[topic] += len(rows)
             if self.live is not None:               # never blocks: a slow viewer drops
                 for i in range(len(rows)):
@@ -233,11 +232,15 @@ class HybridRecorderNode(LoopNode):
             self.writer.add_message(channel_id=cid, log_time=now, publish_time=now, data=data,
                                     sequence=self.counts[topic])
         except OSError as e:
-            self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
-            raise WriteFailed() from None
+            self._write_failed(e)
         self.counts[topic] += 1
         if self.live is not None:
             self.live.log(topic, data, now)         # never blocks: a slow viewer drops
+
+    def _write_failed(self, e):
+        """End the recording after the write error ``e`` (the reason kept in ``failed``)."""
+        self.failed = f'cannot write {partial_path(self.path)}: {e.strerror or e}'
+        raise WriteFailed() from None
 
     def _new_seq(self, topic, seq):
         """Tell whether ``seq`` is new on ``topic`` (counting a gap before it); else a repeat."""
